@@ -1,0 +1,232 @@
+"""Typed, validated configuration with the paper's defaults.
+
+Every config is a pydantic model: a bad value is rejected on load with a :class:`ConfigError`
+that names the field (dotted path), the allowed range and the value given. YAML files under
+``configs/`` load into these models with :func:`load_config`.
+
+Paper references: room 5x5x3 m ("Settings"), Table domainR (domain randomisation), decision
+period 10 Hz (our choice: the paper does not state Unity's decision period; the deployed Tello
+loop ran at about 10 Hz).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+__all__ = [
+    "ConfigError",
+    "SimConfig",
+    "VelocityConfig",
+    "QuadrotorConfig",
+    "load_config",
+    "parse_room",
+    "validate",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown or out of its allowed range."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+def _range(lo: float, hi: float) -> dict[str, Any]:
+    """Field bounds, also recorded in the schema so that error messages can quote them."""
+    return {"ge": lo, "le": hi, "json_schema_extra": {"allowed": f"[{lo}, {hi}]"}}
+
+
+_ROOM_RE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*x\s*(\d+(?:\.\d+)?)\s*x\s*(\d+(?:\.\d+)?)\s*$")
+
+
+def parse_room(room: str) -> tuple[float, float, float]:
+    """``"5x5x3"`` -> (width_x, length_y, height_z) in metres; raises ConfigError when malformed."""
+    m = _ROOM_RE.match(str(room))
+    if not m:
+        raise ConfigError(f"room: expected 'WxLxH' in metres such as '5x5x3', got {room!r}")
+    w, l, h = (float(v) for v in m.groups())
+    if not (3.0 <= w <= 20.0 and 3.0 <= l <= 20.0):
+        raise ConfigError(f"room: width and length must be in [3, 20] m, got {room!r}")
+    if not (2.0 <= h <= 6.0):
+        raise ConfigError(f"room: height must be in [2, 6] m, got {room!r}")
+    return w, l, h
+
+
+class VelocityConfig(_Strict):
+    """Velocity-tracking model (fast default), Tello-like limits."""
+
+    v_max: float = Field(1.0, **_range(0.1, 5.0))
+    yaw_rate_max: float = Field(1.745, **_range(0.1, 10.0))
+    tau: float = Field(0.25, **_range(0.01, 2.0))
+    tau_yaw: float = Field(0.1, **_range(0.01, 2.0))
+    a_max: float = Field(3.0, **_range(0.1, 50.0))
+    yaw_acc_max: float = Field(10.0, **_range(0.1, 100.0))
+
+
+class QuadrotorConfig(_Strict):
+    """6-DoF quadrotor of paper eq. (1) with a cascade velocity -> attitude -> rate controller."""
+
+    v_max: float = Field(1.0, **_range(0.1, 5.0))
+    yaw_rate_max: float = Field(1.745, **_range(0.1, 10.0))
+    g: float = Field(9.81, **_range(9.0, 10.0))
+    thrust_max: float = Field(19.62, **_range(10.0, 60.0))
+    tilt_max: float = Field(0.6, **_range(0.05, 1.2))
+    body_rate_max: float = Field(6.0, **_range(0.5, 30.0))
+    k_vel: float = Field(3.0, **_range(0.1, 20.0))
+    k_att: float = Field(12.0, **_range(0.5, 100.0))
+    tau_rate: float = Field(0.03, **_range(0.001, 0.5))
+    substep: float = Field(0.002, **_range(0.0005, 0.01))
+
+
+class SimConfig(_Strict):
+    """The simulated world: room, swarm, camera, dynamics and domain randomisation (Table domainR)."""
+
+    room: str = "5x5x3"
+    layout_seed: int = Field(0, **_range(0, 2**31 - 1))
+    n_envs: int = Field(1, **_range(1, 512))
+    n_drones: int = Field(1, **_range(1, 8))
+    image_size: int = Field(224, **_range(16, 512))
+    dynamics: Literal["velocity", "quadrotor"] = "velocity"
+    velocity: VelocityConfig = VelocityConfig()
+    quadrotor: QuadrotorConfig = QuadrotorConfig()
+    physics_dt: float = Field(0.02, **_range(0.001, 0.05))
+    decision_period: int = Field(5, **_range(1, 50))
+    collision_radius: float = Field(0.1, **_range(0.03, 0.3))
+    # Table domainR
+    light_intensity: tuple[float, float] = (0.2, 1.0)
+    target_scale: tuple[float, float] = (0.2, 0.3)
+    target_yaw_deg: tuple[float, float] = (0.0, 360.0)
+    start_noise_radius: float = Field(0.2, **_range(0.0, 0.3))
+    start_yaw_noise_deg: float = Field(30.0, **_range(0.0, 180.0))
+    # debugging outputs of the renderer
+    render_depth: bool = False
+    render_segmentation: bool = False
+    render_workers: int = Field(1, **_range(1, 16))
+
+    @field_validator("room")
+    @classmethod
+    def _room(cls, v: str) -> str:
+        parse_room(v)
+        return v
+
+    @field_validator("light_intensity")
+    @classmethod
+    def _light(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _check_interval("light_intensity", v, 0.0, 2.0)
+
+    @field_validator("target_scale")
+    @classmethod
+    def _scale(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _check_interval("target_scale", v, 0.05, 0.5)
+
+    @field_validator("target_yaw_deg")
+    @classmethod
+    def _yaw(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _check_interval("target_yaw_deg", v, -360.0, 720.0)
+
+    @model_validator(mode="after")
+    def _workers(self) -> "SimConfig":
+        if self.render_workers > self.n_envs:
+            raise ValueError(
+                f"render_workers ({self.render_workers}) must be in [1, n_envs={self.n_envs}]"
+            )
+        return self
+
+    @property
+    def room_size(self) -> tuple[float, float, float]:
+        return parse_room(self.room)
+
+    @property
+    def decision_dt(self) -> float:
+        """Seconds per policy decision (default 5 x 0.02 s = 0.1 s, 10 Hz)."""
+        return self.physics_dt * self.decision_period
+
+
+def _check_interval(name: str, v: tuple[float, float], lo: float, hi: float) -> tuple[float, float]:
+    a, b = float(v[0]), float(v[1])
+    if not (lo <= a <= b <= hi):
+        raise ValueError(f"{name} must be an interval [min, max] with {lo} <= min <= max <= {hi}, got {v}")
+    return (a, b)
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def _allowed(model: type[BaseModel], loc: tuple[Any, ...]) -> str | None:
+    """Walk a model class along an error location and return the field's allowed range."""
+    cls: Any = model
+    info = None
+    for part in loc:
+        if not (isinstance(cls, type) and issubclass(cls, BaseModel)) or part not in cls.model_fields:
+            return None
+        info = cls.model_fields[part]
+        cls = info.annotation
+    if info is None:
+        return None
+    extra = info.json_schema_extra
+    if isinstance(extra, dict) and "allowed" in extra:
+        return str(extra["allowed"])
+    if hasattr(info.annotation, "__args__") and getattr(info.annotation, "__origin__", None) is Literal:
+        return "one of " + ", ".join(repr(a) for a in info.annotation.__args__)
+    return None
+
+
+def format_validation_error(model: type[BaseModel], err: ValidationError, prefix: str = "") -> str:
+    lines = []
+    for e in err.errors():
+        loc = tuple(e["loc"])
+        path = prefix + ".".join(str(p) for p in loc)
+        msg = e["msg"].removeprefix("Value error, ")
+        allowed = _allowed(model, loc)
+        given = e.get("input")
+        text = f"{path}: {msg}"
+        if allowed and "allowed" not in text:
+            text += f" (allowed: {allowed})"
+        if e["type"] != "extra_forbidden" and not isinstance(given, dict):
+            text += f"; got {given!r}"
+        if e["type"] == "extra_forbidden":
+            known = ", ".join(_known_fields(model, loc[:-1]))
+            text = f"{path}: unknown field (known fields: {known})"
+        lines.append(text)
+    return "invalid configuration:\n  " + "\n  ".join(lines)
+
+
+def _known_fields(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
+    cls: Any = model
+    for part in loc:
+        if isinstance(cls, type) and issubclass(cls, BaseModel) and part in cls.model_fields:
+            cls = cls.model_fields[part].annotation
+    if isinstance(cls, type) and issubclass(cls, BaseModel):
+        return list(cls.model_fields)
+    return []
+
+
+def validate(model: type[M], data: dict[str, Any] | None = None, prefix: str = "", **overrides: Any) -> M:
+    """Build ``model`` from a mapping (plus keyword overrides), raising :class:`ConfigError`."""
+    payload = dict(data or {})
+    payload.update(overrides)
+    try:
+        return model.model_validate(payload)
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(model, err, prefix)) from None
+
+
+def load_config(path: str | Path, model: type[M] = SimConfig) -> M:  # type: ignore[assignment]
+    """Load a YAML file into ``model``; errors name the file and the field."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ConfigError(f"{path}: cannot read YAML: {err}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        return validate(model, data)
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}") from None
