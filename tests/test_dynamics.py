@@ -78,8 +78,9 @@ def test_velocity_speed_and_yaw_rate_clip():
     for _ in range(200):
         d.step(cmd, DT)
         assert np.abs(d.vel[0]).max() <= p.v_max + 1e-12  # no yaw: per-axis clip
-        # while turning the yaw-frame components rotate, but |v| never exceeds |clipped command|
-        assert np.linalg.norm(d.vel[1]) <= math.sqrt(3) * p.v_max + 1e-12
+        # while turning, yaw-frame components mix in transients; the speed stays clipped
+        assert np.linalg.norm(d.vel[1]) <= 1.005 * math.sqrt(3) * p.v_max
+    np.testing.assert_allclose(_yaw_frame_vel(d)[1], [p.v_max, -p.v_max, p.v_max], atol=0.02)
     np.testing.assert_allclose(d.vel[0], [p.v_max, 0.0, -p.v_max], atol=1e-3)
     assert d.omega[1, 2] == pytest.approx(p.yaw_rate_max, abs=1e-6)
     assert d.omega[0, 2] == 0.0
@@ -106,6 +107,7 @@ def test_velocity_stays_level_and_yaw_tracks():
         assert np.all(d.omega[..., :2] == 0.0)
     np.testing.assert_allclose(d.omega[..., 2], cmd[:, 3], atol=1e-6)
     np.testing.assert_allclose(_yaw_frame_vel(d)[1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(_yaw_frame_vel(d), cmd[:, :3], atol=0.02)  # tracked while turning
 
 
 def test_velocity_hover_does_not_move():
@@ -140,9 +142,10 @@ def test_quadrotor_recovers_from_perturbation():
 
 @pytest.fixture(scope="module")
 def quad_tracking():
-    """One batched run: forward, lateral, backward, up, down, diagonal, yaw-rate, fwd at yaw 90."""
+    """One batched run: fwd, lateral, back, up, down, diagonal, yaw rate, fwd + turn, fwd at yaw 90."""
     cmd = np.array([[0.5, 0, 0, 0], [0, 0.5, 0, 0], [-0.5, 0, 0, 0], [0, 0, 0.5, 0],
-                    [0, 0, -0.5, 0], [0.35, -0.35, 0.2, 0], [0, 0, 0, 1.0], [0.5, 0, 0, 0]])
+                    [0, 0, -0.5, 0], [0.35, -0.35, 0.2, 0], [0, 0, 0, 1.0], [0.5, 0, 0, 1.0],
+                    [0.5, 0, 0, 0]])
     n = len(cmd)
     yaw0 = np.zeros(n)
     yaw0[-1] = math.pi / 2
@@ -267,3 +270,13 @@ def test_state_views_are_read_only():
     with pytest.raises(ValueError):
         v.vel[0, 0] = 1.0
     assert isinstance(QuadrotorParams().thrust_max, float)
+
+
+def test_make_dynamics_from_mapping():
+    d = make_dynamics("quadrotor", {"k_vel": 2.0, "tilt_max": 0.4}, (2, 3))
+    assert isinstance(d, QuadrotorDynamics) and d.params == QuadrotorParams(k_vel=2.0, tilt_max=0.4)
+    assert d.pos.shape == (2, 3, 3) and d.quat.shape == (2, 3, 4) and d.yaw.shape == (2, 3)
+    v = make_dynamics("velocity", VelocityParams(tau=0.5), (4,))
+    assert v.params.tau == 0.5 and v.camera_quat.shape == (4, 4)
+    with pytest.raises(ValueError):
+        make_dynamics("helicopter")

@@ -343,8 +343,8 @@ class QuadrotorDynamics(Dynamics):
         self._quat = np.where(m3, yaw_to_quat(yaw), self._quat)
         self._yaw_des = np.where(m, yaw, self._yaw_des)
 
-    def _control(self, v_cmd: np.ndarray, r_cmd: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-        """Cascade controller: returns (f, omega_c) for the current state."""
+    def _control(self, v_cmd: np.ndarray, r_cmd: np.ndarray, h: float) -> tuple[np.ndarray, ...]:
+        """Cascade controller: returns (f, omega_c, b3 = current body z in world)."""
         p = self.params
         R = quat_to_rotmat(self._quat)
         yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
@@ -373,7 +373,7 @@ class QuadrotorDynamics(Dynamics):
                             E[..., 1, 0] - E[..., 0, 1]], axis=-1)  # vee(E - E^T) / 2
         ff = R[..., 2, :] * r_cmd[..., None]  # R^T [0, 0, r]
         w_c = np.clip(-p.k_att * e + ff, -p.body_rate_max, p.body_rate_max)
-        return f, w_c
+        return f, w_c, b3
 
     def step(self, cmd, dt: float) -> None:
         p = self.params
@@ -382,9 +382,8 @@ class QuadrotorDynamics(Dynamics):
         h = dt / n
         k_w = -math.expm1(-h / p.tau_rate)
         for _ in range(n):
-            f, w_c = self._control(v_cmd, r_cmd, h)
-            # translational: v_dot = R [0,0,f] - g e3 (thrust along current body z)
-            acc = self._quat_z_axis() * f[..., None]
+            f, w_c, b3 = self._control(v_cmd, r_cmd, h)
+            acc = b3 * f[..., None]  # v_dot = R [0, 0, f] - g e_z
             acc[..., 2] -= p.g
             self._vel = self._vel + h * acc
             self._pos = self._pos + h * self._vel
@@ -397,10 +396,6 @@ class QuadrotorDynamics(Dynamics):
             q = quat_multiply(self._quat, dq)
             q /= np.linalg.norm(q, axis=-1, keepdims=True)
             self._quat = np.where(q[..., :1] < 0.0, -q, q)  # keep w >= 0 (same rotation)
-
-    def _quat_z_axis(self) -> np.ndarray:
-        w, x, y, z = (self._quat[..., i] for i in range(4))
-        return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
 
     def set_state(self, pos, vel, quat, omega, yaw_des=None, **extra) -> None:
         """Restore a state; ``yaw_des`` (controller heading, from get_state) defaults to the yaw."""
@@ -420,8 +415,10 @@ class QuadrotorDynamics(Dynamics):
 def make_dynamics(kind: str, params: Any = None, shape: tuple[int, ...] = ()) -> Dynamics:
     """Build ``"velocity"`` or ``"quadrotor"`` dynamics; ``params`` may be the params dataclass,
     a mapping of its fields (e.g. ``SimConfig.velocity.model_dump()``) or None for defaults."""
-    cls, pcls = {"velocity": (VelocityDynamics, VelocityParams),
-                 "quadrotor": (QuadrotorDynamics, QuadrotorParams)}[kind]
+    table = {"velocity": (VelocityDynamics, VelocityParams), "quadrotor": (QuadrotorDynamics, QuadrotorParams)}
+    if kind not in table:
+        raise ValueError(f"dynamics kind must be one of {sorted(table)}, got {kind!r}")
+    cls, pcls = table[kind]
     if isinstance(params, Mapping):
         params = pcls(**params)
     return cls(params, shape)

@@ -1,0 +1,164 @@
+"""Batched rendering of every drone's forward RGB camera (MuJoCo renderer, headless).
+
+One GL context and one ``MjrContext`` serve all environments of a process: the environments
+share the static geometry (one model template, one per-environment copy that differs only in
+the target's size), each drone camera draws into its own tile of one large offscreen buffer,
+and a single ``mjr_readPixels`` fetches all tiles. Per environment the scene is updated once
+(``mjv_updateScene``), then only the camera changes per drone (``mjv_updateCamera``). Shadows,
+reflections, skybox and multisampling are off (see ``shared/notes/measurements.md``).
+
+Field of view: the Tello's camera has 82.6 deg diagonal on a 4:3 sensor (960x720); the
+deployment crops the centre 720x720, so the square image spans the sensor's vertical field of
+view, 2 atan(tan(41.3 deg) * 3/5) = 55.4 deg, in both directions (:data:`TELLO_FOVY_DEG`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+__all__ = ["TELLO_FOVY_DEG", "BatchRenderer", "tello_square_fov"]
+
+
+def tello_square_fov(diagonal_deg: float = 82.6, aspect: tuple[int, int] = (4, 3)) -> float:
+    """Vertical (= square-crop) field of view in degrees from a diagonal FOV and sensor aspect."""
+    w, h = aspect
+    diag = math.hypot(w, h)
+    return math.degrees(2 * math.atan(math.tan(math.radians(diagonal_deg) / 2) * h / diag))
+
+
+TELLO_FOVY_DEG = tello_square_fov()
+
+
+class BatchRenderer:
+    """Renders ``n_envs x n_cams`` square images per call into ``[E, N, H, W, 3]`` uint8."""
+
+    def __init__(self, model: mujoco.MjModel, n_envs: int, cam_ids: np.ndarray, size: int, light_ids=None):
+        self.n_envs = int(n_envs)
+        self.cam_ids = np.asarray(cam_ids, dtype=np.int64)
+        self.n_cams = len(self.cam_ids)
+        self.size = int(size)
+        n_tiles = self.n_envs * self.n_cams
+        self.cols = int(math.ceil(math.sqrt(n_tiles)))
+        self.rows = int(math.ceil(n_tiles / self.cols))
+        self.width, self.height = self.cols * self.size, self.rows * self.size
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        self.gl = mujoco.GLContext(self.width, self.height)
+        self.gl.make_current()
+        self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
+        self.scn = mujoco.MjvScene(model, maxgeom=max(200, model.ngeom + 50))
+        for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG", "mjRND_HAZE"):
+            self.scn.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
+        self.opt = mujoco.MjvOption()
+        self.opt.geomgroup[:] = 0
+        self.opt.geomgroup[0] = self.opt.geomgroup[1] = 1  # group 3 holds the invisible colliders
+        self.pert = mujoco.MjvPerturb()
+        self.cam = mujoco.MjvCamera()
+        self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self.cam.fixedcamid = int(self.cam_ids[0])
+        self.catmask = int(mujoco.mjtCatBit.mjCAT_ALL)
+        self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._depth = np.empty((self.height, self.width), dtype=np.float32)
+        self._full = mujoco.MjrRect(0, 0, self.width, self.height)
+        # tile k = e * n_cams + n; viewport row counted from the bottom of the GL buffer
+        k = np.arange(n_tiles)
+        self._rects = [
+            mujoco.MjrRect(int(c * self.size), int((self.rows - 1 - r) * self.size), self.size, self.size)
+            for r, c in zip(k // self.cols, k % self.cols)
+        ]
+        self.near = float(model.vis.map.znear * model.stat.extent)
+        self.far = float(model.vis.map.zfar * model.stat.extent)
+        self._base_light = None
+
+    def _tiles(self, buf: np.ndarray) -> np.ndarray:
+        """GL buffer (bottom-up) -> [E, N, H, W, ...] tiles in reading order."""
+        s = self.size
+        img = buf[::-1]
+        tail = img.shape[2:]
+        t = img.reshape(self.rows, s, self.cols, s, *tail).swapaxes(1, 2).reshape(self.rows * self.cols, s, s, *tail)
+        return t[: self.n_envs * self.n_cams].reshape(self.n_envs, self.n_cams, s, s, *tail)
+
+    def render(
+        self,
+        models: list[mujoco.MjModel],
+        datas: list[mujoco.MjData],
+        active: np.ndarray,
+        light: np.ndarray | None = None,
+        depth: bool = False,
+        segmentation: bool = False,
+    ) -> dict[str, np.ndarray]:
+        """Render all active cameras. ``active[E, N]``; ``light[E]`` scales every light (I_v).
+
+        Returns ``{"rgb": [E,N,H,W,3] uint8}`` plus ``"depth"`` ([E,N,H,W] float32 metres) and
+        ``"segmentation"`` ([E,N,H,W] int32 geom id, -1 for background) when asked.
+        """
+        self.gl.make_current()
+        out: dict[str, np.ndarray] = {}
+        self._draw(models, datas, active, light, segment=False)
+        mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._full, self.con)
+        rgb = self._tiles(self._rgb).copy()
+        rgb[~active] = 0
+        out["rgb"] = rgb
+        if depth:
+            d = self._tiles(self._depth)
+            lin = self.near / (1.0 - d * (1.0 - self.near / self.far))
+            lin[~active] = 0.0
+            out["depth"] = lin.astype(np.float32)
+        if segmentation:
+            seg_maps = self._draw(models, datas, active, light, segment=True)
+            mujoco.mjr_readPixels(self._rgb, None, self._full, self.con)
+            code = self._tiles(self._rgb).astype(np.int64)
+            sid = code[..., 0] + 256 * code[..., 1] + 65536 * code[..., 2] - 1
+            seg = np.full(sid.shape, -1, dtype=np.int32)
+            for e in range(self.n_envs):
+                lut = seg_maps[e]
+                s = sid[e]
+                ok = (s >= 0) & (s < len(lut))
+                seg[e][ok] = lut[s[ok]]
+            seg[~active] = -1
+            out["segmentation"] = seg
+        return out
+
+    def _draw(self, models, datas, active, light, segment: bool):
+        scn = self.scn
+        scn.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = int(segment)
+        scn.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = int(segment)
+        luts = []
+        for e in range(self.n_envs):
+            m, d = models[e], datas[e]
+            if not active[e].any():
+                luts.append(np.zeros(0, dtype=np.int32))
+                continue
+            mujoco.mjv_updateScene(m, d, self.opt, self.pert, self.cam, self.catmask, scn)
+            if light is not None:
+                for i in range(scn.nlight):
+                    lt = scn.lights[i]
+                    base = m.light_diffuse[i], m.light_ambient[i]
+                    lt.diffuse[:] = base[0] * light[e]
+                    lt.ambient[:] = base[1] * light[e]
+            if segment:
+                luts.append(np.array([scn.geoms[i].objid if scn.geoms[i].objtype == mujoco.mjtObj.mjOBJ_GEOM else -1 for i in range(scn.ngeom)], dtype=np.int32))
+            for n in np.flatnonzero(active[e]):
+                self.cam.fixedcamid = int(self.cam_ids[n])
+                mujoco.mjv_updateCamera(m, d, self.cam, scn)
+                mujoco.mjr_render(self._rects[e * self.n_cams + n], scn, self.con)
+        return luts
+
+    def close(self) -> None:
+        if getattr(self, "gl", None) is not None:
+            try:
+                self.con.free()
+            except Exception:  # pragma: no cover - best effort on teardown
+                pass
+            self.gl.free()
+            self.gl = None
+
+    def __del__(self):  # pragma: no cover
+        try:
+            self.close()
+        except Exception:
+            pass

@@ -1,0 +1,219 @@
+"""Build the MuJoCo model of a furnished room with N drones and the target box.
+
+Split from ``scene.py`` (which stays pure geometry, testable without MuJoCo).
+
+* Static scene: one invisible collision box per furniture part, wall, floor and ceiling
+  (geom group 3), and the visible scene merged into one mesh per colour (group 0, no collision):
+  the renderer's cost is per draw call, so ~60 boxes become ~10 meshes.
+* Drones: free bodies (MuJoCo skips contacts between mocap bodies and the world, free bodies
+  are collided normally); a collision sphere of ``collision_radius`` (group 3) and a Tello-sized
+  visual: body box in the team colour and a dark propeller-guard cross (group 1).
+* Target: a free body with one box geom textured with six tag36h11 markers (see ``tags.py``).
+
+We never call ``mj_step``: the dynamics are integrated in numpy (``dynamics.py``), poses are
+written into ``qpos``, and MuJoCo provides kinematics, collision detection and rendering.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from acemsl.sim.scene import DRONE_COLOURS, Box, Layout
+from acemsl.sim.tags import CUBE_FACES, cube_texture_assets
+
+__all__ = ["SceneIndex", "build_model", "CATEGORY", "CATEGORY_NAMES"]
+
+CATEGORY_NAMES = ("none", "furniture", "wall", "floor", "ceiling", "drone", "target")
+CATEGORY = {n: i for i, n in enumerate(CATEGORY_NAMES)}
+
+DRONE_BODY_HALF = (0.05, 0.045, 0.02)  # Tello EDU: 98 x 92.5 x 41 mm
+CAMERA_OFFSET = 0.105  # forward camera just in front of the collision sphere (m)
+
+
+@dataclass
+class SceneIndex:
+    """Ids and addresses into the model, so that hot paths index arrays instead of names."""
+
+    n_drones: int
+    drone_body: np.ndarray  # [N]
+    drone_qpos: np.ndarray  # [N] address of each drone's free-joint qpos (7 values)
+    drone_geom: np.ndarray  # [N] collision sphere
+    drone_cam: np.ndarray  # [N] forward camera id
+    target_body: int
+    target_qpos: int
+    target_geom: int
+    geom_category: np.ndarray  # [ngeom] index into CATEGORY_NAMES
+    geom_drone: np.ndarray  # [ngeom] drone index of a drone collision geom, else -1
+    geom_label: list[str]
+    n_static_collision: int
+    n_visual_meshes: int
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{v:.6g}" for v in np.asarray(values).ravel())
+
+
+def _box_corners(b: Box) -> np.ndarray:
+    hx, hy, hz = b.half
+    c, s = math.cos(b.yaw), math.sin(b.yaw)
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+    return (signs * (hx, hy, hz)) @ rot.T + np.asarray(b.center), rot
+
+
+# corner indices (x,y,z bits as in _box_corners) of each face, counter-clockwise seen from outside
+_FACES = (
+    ((0, 1, 3, 2), (-1, 0, 0)),
+    ((4, 6, 7, 5), (1, 0, 0)),
+    ((0, 4, 5, 1), (0, -1, 0)),
+    ((2, 3, 7, 6), (0, 1, 0)),
+    ((0, 2, 6, 4), (0, 0, -1)),
+    ((1, 5, 7, 3), (0, 0, 1)),
+)
+
+
+def merged_mesh(boxes: list[Box]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, normals and faces of many boxes as one triangle mesh with flat face normals."""
+    verts, norms, faces = [], [], []
+    for b in boxes:
+        corners, rot = _box_corners(b)
+        for idx, n in _FACES:
+            base = len(verts)
+            wn = rot @ np.asarray(n, dtype=np.float64)
+            for i in idx:
+                verts.append(corners[i])
+                norms.append(wn)
+            faces.append((base, base + 1, base + 2))
+            faces.append((base, base + 2, base + 3))
+    return np.asarray(verts), np.asarray(norms), np.asarray(faces, dtype=np.int64)
+
+
+def build_model(
+    layout: Layout,
+    n_drones: int,
+    *,
+    collision_radius: float = 0.1,
+    physics_dt: float = 0.02,
+    merge_static: bool = True,
+    fovy_deg: float = 55.4,
+) -> tuple[mujoco.MjModel, SceneIndex]:
+    w, l, h = layout.size
+    static = layout.static_boxes()
+    xml: list[str] = []
+    add = xml.append
+    add('<mujoco model="acemsl-room">')
+    add('<compiler angle="radian" autolimits="true"/>')
+    add(f'<option timestep="{physics_dt}" gravity="0 0 0"/>')
+    ext = max(w, l, h) / 2
+    add(f'<statistic extent="{ext:.3g}" center="0 0 {h / 2:.3g}"/>')
+    add(
+        "<visual>"
+        '<quality shadowsize="0" offsamples="0" numslices="8" numstacks="4" numquads="1"/>'
+        '<headlight active="0"/>'
+        f'<map znear="{0.01 / ext:.4g}" zfar="{4 * max(w, l) / ext:.4g}"/>'
+        '<global offwidth="64" offheight="64"/>'
+        "</visual>"
+    )
+    add("<asset>")
+    face_files = {f"file{face}": f"tag_{face}.png" for face in CUBE_FACES}
+    add('<texture name="tag" type="cube" ' + " ".join(f'{k}="{v}"' for k, v in face_files.items()) + "/>")
+    add('<material name="tag" texture="tag" specular="0" shininess="0" reflectance="0"/>')
+    groups: dict[tuple, list[Box]] = {}
+    for b in static:
+        groups.setdefault(tuple(round(c, 4) for c in b.rgba), []).append(b)
+    if merge_static:
+        for gi, (rgba, boxes) in enumerate(groups.items()):
+            v, n, f = merged_mesh(boxes)
+            add(f'<mesh name="static{gi}" vertex="{_fmt(v)}" normal="{_fmt(n)}" face="{_fmt(f)}" inertia="shell"/>')
+    add("</asset>")
+    add("<worldbody>")
+    add('<light name="key" directional="true" pos="0 0 3" dir="0.3 0.2 -1" diffuse="0.7 0.7 0.7" ambient="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>')
+    add('<light name="fill" directional="true" pos="0 0 3" dir="-0.5 -0.4 -0.6" diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>')
+    labels: list[str] = []
+    cats: list[int] = []
+    drone_of: list[int] = []
+
+    def geom(s: str, label: str, cat: str, drone: int = -1) -> None:
+        add(s)
+        labels.append(label)
+        cats.append(CATEGORY[cat])
+        drone_of.append(drone)
+
+    for b in static:
+        cat = b.label if b.label in ("floor", "ceiling", "wall") else "furniture"
+        vis = "" if merge_static else f' rgba="{_fmt(b.rgba)}" group="0"'
+        hide = ' rgba="0 0 0 0" group="3"' if merge_static else vis
+        geom(
+            f'<geom type="box" size="{_fmt(b.half)}" pos="{_fmt(b.center)}" euler="0 0 {b.yaw:.6g}"{hide}'
+            ' contype="1" conaffinity="1"/>',
+            b.label,
+            cat,
+        )
+    n_static = len(static)
+    if merge_static:
+        for gi, rgba in enumerate(groups):
+            geom(
+                f'<geom type="mesh" mesh="static{gi}" rgba="{_fmt(rgba)}" contype="0" conaffinity="0" group="0"/>',
+                "static mesh",
+                "none",
+            )
+    # drones start parked far below the floor; World.reset places them
+    hx, hy, hz = DRONE_BODY_HALF
+    for i in range(n_drones):
+        rgba = DRONE_COLOURS[i % len(DRONE_COLOURS)]
+        add(f'<body name="drone{i}" pos="{10 + i} 0 -50"><freejoint name="drone{i}"/>')
+        # camera looks along its -z: forward = body +x, image up = body +z
+        add(f'<camera name="drone{i}_cam" pos="{CAMERA_OFFSET} 0 0" xyaxes="0 -1 0 0 0 1" fovy="{fovy_deg:.6g}"/>')
+        geom(
+            f'<geom name="drone{i}_col" type="sphere" size="{collision_radius}" rgba="0 0 0 0" group="3" '
+            'contype="1" conaffinity="1" mass="0.08"/>',
+            f"drone{i}",
+            "drone",
+            i,
+        )
+        geom(f'<geom type="box" size="{hx} {hy} {hz}" rgba="{_fmt(rgba)}" contype="0" conaffinity="0" group="1" mass="0"/>', "drone body", "none")
+        arm = 0.095
+        geom(
+            f'<geom type="box" size="{arm} 0.008 0.006" pos="0 0 {hz + 0.004}" euler="0 0 {math.pi / 4:.6g}" '
+            'rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0" group="1" mass="0"/>',
+            "drone guard",
+            "none",
+        )
+        geom(
+            f'<geom type="box" size="{arm} 0.008 0.006" pos="0 0 {hz + 0.004}" euler="0 0 {-math.pi / 4:.6g}" '
+            'rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0" group="1" mass="0"/>',
+            "drone guard",
+            "none",
+        )
+        add("</body>")
+    add('<body name="target" pos="0 0 -40"><freejoint name="target"/>')
+    geom('<geom name="target" type="box" size="0.125 0.125 0.125" material="tag" contype="1" conaffinity="1" group="0" mass="0.1"/>', "target", "target")
+    add("</body>")
+    add("</worldbody>")
+    add("</mujoco>")
+    model = mujoco.MjModel.from_xml_string("\n".join(xml), assets=dict(cube_texture_assets()))
+
+    def jadr(name: str) -> int:
+        return int(model.jnt_qposadr[model.joint(name).id])
+
+    index = SceneIndex(
+        n_drones=n_drones,
+        drone_body=np.array([model.body(f"drone{i}").id for i in range(n_drones)], dtype=np.int64),
+        drone_qpos=np.array([jadr(f"drone{i}") for i in range(n_drones)], dtype=np.int64),
+        drone_geom=np.array([model.geom(f"drone{i}_col").id for i in range(n_drones)], dtype=np.int64),
+        drone_cam=np.array([model.camera(f"drone{i}_cam").id for i in range(n_drones)], dtype=np.int64),
+        target_body=int(model.body("target").id),
+        target_qpos=jadr("target"),
+        target_geom=int(model.geom("target").id),
+        geom_category=np.asarray(cats, dtype=np.int64),
+        geom_drone=np.asarray(drone_of, dtype=np.int64),
+        geom_label=labels,
+        n_static_collision=n_static,
+        n_visual_meshes=len(groups) if merge_static else 0,
+    )
+    assert model.ngeom == len(labels), (model.ngeom, len(labels))
+    return model, index

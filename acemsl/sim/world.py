@@ -1,0 +1,277 @@
+"""The batched world: E furnished rooms with N drones and a target each. No RL words here.
+
+``World`` owns, per environment, a copy of the MuJoCo model (they differ only in the target's
+size) and its ``MjData``; the drones' dynamics for all ``E x N`` drones at once
+(``dynamics.py``); the domain randomisation (``randomize.py``); and one batched renderer.
+
+Per physics step the dynamics advance in numpy, drone poses are written into ``qpos``, and
+MuJoCo's kinematics and collision detection report which drones touch furniture, walls, floor,
+ceiling, another drone or the target, and where. A drone that collides is deactivated (parked
+far outside the room, so it disappears from every camera and collides with nothing) until its
+environment is reset.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from acemsl.config import SimConfig
+from acemsl.sim.dynamics import make_dynamics, quat_to_rotmat
+from acemsl.sim.model import CATEGORY, CATEGORY_NAMES, build_model
+from acemsl.sim.randomize import DomainRandomizer, uniform_in_ball
+from acemsl.sim.scene import Layout, box_overlaps, boxes_to_arrays, make_layout
+
+__all__ = ["World", "StepReport", "CATEGORY_NAMES"]
+
+_PARK_Z = -100.0
+
+
+@dataclass
+class StepReport:
+    """What happened during one decision step (``decision_period`` physics steps)."""
+
+    collided: np.ndarray  # [E, N] bool: drone crashed during this step
+    contact_pos: np.ndarray  # [E, N, 3] first contact point (nan where no crash)
+    contact_category: np.ndarray  # [E, N] int index into CATEGORY_NAMES (0 where no crash)
+    contact_geom: np.ndarray  # [E, N] geom id of the other object (-1 where no crash)
+    substep: np.ndarray  # [E, N] physics substep of the crash (-1 where no crash)
+
+
+class World:
+    """``E`` environments x ``N`` drones. All arrays are batched ``[E, N, ...]``.
+
+    >>> w = World(SimConfig(n_envs=2, n_drones=2, image_size=64), seed=0)
+    >>> w.reset()
+    >>> report = w.step(np.zeros((2, 2, 4)))
+    >>> w.render()["rgb"].shape
+    (2, 2, 64, 64, 3)
+    """
+
+    def __init__(self, cfg: SimConfig | None = None, seed: int | None = None, layout: Layout | None = None):
+        self.cfg = cfg = cfg or SimConfig()
+        self.E, self.N = cfg.n_envs, cfg.n_drones
+        self.layout = layout or make_layout(cfg.room, cfg.layout_seed)
+        from acemsl.sim.camera import TELLO_FOVY_DEG
+
+        self.model, self.index = build_model(
+            self.layout, self.N, collision_radius=cfg.collision_radius, physics_dt=cfg.physics_dt, fovy_deg=TELLO_FOVY_DEG
+        )
+        self.models = [copy.copy(self.model) for _ in range(self.E)]
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        params = (cfg.velocity if cfg.dynamics == "velocity" else cfg.quadrotor).model_dump()
+        self.dynamics = make_dynamics(cfg.dynamics, params, (self.E, self.N))
+        self.randomizer = DomainRandomizer(cfg)
+        self.rng = np.random.default_rng(seed)
+        self._static = boxes_to_arrays(self.layout.static_boxes())
+        self.nominal_start = self.layout.start_positions(self.N)
+        ix = self.index
+        self._q_pos = ix.drone_qpos[:, None] + np.arange(3)  # [N, 3] qpos addresses
+        self._q_quat = ix.drone_qpos[:, None] + 3 + np.arange(4)  # [N, 4]
+        self._t_pos = ix.target_qpos + np.arange(3)
+        self._t_quat = ix.target_qpos + 3 + np.arange(4)
+        self._park = np.stack([100.0 + 3.0 * np.arange(self.N), np.zeros(self.N), np.full(self.N, _PARK_Z)], -1)
+        # state
+        self.active = np.zeros((self.E, self.N), dtype=bool)
+        self.start_pos = np.zeros((self.E, self.N, 3))
+        self.start_yaw = np.zeros((self.E, self.N))
+        self.light = np.ones(self.E)
+        self.target_pos = np.zeros((self.E, 3))
+        self.target_yaw = np.zeros(self.E)
+        self.target_edge = np.full(self.E, 0.25)
+        self.target_spot = np.zeros(self.E, dtype=np.int64)  # 0: in B, k >= 1: hidden spot k of C
+        self.time = np.zeros(self.E)  # seconds since the environment's reset
+        self._renderer = None
+
+    # ------------------------------------------------------------------ reset and target
+    def reset(self, env_ids=None, hidden=None, seed: int | None = None) -> None:
+        """Start new episodes in ``env_ids`` (all by default).
+
+        Draws light, target size and yaw, and the drones' start noise (Table domainR); places the
+        target uniformly in the sphere set B, or, where ``hidden[i]`` is True, uniformly over the
+        hidden set C, redrawing until it overlaps nothing. ``seed`` reseeds the world's generator.
+        """
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        ids = np.arange(self.E) if env_ids is None else np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
+        if ids.size == 0:
+            return
+        hidden = np.zeros(len(ids), dtype=bool) if hidden is None else np.broadcast_to(np.asarray(hidden, bool), ids.shape)
+        k = len(ids)
+        rnd = self.randomizer
+        self.light[ids] = rnd.light(self.rng, k)
+        edges = rnd.target_edge(self.rng, k)
+        yaws = rnd.target_yaw(self.rng, k)
+        pos, yaw = rnd.start(self.rng, self.nominal_start, self.layout.start_yaw, k)
+        self.start_pos[ids], self.start_yaw[ids] = pos, yaw
+        mask = np.zeros((self.E, self.N), dtype=bool)
+        mask[ids] = True
+        full_pos = np.zeros((self.E, self.N, 3))
+        full_yaw = np.zeros((self.E, self.N))
+        full_pos[ids], full_yaw[ids] = pos, yaw
+        self.dynamics.reset(full_pos, full_yaw, mask)
+        self.active[ids] = True
+        self.time[ids] = 0.0
+        for j, e in enumerate(ids):
+            p, spot = self.sample_target(bool(hidden[j]), float(edges[j]), float(yaws[j]))
+            self.set_target(int(e), p, float(yaws[j]), float(edges[j]), spot)
+        self._sync(ids)
+
+    def sample_target(self, hidden: bool, edge: float, yaw: float, max_tries: int = 1000) -> tuple[np.ndarray, int]:
+        """A target centre that overlaps nothing: uniform in B(ct, rd), or a uniform spot of C.
+
+        Returns (position, spot number; 0 for B). Raises RuntimeError if nothing fits.
+        """
+        lay = self.layout
+        half = np.full(3, edge / 2)
+        for _ in range(max_tries):
+            if hidden:
+                if not lay.hidden:
+                    raise RuntimeError(f"layout {lay.name} has no hidden locations")
+                spot = lay.hidden[int(self.rng.integers(len(lay.hidden)))]
+                x, y, z = spot.position
+                p = np.array([x, y, z + edge / 2 + 0.005])
+                number = spot.number
+            else:
+                p = np.asarray(lay.sphere_center) + uniform_in_ball(self.rng, (), lay.sphere_radius)
+                number = 0
+            if not self.target_overlaps(p, yaw, edge):
+                return p, number
+        raise RuntimeError(f"no valid target position after {max_tries} draws (hidden={hidden}, edge={edge:.3f})")
+
+    def target_overlaps(self, pos, yaw: float, edge: float) -> bool:
+        """Would a target cube at ``pos`` overlap furniture, walls, floor or ceiling?"""
+        return bool(box_overlaps(pos, np.full(3, edge / 2), yaw, *self._static).any())
+
+    def set_target(self, e: int, pos, yaw: float, edge: float, spot: int = 0) -> None:
+        """Place environment ``e``'s target (centre, yaw about z, cube edge) and resize its geom."""
+        self.target_pos[e] = pos
+        self.target_yaw[e] = yaw
+        self.target_edge[e] = edge
+        self.target_spot[e] = spot
+        m, g = self.models[e], self.index.target_geom
+        h = edge / 2
+        m.geom_size[g] = h
+        m.geom_rbound[g] = h * math.sqrt(3)
+        m.geom_aabb[g] = (0, 0, 0, h, h, h)
+        d = self.datas[e]
+        d.qpos[self._t_pos] = pos
+        d.qpos[self._t_quat] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, cmd: np.ndarray) -> StepReport:
+        """One decision step: ``decision_period`` physics steps under the command ``[E, N, 4]``.
+
+        ``cmd`` is in physical units, yaw frame: (v_x, v_y, v_z) m/s and omega_z rad/s; inactive
+        drones ignore it. Collisions are checked after every physics step.
+        """
+        cmd = np.asarray(cmd, dtype=np.float64)
+        if cmd.shape != (self.E, self.N, 4):
+            raise ValueError(f"cmd must have shape ({self.E}, {self.N}, 4), got {cmd.shape}")
+        E, N = self.E, self.N
+        rep = StepReport(
+            collided=np.zeros((E, N), dtype=bool),
+            contact_pos=np.full((E, N, 3), np.nan),
+            contact_category=np.zeros((E, N), dtype=np.int64),
+            contact_geom=np.full((E, N), -1, dtype=np.int64),
+            substep=np.full((E, N), -1, dtype=np.int64),
+        )
+        cmd = np.where(self.active[..., None], cmd, 0.0)
+        dt = self.cfg.physics_dt
+        for k in range(self.cfg.decision_period):
+            self.dynamics.step(cmd, dt)
+            self._sync(None)
+            self._collide(rep, k)
+        self.time += dt * self.cfg.decision_period
+        return rep
+
+    def _sync(self, env_ids) -> None:
+        """Write drone poses (active: dynamics state; inactive: parked) into qpos and run kinematics."""
+        pos, quat = self.dynamics.pos, self.dynamics.quat
+        ids = range(self.E) if env_ids is None else env_ids
+        for e in ids:
+            d, act = self.datas[e], self.active[e]
+            d.qpos[self._q_pos] = np.where(act[:, None], pos[e], self._park)
+            d.qpos[self._q_quat] = np.where(act[:, None], quat[e], (1.0, 0.0, 0.0, 0.0))
+            mujoco.mj_kinematics(self.models[e], d)
+
+    def _collide(self, rep: StepReport, substep: int) -> None:
+        ix = self.index
+        for e in range(self.E):
+            act = self.active[e]
+            if not act.any():
+                continue
+            m, d = self.models[e], self.datas[e]
+            mujoco.mj_collision(m, d)
+            if d.ncon == 0:
+                continue
+            con = d.contact
+            g = np.stack([con.geom1[: d.ncon], con.geom2[: d.ncon]], -1)  # [C, 2]
+            dist = con.dist[: d.ncon]
+            cpos = con.pos[: d.ncon]
+            g = g[dist <= 0]
+            cpos = cpos[dist <= 0]
+            hit = []
+            for side in (0, 1):
+                n = ix.geom_drone[g[:, side]]
+                other = g[:, 1 - side]
+                ok = n >= 0
+                hit.extend(zip(n[ok], other[ok], cpos[ok]))
+            for n, other, p in hit:
+                if not act[n] or rep.collided[e, n]:
+                    continue
+                rep.collided[e, n] = True
+                rep.contact_pos[e, n] = p
+                rep.contact_category[e, n] = ix.geom_category[other]
+                rep.contact_geom[e, n] = other
+                rep.substep[e, n] = substep
+            crashed = rep.collided[e] & act
+            if crashed.any():
+                self.active[e] &= ~crashed
+                self._sync([e])
+
+    # ------------------------------------------------------------------ observation helpers
+    @property
+    def drone_pos(self) -> np.ndarray:
+        return self.dynamics.pos
+
+    @property
+    def drone_quat(self) -> np.ndarray:
+        return self.dynamics.quat
+
+    @property
+    def camera_forward(self) -> np.ndarray:
+        """Unit forward direction of each drone's camera in the world frame, ``[E, N, 3]``."""
+        return quat_to_rotmat(self.dynamics.camera_quat)[..., :, 0]
+
+    def category_name(self, code: int) -> str:
+        return CATEGORY_NAMES[int(code)]
+
+    # ------------------------------------------------------------------ rendering
+    @property
+    def renderer(self):
+        if self._renderer is None:
+            from acemsl.sim.camera import BatchRenderer
+
+            self._renderer = BatchRenderer(self.model, self.E, self.index.drone_cam, self.cfg.image_size)
+        return self._renderer
+
+    def render(self, depth: bool | None = None, segmentation: bool | None = None) -> dict[str, np.ndarray]:
+        """Every active drone's camera: ``{"rgb": [E, N, H, W, 3] uint8, ...}`` (inactive: black)."""
+        depth = self.cfg.render_depth if depth is None else depth
+        segmentation = self.cfg.render_segmentation if segmentation is None else segmentation
+        for m, d in zip(self.models, self.datas):
+            mujoco.mj_camlight(m, d)
+        return self.renderer.render(self.models, self.datas, self.active, self.light, depth, segmentation)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+_ = CATEGORY  # re-exported names used by callers
