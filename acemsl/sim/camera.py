@@ -55,7 +55,7 @@ class BatchRenderer:
             self.scn.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
         self.opt = mujoco.MjvOption()
         self.opt.geomgroup[:] = 0
-        self.opt.geomgroup[0] = self.opt.geomgroup[1] = 1  # group 3 holds the invisible colliders
+        self.opt.geomgroup[0] = self.opt.geomgroup[1] = self.opt.geomgroup[2] = 1  # 3: invisible colliders
         self.pert = mujoco.MjvPerturb()
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED

@@ -145,7 +145,7 @@ def build_model(
 
     for b in static:
         cat = b.label if b.label in ("floor", "ceiling", "wall") else "furniture"
-        vis = "" if merge_static else f' rgba="{_fmt(b.rgba)}" group="0"'
+        vis = "" if merge_static else f' rgba="{_fmt(b.rgba)}" group="{2 if b.label == "ceiling" else 0}"'
         hide = ' rgba="0 0 0 0" group="3"' if merge_static else vis
         geom(
             f'<geom type="box" size="{_fmt(b.half)}" pos="{_fmt(b.center)}" euler="0 0 {b.yaw:.6g}"{hide}'
@@ -155,9 +155,10 @@ def build_model(
         )
     n_static = len(static)
     if merge_static:
-        for gi, rgba in enumerate(groups):
+        for gi, (rgba, boxes) in enumerate(groups.items()):
+            grp = 2 if all(b.label == "ceiling" for b in boxes) else 0  # top views hide group 2
             geom(
-                f'<geom type="mesh" mesh="static{gi}" rgba="{_fmt(rgba)}" contype="0" conaffinity="0" group="0"/>',
+                f'<geom type="mesh" mesh="static{gi}" rgba="{_fmt(rgba)}" contype="0" conaffinity="0" group="{grp}"/>',
                 "static mesh",
                 "none",
             )

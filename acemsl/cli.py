@@ -1,0 +1,74 @@
+"""The ``acemsl`` command: demo, render (more subcommands arrive with training and deployment)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from acemsl.config import ConfigError, parse_room
+
+
+def _room(v: str) -> str:
+    try:
+        parse_room(v)
+    except ConfigError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return v
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from acemsl.demo import render_room
+
+    for room in args.room:
+        for p in render_room(room, args.out, sizes=tuple(args.size), n_drones=args.drones, seed=args.seed, hidden=args.hidden):
+            print(p)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from acemsl.demo import render_room, scripted_flight
+
+    out = Path(args.out)
+    print(f"acemsl demo: no trained model is shipped yet; flying {args.drones} scripted drone(s) in the {args.room} room")
+    for p in render_room(args.room, out, n_drones=args.drones, seed=args.seed):
+        print(f"  wrote {p}")
+    res = scripted_flight(out, room=args.room, n_drones=args.drones, seed=args.seed, dynamics=args.dynamics)
+    status = f"reached the target in {res['steps']} decision steps ({res['seconds']:.1f} s)" if res["reached"] else "did not reach the target"
+    print(f"  scripted flight {status}; crashes: {res['crashes'] or 'none'}; wall time {res['wall_s']:.1f} s")
+    print(f"  wrote {out / 'flight_top.png'} and {out / 'flight_frames.png'}")
+    return 0 if res["reached"] else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="acemsl", description="Visual drone swarms that search for a hidden target (ACEMSL).")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("render", help="bird's-eye view with numbered hidden spots and drone camera images")
+    r.add_argument("--room", nargs="+", type=_room, default=["5x5x3"])
+    r.add_argument("--out", default="out/render")
+    r.add_argument("--size", nargs="+", type=int, default=[224, 64])
+    r.add_argument("--drones", type=int, default=2)
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--hidden", action="store_true", help="hide the target in C instead of B")
+    r.set_defaults(func=cmd_render)
+    d = sub.add_parser("demo", help="the main demo (scripted flight until trained models ship)")
+    d.add_argument("--room", type=_room, default="5x5x3")
+    d.add_argument("--out", default="out/demo")
+    d.add_argument("--drones", type=int, default=2)
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--dynamics", choices=["velocity", "quadrotor"], default="velocity")
+    d.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as err:
+        print(f"acemsl: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
