@@ -9,7 +9,7 @@ reflections, skybox and multisampling are off (see ``shared/notes/measurements.m
 
 Field of view: the Tello's camera has 82.6 deg diagonal on a 4:3 sensor (960x720); the
 deployment crops the centre 720x720, so the square image spans the sensor's vertical field of
-view, 2 atan(tan(41.3 deg) * 3/5) = 55.4 deg, in both directions (:data:`TELLO_FOVY_DEG`).
+view, 2 atan(tan(41.3 deg) * 3/5) = 55.6 deg, in both directions (:data:`TELLO_FOVY_DEG`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,30 @@ import math
 import mujoco
 import numpy as np
 
-__all__ = ["TELLO_FOVY_DEG", "BatchRenderer", "tello_square_fov"]
+__all__ = ["TELLO_FOVY_DEG", "BatchRenderer", "tello_square_fov", "gl_context"]
+
+
+def gl_context(width: int, height: int):
+    """A headless OpenGL context of the backend chosen in ``acemsl.sim`` (EGL, else OSMesa).
+
+    Built from the backend module directly, so that it works even when ``mujoco`` was imported
+    before ``MUJOCO_GL`` was set (``mujoco.GLContext`` freezes the choice at import time).
+    """
+    from acemsl.sim import GL_BACKEND
+
+    if GL_BACKEND == "egl":
+        from mujoco.egl import GLContext
+    elif GL_BACKEND == "osmesa":
+        from mujoco.osmesa import GLContext
+    else:
+        GLContext = mujoco.GLContext
+    try:
+        return GLContext(width, height)
+    except Exception as err:  # pragma: no cover - depends on the machine
+        raise RuntimeError(
+            f"cannot create a headless OpenGL context with MUJOCO_GL={GL_BACKEND!r}: {err}. "
+            "Install the Debian packages libegl1 libgl1-mesa-dri (EGL), or libosmesa6 and set MUJOCO_GL=osmesa."
+        ) from err
 
 
 def tello_square_fov(diagonal_deg: float = 82.6, aspect: tuple[int, int] = (4, 3)) -> float:
@@ -46,7 +69,7 @@ class BatchRenderer:
         self.width, self.height = self.cols * self.size, self.rows * self.size
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
-        self.gl = mujoco.GLContext(self.width, self.height)
+        self.gl = gl_context(self.width, self.height)
         self.gl.make_current()
         self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)

@@ -99,7 +99,7 @@ def build_model(
     collision_radius: float = 0.1,
     physics_dt: float = 0.02,
     merge_static: bool = True,
-    fovy_deg: float = 55.4,
+    fovy_deg: float = 55.6,
 ) -> tuple[mujoco.MjModel, SceneIndex]:
     w, l, h = layout.size
     static = layout.static_boxes()

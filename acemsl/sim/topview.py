@@ -13,6 +13,7 @@ import cv2
 import mujoco
 import numpy as np
 
+from acemsl.sim.camera import gl_context
 from acemsl.sim.scene import DRONE_COLOURS
 
 __all__ = ["TopView"]
@@ -30,7 +31,14 @@ class TopView:
         m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
         m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
         self.model = m
-        self.renderer = mujoco.Renderer(m, self.height, self.width)
+        self.gl = gl_context(self.width, self.height)
+        self.gl.make_current()
+        self.con = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_50)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
+        self.scn = mujoco.MjvScene(m, maxgeom=max(200, m.ngeom + 50))
+        for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX"):
+            self.scn.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
+        self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self.opt = mujoco.MjvOption()
         self.opt.geomgroup[:] = 0
         self.opt.geomgroup[0] = self.opt.geomgroup[1] = 1
@@ -61,16 +69,17 @@ class TopView:
                 d.qpos[w._q_pos[n]] = w._park[n]
             mujoco.mj_kinematics(m, d)
         mujoco.mj_camlight(m, d)
-        self.renderer.update_scene(d, self.cam, self.opt)
-        for c in self.renderer.scene.camera:  # orthographic, metres: frustum_width is the half-width
+        self.gl.make_current()
+        mujoco.mjv_updateScene(m, d, self.opt, mujoco.MjvPerturb(), self.cam, int(mujoco.mjtCatBit.mjCAT_ALL), self.scn)
+        for c in self.scn.camera:  # orthographic, metres: frustum_width is the half-width
             c.orthographic = 1
             c.frustum_top, c.frustum_bottom, c.frustum_center = self.half_x, -self.half_x, 0.0
             c.frustum_width = self.half_y
             c.frustum_near, c.frustum_far = 0.1, 30.0
-        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
-        img = np.ascontiguousarray(self.renderer.render())
+        rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        mujoco.mjr_render(rect, self.scn, self.con)
+        mujoco.mjr_readPixels(self._rgb, None, rect, self.con)
+        img = np.ascontiguousarray(self._rgb[::-1])
         if trajectories is not None:
             for i, tr in enumerate(trajectories):
                 tr = np.asarray(tr)
@@ -96,4 +105,7 @@ class TopView:
         return img
 
     def close(self) -> None:
-        self.renderer.close()
+        if self.gl is not None:
+            self.con.free()
+            self.gl.free()
+            self.gl = None

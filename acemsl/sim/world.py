@@ -121,6 +121,20 @@ class World:
             self.set_target(int(e), p, float(yaws[j]), float(edges[j]), spot)
         self._sync(ids)
 
+    def place_drones(self, pos, yaw, env_ids=None) -> None:
+        """Put drones at rest at ``pos [k, N, 3]`` with heading ``yaw [k, N]`` in ``env_ids`` (all by default),
+        reactivating them (for tests, scripted scenes and the emulator)."""
+        ids = np.arange(self.E) if env_ids is None else np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
+        full_pos = np.zeros((self.E, self.N, 3))
+        full_yaw = np.zeros((self.E, self.N))
+        full_pos[ids] = pos
+        full_yaw[ids] = yaw
+        mask = np.zeros((self.E, self.N), dtype=bool)
+        mask[ids] = True
+        self.dynamics.reset(full_pos, full_yaw, mask)
+        self.active[ids] = True
+        self._sync(ids)
+
     def sample_target(self, hidden: bool, edge: float, yaw: float, max_tries: int = 1000) -> tuple[np.ndarray, int]:
         """A target centre that overlaps nothing: uniform in B(ct, rd), or a uniform spot of C.
 
