@@ -76,10 +76,17 @@ _FACES = (
 )
 
 
-def merged_mesh(boxes: list[Box]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vertices, normals and faces of many boxes as one triangle mesh with flat face normals."""
-    verts, norms, faces = [], [], []
-    for b in boxes:
+ATLAS_CELL = 8  # texels per colour swatch of the static-scene atlas
+
+
+def merged_mesh(boxes: list[Box], uv: list[tuple[float, float]] | None = None):
+    """Vertices, normals, faces (and texcoords) of many boxes as one mesh with flat face normals.
+
+    ``uv[i]`` is the texture coordinate given to every vertex of box i (the centre of its colour
+    swatch in an atlas), so one draw call shows many flat colours.
+    """
+    verts, norms, faces, tex = [], [], [], []
+    for bi, b in enumerate(boxes):
         corners, rot = _box_corners(b)
         for idx, n in _FACES:
             base = len(verts)
@@ -87,10 +94,26 @@ def merged_mesh(boxes: list[Box]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             for i in idx:
                 verts.append(corners[i])
                 norms.append(wn)
+                if uv is not None:
+                    tex.append(uv[bi])
             faces.append((base, base + 1, base + 2))
             faces.append((base, base + 2, base + 3))
-    return np.asarray(verts), np.asarray(norms), np.asarray(faces, dtype=np.int64)
+    out = (np.asarray(verts), np.asarray(norms), np.asarray(faces, dtype=np.int64))
+    return out + (np.asarray(tex),) if uv is not None else out
 
+
+def colour_atlas(colours: list[tuple]) -> tuple[bytes, list[tuple[float, float]]]:
+    """PNG of a row of flat colour swatches and the texture coordinate of each swatch's centre."""
+    import cv2
+
+    c = ATLAS_CELL
+    img = np.zeros((c, c * len(colours), 3), dtype=np.uint8)
+    for i, rgba in enumerate(colours):
+        img[:, i * c:(i + 1) * c] = np.round(np.asarray(rgba[:3]) * 255)
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    assert ok
+    # MuJoCo's v axis runs from the image bottom; rows are uniform, so v = 0.5 either way
+    return buf.tobytes(), [((i + 0.5) / len(colours), 0.5) for i in range(len(colours))]
 
 def build_model(
     layout: Layout,
@@ -98,9 +121,19 @@ def build_model(
     *,
     collision_radius: float = 0.1,
     physics_dt: float = 0.02,
-    merge_static: bool = True,
+    merge_static: str | bool = "colour",
     fovy_deg: float = 55.6,
 ) -> tuple[mujoco.MjModel, SceneIndex]:
+    """The MJCF of the room; ``merge_static``: "colour" (default: one flat-coloured mesh per colour,
+    ~11 draw calls), "atlas" (one mesh textured from a colour atlas plus the ceiling: 2 draw
+    calls, but texturing costs llvmpipe more than the draw calls it saves: 10 % slower at 64x64,
+    40 % at 224x224) or "none" (a geom per box, the plain baseline)."""
+    if merge_static is True:
+        merge_static = "colour"
+    if merge_static is False:
+        merge_static = "none"
+    if merge_static not in ("atlas", "colour", "none"):
+        raise ValueError(f"merge_static must be 'atlas', 'colour' or 'none', got {merge_static!r}")
     w, l, h = layout.size
     static = layout.static_boxes()
     xml: list[str] = []
@@ -123,12 +156,28 @@ def build_model(
     add('<texture name="tag" type="cube" ' + " ".join(f'{k}="{v}"' for k, v in face_files.items()) + "/>")
     add('<material name="tag" texture="tag" specular="0" shininess="0" reflectance="0"/>')
     groups: dict[tuple, list[Box]] = {}
-    for b in static:
-        groups.setdefault(tuple(round(c, 4) for c in b.rgba), []).append(b)
-    if merge_static:
+    assets = dict(cube_texture_assets())
+    visual: list[tuple[str, str, int]] = []  # (mesh name, geom attributes, group)
+    if merge_static == "colour":
+        for b in static:
+            groups.setdefault(tuple(round(c, 4) for c in b.rgba), []).append(b)
         for gi, (rgba, boxes) in enumerate(groups.items()):
             v, n, f = merged_mesh(boxes)
             add(f'<mesh name="static{gi}" vertex="{_fmt(v)}" normal="{_fmt(n)}" face="{_fmt(f)}" inertia="shell"/>')
+            grp = 2 if all(b.label == "ceiling" for b in boxes) else 0  # top views hide group 2
+            visual.append((f"static{gi}", f'rgba="{_fmt(rgba)}"', grp))
+    elif merge_static == "atlas":
+        colours = sorted({tuple(round(c, 4) for c in b.rgba) for b in static})
+        png, uvs = colour_atlas(colours)
+        assets["atlas.png"] = png
+        add('<texture name="atlas" type="2d" file="atlas.png"/>')
+        add('<material name="atlas" texture="atlas" specular="0" shininess="0" reflectance="0"/>')
+        for name, sel, grp in (("static", lambda b: b.label != "ceiling", 0), ("ceiling", lambda b: b.label == "ceiling", 2)):
+            boxes = [b for b in static if sel(b)]
+            uv = [uvs[colours.index(tuple(round(c, 4) for c in b.rgba))] for b in boxes]
+            v, n, f, t = merged_mesh(boxes, uv)
+            add(f'<mesh name="{name}" vertex="{_fmt(v)}" normal="{_fmt(n)}" texcoord="{_fmt(t)}" face="{_fmt(f)}" inertia="shell"/>')
+            visual.append((name, 'material="atlas"', grp))
     add("</asset>")
     add("<worldbody>")
     add('<light name="key" directional="true" pos="0 0 3" dir="0.3 0.2 -1" diffuse="0.7 0.7 0.7" ambient="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>')
@@ -145,8 +194,8 @@ def build_model(
 
     for b in static:
         cat = b.label if b.label in ("floor", "ceiling", "wall") else "furniture"
-        vis = "" if merge_static else f' rgba="{_fmt(b.rgba)}" group="{2 if b.label == "ceiling" else 0}"'
-        hide = ' rgba="0 0 0 0" group="3"' if merge_static else vis
+        vis = f' rgba="{_fmt(b.rgba)}" group="{2 if b.label == "ceiling" else 0}"'
+        hide = ' rgba="0 0 0 0" group="3"' if merge_static != "none" else vis
         geom(
             f'<geom type="box" size="{_fmt(b.half)}" pos="{_fmt(b.center)}" euler="0 0 {b.yaw:.6g}"{hide}'
             ' contype="1" conaffinity="1"/>',
@@ -154,14 +203,8 @@ def build_model(
             cat,
         )
     n_static = len(static)
-    if merge_static:
-        for gi, (rgba, boxes) in enumerate(groups.items()):
-            grp = 2 if all(b.label == "ceiling" for b in boxes) else 0  # top views hide group 2
-            geom(
-                f'<geom type="mesh" mesh="static{gi}" rgba="{_fmt(rgba)}" contype="0" conaffinity="0" group="{grp}"/>',
-                "static mesh",
-                "none",
-            )
+    for mesh, attrs, grp in visual:
+        geom(f'<geom type="mesh" mesh="{mesh}" {attrs} contype="0" conaffinity="0" group="{grp}"/>', "static mesh", "none")
     # drones start parked far below the floor; World.reset places them
     hx, hy, hz = DRONE_BODY_HALF
     for i in range(n_drones):
@@ -196,7 +239,7 @@ def build_model(
     add("</body>")
     add("</worldbody>")
     add("</mujoco>")
-    model = mujoco.MjModel.from_xml_string("\n".join(xml), assets=dict(cube_texture_assets()))
+    model = mujoco.MjModel.from_xml_string("\n".join(xml), assets=assets)
 
     def jadr(name: str) -> int:
         return int(model.jnt_qposadr[model.joint(name).id])
@@ -214,7 +257,7 @@ def build_model(
         geom_drone=np.asarray(drone_of, dtype=np.int64),
         geom_label=labels,
         n_static_collision=n_static,
-        n_visual_meshes=len(groups) if merge_static else 0,
+        n_visual_meshes=len(visual),
     )
     assert model.ngeom == len(labels), (model.ngeom, len(labels))
     return model, index

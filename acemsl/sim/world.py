@@ -75,6 +75,8 @@ class World:
         self._t_pos = ix.target_qpos + np.arange(3)
         self._t_quat = ix.target_qpos + 3 + np.arange(4)
         self._park = np.stack([100.0 + 3.0 * np.arange(self.N), np.zeros(self.N), np.full(self.N, _PARK_Z)], -1)
+        self._park7 = np.concatenate([self._park, np.tile([1.0, 0.0, 0.0, 0.0], (self.N, 1))], -1)
+        self._q_drone = ix.drone_qpos[:, None] + np.arange(7)  # [N, 7]: position then quaternion
         # state
         self.active = np.zeros((self.E, self.N), dtype=bool)
         self.start_pos = np.zeros((self.E, self.N, 3))
@@ -203,22 +205,28 @@ class World:
         self.time += dt * self.cfg.decision_period
         return rep
 
+    def step_render(self, cmd: np.ndarray) -> tuple[StepReport, dict[str, np.ndarray]]:
+        """``step`` then ``render`` (what an environment does every decision; one round trip
+        in :class:`~acemsl.sim.sharded.ShardedWorld`)."""
+        rep = self.step(cmd)
+        return rep, self.render(depth=False, segmentation=False)
+
     def _sync(self, env_ids) -> None:
         """Write drone poses (active: dynamics state; inactive: parked) into qpos and run kinematics."""
-        pos, quat = self.dynamics.pos, self.dynamics.quat
+        state = np.concatenate([self.dynamics.pos, self.dynamics.quat], -1)  # [E, N, 7]
+        if not self.active.all():
+            state = np.where(self.active[..., None], state, self._park7)
         ids = range(self.E) if env_ids is None else env_ids
+        qi = self._q_drone
         for e in ids:
-            d, act = self.datas[e], self.active[e]
-            d.qpos[self._q_pos] = np.where(act[:, None], pos[e], self._park)
-            d.qpos[self._q_quat] = np.where(act[:, None], quat[e], (1.0, 0.0, 0.0, 0.0))
+            d = self.datas[e]
+            d.qpos[qi] = state[e]
             mujoco.mj_kinematics(self.models[e], d)
 
     def _collide(self, rep: StepReport, substep: int) -> None:
         ix = self.index
-        for e in range(self.E):
+        for e in np.flatnonzero(self.active.any(1)):
             act = self.active[e]
-            if not act.any():
-                continue
             m, d = self.models[e], self.datas[e]
             mujoco.mj_collision(m, d)
             if d.ncon == 0:
@@ -256,6 +264,14 @@ class World:
     @property
     def drone_quat(self) -> np.ndarray:
         return self.dynamics.quat
+
+    @property
+    def drone_vel(self) -> np.ndarray:
+        return self.dynamics.vel
+
+    @property
+    def drone_yaw(self) -> np.ndarray:
+        return self.dynamics.yaw
 
     @property
     def camera_forward(self) -> np.ndarray:
