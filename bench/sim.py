@@ -30,66 +30,67 @@ def _commands(rng, E, N):
     return c
 
 
-def _keep_alive(world, rng):
-    dead = ~world.active.any(1)
-    if dead.any():
-        world.reset(np.flatnonzero(dead))
+class _Plain:
+    """Stock ``mujoco.Renderer``, one camera per call, on the room without merged meshes."""
+
+    def __init__(self, cfg: SimConfig):
+        import mujoco
+
+        from acemsl.sim.model import build_model
+
+        self.mujoco = mujoco
+        w = World(cfg, seed=0)
+        model, index = build_model(w.layout, cfg.n_drones, merge_static="none")
+        w.models = [model.__copy__() for _ in range(cfg.n_envs)]
+        w.datas = [mujoco.MjData(m) for m in w.models]
+        w.index = index
+        model.vis.global_.offwidth = model.vis.global_.offheight = max(cfg.image_size, 64)
+        self.renderer = mujoco.Renderer(model, cfg.image_size, cfg.image_size)
+        self.opt = mujoco.MjvOption()
+        self.opt.geomgroup[3] = 0
+        self.world, self.index = w, index
+        self.E, self.N = w.E, w.N
+
+    @property
+    def active(self):
+        return self.world.active
+
+    def reset(self, *a, **k):
+        return self.world.reset(*a, **k)
+
+    def step(self, cmd):
+        return self.world.step(cmd)
+
+    def step_render(self, cmd):
+        rep = self.world.step(cmd)
+        mj, w = self.mujoco, self.world
+        for e in range(w.E):
+            mj.mj_camlight(w.models[e], w.datas[e])
+            for n in np.flatnonzero(w.active[e]):
+                self.renderer.update_scene(w.datas[e], camera=int(self.index.drone_cam[n]), scene_option=self.opt)
+                self.renderer.render()
+        return rep, None
+
+    def close(self):
+        self.renderer.close()
 
 
-def bench_world(world, seconds: float) -> tuple[float, float]:
-    rng = np.random.default_rng(0)
-    world.reset(seed=0)
-    world.render()  # warm-up
+def _run(sim, seconds: float, render: bool, rng) -> tuple[float, int]:
+    """Frames per second of step_render (or steps per second of step) for ``seconds``."""
     frames, steps, t0 = 0, 0, time.perf_counter()
-    t_phys = 0.0
     while time.perf_counter() - t0 < seconds:
-        world.step_render(_commands(rng, world.E, world.N))
-        frames += int(world.active.sum())
-        _keep_alive(world, rng)
+        cmd = _commands(rng, sim.E, sim.N)
+        if render:
+            sim.step_render(cmd)
+        else:
+            sim.step(cmd)
+        frames += int(sim.active.sum())
         steps += 1
+        dead = ~sim.active.any(1)
+        if dead.any():
+            sim.reset(np.flatnonzero(dead))
     wall = time.perf_counter() - t0
-    # physics share: the same loop without rendering
-    world.reset(seed=0)
-    tp = time.perf_counter()
-    for _ in range(steps):
-        world.step(_commands(rng, world.E, world.N))
-        _keep_alive(world, rng)
-    t_phys = time.perf_counter() - tp
-    return frames / wall, t_phys / wall
-
-
-def bench_plain(cfg: SimConfig, seconds: float) -> tuple[float, float]:
-    import mujoco
-
-    from acemsl.sim.model import build_model
-
-    world = World(cfg, seed=0)
-    model, index = build_model(world.layout, cfg.n_drones, merge_static=False)
-    # same physics and poses as World; rendering through the stock renderer on unmerged geoms
-    world.models = [model.__copy__() for _ in range(cfg.n_envs)]
-    world.datas = [mujoco.MjData(m) for m in world.models]
-    world.index = index
-    model.vis.global_.offwidth = model.vis.global_.offheight = max(cfg.image_size, 64)
-    renderer = mujoco.Renderer(model, cfg.image_size, cfg.image_size)
-    opt = mujoco.MjvOption()
-    opt.geomgroup[3] = 0
-    rng = np.random.default_rng(0)
-    world.reset(seed=0)
-    frames, t0, t_phys = 0, time.perf_counter(), 0.0
-    while time.perf_counter() - t0 < seconds:
-        ts = time.perf_counter()
-        world.step(_commands(rng, world.E, world.N))
-        _keep_alive(world, rng)
-        t_phys += time.perf_counter() - ts
-        for e in range(world.E):
-            mujoco.mj_camlight(world.models[e], world.datas[e])
-            for n in np.flatnonzero(world.active[e]):
-                renderer.update_scene(world.datas[e], camera=int(index.drone_cam[n]), scene_option=opt)
-                renderer.render()
-                frames += 1
-    wall = time.perf_counter() - t0
-    renderer.close()
-    return frames / wall, t_phys / wall
+    return frames / wall, steps
 
 
 def main() -> None:
@@ -97,27 +98,38 @@ def main() -> None:
     ap.add_argument("--sizes", nargs="+", type=int, default=[64, 224])
     ap.add_argument("--envs", type=int, default=16)
     ap.add_argument("--drones", type=int, default=2)
-    ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--seconds", type=float, default=1.5, help="per method and round")
+    ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--dynamics", default="velocity")
     args = ap.parse_args()
-    print(f"# bench/sim.py: E x N = {args.envs} x {args.drones}, {os.cpu_count()} CPUs, MUJOCO_GL={os.environ['MUJOCO_GL']}, dynamics={args.dynamics}")
-    print(f"{'size':>5} {'method':>22} {'frames/s':>10} {'physics share':>14} {'vs plain':>9}")
+    print(f"# bench/sim.py: E x N = {args.envs} x {args.drones}, {os.cpu_count()} CPUs, MUJOCO_GL={os.environ['MUJOCO_GL']}, "
+          f"dynamics={args.dynamics}; medians of {args.rounds} interleaved rounds of {args.seconds} s")
+    print(f"{'size':>5} {'method':>24} {'frames/s':>9} {'(min-max)':>13} {'physics-only frames/s':>22} {'vs plain':>9}")
     for size in args.sizes:
         cfg = SimConfig(n_envs=args.envs, n_drones=args.drones, image_size=size, dynamics=args.dynamics)
-        plain, p_phys = bench_plain(cfg, args.seconds)
-        print(f"{size:>5} {'plain mujoco.Renderer':>22} {plain:>10.0f} {p_phys:>13.0%} {1.0:>8.2f}x", flush=True)
-        w = World(cfg, seed=0)
-        fps, phys = bench_world(w, args.seconds)
-        w.close()
-        print(f"{size:>5} {'World (1 process)':>22} {fps:>10.0f} {phys:>13.0%} {fps / plain:>8.2f}x", flush=True)
+        sims = {"plain mujoco.Renderer": _Plain(cfg), "World (1 process)": World(cfg, seed=0)}
         if args.workers > 1:
             from acemsl.sim.sharded import ShardedWorld
 
-            sw = ShardedWorld(cfg.model_copy(update={"render_workers": args.workers}), seed=0)
-            fps, phys = bench_world(sw, args.seconds)
-            sw.close()
-            print(f"{size:>5} {f'ShardedWorld ({args.workers} procs)':>22} {fps:>10.0f} {phys:>13.0%} {fps / plain:>8.2f}x", flush=True)
+            sims[f"ShardedWorld ({args.workers} procs)"] = ShardedWorld(cfg.model_copy(update={"render_workers": args.workers}), seed=0)
+        fps = {k: [] for k in sims}
+        phys = {k: [] for k in sims}
+        rng = np.random.default_rng(0)
+        for sim in sims.values():
+            sim.reset(seed=0)
+            _run(sim, 0.3, True, rng)  # warm-up
+        for _ in range(args.rounds):
+            for name, sim in sims.items():
+                fps[name].append(_run(sim, args.seconds, True, rng)[0])
+                phys[name].append(_run(sim, args.seconds / 3, False, rng)[0])
+        base = float(np.median(fps["plain mujoco.Renderer"]))
+        for name in sims:
+            f = np.asarray(fps[name])
+            print(f"{size:>5} {name:>24} {np.median(f):>9.0f} {f'({f.min():.0f}-{f.max():.0f})':>13} "
+                  f"{np.median(phys[name]):>22.0f} {np.median(f) / base:>8.2f}x", flush=True)
+        for sim in sims.values():
+            sim.close()
 
 
 if __name__ == "__main__":

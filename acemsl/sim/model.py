@@ -178,6 +178,13 @@ def build_model(
             v, n, f, t = merged_mesh(boxes, uv)
             add(f'<mesh name="{name}" vertex="{_fmt(v)}" normal="{_fmt(n)}" texcoord="{_fmt(t)}" face="{_fmt(f)}" inertia="shell"/>')
             visual.append((name, 'material="atlas"', grp))
+    hx, hy, hz = DRONE_BODY_HALF
+    arm = 0.095
+    drone_parts = [Box((0, 0, 0), (hx, hy, hz), (1, 1, 1, 1))] + [
+        Box((0, 0, hz + 0.004), (arm, 0.008, 0.006), (1, 1, 1, 1), a) for a in (math.pi / 4, -math.pi / 4)
+    ]
+    v, n, f = merged_mesh(drone_parts)
+    add(f'<mesh name="drone_vis" vertex="{_fmt(v)}" normal="{_fmt(n)}" face="{_fmt(f)}" inertia="shell"/>')
     add("</asset>")
     add("<worldbody>")
     add('<light name="key" directional="true" pos="0 0 3" dir="0.3 0.2 -1" diffuse="0.7 0.7 0.7" ambient="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>')
@@ -206,7 +213,6 @@ def build_model(
     for mesh, attrs, grp in visual:
         geom(f'<geom type="mesh" mesh="{mesh}" {attrs} contype="0" conaffinity="0" group="{grp}"/>', "static mesh", "none")
     # drones start parked far below the floor; World.reset places them
-    hx, hy, hz = DRONE_BODY_HALF
     for i in range(n_drones):
         rgba = DRONE_COLOURS[i % len(DRONE_COLOURS)]
         add(f'<body name="drone{i}" pos="{10 + i} 0 -50"><freejoint name="drone{i}"/>')
@@ -219,20 +225,8 @@ def build_model(
             "drone",
             i,
         )
-        geom(f'<geom type="box" size="{hx} {hy} {hz}" rgba="{_fmt(rgba)}" contype="0" conaffinity="0" group="1" mass="0"/>', "drone body", "none")
-        arm = 0.095
-        geom(
-            f'<geom type="box" size="{arm} 0.008 0.006" pos="0 0 {hz + 0.004}" euler="0 0 {math.pi / 4:.6g}" '
-            'rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0" group="1" mass="0"/>',
-            "drone guard",
-            "none",
-        )
-        geom(
-            f'<geom type="box" size="{arm} 0.008 0.006" pos="0 0 {hz + 0.004}" euler="0 0 {-math.pi / 4:.6g}" '
-            'rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0" group="1" mass="0"/>',
-            "drone guard",
-            "none",
-        )
+        # one draw call per drone: body and propeller-guard cross merged into one mesh
+        geom(f'<geom type="mesh" mesh="drone_vis" rgba="{_fmt(rgba)}" contype="0" conaffinity="0" group="1" mass="0"/>', "drone body", "none")
         add("</body>")
     add('<body name="target" pos="0 0 -40"><freejoint name="target"/>')
     geom('<geom name="target" type="box" size="0.125 0.125 0.125" material="tag" contype="1" conaffinity="1" group="0" mass="0.1"/>', "target", "target")
