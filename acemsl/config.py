@@ -21,6 +21,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 __all__ = [
     "ConfigError",
     "SimConfig",
+    "RewardConfig",
+    "EnvConfig",
     "VelocityConfig",
     "QuadrotorConfig",
     "load_config",
@@ -146,6 +148,60 @@ class SimConfig(_Strict):
     def decision_dt(self) -> float:
         """Seconds per policy decision (default 5 x 0.02 s = 0.1 s, 10 Hz)."""
         return self.physics_dt * self.decision_period
+
+
+class RewardConfig(_Strict):
+    """Reward of the paper's "Reward Function" (eq. terminalReward and r_C).
+
+    Existential penalty R_P: ``-existential / T_max`` per decision step for each active drone
+    (sums to -existential * t / T_max); terminal reward R_T: ``+reach`` to every active drone when
+    any drone reaches the target (equal credit assignment), r_C on a crash:
+    ``r_C = -alpha |d_T| / |d_init| - (beta / pi) arccos(<d_T, d_W> / (|d_T| |d_W|)) - crash``.
+
+    The paper's constraints are checked on load: R_P >= -1; min R_T < R_P < max R_T (i.e.
+    -crash < -existential and reach > 0); -r_C <= max R_T for a crash no farther from the target
+    than the start (|d_T| <= |d_init|): alpha + beta + crash <= reach.
+    """
+
+    alpha: float = Field(1.0, gt=0.0, le=1.0, json_schema_extra={"allowed": "(0, 1]"})
+    beta: float = Field(0.1, gt=0.0, le=1.0, json_schema_extra={"allowed": "(0, 1]"})
+    reach: float = Field(5.0, **_range(0.1, 10.0))
+    crash: float = Field(3.0, **_range(0.0, 10.0))
+    existential: float = Field(1.0, **_range(0.0, 1.0))
+
+    @model_validator(mode="after")
+    def _paper_constraints(self) -> "RewardConfig":
+        if not self.crash > self.existential:
+            raise ValueError(
+                f"min R_T < R_P needs crash ({self.crash}) > existential ({self.existential}): "
+                "a crash must cost more than running out of time"
+            )
+        if self.alpha + self.beta + self.crash > self.reach + 1e-12:
+            raise ValueError(
+                f"-r_C <= max R_T needs alpha + beta + crash ({self.alpha + self.beta + self.crash:g}) "
+                f"<= reach ({self.reach:g})"
+            )
+        return self
+
+
+class EnvConfig(_Strict):
+    """The collaborative target search MDP (paper "Problem Formulation") over a batched world."""
+
+    sim: SimConfig = SimConfig()
+    reward: RewardConfig = RewardConfig()
+    t_max: int = Field(5000, **_range(1, 100000))
+    reach_distance: float = Field(0.5, **_range(0.05, 2.0))
+    epsilon: float = Field(0.1, **_range(0.0, 1.0))
+    observation: Literal["full", "visual"] = "full"
+    teammate_obs: bool = True
+    autoreset: bool = True
+
+    @property
+    def vector_size(self) -> int:
+        """Length of the vector observation: 17 (with the nearest teammate) or 14; 0 when visual-only."""
+        if self.observation == "visual":
+            return 0
+        return 17 if self.teammate_obs else 14
 
 
 def _check_interval(name: str, v: tuple[float, float], lo: float, hi: float) -> tuple[float, float]:

@@ -97,12 +97,16 @@ class BatchRenderer:
         self.far = float(model.vis.map.zfar * model.stat.extent)
         self._base_light = None
 
-    def _tiles(self, buf: np.ndarray) -> np.ndarray:
-        """GL buffer (bottom-up) -> [E, N, H, W, ...] tiles in reading order."""
+    def _tiles(self, buf: np.ndarray, channels_first: bool = False) -> np.ndarray:
+        """GL buffer (bottom-up) -> [E, N, H, W, ...] (or [E, N, C, H, W]) tiles in reading order, one copy."""
         s = self.size
         img = buf[::-1]
         tail = img.shape[2:]
-        t = img.reshape(self.rows, s, self.cols, s, *tail).swapaxes(1, 2).reshape(self.rows * self.cols, s, s, *tail)
+        t = img.reshape(self.rows, s, self.cols, s, *tail)
+        if channels_first and tail:
+            t = np.ascontiguousarray(t.transpose(0, 2, 4, 1, 3)).reshape(self.rows * self.cols, tail[0], s, s)
+            return t[: self.n_envs * self.n_cams].reshape(self.n_envs, self.n_cams, tail[0], s, s)
+        t = np.ascontiguousarray(t.swapaxes(1, 2)).reshape(self.rows * self.cols, s, s, *tail)
         return t[: self.n_envs * self.n_cams].reshape(self.n_envs, self.n_cams, s, s, *tail)
 
     def render(
@@ -113,17 +117,19 @@ class BatchRenderer:
         light: np.ndarray | None = None,
         depth: bool = False,
         segmentation: bool = False,
+        channels_first: bool = False,
     ) -> dict[str, np.ndarray]:
-        """Render all active cameras. ``active[E, N]``; ``light[E]`` scales every light (I_v).
+        """Render the cameras where ``active[E, N]`` is True (others are black); ``light[E]``
+        scales every light (I_v).
 
-        Returns ``{"rgb": [E,N,H,W,3] uint8}`` plus ``"depth"`` ([E,N,H,W] float32 metres) and
+        Returns ``{"rgb": [E,N,H,W,3] uint8}`` (``[E,N,3,H,W]`` with ``channels_first``) plus ``"depth"`` ([E,N,H,W] float32 metres) and
         ``"segmentation"`` ([E,N,H,W] int32 geom id, -1 for background) when asked.
         """
         self.gl.make_current()
         out: dict[str, np.ndarray] = {}
         self._draw(models, datas, active, light, segment=False)
         mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._full, self.con)
-        rgb = self._tiles(self._rgb).copy()
+        rgb = self._tiles(self._rgb, channels_first)
         rgb[~active] = 0
         out["rgb"] = rgb
         if depth:

@@ -114,8 +114,11 @@ def _worker(conn) -> None:
                     publish_state()
                     reply = None
                 elif cmd == "render":
-                    depth, seg = args
-                    out = world.render(depth=depth, segmentation=seg)
+                    depth, seg, ids = args
+                    if ids is not None and len(ids) == 0:
+                        conn.send(("ok", {}))
+                        continue
+                    out = world.render(depth=depth, segmentation=seg, env_ids=ids)
                     mine["rgb"][...] = out.pop("rgb")
                     reply = out
                 elif cmd == "call":
@@ -236,20 +239,39 @@ class ShardedWorld:
         self._broadcast("step", [None] * len(self.slices))
         return self._report()
 
-    def step_render(self, cmd: np.ndarray):
+    def _images(self, channels_first: bool) -> np.ndarray:
+        rgb = self._arr["rgb"]
+        return np.ascontiguousarray(rgb.transpose(0, 1, 4, 2, 3)) if channels_first else rgb.copy()
+
+    def step_render(self, cmd: np.ndarray, channels_first: bool = False):
         """``step`` then ``render`` (RGB only) in one round trip to the workers."""
         self._set_cmd(cmd)
         self._broadcast("step_render", [None] * len(self.slices))
-        return self._report(), {"rgb": self._arr["rgb"].copy()}
+        return self._report(), {"rgb": self._images(channels_first)}
 
-    def render(self, depth: bool | None = None, segmentation: bool | None = None) -> dict[str, np.ndarray]:
+    def render(self, depth: bool | None = None, segmentation: bool | None = None, env_ids=None,
+               channels_first: bool = False) -> dict[str, np.ndarray]:
         depth = self.cfg.render_depth if depth is None else depth
         segmentation = self.cfg.render_segmentation if segmentation is None else segmentation
-        extras = self._broadcast("render", [(depth, segmentation)] * len(self.slices))
-        out = {"rgb": self._arr["rgb"].copy()}
+        if env_ids is None:
+            local = [None] * len(self.slices)
+        else:
+            ids, sels = self._split(env_ids)
+            local = [ids[m] - sl.start for sl, m in zip(self.slices, sels)]
+            for sl, loc in zip(self.slices, local):  # environments not drawn are black, as in World
+                keep = np.zeros(sl.stop - sl.start, dtype=bool)
+                keep[loc] = True
+                self._arr["rgb"][sl][~keep] = 0
+        extras = self._broadcast("render", [(depth, segmentation, loc) for loc in local])
+        out = {"rgb": self._images(channels_first)}
         for key in ("depth", "segmentation"):
-            if key in extras[0]:
-                out[key] = np.concatenate([x[key] for x in extras], 0)
+            if any(key in x for x in extras):
+                shape = (self.E, self.N, self.cfg.image_size, self.cfg.image_size)
+                full = np.zeros(shape, np.float32) if key == "depth" else np.full(shape, -1, np.int32)
+                for sl, x in zip(self.slices, extras):
+                    if key in x:
+                        full[sl] = x[key]
+                out[key] = full
         return out
 
     def category_name(self, code: int) -> str:

@@ -205,11 +205,11 @@ class World:
         self.time += dt * self.cfg.decision_period
         return rep
 
-    def step_render(self, cmd: np.ndarray) -> tuple[StepReport, dict[str, np.ndarray]]:
+    def step_render(self, cmd: np.ndarray, channels_first: bool = False) -> tuple[StepReport, dict[str, np.ndarray]]:
         """``step`` then ``render`` (what an environment does every decision; one round trip
         in :class:`~acemsl.sim.sharded.ShardedWorld`)."""
         rep = self.step(cmd)
-        return rep, self.render(depth=False, segmentation=False)
+        return rep, self.render(depth=False, segmentation=False, channels_first=channels_first)
 
     def _sync(self, env_ids) -> None:
         """Write drone poses (active: dynamics state; inactive: parked) into qpos and run kinematics."""
@@ -290,13 +290,23 @@ class World:
             self._renderer = BatchRenderer(self.model, self.E, self.index.drone_cam, self.cfg.image_size)
         return self._renderer
 
-    def render(self, depth: bool | None = None, segmentation: bool | None = None) -> dict[str, np.ndarray]:
-        """Every active drone's camera: ``{"rgb": [E, N, H, W, 3] uint8, ...}`` (inactive: black)."""
+    def render(self, depth: bool | None = None, segmentation: bool | None = None, env_ids=None,
+               channels_first: bool = False) -> dict[str, np.ndarray]:
+        """Every active drone's camera: ``{"rgb": [E, N, H, W, 3] uint8, ...}`` (inactive: black).
+
+        ``env_ids`` draws only those environments (the others' images are black);
+        ``channels_first`` returns ``[E, N, 3, H, W]`` (no extra copy).
+        """
         depth = self.cfg.render_depth if depth is None else depth
         segmentation = self.cfg.render_segmentation if segmentation is None else segmentation
-        for m, d in zip(self.models, self.datas):
-            mujoco.mj_camlight(m, d)
-        return self.renderer.render(self.models, self.datas, self.active, self.light, depth, segmentation)
+        mask = self.active
+        if env_ids is not None:
+            sel = np.zeros(self.E, dtype=bool)
+            sel[np.asarray(env_ids, dtype=np.int64)] = True
+            mask = mask & sel[:, None]
+        for e in np.flatnonzero(mask.any(1)):
+            mujoco.mj_camlight(self.models[e], self.datas[e])
+        return self.renderer.render(self.models, self.datas, mask, self.light, depth, segmentation, channels_first)
 
     def close(self) -> None:
         if self._renderer is not None:
