@@ -1,0 +1,268 @@
+"""The collaborative target search (CTS) MDP, batched: E environments x N drones, arrays in and out.
+
+Paper: "Problem Formulation" (observation space, action space, reward function, target
+spawning eq. spawnpdf) for a swarm of N drones sharing one policy.
+
+Observation of drone n (``obs["image"][e, n]``, ``obs["vector"][e, n]``):
+
+* image: its forward RGB camera, uint8 ``[3, H, W]`` (black once the drone has crashed);
+* vector (17 floats): position (3), quaternion w x y z (4), normalised forward direction (3),
+  last action (4), relative position ``p_j - p_n`` of the nearest *active* teammate j (3; zeros
+  when it has none). ``teammate_obs=False`` drops the last three (14 floats, the authors'
+  single-drone layout); ``observation="visual"`` gives the image alone (TD-A3C baseline).
+
+Actions ``[E, N, 4]`` in [-1, 1] (clipped) scale to body-frame (v_x, v_y, v_z, omega_z) with
+v_max and the yaw-rate limit of the dynamics config.
+
+Episode rules: a drone that collides with anything crashes, receives r_C and becomes inactive
+until its environment resets; the episode ends when a drone's centre comes within
+``reach_distance`` of the target's centre (success: +5 to every active drone), when all drones
+have crashed, or after ``t_max`` decision steps (a time-out: ``truncated``, not ``terminated``).
+
+Per-drone flags: ``terminated[e, n]`` marks the last step of drone n's trajectory when it ends in
+a terminal state (its crash, or the team's success); ``truncated[e, n]`` marks the time-out of a
+drone still flying. ``info["alive"][e, n]`` says which drones acted in this step: rewards and
+flags of other drones are zero/False and must be ignored.
+
+Autoreset (``EnvConfig.autoreset``, default on) follows Gymnasium's *same-step* convention
+(``AutoresetMode.SAME_STEP``): when an environment's episode ends, ``step`` returns the first
+observation of its next episode; the last observation is in ``info["final_obs"]`` (a dict of
+arrays over all environments, valid where ``info["_final_obs"]`` is True) and a summary of the
+finished episode in ``info["episodes"]``. Callbacks in ``episode_end_callbacks`` run with
+(env_ids, successes) before the new episodes start, so a curriculum can set ``epsilon`` for
+them (paper: the TDL is updated at the beginning of each episode).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from acemsl.config import EnvConfig
+from acemsl.env.reward import crash_penalty, existential_penalty
+from acemsl.env.spawn import draw_hidden
+from acemsl.sim.model import CATEGORY_NAMES
+from acemsl.sim.sharded import make_world
+
+__all__ = ["CTSVecEnv", "make_env"]
+
+
+class CTSVecEnv:
+    """Batched multi-agent CTS environment (see the module docstring for the conventions)."""
+
+    def __init__(self, cfg: EnvConfig | None = None, seed: int | None = None):
+        self.cfg = cfg = cfg or EnvConfig()
+        sim = cfg.sim
+        self.E, self.N = sim.n_envs, sim.n_drones
+        ss = np.random.SeedSequence(seed)
+        env_ss, world_ss = ss.spawn(2)
+        self.rng = np.random.default_rng(env_ss)
+        self.world = make_world(sim, seed=int(world_ss.generate_state(1)[0]))
+        dyn = sim.velocity if sim.dynamics == "velocity" else sim.quadrotor
+        self.action_scale = np.array([dyn.v_max, dyn.v_max, dyn.v_max, dyn.yaw_rate_max])
+        self.size = sim.image_size
+        self.vector_size = cfg.vector_size
+        self.decision_dt = sim.decision_dt
+        self._r_exist = existential_penalty(cfg.reward, cfg.t_max)
+        E, N = self.E, self.N
+        self.epsilon = np.full(E, cfg.epsilon, dtype=np.float64)
+        self.last_action = np.zeros((E, N, 4), dtype=np.float32)
+        self.steps = np.zeros(E, dtype=np.int64)
+        self.returns = np.zeros((E, N))
+        self.hidden = np.zeros(E, dtype=bool)
+        self.episode_epsilon = np.zeros(E)
+        self.crash_step = np.full((E, N), -1, dtype=np.int64)
+        self.crash_category = np.zeros((E, N), dtype=np.int64)
+        self.done = np.zeros(E, dtype=bool)  # finished and waiting for a reset (autoreset off)
+        self.episode_end_callbacks: list[Callable[[np.ndarray, np.ndarray], None]] = []
+        self._images = np.zeros((E, N, 3, self.size, self.size), dtype=np.uint8)
+        self._started = False
+
+    # ------------------------------------------------------------------ spaces
+    def single_observation_shapes(self) -> dict[str, tuple[int, ...]]:
+        shapes = {"image": (3, self.size, self.size)}
+        if self.vector_size:
+            shapes["vector"] = (self.vector_size,)
+        return shapes
+
+    # ------------------------------------------------------------------ epsilon
+    def set_epsilon(self, value, env_ids=None) -> None:
+        """Task difficulty level for the *next* episodes of ``env_ids`` (all by default)."""
+        v = np.asarray(value, dtype=np.float64)
+        if np.any(np.isnan(v)) or np.any((v < 0) | (v > 1)):
+            raise ValueError(f"epsilon must be in [0, 1], got {value}")
+        if env_ids is None:
+            self.epsilon[:] = v
+        else:
+            self.epsilon[np.asarray(env_ids, dtype=np.int64)] = v
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start new episodes everywhere; returns ``(obs, info)``. ``seed`` reseeds everything."""
+        world_seed = None
+        if seed is not None:
+            env_ss, world_ss = np.random.SeedSequence(seed).spawn(2)
+            self.rng = np.random.default_rng(env_ss)
+            world_seed = int(world_ss.generate_state(1)[0])
+        if options and "epsilon" in options:
+            self.set_epsilon(options["epsilon"])
+        ids = np.arange(self.E)
+        self._start(ids, seed=world_seed)
+        self._images = self.world.render(depth=False, segmentation=False, channels_first=True)["rgb"]
+        self._started = True
+        return self._observe(), {"epsilon": self.epsilon.copy(), "hidden": self.hidden.copy()}
+
+    def reset_envs(self, env_ids) -> dict[str, np.ndarray]:
+        """Start new episodes in ``env_ids`` only; returns the whole batch's observation."""
+        ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
+        if ids.size:
+            self._start(ids)
+            fresh = self.world.render(depth=False, segmentation=False, env_ids=ids, channels_first=True)["rgb"]
+            self._images[ids] = fresh[ids]
+        return self._observe()
+
+    def _start(self, ids: np.ndarray, seed: int | None = None) -> None:
+        eps = self.epsilon[ids].copy()
+        hidden = draw_hidden(self.rng, eps)
+        self.world.reset(ids, hidden=hidden, seed=seed)
+        self.hidden[ids] = hidden
+        self.episode_epsilon[ids] = eps
+        self.steps[ids] = 0
+        self.returns[ids] = 0.0
+        self.last_action[ids] = 0.0
+        self.crash_step[ids] = -1
+        self.crash_category[ids] = 0
+        self.done[ids] = False
+
+    # ------------------------------------------------------------------ observation
+    def _vector(self) -> np.ndarray:
+        w = self.world
+        active = np.asarray(w.active)
+        pos = np.asarray(w.drone_pos)
+        parts = [pos, np.asarray(w.drone_quat), np.asarray(w.camera_forward), self.last_action]
+        if self.cfg.teammate_obs:
+            parts.append(self._nearest_teammate(pos, active))
+        vec = np.concatenate(parts, -1).astype(np.float32)
+        vec[~active] = 0.0
+        return vec
+
+    @staticmethod
+    def _nearest_teammate(pos: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """``p_j* - p_n`` for the nearest active teammate j* of every drone n; zeros when none."""
+        E, N = active.shape
+        if N == 1:
+            return np.zeros((E, N, 3))
+        diff = pos[:, None, :, :] - pos[:, :, None, :]  # [E, n, j, 3] = p_j - p_n
+        dist = np.linalg.norm(diff, axis=-1)
+        valid = active[:, None, :] & ~np.eye(N, dtype=bool)[None]
+        dist = np.where(valid, dist, np.inf)
+        j = dist.argmin(-1)  # [E, n]
+        rel = np.take_along_axis(diff, j[..., None, None].repeat(3, -1), axis=2)[:, :, 0]
+        return np.where(valid.any(-1)[..., None], rel, 0.0)
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        obs = {"image": self._images}
+        if self.vector_size:
+            obs["vector"] = self._vector()
+        return obs
+
+    # ------------------------------------------------------------------ step
+    def _check_actions(self, actions) -> np.ndarray:
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.E, self.N, 4):
+            raise ValueError(f"actions must have shape (n_envs={self.E}, n_drones={self.N}, 4), got {a.shape}")
+        nan = np.isnan(a).any(-1)
+        if nan.any():
+            e, n = (int(v) for v in np.argwhere(nan)[0])
+            raise ValueError(f"actions[{e}, {n}] is NaN (environment {e}, drone {n}): {a[e, n].tolist()}")
+        return np.clip(a, -1.0, 1.0)
+
+    def step(self, actions):
+        """Advance every environment one decision step; see the module docstring for the outputs."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        cfg, w = self.cfg, self.world
+        a = self._check_actions(actions)
+        running = ~self.done
+        alive = np.asarray(w.active) & running[:, None]
+        a = np.where(alive[..., None], a, 0.0)
+        rep, out = w.step_render(a * self.action_scale, channels_first=True)
+        self._images = out["rgb"]
+        self.steps[running] += 1
+        active_now = np.asarray(w.active) & running[:, None]
+        crashed = rep.collided & alive
+        dist = np.linalg.norm(np.asarray(w.drone_pos) - np.asarray(w.target_pos)[:, None], axis=-1)
+        reached = active_now & (dist <= cfg.reach_distance)
+        success = reached.any(1)
+        reward = np.where(alive, self._r_exist, 0.0)
+        if crashed.any():
+            r_c = crash_penalty(cfg.reward, rep.contact_pos, np.asarray(w.target_pos)[:, None],
+                                np.asarray(w.start_pos), np.asarray(w.camera_forward))
+            reward += np.where(crashed, np.nan_to_num(r_c), 0.0)
+            self.crash_step[crashed] = self.steps[:, None].repeat(self.N, 1)[crashed]
+            self.crash_category[crashed] = rep.contact_category[crashed]
+        reward += np.where(active_now & success[:, None], cfg.reward.reach, 0.0)
+        all_crashed = running & ~active_now.any(1)
+        timeout = running & (self.steps >= cfg.t_max) & ~success & ~all_crashed
+        terminated = crashed | (active_now & success[:, None])
+        truncated = active_now & timeout[:, None]
+        done = running & (success | all_crashed | timeout)
+        self.returns += reward
+        self.last_action = np.where(alive[..., None], a, self.last_action).astype(np.float32)
+        obs = self._observe()
+        info: dict = {
+            "alive": alive,
+            "reached": reached,
+            "crashed": crashed,
+            "contact_pos": rep.contact_pos,
+            "contact_category": rep.contact_category,
+            "episode_done": done,
+            "episodes": [],
+        }
+        if done.any():
+            ids = np.flatnonzero(done)
+            info["episodes"] = [self._summary(int(e), reached[e], "success" if success[e] else ("all_crashed" if all_crashed[e] else "timeout")) for e in ids]
+            info["final_obs"] = {k: v.copy() for k, v in obs.items()}
+            info["_final_obs"] = done.copy()
+            self.done[ids] = True
+            for cb in self.episode_end_callbacks:
+                cb(ids, success[ids])
+            if cfg.autoreset:
+                obs = self.reset_envs(ids)
+        return obs, reward.astype(np.float32), terminated, truncated, info
+
+    def _summary(self, e: int, reached: np.ndarray, end: str) -> dict:
+        steps = int(self.steps[e])
+        success = end == "success"
+        crashed = np.flatnonzero(self.crash_step[e] >= 0)
+        return {
+            "env": e,
+            "success": success,
+            "end": end,
+            "length": steps,
+            "ttr_steps": steps if success else None,
+            "ttr_seconds": steps * self.decision_dt if success else None,
+            "reached_by": np.flatnonzero(reached).tolist(),
+            "crashes": int(len(crashed)),
+            "crashed_drones": crashed.tolist(),
+            "crash_with": [CATEGORY_NAMES[int(c)] for c in self.crash_category[e, crashed]],
+            "epsilon": float(self.episode_epsilon[e]),
+            "hidden": bool(self.hidden[e]),
+            "spot": int(np.asarray(self.world.target_spot)[e]),
+            "returns": self.returns[e].tolist(),
+        }
+
+    def close(self) -> None:
+        self.world.close()
+
+
+def make_env(config: EnvConfig | dict | None = None, seed: int | None = None, **overrides) -> CTSVecEnv:
+    """Build the batched CTS environment from an :class:`EnvConfig` (or a mapping, validated)."""
+    from acemsl.config import validate
+
+    if config is None or isinstance(config, dict):
+        config = validate(EnvConfig, config or {}, **overrides)
+    elif overrides:
+        config = validate(EnvConfig, config.model_dump(), **overrides)
+    return CTSVecEnv(config, seed=seed)

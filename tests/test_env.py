@@ -1,0 +1,235 @@
+"""The CTS MDP: rewards by hand, episode rules, spawning by epsilon, observations, determinism."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import acemsl
+from acemsl.config import ConfigError, EnvConfig, RewardConfig, validate
+from acemsl.env.cts import CTSVecEnv
+from acemsl.env.reward import crash_penalty, existential_penalty
+from acemsl.env.spawn import draw_hidden
+
+
+def make(n_envs=1, n_drones=1, size=32, **kw):
+    return acemsl.make_env({"sim": {"n_envs": n_envs, "n_drones": n_drones, "image_size": size}, **kw}, seed=0)
+
+
+def test_crash_penalty_by_hand():
+    cfg = RewardConfig()  # alpha 1, beta 0.1, crash 3
+    # target 5 m from the crash point (3-4-5), 10 m from the start, heading 90 deg off d_T
+    r = crash_penalty(cfg, contact_pos=[0, 0, 0], target_pos=[3, 4, 0], start_pos=[-3, -4, 0], forward=[-4, 3, 0])
+    assert r == pytest.approx(-1.0 * 5 / 10 - 0.1 / math.pi * (math.pi / 2) - 3)
+    # heading straight at the target: no angle term; straight away: the full beta
+    assert crash_penalty(cfg, [0, 0, 0], [1, 0, 0], [-1, 0, 0], [1, 0, 0]) == pytest.approx(-0.5 - 3)
+    assert crash_penalty(cfg, [0, 0, 0], [1, 0, 0], [-1, 0, 0], [-1, 0, 0]) == pytest.approx(-0.5 - 0.1 - 3)
+    assert existential_penalty(cfg, 5000) == pytest.approx(-1 / 5000)
+
+
+def test_reward_config_enforces_the_papers_constraints():
+    with pytest.raises(ConfigError, match="alpha"):
+        validate(EnvConfig, {"reward": {"alpha": 1.5}})
+    with pytest.raises(ConfigError, match=r"-r_C <= max R_T"):
+        validate(EnvConfig, {"reward": {"reach": 3.0}})
+    with pytest.raises(ConfigError, match=r"min R_T < R_P"):
+        validate(EnvConfig, {"reward": {"crash": 0.5}})
+    with pytest.raises(ConfigError, match=r"t_max: .*\[1, 100000\]"):
+        validate(EnvConfig, {"t_max": 0})
+
+
+def test_crash_reward_in_the_env_matches_the_formula():
+    env = make(t_max=1000)
+    env.reset(seed=1)
+    w = env.world
+    w.set_target(0, (0.4, 0.0, 1.3), 0.0, 0.25)
+    w.place_drones(np.array([[[-1.5, 0.3, 1.0]]]), np.array([[0.3]]))
+    target, start = w.target_pos[0].copy(), w.start_pos[0, 0].copy()  # the env resets itself after the crash
+    for step in range(40):
+        obs, r, term, trunc, info = env.step(np.array([[[-1.0, 0.0, 0.0, 0.0]]]))  # backwards into the wall
+        if info["crashed"][0, 0]:
+            break
+    else:
+        pytest.fail("no crash")
+    contact = info["contact_pos"][0, 0]
+    assert contact[0] == pytest.approx(-2.5, abs=0.03)
+    fwd = np.array([math.cos(0.3), math.sin(0.3), 0.0])
+    expected = -1 / 1000 + crash_penalty(env.cfg.reward, contact, target, start, fwd)
+    assert r[0, 0] == pytest.approx(expected, abs=1e-4)
+    assert term[0, 0] and not trunc[0, 0]
+    ep = info["episodes"][0]
+    assert ep["end"] == "all_crashed" and not ep["success"] and ep["crash_with"] == ["wall"]
+    assert ep["returns"][0] == pytest.approx(-(step + 1) / 1000 + (r[0, 0] + 1 / 1000), abs=1e-6)
+
+
+def test_reaching_the_target_pays_every_active_drone():
+    env = make(n_drones=3, t_max=1000)
+    env.reset(seed=2)
+    w = env.world
+    w.set_target(0, (0.4, 0.0, 1.3), 0.0, 0.25)
+    w.place_drones(np.array([[[-0.6, 0.0, 1.3], [-1.5, 0.8, 1.0], [-1.5, -0.8, 0.15]]]), np.zeros((1, 3)))
+    act = np.zeros((1, 3, 4))
+    act[0, 0, 0] = 1.0  # drone 0 flies at the target
+    act[0, 2, 2] = -1.0  # drone 2 dives into the floor first
+    rewards, crashed_at = [], None
+    for step in range(40):
+        obs, r, term, trunc, info = env.step(act)
+        rewards.append(r.copy())
+        if info["crashed"][0, 2] and crashed_at is None:
+            crashed_at = step
+        if info["episode_done"][0]:
+            break
+    assert crashed_at is not None and crashed_at < step
+    ep = info["episodes"][0]
+    assert ep["success"] and ep["reached_by"] == [0] and ep["ttr_steps"] == step + 1
+    assert ep["ttr_seconds"] == pytest.approx((step + 1) * 0.1)
+    np.testing.assert_allclose(r[0, :2], 5 - 1 / 1000, atol=1e-6)  # equal credit to both active drones
+    assert r[0, 2] == 0.0  # crashed earlier: no further rewards
+    assert term[0].tolist() == [True, True, False] and not trunc.any()
+    # after its crash drone 2 got nothing, and its image was black
+    assert all(rr[0, 2] == 0.0 for rr in rewards[crashed_at + 1:])
+    assert (info["final_obs"]["image"][0, 2] == 0).all()
+    assert ep["crashed_drones"] == [2] and ep["crash_with"] == ["floor"]
+
+
+def test_crashed_drone_does_not_collide_any_more():
+    env = make(n_drones=2, t_max=1000)
+    env.reset(seed=3)
+    env.world.place_drones(np.array([[[-1.0, 0.0, 0.15], [-1.0, 0.6, 0.25]]]), np.zeros((1, 2)))
+    act = np.zeros((1, 2, 4))
+    act[0, 0, 2] = -1.0
+    for _ in range(5):
+        _, _, _, _, info = env.step(act)
+    assert not env.world.active[0, 0]
+    # drone 1 flies through the place where drone 0 crashed
+    act = np.zeros((1, 2, 4))
+    act[0, 1] = (0.0, -1.0, -0.1, 0.0)
+    for _ in range(8):
+        _, r, _, _, info = env.step(act)
+        assert not info["crashed"][0, 1]
+    assert env.world.drone_pos[0, 1, 1] < 0.1
+
+
+def test_time_out_is_a_truncation_not_a_termination():
+    env = make(n_drones=2, t_max=7)
+    env.reset(seed=4)
+    total = np.zeros(2)
+    for step in range(7):
+        obs, r, term, trunc, info = env.step(np.zeros((1, 2, 4)))
+        total += r[0]
+        if step < 6:
+            assert not trunc.any() and not term.any()
+    assert trunc[0].all() and not term.any()
+    ep = info["episodes"][0]
+    assert ep["end"] == "timeout" and ep["length"] == 7
+    np.testing.assert_allclose(total, -1.0, atol=1e-6)  # R_P sums to -t / T_max
+    assert env.steps[0] == 0  # autoreset started the next episode
+    assert "final_obs" in info and info["_final_obs"][0]
+
+
+@pytest.mark.parametrize("eps", [0.1, 0.5, 0.9])
+def test_fraction_of_hidden_targets_matches_epsilon(eps):
+    env = make(n_envs=100, size=16, epsilon=eps)
+    env.reset(seed=5)
+    hidden = [env.hidden.copy()]
+    for _ in range(29):  # 3000 episode starts
+        env.reset_envs(np.arange(100))
+        hidden.append(env.hidden.copy())
+    h = np.concatenate(hidden)
+    spots = np.asarray(env.world.target_spot)
+    assert ((spots > 0) == env.hidden).all()
+    assert abs(h.mean() - eps) <= 0.03  # 3000 draws: binomial sd <= 0.0092
+    rng = np.random.default_rng(0)
+    assert abs(draw_hidden(rng, np.full(100000, eps)).mean() - eps) < 0.006
+
+
+def test_nearest_active_teammate_for_three_drones_one_crashed():
+    env = make(n_drones=3, t_max=1000)
+    env.reset(seed=6)
+    p = np.array([[[-1.0, 0.0, 1.0], [-1.0, 1.0, 1.2], [-1.0, -0.4, 0.15]]])
+    env.world.place_drones(p, np.zeros((1, 3)))
+    obs = env._observe()
+    np.testing.assert_allclose(obs["vector"][0, 0, 14:], p[0, 2] - p[0, 0], atol=1e-6)  # drone 2 nearest
+    np.testing.assert_allclose(obs["vector"][0, 2, 14:], p[0, 0] - p[0, 2], atol=1e-6)
+    act = np.zeros((1, 3, 4))
+    act[0, 2, 2] = -1.0
+    for _ in range(5):
+        obs, *_ = env.step(act)
+    assert not env.world.active[0, 2]
+    pos = env.world.drone_pos[0]
+    np.testing.assert_allclose(obs["vector"][0, 0, 14:], pos[1] - pos[0], atol=1e-5)  # now drone 1
+    np.testing.assert_allclose(obs["vector"][0, 1, 14:], pos[0] - pos[1], atol=1e-5)
+    assert (obs["vector"][0, 2] == 0).all()  # the crashed drone observes nothing
+
+
+def test_observation_layout():
+    env = make(n_drones=2, size=64)
+    obs, _ = env.reset(seed=7)
+    assert obs["image"].shape == (1, 2, 3, 64, 64) and obs["image"].dtype == np.uint8
+    v = obs["vector"]
+    assert v.shape == (1, 2, 17) and v.dtype == np.float32
+    np.testing.assert_allclose(v[0, :, 0:3], env.world.drone_pos[0], atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(v[0, :, 3:7], axis=-1), 1, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(v[0, :, 7:10], axis=-1), 1, atol=1e-6)
+    a = np.array([[[0.5, -0.2, 0.1, 2.0], [0, 0, 0, 0]]])
+    obs, *_ = env.step(a)
+    np.testing.assert_allclose(obs["vector"][0, 0, 10:14], [0.5, -0.2, 0.1, 1.0], atol=1e-6)  # clipped
+    single = make(n_drones=1, size=32, teammate_obs=False)
+    assert single.reset(seed=0)[0]["vector"].shape == (1, 1, 14)
+    visual = make(n_drones=1, size=32, observation="visual")
+    assert set(visual.reset(seed=0)[0]) == {"image"}
+
+
+def test_bad_actions_name_the_environment_and_drone():
+    env = make(n_envs=2, n_drones=2)
+    env.reset(seed=0)
+    a = np.zeros((2, 2, 4))
+    a[1, 0, 2] = np.nan
+    with pytest.raises(ValueError, match=r"actions\[1, 0\] is NaN \(environment 1, drone 0\)"):
+        env.step(a)
+    with pytest.raises(ValueError, match=r"shape \(n_envs=2, n_drones=2, 4\)"):
+        env.step(np.zeros((2, 4)))
+    with pytest.raises(ValueError, match="epsilon"):
+        env.set_epsilon(1.5)
+
+
+def test_same_seed_same_episodes():
+    def run(seed):
+        env = make(n_envs=2, n_drones=2, size=16, t_max=30)
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(9)
+        trace = [obs["vector"].copy()]
+        for _ in range(40):
+            obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, (2, 2, 4)))
+            trace += [obs["vector"].copy(), obs["image"].copy(), r.copy()]
+        return trace
+
+    a, b, c = run(11), run(11), run(12)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c))
+
+
+def test_episode_end_callback_can_drive_epsilon():
+    env = make(n_envs=2, size=16, t_max=3, epsilon=0.0)
+    env.reset(seed=0)
+    seen = []
+
+    def curriculum(ids, successes):
+        seen.append((ids.tolist(), successes.tolist()))
+        env.set_epsilon(1.0, ids)
+
+    env.episode_end_callbacks.append(curriculum)
+    for _ in range(3):
+        obs, r, term, trunc, info = env.step(np.zeros((2, 1, 4)))
+    assert seen == [([0, 1], [False, False])]
+    assert [e["epsilon"] for e in info["episodes"]] == [0.0, 0.0]
+    assert env.hidden.all() and (env.episode_epsilon == 1.0).all()
+
+
+def test_step_before_reset_is_an_error():
+    env = CTSVecEnv(EnvConfig(sim={"image_size": 16}))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros((1, 1, 4)))
