@@ -1,0 +1,81 @@
+"""Environment steps per second of the CTS MDP against the bare world, E = 16, N = 2.
+
+Both run random actions in [-1, 1] (the drones crash often, so both reset environments often);
+the env includes action checks, rewards, observation assembly (vector + channels-first images)
+and its own resets. Methods are interleaved in rounds; medians are printed with the overhead of
+the MDP layer relative to ``World.step_render`` in the same run.
+
+Usage: ``.venv/bin/python bench/env.py [--sizes 64 224] [--rounds 5] [--seconds 1.5] [--workers 1]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+import acemsl  # noqa: E402
+from acemsl.config import EnvConfig, validate  # noqa: E402
+from acemsl.sim.sharded import make_world  # noqa: E402
+
+
+def run_world(world, seconds, rng, scale):
+    agent_steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        alive = int(world.active.sum())
+        world.step_render(rng.uniform(-1, 1, (world.E, world.N, 4)) * scale, channels_first=True)
+        agent_steps += alive
+        dead = ~world.active.any(1)
+        if dead.any():
+            world.reset(np.flatnonzero(dead))
+            world.render(env_ids=np.flatnonzero(dead), channels_first=True)
+    return agent_steps / (time.perf_counter() - t0)
+
+
+def run_env(env, seconds, rng):
+    agent_steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        _, _, _, _, info = env.step(rng.uniform(-1, 1, (env.E, env.N, 4)))
+        agent_steps += int(info["alive"].sum())
+    return agent_steps / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", nargs="+", type=int, default=[64, 224])
+    ap.add_argument("--envs", type=int, default=16)
+    ap.add_argument("--drones", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--seconds", type=float, default=1.5)
+    ap.add_argument("--workers", type=int, default=1)
+    args = ap.parse_args()
+    print(f"# bench/env.py: E x N = {args.envs} x {args.drones}, render_workers={args.workers}, "
+          f"medians of {args.rounds} interleaved rounds of {args.seconds} s")
+    print(f"{'size':>5} {'World.step_render agent-steps/s':>32} {'CTSVecEnv.step agent-steps/s':>29} {'env / world':>12}")
+    for size in args.sizes:
+        cfg = validate(EnvConfig, {"sim": {"n_envs": args.envs, "n_drones": args.drones, "image_size": size,
+                                           "render_workers": args.workers}})
+        env = acemsl.make_env(cfg, seed=0)
+        env.reset(seed=0)
+        world = make_world(cfg.sim, seed=1)
+        world.reset()
+        scale = env.action_scale
+        rng = np.random.default_rng(0)
+        run_world(world, 0.3, rng, scale)
+        run_env(env, 0.3, rng)
+        w_rates, e_rates = [], []
+        for _ in range(args.rounds):
+            w_rates.append(run_world(world, args.seconds, rng, scale))
+            e_rates.append(run_env(env, args.seconds, rng))
+        w, e = float(np.median(w_rates)), float(np.median(e_rates))
+        print(f"{size:>5} {w:>32.0f} {e:>29.0f} {e / w:>11.2f}x", flush=True)
+        env.close()
+        world.close()
+
+
+if __name__ == "__main__":
+    main()
