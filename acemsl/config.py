@@ -23,6 +23,7 @@ __all__ = [
     "SimConfig",
     "RewardConfig",
     "EnvConfig",
+    "CurriculumConfig",
     "VelocityConfig",
     "QuadrotorConfig",
     "load_config",
@@ -202,6 +203,32 @@ class EnvConfig(_Strict):
         if self.observation == "visual":
             return 0
         return 17 if self.teammate_obs else 14
+
+
+class CurriculumConfig(_Strict):
+    """Task-difficulty schedule (paper "Adaptive Curriculum Embedded Multistage Learning",
+    Algorithms 1 and 2, Table ACEMSL-param): ``aec`` (cumulative success rate), ``aec-sw``
+    (moving success rate over a window of ``window`` episodes) or ``fixed`` (epsilon_0 always)."""
+
+    kind: Literal["aec", "aec-sw", "fixed"] = "aec"
+    epsilon0: float = Field(0.1, **_range(0.0, 1.0))
+    delta: float = Field(0.1, gt=0.0, le=1.0, json_schema_extra={"allowed": "(0, 1]"})
+    epsilon_min: float = Field(0.1, **_range(0.0, 1.0))
+    epsilon_max: float = Field(0.9, **_range(0.0, 1.0))
+    sr_high: float = Field(0.85, **_range(0.0, 1.0))
+    sr_low: float = Field(0.40, **_range(0.0, 1.0))
+    window: int = Field(1000, **_range(1, 1_000_000))
+    shared: bool = False  # one curriculum for all environments instead of one each
+
+    @model_validator(mode="after")
+    def _order(self) -> "CurriculumConfig":
+        if not self.epsilon_min <= self.epsilon_max:
+            raise ValueError(f"epsilon_min ({self.epsilon_min}) must be <= epsilon_max ({self.epsilon_max})")
+        if not self.sr_low <= self.sr_high:
+            raise ValueError(f"sr_low ({self.sr_low}) must be <= sr_high ({self.sr_high})")
+        if self.kind != "fixed" and not self.epsilon_min <= self.epsilon0 <= self.epsilon_max:
+            raise ValueError(f"epsilon0 ({self.epsilon0}) must be in [epsilon_min, epsilon_max] = [{self.epsilon_min}, {self.epsilon_max}]")
+        return self
 
 
 def _check_interval(name: str, v: tuple[float, float], lo: float, hi: float) -> tuple[float, float]:
