@@ -24,6 +24,8 @@ __all__ = [
     "RewardConfig",
     "EnvConfig",
     "CurriculumConfig",
+    "PPOConfig",
+    "NetworkConfig",
     "VelocityConfig",
     "QuadrotorConfig",
     "load_config",
@@ -228,6 +230,49 @@ class CurriculumConfig(_Strict):
             raise ValueError(f"sr_low ({self.sr_low}) must be <= sr_high ({self.sr_high})")
         if self.kind != "fixed" and not self.epsilon_min <= self.epsilon0 <= self.epsilon_max:
             raise ValueError(f"epsilon0 ({self.epsilon0}) must be in [epsilon_min, epsilon_max] = [{self.epsilon_min}, {self.epsilon_max}]")
+        return self
+
+
+class NetworkConfig(_Strict):
+    """Paper "Network Architecture" (ML-Agents nature_cnn, 2 x 512 Swish, LSTM memory 256)."""
+
+    hidden_units: int = Field(512, **_range(16, 4096))
+    num_layers: int = Field(2, **_range(1, 8))
+    memory_size: int = Field(256, **_range(8, 2048))
+    use_lstm: bool = True
+    shared_encoder: bool = False  # False: ML-Agents' separate critic; True: critic reuses the CNN
+    normalize: bool = True
+
+    @field_validator("memory_size")
+    @classmethod
+    def _even(cls, v: int) -> int:
+        if v % 2:
+            raise ValueError(f"memory_size must be even (hidden + cell halves), got {v}")
+        return v
+
+
+class PPOConfig(_Strict):
+    """PPO with ML-Agents semantics, Table ppo-param."""
+
+    batch_size: int = Field(2048, **_range(16, 1_000_000))
+    buffer_size: int = Field(10240, **_range(16, 10_000_000))
+    learning_rate: float = Field(3e-4, gt=0.0, le=1.0, json_schema_extra={"allowed": "(0, 1]"})
+    lr_schedule: Literal["linear", "constant"] = "linear"
+    num_epoch: int = Field(3, **_range(1, 100))
+    time_horizon: int = Field(128, **_range(1, 100_000))
+    sequence_length: int = Field(64, **_range(1, 10_000))
+    beta: float = Field(0.01, **_range(0.0, 1.0))
+    epsilon: float = Field(0.2, **_range(0.0, 1.0))
+    lambd: float = Field(0.95, **_range(0.0, 1.0))
+    gamma: float = Field(0.99, **_range(0.0, 1.0))
+    max_steps: int = Field(12_000_000, **_range(1, 10**12))
+
+    @model_validator(mode="after")
+    def _sizes(self) -> "PPOConfig":
+        if self.batch_size > self.buffer_size:
+            raise ValueError(f"batch_size ({self.batch_size}) must be <= buffer_size ({self.buffer_size})")
+        if self.batch_size % self.sequence_length:
+            raise ValueError(f"batch_size ({self.batch_size}) must be a multiple of sequence_length ({self.sequence_length})")
         return self
 
 

@@ -1,0 +1,191 @@
+"""Networks of the paper's "Network Architecture", with ML-Agents' exact layer semantics.
+
+* Image encoder: ML-Agents' ``nature_cnn``: Conv(3->32, 8, stride 4), Conv(32->64, 4, stride 2),
+  Conv(64->64, 3, stride 1), each with LeakyReLU, flatten, Linear(-> 512) + LeakyReLU
+  (224x224 -> 55 -> 26 -> 24; the minimum input is 36x36).
+* The encoding is concatenated with the running-mean-normalised vector observation
+  (512 + 17 = 529 for swarms), then 2 dense layers of 512 with Swish (x * sigmoid(x), which
+  ML-Agents exports as Sigmoid then Mul: the paper's "Sigmoid"), then an LSTM memory of
+  ``memory_size`` 256 = hidden 128 + cell 128 (forget-gate bias 1).
+* Policy head: mean from a Linear layer with small init (gain 0.2) and a state-independent
+  log sigma parameter starting at 0. Actions sent to the environment are
+  ``clamp(sample, -3, 3) / 3`` (ML-Agents); log-probabilities use the unclipped sample.
+* Critic: by default a separate network of the same shape (own encoder, MLP and LSTM: ML-Agents'
+  separate critic); ``shared_encoder=True`` lets the critic reuse the policy's CNN (for speed).
+
+Shapes: images ``[T, B, 3, H, W]`` uint8 (scaled to [0, 1] inside), vectors ``[T, B, V]``,
+recurrent state a tuple of tensors ``[B, hidden]`` (policy h, c; critic h, c).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+__all__ = ["NetConfig", "NatureCNN", "Normalizer", "Trunk", "ActorCritic", "squash_action", "gaussian_log_prob"]
+
+LOG_2PI = math.log(2 * math.pi)
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    image_size: int = 64
+    vector_size: int = 17
+    action_dim: int = 4
+    hidden_units: int = 512
+    num_layers: int = 2
+    memory_size: int = 256  # LSTM hidden + cell
+    use_lstm: bool = True
+    shared_encoder: bool = False
+    normalize: bool = True
+
+    @property
+    def lstm_hidden(self) -> int:
+        return self.memory_size // 2
+
+
+class NatureCNN(nn.Module):
+    def __init__(self, size: int, out: int = 512):
+        super().__init__()
+        if size < 36:
+            raise ValueError(f"nature_cnn needs images of at least 36x36, got {size}x{size}")
+        self.conv = nn.Sequential(
+            nn.Conv2d(3, 32, 8, 4), nn.LeakyReLU(),
+            nn.Conv2d(32, 64, 4, 2), nn.LeakyReLU(),
+            nn.Conv2d(64, 64, 3, 1), nn.LeakyReLU(),
+            nn.Flatten(),
+        )
+        s = ((size - 8) // 4 + 1 - 4) // 2 + 1 - 2
+        self.flat = 64 * s * s
+        self.dense = nn.Sequential(nn.Linear(self.flat, out), nn.LeakyReLU())
+
+    def forward(self, img: torch.Tensor) -> torch.Tensor:
+        x = img.float() * (1.0 / 255.0) if img.dtype == torch.uint8 else img
+        return self.dense(self.conv(x))
+
+
+class Normalizer(nn.Module):
+    """Running mean and variance of the vector observation; output clamped to [-5, 5] (ML-Agents)."""
+
+    def __init__(self, size: int):
+        super().__init__()
+        self.register_buffer("count", torch.tensor(1e-4, dtype=torch.float64))
+        self.register_buffer("mean", torch.zeros(size, dtype=torch.float64))
+        self.register_buffer("var", torch.ones(size, dtype=torch.float64))
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor) -> None:
+        x = x.reshape(-1, x.shape[-1]).to(torch.float64)
+        if x.shape[0] == 0:
+            return
+        n = x.shape[0]
+        bm, bv = x.mean(0), x.var(0, unbiased=False)
+        tot = self.count + n
+        delta = bm - self.mean
+        self.mean += delta * n / tot
+        self.var.copy_((self.var * self.count + bv * n + delta**2 * self.count * n / tot) / tot)
+        self.count.copy_(tot)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.clamp((x - self.mean.float()) / torch.sqrt(self.var.float() + 1e-8), -5.0, 5.0)
+
+
+class Trunk(nn.Module):
+    """Encoder (optional) + dense layers + LSTM: features ``[T, B, lstm_hidden]``."""
+
+    def __init__(self, cfg: NetConfig, encoder: NatureCNN | None):
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = encoder
+        layers, width = [], cfg.hidden_units + cfg.vector_size
+        for _ in range(cfg.num_layers):
+            layers += [nn.Linear(width, cfg.hidden_units), nn.SiLU()]
+            width = cfg.hidden_units
+        self.mlp = nn.Sequential(*layers)
+        self.out = cfg.lstm_hidden if cfg.use_lstm else cfg.hidden_units
+        if cfg.use_lstm:
+            self.lstm = nn.LSTM(cfg.hidden_units, cfg.lstm_hidden)
+            with torch.no_grad():  # forget-gate bias 1 (gates ordered i, f, g, o)
+                h = cfg.lstm_hidden
+                self.lstm.bias_ih_l0[h:2 * h].fill_(1.0)
+                self.lstm.bias_hh_l0[h:2 * h].zero_()
+
+    def forward(self, enc: torch.Tensor, vec: torch.Tensor | None, state):
+        x = enc if vec is None else torch.cat([enc, vec], -1)
+        x = self.mlp(x)
+        if not self.cfg.use_lstm:
+            return x, state
+        y, (h, c) = self.lstm(x, (state[0][None], state[1][None]))
+        return y, (h[0], c[0])
+
+
+class ActorCritic(nn.Module):
+    """Policy (Gaussian, LSTM) and value networks; see the module docstring."""
+
+    def __init__(self, cfg: NetConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.normalizer = Normalizer(cfg.vector_size) if (cfg.normalize and cfg.vector_size) else None
+        self.pi_encoder = NatureCNN(cfg.image_size, cfg.hidden_units)
+        self.v_encoder = None if cfg.shared_encoder else NatureCNN(cfg.image_size, cfg.hidden_units)
+        self.pi = Trunk(cfg, self.pi_encoder)
+        self.v = Trunk(cfg, self.v_encoder)
+        self.mu = nn.Linear(self.pi.out, cfg.action_dim)
+        nn.init.orthogonal_(self.mu.weight, gain=0.2)
+        nn.init.zeros_(self.mu.bias)
+        self.log_std = nn.Parameter(torch.zeros(cfg.action_dim))
+        self.value_head = nn.Linear(self.v.out, 1)
+
+    # -- recurrent state
+    def initial_state(self, batch: int, device=None) -> tuple[torch.Tensor, ...]:
+        h = self.cfg.lstm_hidden
+        return tuple(torch.zeros(batch, h, device=device) for _ in range(4))
+
+    def _vec(self, vector):
+        if vector is None or not self.cfg.vector_size:
+            return None
+        return self.normalizer(vector) if self.normalizer is not None else vector
+
+    def _encode(self, image):
+        T, B = image.shape[:2]
+        flat = image.reshape(T * B, *image.shape[2:])
+        e_pi = self.pi_encoder(flat).reshape(T, B, -1)
+        e_v = e_pi if self.v_encoder is None else self.v_encoder(flat).reshape(T, B, -1)
+        return e_pi, e_v
+
+    def forward(self, image, vector, state, with_value: bool = True):
+        """-> (mu [T,B,A], log_std [A], value [T,B] or None, new state)."""
+        vec = self._vec(vector)
+        e_pi, e_v = self._encode(image) if with_value else (self._encode_pi(image), None)
+        f_pi, (ph, pc) = self.pi(e_pi, vec, state[:2])
+        mu = self.mu(f_pi)
+        if not with_value:
+            return mu, self.log_std, None, (ph, pc, state[2], state[3])
+        f_v, (vh, vc) = self.v(e_v, vec, state[2:])
+        return mu, self.log_std, self.value_head(f_v).squeeze(-1), (ph, pc, vh, vc)
+
+    def _encode_pi(self, image):
+        T, B = image.shape[:2]
+        return self.pi_encoder(image.reshape(T * B, *image.shape[2:])).reshape(T, B, -1)
+
+    def value(self, image, vector, state):
+        """Critic only: -> (value [T,B], new critic state (h, c))."""
+        vec = self._vec(vector)
+        T, B = image.shape[:2]
+        enc = self.pi_encoder if self.v_encoder is None else self.v_encoder
+        e = enc(image.reshape(T * B, *image.shape[2:])).reshape(T, B, -1)
+        f, st = self.v(e, vec, state[2:])
+        return self.value_head(f).squeeze(-1), st
+
+
+def gaussian_log_prob(x: torch.Tensor, mu: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """Sum over action dimensions of log N(x; mu, exp(log_std)^2)."""
+    return (-0.5 * ((x - mu) / log_std.exp()) ** 2 - log_std - 0.5 * LOG_2PI).sum(-1)
+
+
+def squash_action(sample: torch.Tensor) -> torch.Tensor:
+    """ML-Agents' clip of sampled continuous actions: clamp to [-3, 3], divide by 3."""
+    return torch.clamp(sample, -3.0, 3.0) / 3.0
