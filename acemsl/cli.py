@@ -40,6 +40,26 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0 if res["reached"] else 1
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from acemsl.train import resolve_config, train
+
+    cfg = resolve_config(args.method, args.preset, args.seed, args.set)
+    run_dir = Path(args.run_dir)
+    print(f"acemsl train: method {cfg.method}, preset {cfg.preset}, seed {cfg.seed}, stages "
+          f"{[s.name for s in cfg.stages]} -> {run_dir}")
+    train(cfg, run_dir, resume=args.resume, quiet=args.quiet)
+    print(f"done: {run_dir}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from acemsl.plot import plot_runs
+
+    out = plot_runs(args.runs, args.out, stage=args.stage, labels=args.labels)
+    print(out)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="acemsl", description="Visual drone swarms that search for a hidden target (ACEMSL).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -58,6 +78,24 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--dynamics", choices=["velocity", "quadrotor"], default="velocity")
     d.set_defaults(func=cmd_demo)
+    from acemsl.train import METHODS, PRESETS
+
+    t = sub.add_parser("train", help="train a method (multistage, with curriculum) into a run directory")
+    t.add_argument("--method", required=True, choices=METHODS)
+    t.add_argument("--preset", default="cpu", choices=PRESETS)
+    t.add_argument("--run-dir", required=True)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set ppo.max_steps=100000 --set env.sim.n_envs=8")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=cmd_train)
+    pl = sub.add_parser("plot", help="the paper's four-panel learning-curve figure from run directories")
+    pl.add_argument("runs", nargs="+")
+    pl.add_argument("--out", default="out/curves.png")
+    pl.add_argument("--stage", default=None, help="stage to plot (default: the last stage of each run)")
+    pl.add_argument("--labels", nargs="*", default=None)
+    pl.set_defaults(func=cmd_plot)
     return p
 
 

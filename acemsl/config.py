@@ -26,6 +26,8 @@ __all__ = [
     "CurriculumConfig",
     "PPOConfig",
     "NetworkConfig",
+    "StageConfig",
+    "TrainConfig",
     "VelocityConfig",
     "QuadrotorConfig",
     "load_config",
@@ -273,6 +275,46 @@ class PPOConfig(_Strict):
             raise ValueError(f"batch_size ({self.batch_size}) must be <= buffer_size ({self.buffer_size})")
         if self.batch_size % self.sequence_length:
             raise ValueError(f"batch_size ({self.batch_size}) must be a multiple of sequence_length ({self.sequence_length})")
+        return self
+
+
+class StageConfig(_Strict):
+    """One stage of a method (paper "Stage 1" / "Stage 2")."""
+
+    name: str
+    n_drones: int = Field(1, **_range(1, 8))
+    init_from: str | None = None  # name of an earlier stage whose final weights initialise this one
+    curriculum: CurriculumConfig = CurriculumConfig()
+    observation: Literal["full", "visual"] = "full"
+    algo: Literal["ppo"] = "ppo"
+    max_steps: int | None = Field(None, ge=1, json_schema_extra={"allowed": ">= 1"})
+
+
+class TrainConfig(_Strict):
+    """A training run: a method's stages under a preset (the run directory keeps it as YAML)."""
+
+    method: str
+    preset: str
+    seed: int = Field(0, **_range(0, 2**31 - 1))
+    env: EnvConfig = EnvConfig()
+    net: NetworkConfig = NetworkConfig()
+    ppo: PPOConfig = PPOConfig()
+    stages: list[StageConfig]
+    checkpoint_every: int = Field(1, **_range(1, 10_000))  # updates between checkpoints
+    keep_checkpoints: int = Field(10, **_range(1, 1000))
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    torch_threads: int = Field(0, **_range(0, 256))  # 0: one per core
+
+    @model_validator(mode="after")
+    def _stages(self) -> "TrainConfig":
+        names = [s.name for s in self.stages]
+        if not names:
+            raise ValueError("stages: a method needs at least one stage")
+        if len(set(names)) != len(names):
+            raise ValueError(f"stages: names must be unique, got {names}")
+        for i, s in enumerate(self.stages):
+            if s.init_from is not None and s.init_from not in names[:i]:
+                raise ValueError(f"stages[{i}].init_from: {s.init_from!r} is not an earlier stage (earlier: {names[:i]})")
         return self
 
 

@@ -253,6 +253,25 @@ class CTSVecEnv:
             "returns": self.returns[e].tolist(),
         }
 
+    # ------------------------------------------------------------------ snapshots
+    _STATE = ("epsilon", "last_action", "steps", "returns", "hidden", "episode_epsilon", "crash_step",
+              "crash_category", "done", "_images")
+
+    def get_state(self) -> dict:
+        """The environment's full state (world included) for an exact resume."""
+        st = {k: np.array(getattr(self, k)) for k in self._STATE}
+        st.update(rng=self.rng.bit_generator.state, world=self.world.get_state(), started=self._started)
+        return st
+
+    def set_state(self, state: dict) -> dict[str, np.ndarray]:
+        """Restore :meth:`get_state`; returns the current observation."""
+        for k in self._STATE:
+            setattr(self, k, np.array(state[k]))
+        self.rng.bit_generator.state = state["rng"]
+        self.world.set_state(state["world"])
+        self._started = bool(state["started"])
+        return self._observe()
+
     def close(self) -> None:
         self.world.close()
 

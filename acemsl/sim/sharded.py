@@ -234,6 +234,15 @@ class ShardedWorld:
                 return
         raise IndexError(f"environment {e} out of range [0, {self.E})")
 
+    def get_state(self) -> dict:
+        return {"shards": self._call("get_state", [((), {})] * len(self.slices))}
+
+    def set_state(self, state: dict) -> None:
+        shards = state["shards"]
+        if len(shards) != len(self.slices):
+            raise ValueError(f"state has {len(shards)} shards, this world has {len(self.slices)} render workers")
+        self._call("set_state", [((sh,), {}) for sh in shards])
+
     def step(self, cmd: np.ndarray):
         self._set_cmd(cmd)
         self._broadcast("step", [None] * len(self.slices))

@@ -256,6 +256,37 @@ class World:
                 self.active[e] &= ~crashed
                 self._sync([e])
 
+    # ------------------------------------------------------------------ snapshots
+    def get_state(self) -> dict:
+        """Everything that determines the future of this world (for exact resume): numpy arrays,
+        Python scalars and the generator state."""
+        return {
+            "dynamics": self.dynamics.get_state(),
+            "active": self.active.copy(),
+            "start_pos": self.start_pos.copy(),
+            "start_yaw": self.start_yaw.copy(),
+            "light": self.light.copy(),
+            "target_pos": self.target_pos.copy(),
+            "target_yaw": self.target_yaw.copy(),
+            "target_edge": self.target_edge.copy(),
+            "target_spot": self.target_spot.copy(),
+            "time": self.time.copy(),
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def set_state(self, state: dict) -> None:
+        self.dynamics.set_state(**state["dynamics"])
+        self.active[...] = state["active"]
+        self.start_pos[...] = state["start_pos"]
+        self.start_yaw[...] = state["start_yaw"]
+        self.light[...] = state["light"]
+        self.time[...] = state["time"]
+        self.rng.bit_generator.state = state["rng"]
+        for e in range(self.E):
+            self.set_target(e, state["target_pos"][e], float(state["target_yaw"][e]), float(state["target_edge"][e]),
+                            int(state["target_spot"][e]))
+        self._sync(None)
+
     # ------------------------------------------------------------------ observation helpers
     @property
     def drone_pos(self) -> np.ndarray:

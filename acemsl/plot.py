@@ -1,0 +1,84 @@
+"""The paper's four-panel learning-curve figure (Fig. single-train / multi-train) from run directories.
+
+Panels: (a) cumulative reward, (b) episode length, (c) task difficulty level, (d) cumulative
+success rate, against training steps. Each run's curve is already a mean over its training
+environments (TDL and cumulative SR also carry the std over environments); with several runs
+the figure shows the mean over runs with a band of +-1 std over runs (or over environments
+for a single run). Runs sharing a label (default: the method name) are grouped.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["read_metrics", "plot_runs"]
+
+PANELS = [("reward", None, "Cumulative reward"), ("episode_length", None, "Episode length"),
+          ("tdl_mean", "tdl_std", "Task difficulty level"), ("cum_sr_mean", "cum_sr_std", "Cumulative success rate")]
+
+
+def read_metrics(run: str | Path, stage: str | None = None) -> tuple[str, dict[str, np.ndarray]]:
+    run = Path(run)
+    if (run / "metrics.csv").exists():
+        path, label = run / "metrics.csv", run.parent.name
+    else:
+        stages = sorted(p.parent.name for p in run.glob("*/metrics.csv"))
+        if not stages:
+            raise FileNotFoundError(f"{run}: no metrics.csv (is it a run directory?)")
+        import yaml
+
+        cfg = yaml.safe_load((run / "config.yaml").read_text()) if (run / "config.yaml").exists() else {}
+        order = [s["name"] for s in cfg.get("stages", [])] or stages
+        chosen = stage or [s for s in order if s in stages][-1]
+        path, label = run / chosen / "metrics.csv", cfg.get("method", run.name)
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{path}: no rows yet")
+    cols = {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0] if k != "stage"}
+    return label, cols
+
+
+def plot_runs(runs, out: str | Path, stage: str | None = None, labels: list[str] | None = None) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = [read_metrics(r, stage) for r in runs]
+    if labels:
+        if len(labels) != len(runs):
+            raise ValueError(f"--labels: {len(labels)} labels for {len(runs)} runs")
+        data = [(lab, d) for lab, (_, d) in zip(labels, data)]
+    groups: dict[str, list[dict]] = {}
+    for lab, d in data:
+        groups.setdefault(lab, []).append(d)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    for (key, std_key, title), ax, letter in zip(PANELS, axes.ravel(), "abcd"):
+        for lab, ds in groups.items():
+            n = min(len(d["steps"]) for d in ds)
+            x = ds[0]["steps"][:n]
+            ys = np.stack([d[key][:n] for d in ds])
+            mean = np.nanmean(ys, 0)
+            if len(ds) > 1:
+                band = np.nanstd(ys, 0)
+            elif std_key:
+                band = ds[0][std_key][:n]
+            else:
+                band = None
+            ax.plot(x, mean, label=f"{lab} (n={len(ds)})")
+            if band is not None:
+                ax.fill_between(x, mean - band, mean + band, alpha=0.25)
+        ax.set_title(f"({letter}) {title}")
+        ax.set_xlabel("training steps")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out

@@ -1,0 +1,363 @@
+"""Multistage training pipeline and the method registry (paper "Adaptive Curriculum Embedded
+Multistage Learning", "Baselines and Ablations").
+
+A *method* (``acemsl/configs/methods/NAME.yaml``) is a list of stages; a *preset*
+(``acemsl/configs/presets/NAME.yaml``) sets the environment, network and PPO values. They merge
+into one validated :class:`~acemsl.config.TrainConfig`, written to ``RUN/config.yaml``.
+
+Run directory::
+
+    RUN/config.yaml                  the resolved configuration
+    RUN/STAGE/checkpoints/ckpt_*.pt  the newest ``keep_checkpoints`` checkpoints (atomic writes)
+    RUN/STAGE/final.pt               the stage's final weights (marks the stage as done)
+    RUN/STAGE/metrics.csv            one row per PPO update (curves for ``acemsl plot``)
+    RUN/STAGE/tb/                    TensorBoard scalars
+
+Checkpoints hold the network, optimiser, normaliser, curriculum, environment and world state and
+every generator state, so ``--resume`` continues exactly where the last checkpoint left off: a
+resumed run reproduces the uninterrupted one with the same seed. They are loaded with
+``torch.load(weights_only=True)`` (no code runs on load); numpy arrays are stored as tensors.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from acemsl.config import ConfigError, EnvConfig, StageConfig, TrainConfig, validate
+
+__all__ = ["METHODS", "PRESETS", "resolve_config", "train", "Trainer", "load_checkpoint", "save_checkpoint", "build_net"]
+
+CONFIG_DIR = resources.files("acemsl") / "configs"
+METHODS = sorted(p.name[:-5] for p in (CONFIG_DIR / "methods").iterdir() if p.name.endswith(".yaml"))
+PRESETS = sorted(p.name[:-5] for p in (CONFIG_DIR / "presets").iterdir() if p.name.endswith(".yaml"))
+CKPT_FORMAT = "acemsl-checkpoint-1"
+
+METRIC_FIELDS = [
+    "stage", "steps", "total_steps", "updates", "episodes", "wall_s", "steps_per_s",
+    "reward", "episode_length", "success", "tdl_mean", "tdl_std", "cum_sr_mean", "cum_sr_std", "moving_sr",
+    "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate",
+]
+
+
+def _deep_merge(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _set_path(d: dict, dotted: str, value) -> None:
+    keys = dotted.split(".")
+    for k in keys[:-1]:
+        d = d.setdefault(k, {})
+    d[keys[-1]] = value
+
+
+def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: list[str] | None = None) -> TrainConfig:
+    """Merge a preset and a method (plus ``key.path=value`` overrides) into a validated TrainConfig."""
+    if method not in METHODS:
+        raise ConfigError(f"method: unknown {method!r} (allowed: {', '.join(METHODS)})")
+    if preset not in PRESETS:
+        raise ConfigError(f"preset: unknown {preset!r} (allowed: {', '.join(PRESETS)})")
+    data = yaml.safe_load((CONFIG_DIR / "presets" / f"{preset}.yaml").read_text()) or {}
+    data = _deep_merge(data, yaml.safe_load((CONFIG_DIR / "methods" / f"{method}.yaml").read_text()) or {})
+    data.update(method=method, preset=preset, seed=seed)
+    for item in overrides or []:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r}: expected key.path=value")
+        key, raw = item.split("=", 1)
+        _set_path(data, key.strip(), yaml.safe_load(raw))
+    return validate(TrainConfig, data)
+
+
+# ---------------------------------------------------------------------------- checkpoints
+def _to_torch(obj):
+    """numpy arrays -> tagged tensors, recursively (checkpoints must load with weights_only=True)."""
+    if isinstance(obj, np.ndarray):
+        return {"__ndarray__": torch.from_numpy(np.ascontiguousarray(obj))}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, dict):
+        return {k: _to_torch(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_to_torch(v) for v in obj]
+    return obj
+
+
+def _from_torch(obj):
+    if isinstance(obj, dict):
+        if set(obj) == {"__ndarray__"}:
+            return obj["__ndarray__"].numpy()
+        return {k: _from_torch(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_from_torch(v) for v in obj]
+    return obj
+
+
+def save_checkpoint(path: Path, payload: dict) -> None:
+    """Write atomically: a temporary file in the same folder, fsync, then rename over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "wb") as f:
+        torch.save(payload, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    try:
+        dfd = os.open(path.parent, os.O_RDONLY)
+        os.fsync(dfd)
+        os.close(dfd)
+    except OSError:  # pragma: no cover - not every filesystem allows it
+        pass
+
+
+def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
+    """Load without executing code (``weights_only=True``); refuses files of another format."""
+    data = torch.load(Path(path), map_location=map_location, weights_only=True)
+    if not isinstance(data, dict) or data.get("format") != CKPT_FORMAT:
+        raise ValueError(f"{path}: not an acemsl checkpoint (format {data.get('format') if isinstance(data, dict) else type(data).__name__!r})")
+    return data
+
+
+def build_net(cfg: TrainConfig, stage: StageConfig, env_cfg: EnvConfig):
+    from acemsl.nn import ActorCritic, NetConfig
+
+    n = cfg.net
+    return ActorCritic(NetConfig(
+        image_size=env_cfg.sim.image_size, vector_size=env_cfg.vector_size, hidden_units=n.hidden_units,
+        num_layers=n.num_layers, memory_size=n.memory_size, use_lstm=n.use_lstm, shared_encoder=n.shared_encoder,
+        normalize=n.normalize,
+    ))
+
+
+def stage_env_config(cfg: TrainConfig, stage: StageConfig) -> EnvConfig:
+    data = cfg.env.model_dump()
+    data["sim"]["n_drones"] = stage.n_drones
+    data["observation"] = stage.observation
+    data["epsilon"] = stage.curriculum.epsilon0
+    data["autoreset"] = True
+    return validate(EnvConfig, data)
+
+
+# ---------------------------------------------------------------------------- the trainer
+class Trainer:
+    """Runs one stage: collection, PPO updates, curriculum, metrics and checkpoints."""
+
+    def __init__(self, cfg: TrainConfig, stage: StageConfig, run_dir: Path, stage_index: int, quiet: bool = False):
+        from acemsl.algo.ppo import PPO
+        from acemsl.curriculum import make_curriculum
+        from acemsl.env.cts import CTSVecEnv
+
+        self.cfg, self.stage, self.quiet = cfg, stage, quiet
+        self.dir = Path(run_dir) / stage.name
+        self.ckpt_dir = self.dir / "checkpoints"
+        self.device = "cuda" if cfg.device == "auto" and torch.cuda.is_available() else ("cpu" if cfg.device == "auto" else cfg.device)
+        self.env_cfg = stage_env_config(cfg, stage)
+        seed = int(np.random.SeedSequence([cfg.seed, stage_index]).generate_state(1)[0])
+        torch.manual_seed(seed)
+        self.env = CTSVecEnv(self.env_cfg, seed=seed)
+        self.curriculum = make_curriculum(stage.curriculum, self.env.E)
+        self.curriculum.attach(self.env)
+        self.net = build_net(cfg, stage, self.env_cfg)
+        ppo_cfg = cfg.ppo if stage.max_steps is None else cfg.ppo.model_copy(update={"max_steps": stage.max_steps})
+        self.ppo = PPO(self.net, ppo_cfg, self.device, seed=seed)
+        self.max_steps = ppo_cfg.max_steps
+        self.episodes = 0
+        self.recent: list[bool] = []
+        self.wall = 0.0
+        self.rows = 0
+
+    # -- state
+    def checkpoint_payload(self) -> dict:
+        return {
+            "format": CKPT_FORMAT,
+            "method": self.cfg.method,
+            "stage": self.stage.name,
+            "config": self.cfg.model_dump_json(),
+            "ppo": self.ppo.state_dict(),
+            "ppo_memory": [m.cpu() for m in self.ppo.mem],
+            "env": _to_torch(self.env.get_state()),
+            "curriculum": self.curriculum.state_dict(),
+            "episodes": self.episodes,
+            "recent": list(self.recent),
+            "wall": self.wall,
+            "rows": self.rows,
+            "torch_rng": torch.get_rng_state(),
+        }
+
+    def restore(self, data: dict) -> None:
+        self.ppo.load_state_dict(data["ppo"])
+        obs = self.env.set_state(_from_torch(data["env"]))
+        self.curriculum.load_state_dict(data["curriculum"])
+        self.ppo.obs = obs
+        self.ppo.mem = tuple(m.to(self.device) for m in data["ppo_memory"])
+        self.episodes = int(data["episodes"])
+        self.recent = [bool(x) for x in data["recent"]]
+        self.wall = float(data["wall"])
+        self.rows = int(data["rows"])
+        torch.set_rng_state(data["torch_rng"])
+
+    def latest_checkpoint(self) -> Path | None:
+        files = sorted(self.ckpt_dir.glob("ckpt_*.pt"))
+        return files[-1] if files else None
+
+    def _save(self) -> Path:
+        path = self.ckpt_dir / f"ckpt_{self.ppo.steps:012d}.pt"
+        save_checkpoint(path, self.checkpoint_payload())
+        for old in sorted(self.ckpt_dir.glob("ckpt_*.pt"))[: -self.cfg.keep_checkpoints]:
+            old.unlink()
+        return path
+
+    # -- metrics
+    def _csv_truncate(self) -> None:
+        """On resume, drop rows written after the checkpoint (they will be produced again)."""
+        path = self.dir / "metrics.csv"
+        if not path.exists():
+            return
+        with open(path) as f:
+            rows = list(csv.DictReader(f))[: self.rows]
+        with open(path, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=METRIC_FIELDS)
+            w.writeheader()
+            w.writerows(rows)
+
+    def _write_row(self, row: dict) -> None:
+        path = self.dir / "metrics.csv"
+        new = not path.exists()
+        with open(path, "a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=METRIC_FIELDS)
+            if new:
+                w.writeheader()
+            w.writerow({k: row.get(k, "") for k in METRIC_FIELDS})
+        self.rows += 1
+        if self.tb is not None:
+            for k, v in row.items():
+                if isinstance(v, (int, float)) and k not in ("steps", "stage"):
+                    self.tb.add_scalar(k, v, row["steps"])
+
+    # -- the loop
+    def run(self, resume: bool = False, init_weights: dict | None = None, total_offset: int = 0, progress=None) -> Path:
+        self.dir.mkdir(parents=True, exist_ok=True)
+        ckpt = self.latest_checkpoint() if resume else None
+        if ckpt is not None:
+            self.restore(load_checkpoint(ckpt, self.device))
+            self._csv_truncate()
+        else:
+            if not resume and (self.dir / "metrics.csv").exists():
+                (self.dir / "metrics.csv").unlink()
+            if init_weights is not None:
+                self.net.load_state_dict(init_weights)
+            obs, _ = self.env.reset(seed=int(np.random.SeedSequence([self.cfg.seed, 7]).generate_state(1)[0]))
+            self.ppo.start(self.env, obs)
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.tb = SummaryWriter(str(self.dir / "tb"), purge_step=self.ppo.steps if ckpt else None)
+        except Exception:  # pragma: no cover - tensorboard missing or unwritable
+            self.tb = None
+        blocks, buffered = [], 0
+        ep_returns, ep_lengths, ep_success = [], [], []
+        t_last, steps_last = time.perf_counter(), self.ppo.steps
+        task = progress.add_task(self.stage.name, total=self.max_steps, completed=self.ppo.steps) if progress else None
+        while self.ppo.steps < self.max_steps:
+            block = self.ppo.collect(self.env)
+            blocks.append(block)
+            buffered += block.steps
+            for ep in block.episodes:
+                ep_returns.append(float(np.mean(ep["returns"])))
+                ep_lengths.append(ep["length"])
+                ep_success.append(bool(ep["success"]))
+            if buffered < self.cfg.ppo.buffer_size:
+                continue
+            stats = self.ppo.update(blocks)
+            blocks, buffered = [], 0
+            now = time.perf_counter()
+            self.wall += now - t_last
+            rate = (self.ppo.steps - steps_last) / max(now - t_last, 1e-9)
+            t_last, steps_last = now, self.ppo.steps
+            self.episodes += len(ep_success)
+            self.recent = (self.recent + ep_success)[-100:]
+            cur = self.curriculum
+            cum_sr = cur.success_count / np.maximum(cur.finished_count, 1)
+            row = {
+                "stage": self.stage.name, "steps": self.ppo.steps, "total_steps": total_offset + self.ppo.steps,
+                "updates": self.ppo.updates, "episodes": self.episodes, "wall_s": round(self.wall, 2),
+                "steps_per_s": round(rate, 1),
+                "reward": float(np.mean(ep_returns)) if ep_returns else float("nan"),
+                "episode_length": float(np.mean(ep_lengths)) if ep_lengths else float("nan"),
+                "success": float(np.mean(ep_success)) if ep_success else float("nan"),
+                "tdl_mean": float(np.mean(cur.epsilon)), "tdl_std": float(np.std(cur.epsilon)),
+                "cum_sr_mean": float(np.mean(cum_sr)), "cum_sr_std": float(np.std(cum_sr)),
+                "moving_sr": float(np.mean(self.recent)) if self.recent else float("nan"),
+                **{k: stats[k] for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate")},
+            }
+            ep_returns, ep_lengths, ep_success = [], [], []
+            self._write_row(row)
+            if self.ppo.updates % self.cfg.checkpoint_every == 0:
+                self._save()
+            if progress is not None:
+                progress.update(task, completed=self.ppo.steps,
+                                description=f"{self.stage.name} {rate:5.0f} steps/s SR {row['moving_sr']:.2f} TDL {row['tdl_mean']:.2f}")
+        if not blocks:
+            pass
+        last = self._save()
+        final = self.dir / "final.pt"
+        save_checkpoint(final, {"format": CKPT_FORMAT, "method": self.cfg.method, "stage": self.stage.name,
+                                "config": self.cfg.model_dump_json(), "net": self.net.state_dict(),
+                                "steps": self.ppo.steps, "episodes": self.episodes})
+        if self.tb is not None:
+            self.tb.close()
+        self.env.close()
+        return last
+
+
+def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False) -> Path:
+    """Run every stage of ``cfg`` in ``run_dir``; with ``resume`` skip finished stages and continue
+    the unfinished one from its last checkpoint. Returns the run directory."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    cfg_path = run_dir / "config.yaml"
+    if resume and cfg_path.exists():
+        saved = validate(TrainConfig, yaml.safe_load(cfg_path.read_text()))
+        if saved.model_dump() != cfg.model_dump():
+            raise ConfigError(f"{cfg_path}: --resume with a different configuration; use the saved one or a new run directory")
+    cfg_path.write_text(yaml.safe_dump(json.loads(cfg.model_dump_json()), sort_keys=False))
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+    progress = None
+    if not quiet:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+        progress.start()
+    try:
+        weights: dict[str, dict] = {}
+        offset = 0
+        for i, stage in enumerate(cfg.stages):
+            final = run_dir / stage.name / "final.pt"
+            init = weights.get(stage.init_from) if stage.init_from else None
+            if stage.init_from and init is None:
+                init = load_checkpoint(run_dir / stage.init_from / "final.pt")["net"]
+            if resume and final.exists():
+                data = load_checkpoint(final)
+                weights[stage.name] = data["net"]
+                offset += int(data["steps"])
+                continue
+            trainer = Trainer(cfg, stage, run_dir, i, quiet=quiet)
+            trainer.run(resume=resume, init_weights=init, total_offset=offset, progress=progress)
+            weights[stage.name] = trainer.net.state_dict()
+            offset += trainer.ppo.steps
+    finally:
+        if progress is not None:
+            progress.stop()
+    return run_dir
