@@ -55,11 +55,25 @@ def _deep_merge(a: dict, b: dict) -> dict:
     return out
 
 
-def _set_path(d: dict, dotted: str, value) -> None:
+def _set_path(d, dotted: str, value) -> None:
+    """Set ``a.b.0.c``-style paths (integers index lists, e.g. ``stages.0.curriculum.kind``)."""
     keys = dotted.split(".")
     for k in keys[:-1]:
-        d = d.setdefault(k, {})
-    d[keys[-1]] = value
+        if isinstance(d, list):
+            try:
+                d = d[int(k)]
+            except (ValueError, IndexError):
+                raise ConfigError(f"override {dotted!r}: {k!r} is not an index of a list of {len(d)}") from None
+        else:
+            d = d.setdefault(k, {})
+    last = keys[-1]
+    if isinstance(d, list):
+        try:
+            d[int(last)] = value
+        except (ValueError, IndexError):
+            raise ConfigError(f"override {dotted!r}: {last!r} is not an index of a list of {len(d)}") from None
+    else:
+        d[last] = value
 
 
 def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: list[str] | None = None) -> TrainConfig:

@@ -1,0 +1,67 @@
+"""PPO agent-steps per second (collection + update) for the cpu preset (64x64) and at 224x224.
+
+E = 18 environments, one drone (stage 1 of PPO-AEC). Runs ``--updates`` PPO updates of
+``buffer_size`` agent steps after one warm-up update and reports where the time goes.
+
+Usage: ``.venv/bin/python bench/train.py [--sizes 64 224] [--updates 2] [--separate-critic]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import torch  # noqa: E402
+
+from acemsl.train import Trainer, resolve_config  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", nargs="+", type=int, default=[64, 224])
+    ap.add_argument("--updates", type=int, default=2)
+    ap.add_argument("--envs", type=int, default=18)
+    ap.add_argument("--separate-critic", action="store_true", help="ML-Agents' separate critic instead of the cpu preset's shared encoder")
+    ap.add_argument("--buffer", type=int, default=10240)
+    args = ap.parse_args()
+    torch.set_num_threads(os.cpu_count() or 1)
+    print(f"# bench/train.py: PPO-AEC stage 1, E = {args.envs}, buffer {args.buffer}, {os.cpu_count()} CPUs, "
+          f"torch {torch.__version__}, critic {'separate' if args.separate_critic else 'shared encoder'}")
+    print(f"{'size':>5} {'agent-steps/s':>14} {'collect s':>10} {'update s':>9} {'collect share':>14}")
+    for size in args.sizes:
+        cfg = resolve_config("ppo-aec", "cpu", 0, [f"env.sim.image_size={size}", f"env.sim.n_envs={args.envs}",
+                                                  f"net.shared_encoder={not args.separate_critic}",
+                                                  f"ppo.buffer_size={args.buffer}", "ppo.max_steps=100000000"])
+        import tempfile
+
+        tr = Trainer(cfg, cfg.stages[0], tempfile.mkdtemp(), 0, quiet=True)
+        obs, _ = tr.env.reset(seed=0)
+        tr.ppo.start(tr.env, obs)
+        t_col = t_upd = 0.0
+        steps0 = 0
+        for u in range(args.updates + 1):
+            blocks, buffered = [], 0
+            a = time.perf_counter()
+            while buffered < cfg.ppo.buffer_size:
+                b = tr.ppo.collect(tr.env)
+                blocks.append(b)
+                buffered += b.steps
+            c = time.perf_counter()
+            tr.ppo.update(blocks)
+            d = time.perf_counter()
+            if u == 0:
+                steps0 = tr.ppo.steps
+                continue
+            t_col += c - a
+            t_upd += d - c
+        steps = tr.ppo.steps - steps0
+        total = t_col + t_upd
+        print(f"{size:>5} {steps / total:>14.0f} {t_col:>10.1f} {t_upd:>9.1f} {t_col / total:>13.0%}", flush=True)
+        tr.env.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,167 @@
+"""Training: config resolution, checkpoints, exact resume after kill -9, learning on tasks."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from acemsl.config import ConfigError
+from acemsl.train import METHODS, PRESETS, load_checkpoint, resolve_config, save_checkpoint, train
+
+
+def test_registry_has_every_method_and_preset():
+    assert set(METHODS) >= {"ppo-aec", "ppo-aec-sw", "ppo-no-aec", "td-a3c", "acemsl", "cm3", "direct"}
+    assert set(PRESETS) == {"paper", "cpu", "smoke"}
+    acemsl = resolve_config("acemsl", "paper")
+    assert [s.n_drones for s in acemsl.stages] == [1, 2] and acemsl.stages[1].init_from == "stage1"
+    assert acemsl.env.sim.image_size == 224 and acemsl.env.sim.n_envs == 18 and acemsl.ppo.buffer_size == 10240
+    assert resolve_config("cm3", "cpu").stages[0].curriculum.kind == "fixed"
+    assert resolve_config("cm3", "cpu").stages[0].curriculum.epsilon0 == 0.3
+    assert resolve_config("direct", "cpu").stages[0].n_drones == 2
+    assert resolve_config("td-a3c", "cpu").stages[0].observation == "visual"
+    assert resolve_config("ppo-aec-sw", "cpu").stages[0].curriculum.window == 1000
+
+
+def test_bad_config_values_are_rejected_with_the_field():
+    with pytest.raises(ConfigError, match="method: unknown 'ppo'"):
+        resolve_config("ppo", "cpu")
+    with pytest.raises(ConfigError, match=r"ppo.batch_size.*\[16, 1000000\]"):
+        resolve_config("ppo-aec", "cpu", overrides=["ppo.batch_size=1"])
+    with pytest.raises(ConfigError, match="stages.0.curriculum.kind"):
+        resolve_config("ppo-aec", "cpu", overrides=["stages.0.curriculum.kind=magic"])
+    with pytest.raises(ConfigError, match="not an index"):
+        resolve_config("ppo-aec", "cpu", overrides=["stages.5.n_drones=2"])
+
+
+def test_checkpoints_are_atomic_and_load_without_code(tmp_path):
+    path = tmp_path / "c.pt"
+    save_checkpoint(path, {"format": "acemsl-checkpoint-1", "x": torch.ones(3)})
+    assert load_checkpoint(path)["x"].sum() == 3
+    assert not list(tmp_path.glob(".*tmp*"))
+    torch.save({"format": "something-else"}, tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="not an acemsl checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+
+    class Evil:
+        def __reduce__(self):
+            return (os.system, ("echo pwned",))
+
+    torch.save({"format": "acemsl-checkpoint-1", "evil": Evil()}, tmp_path / "evil.pt")
+    with pytest.raises(Exception, match="(?i)weights_only|unpickl"):
+        load_checkpoint(tmp_path / "evil.pt")
+
+
+SMOKE = ["ppo.max_steps=512", "ppo.buffer_size=128", "env.t_max=30"]
+
+
+def _weights(run: Path, stage: str) -> dict:
+    return load_checkpoint(run / stage / "final.pt")["net"]
+
+
+def _rows(run: Path, stage: str) -> list[list[str]]:
+    import csv
+
+    with open(run / stage / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    return [[r[k] for k in r if k not in ("wall_s", "steps_per_s")] for r in rows]
+
+
+def test_two_stage_run_and_kill_minus_9_resume_match_an_uninterrupted_run(tmp_path):
+    cfg = resolve_config("acemsl", "smoke", seed=3, overrides=SMOKE)
+    ref = train(cfg, tmp_path / "ref", quiet=True)
+    w1, w2 = _weights(ref, "stage1"), _weights(ref, "stage2")
+    # stage 2 started from stage 1's weights and moved on from them
+    assert any(not torch.equal(w1[k], w2[k]) for k in w1)
+    assert len(list((ref / "stage1" / "checkpoints").glob("ckpt_*.pt"))) == 4
+    # the interrupted run: kill -9 once stage 2 has written its second checkpoint
+    run = tmp_path / "killed"
+    args = [sys.executable, "-m", "acemsl.cli", "train", "--method", "acemsl", "--preset", "smoke", "--seed", "3",
+            "--run-dir", str(run), "--quiet"] + [a for o in SMOKE for a in ("--set", o)]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((run / "stage2" / "checkpoints").glob("ckpt_*.pt"))) < 2:
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    killed = proc.poll() is None
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert killed, "the run finished before it could be killed; make it longer"
+    assert not (run / "stage2" / "final.pt").exists()
+    train(cfg, run, resume=True, quiet=True)
+    for k, v in _weights(ref, "stage2").items():
+        assert torch.equal(v, _weights(run, "stage2")[k]), k
+    assert _rows(ref, "stage2") == _rows(run, "stage2")
+    assert _rows(ref, "stage1") == _rows(run, "stage1")
+
+
+def test_resume_refuses_a_different_config(tmp_path):
+    cfg = resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=128", "ppo.buffer_size=128"])
+    train(cfg, tmp_path, quiet=True)
+    other = resolve_config("ppo-aec", "smoke", seed=9, overrides=["ppo.max_steps=128", "ppo.buffer_size=128"])
+    with pytest.raises(ConfigError, match="different configuration"):
+        train(other, tmp_path, resume=True, quiet=True)
+
+
+def test_plot_draws_the_four_panels(tmp_path):
+    from acemsl.plot import plot_runs
+
+    cfg = resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=384", "ppo.buffer_size=128"])
+    train(cfg, tmp_path / "r", quiet=True)
+    out = plot_runs([tmp_path / "r", tmp_path / "r"], tmp_path / "c.png")
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(out)
+    assert img.shape[0] > 400 and img.std() > 0.05
+
+
+def test_ppo_lstm_learns_a_task_that_needs_memory():
+    """A cue shown only at the first step decides the reward three steps later: without memory
+    the success rate stays near 0.5; PPO + LSTM must exceed 0.9."""
+    from acemsl.algo.ppo import PPO
+    from acemsl.algo.toy import MemoryCueEnv
+    from acemsl.config import PPOConfig
+    from acemsl.nn import ActorCritic, NetConfig
+
+    torch.manual_seed(0)
+    env = MemoryCueEnv(n_envs=32, delay=3)
+    net = ActorCritic(NetConfig(image_size=36, vector_size=2, hidden_units=64, memory_size=64, shared_encoder=True))
+    ppo = PPO(net, PPOConfig(batch_size=256, buffer_size=1024, learning_rate=1e-3, time_horizon=32, sequence_length=16,
+                             max_steps=30000, beta=0.001), seed=0)
+    obs, _ = env.reset(seed=0)
+    ppo.start(env, obs)
+    blocks, history = [], []
+    while ppo.steps < 14000:
+        b = ppo.collect(env)
+        blocks.append(b)
+        history += [e["success"] for e in b.episodes]
+        if sum(x.steps for x in blocks) >= 1024:
+            ppo.update(blocks)
+            blocks = []
+    assert np.mean(history[:200]) < 0.65
+    assert np.mean(history[-300:]) > 0.9
+
+
+def test_ppo_learns_to_reach_a_visible_target_on_a_small_cts(tmp_path):
+    """Target always in plain view (epsilon = 0), 36x36 images, 10 s episodes: an untrained policy
+    almost never reaches it; after 32k agent steps the success rate must be clearly higher."""
+    cfg = resolve_config("ppo-no-aec", "smoke", seed=0, overrides=[
+        "env.sim.n_envs=16", "env.t_max=100", "stages.0.curriculum.epsilon0=0.0", "ppo.max_steps=32768",
+        "ppo.buffer_size=2048", "ppo.batch_size=512", "ppo.num_epoch=3", "ppo.time_horizon=64",
+        "net.hidden_units=64", "net.memory_size=64"])
+    run = train(cfg, tmp_path / "run", quiet=True)
+    import csv
+
+    with open(run / "stage1" / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    success = [float(r["success"]) if r["success"] not in ("", "nan") else 0.0 for r in rows]
+    assert np.mean(success[:2]) < 0.1
+    assert np.mean(success[-3:]) > 0.3
