@@ -60,6 +60,16 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from acemsl.export import export_onnx, load_policy_net, resolve_model_path
+
+    src = resolve_model_path(args.model)
+    out = export_onnx(load_policy_net(src), args.out, deterministic=args.deterministic,
+                      extra_deterministic_output=args.extra_deterministic_output)
+    print(f"{src} -> {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="acemsl", description="Visual drone swarms that search for a hidden target (ACEMSL).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -96,6 +106,13 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--stage", default=None, help="stage to plot (default: the last stage of each run)")
     pl.add_argument("--labels", nargs="*", default=None)
     pl.set_defaults(func=cmd_plot)
+    ex = sub.add_parser("export", help="export a trained policy to ONNX with ML-Agents' interface")
+    ex.add_argument("model", help="run directory or checkpoint file")
+    ex.add_argument("--out", required=True)
+    ex.add_argument("--deterministic", action="store_true", help="output the clipped mean instead of a sample")
+    ex.add_argument("--extra-deterministic-output", action="store_true",
+                    help="add ML-Agents 2.x's deterministic_continuous_actions output (six outputs)")
+    ex.set_defaults(func=cmd_export)
     return p
 
 

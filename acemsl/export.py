@@ -1,0 +1,197 @@
+"""ONNX export with ML-Agents' interface, so scripts written for ML-Agents models run ours unchanged.
+
+Inputs (in this order): ``obs_0`` [B, 3, H, W] float in [0, 1] (the camera), ``obs_1`` [B, V]
+(the vector observation, V = 14 or 17; absent for visual-only models), ``recurrent_in``
+[B, 1, memory_size]. Outputs (in this order): ``version_number`` (= [3]), ``memory_size``
+(= [256]), ``continuous_actions`` [B, 4], ``continuous_action_output_shape`` (= [4]),
+``recurrent_out`` [B, 1, memory_size]. The batch axis is dynamic. The memory is the policy's
+LSTM state cat(h, c) (ML-Agents 0.27: ``recurrent_in[..., :128]`` is h, the rest c).
+
+The vector-observation normalisation is baked into the graph. ``continuous_actions`` is, as in
+ML-Agents, a *sample* mu + randn * sigma clipped as ``clamp(x, -3, 3) / 3``; with
+``deterministic=True`` it is the clipped mean instead. ML-Agents 2.x's extra
+``deterministic_continuous_actions`` output is opt-in (``extra_deterministic_output``) because
+it breaks scripts that unpack exactly five outputs.
+
+:func:`OnnxPolicy` validates a model file against what the caller will feed it before use.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from acemsl.nn import ActorCritic
+
+__all__ = ["PolicyExport", "export_onnx", "OnnxPolicy", "load_policy_net"]
+
+MLAGENTS_VERSION = 3
+
+
+class PolicyExport(nn.Module):
+    """The policy half of an :class:`ActorCritic`, one decision step, ML-Agents' signature."""
+
+    def __init__(self, net: ActorCritic, deterministic: bool = False, extra_deterministic_output: bool = False):
+        super().__init__()
+        self.net = net
+        self.deterministic = deterministic
+        self.extra = extra_deterministic_output
+        self.h = net.cfg.lstm_hidden
+        self.register_buffer("version_number", torch.tensor([float(MLAGENTS_VERSION)]))
+        self.register_buffer("memory_size_out", torch.tensor([float(net.cfg.memory_size)]))
+        self.register_buffer("action_shape", torch.tensor([float(net.cfg.action_dim)]))
+
+    def forward(self, obs_0, *rest):
+        net = self.net
+        if net.cfg.vector_size:
+            obs_1, recurrent_in = rest
+            vec = net._vec(obs_1[None])
+        else:
+            (recurrent_in,) = rest
+            vec = None
+        h = recurrent_in[:, 0, : self.h]
+        c = recurrent_in[:, 0, self.h:]
+        enc = net.pi_encoder(obs_0)[None]
+        feat, (h2, c2) = net.pi(enc, vec, (h, c))
+        mu = net.mu(feat[0])
+        mean_action = torch.clamp(mu, -3.0, 3.0) / 3.0
+        if self.deterministic:
+            action = mean_action
+        else:
+            action = torch.clamp(mu + torch.randn_like(mu) * net.log_std.exp(), -3.0, 3.0) / 3.0
+        memory = torch.cat([h2, c2], -1)[:, None]
+        out = [self.version_number, self.memory_size_out, action, self.action_shape]
+        if self.extra:
+            out.append(mean_action)
+        out.append(memory)
+        return tuple(out)
+
+
+def export_onnx(net: ActorCritic, out: str | Path, deterministic: bool = False, extra_deterministic_output: bool = False,
+                opset: int = 17) -> Path:
+    """Write ``net``'s policy as ONNX with ML-Agents' names; checks the file with ``onnx.checker``."""
+    import onnx
+
+    if not net.cfg.use_lstm:
+        raise ValueError("export needs a recurrent policy (use_lstm=True): ML-Agents' interface has recurrent_in")
+    net = net.eval().cpu()
+    wrapper = PolicyExport(net, deterministic, extra_deterministic_output).eval()
+    s, v, m = net.cfg.image_size, net.cfg.vector_size, net.cfg.memory_size
+    args = [torch.zeros(1, 3, s, s)]
+    inputs = ["obs_0"]
+    if v:
+        args.append(torch.zeros(1, v))
+        inputs.append("obs_1")
+    args.append(torch.zeros(1, 1, m))
+    inputs.append("recurrent_in")
+    outputs = ["version_number", "memory_size", "continuous_actions", "continuous_action_output_shape"]
+    if extra_deterministic_output:
+        outputs.append("deterministic_continuous_actions")
+    outputs.append("recurrent_out")
+    dyn = {name: {0: "batch"} for name in inputs}
+    dyn.update({"continuous_actions": {0: "batch"}, "recurrent_out": {0: "batch"}})
+    if extra_deterministic_output:
+        dyn["deterministic_continuous_actions"] = {0: "batch"}
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    with torch.no_grad():
+        torch.onnx.export(wrapper, tuple(args), str(tmp), input_names=inputs, output_names=outputs,
+                          dynamic_axes=dyn, opset_version=opset, dynamo=False, do_constant_folding=True)
+    model = onnx.load(str(tmp))
+    onnx.checker.check_model(model)
+    tmp.replace(out)
+    return out
+
+
+def resolve_model_path(path: str | Path) -> Path:
+    """A checkpoint file, or a run directory (its last finished stage's ``final.pt``, else the
+    newest checkpoint of its last stage with any)."""
+    import yaml
+
+    path = Path(path)
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise FileNotFoundError(f"{path}: no such checkpoint or run directory")
+    order = []
+    if (path / "config.yaml").exists():
+        order = [s["name"] for s in (yaml.safe_load((path / "config.yaml").read_text()) or {}).get("stages", [])]
+    order = order or sorted(p.name for p in path.iterdir() if p.is_dir())
+    for name in reversed(order):
+        if (path / name / "final.pt").exists():
+            return path / name / "final.pt"
+        ckpts = sorted((path / name / "checkpoints").glob("ckpt_*.pt"))
+        if ckpts:
+            return ckpts[-1]
+    raise FileNotFoundError(f"{path}: no final.pt or checkpoint in any stage {order}")
+
+
+def load_policy_net(path: str | Path) -> ActorCritic:
+    """The :class:`ActorCritic` of a checkpoint, ``final.pt`` or run directory (``weights_only=True``)."""
+    import json
+
+    from acemsl.config import TrainConfig, validate
+    from acemsl.train import build_net, load_checkpoint, stage_env_config
+
+    data = load_checkpoint(resolve_model_path(path))
+    cfg = validate(TrainConfig, json.loads(data["config"]))
+    stage = next(s for s in cfg.stages if s.name == data["stage"])
+    net = build_net(cfg, stage, stage_env_config(cfg, stage))
+    net.load_state_dict(data["net"] if "net" in data else data["ppo"]["net"])
+    return net.eval()
+
+
+class OnnxPolicy:
+    """An ML-Agents-style ONNX policy run with onnxruntime, validated before use.
+
+    ``OnnxPolicy(path, image_size=64, vector_size=17)`` raises ``ValueError`` naming the input
+    when the model's inputs do not match what the caller will feed it.
+    """
+
+    def __init__(self, path: str | Path, image_size: int | None = None, vector_size: int | None = None):
+        import onnxruntime as ort
+
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FileNotFoundError(f"{self.path}: no such ONNX model")
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = 1
+        self.session = ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
+        ins = {i.name: i for i in self.session.get_inputs()}
+        outs = [o.name for o in self.session.get_outputs()]
+        for name in ("obs_0", "recurrent_in"):
+            if name not in ins:
+                raise ValueError(f"{self.path}: input {name!r} missing (inputs: {list(ins)}); not an ML-Agents-style model")
+        if "continuous_actions" not in outs or "recurrent_out" not in outs:
+            raise ValueError(f"{self.path}: outputs {outs} lack continuous_actions/recurrent_out")
+        shp = ins["obs_0"].shape
+        if len(shp) != 4 or shp[1] != 3 or not isinstance(shp[2], int) or shp[2] != shp[3]:
+            raise ValueError(f"{self.path}: obs_0 must be [batch, 3, H, H], got {shp}")
+        self.image_size = int(shp[2])
+        self.vector_size = int(ins["obs_1"].shape[1]) if "obs_1" in ins else 0
+        self.memory_size = int(ins["recurrent_in"].shape[2])
+        if image_size is not None and image_size != self.image_size:
+            raise ValueError(f"{self.path}: obs_0 expects {self.image_size}x{self.image_size} images, caller gives {image_size}x{image_size}")
+        if vector_size is not None and vector_size != self.vector_size:
+            raise ValueError(f"{self.path}: obs_1 expects {self.vector_size} floats, caller gives {vector_size}")
+        self._out_index = {n: i for i, n in enumerate(outs)}
+
+    def initial_memory(self, batch: int = 1) -> np.ndarray:
+        return np.zeros((batch, 1, self.memory_size), np.float32)
+
+    def __call__(self, image: np.ndarray, vector: np.ndarray | None, memory: np.ndarray):
+        """image [B, 3, H, W] float in [0, 1] (or uint8), vector [B, V] -> (actions [B, 4], memory)."""
+        img = image.astype(np.float32) / 255.0 if image.dtype == np.uint8 else image.astype(np.float32, copy=False)
+        if img.ndim != 4 or img.shape[1:] != (3, self.image_size, self.image_size):
+            raise ValueError(f"image must be [B, 3, {self.image_size}, {self.image_size}], got {img.shape}")
+        feed = {"obs_0": img, "recurrent_in": memory.astype(np.float32, copy=False)}
+        if self.vector_size:
+            if vector is None or vector.shape[-1] != self.vector_size:
+                raise ValueError(f"vector must be [B, {self.vector_size}], got {None if vector is None else vector.shape}")
+            feed["obs_1"] = vector.astype(np.float32, copy=False)
+        res = self.session.run(None, feed)
+        return res[self._out_index["continuous_actions"]], res[self._out_index["recurrent_out"]]
