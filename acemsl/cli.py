@@ -70,6 +70,21 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_eval(args: argparse.Namespace) -> int:
+    import time
+
+    from acemsl.evaluate import evaluate_grid, markdown_tables, write_tables
+
+    t0 = time.perf_counter()
+    cells = evaluate_grid(args.model, args.tdl, args.drones, args.room, args.episodes, args.seed,
+                          args.deterministic, args.envs, args.t_max, quiet=args.quiet)
+    name = Path(args.model).stem if Path(args.model).suffix else Path(args.model).name
+    paths = write_tables(cells, args.out, name)
+    print(markdown_tables(cells, name))
+    print(f"wrote {', '.join(str(p) for p in paths.values())} in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="acemsl", description="Visual drone swarms that search for a hidden target (ACEMSL).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -113,6 +128,19 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--extra-deterministic-output", action="store_true",
                     help="add ML-Agents 2.x's deterministic_continuous_actions output (six outputs)")
     ex.set_defaults(func=cmd_export)
+    ev = sub.add_parser("eval", help="success rate and time to reach tables (checkpoint, run directory or ONNX)")
+    ev.add_argument("model")
+    ev.add_argument("--tdl", nargs="+", type=float, default=[0.3, 0.5, 0.7, 0.9])
+    ev.add_argument("--episodes", type=int, default=500)
+    ev.add_argument("--drones", nargs="+", type=int, default=[1])
+    ev.add_argument("--room", nargs="+", type=_room, default=["5x5x3"])
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--deterministic", action="store_true", help="mean actions (default: sampled, as the authors' ONNX)")
+    ev.add_argument("--envs", type=int, default=16, help="environments run in parallel")
+    ev.add_argument("--t-max", type=int, default=None, help="episode limit (default: the model's training value)")
+    ev.add_argument("--out", default="out/eval")
+    ev.add_argument("--quiet", action="store_true")
+    ev.set_defaults(func=cmd_eval)
     return p
 
 

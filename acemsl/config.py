@@ -27,6 +27,7 @@ __all__ = [
     "PPOConfig",
     "NetworkConfig",
     "StageConfig",
+    "SACTrainConfig",
     "TrainConfig",
     "VelocityConfig",
     "QuadrotorConfig",
@@ -278,6 +279,23 @@ class PPOConfig(_Strict):
         return self
 
 
+class SACTrainConfig(_Strict):
+    """SAC baseline (SAC-AEC), the paper's SAC column of Table ppo-param where it gives values."""
+
+    learning_rate: float = Field(3e-4, gt=0.0, le=1.0, json_schema_extra={"allowed": "(0, 1]"})
+    gamma: float = Field(0.99, **_range(0.0, 1.0))
+    tau: float = Field(0.005, **_range(0.0, 1.0))
+    batch_size: int = Field(128, **_range(1, 100_000))
+    buffer_size: int = Field(1000, **_range(1, 10_000_000))
+    steps_per_update: float = Field(10.0, gt=0.0, le=1000.0, json_schema_extra={"allowed": "(0, 1000]"})
+    init_entcoef: float = Field(0.5, gt=0.0, le=10.0, json_schema_extra={"allowed": "(0, 10]"})
+    warmup_steps: int = Field(256, **_range(0, 10_000_000))
+    hidden_units: int = Field(256, **_range(8, 4096))
+    time_horizon: int = Field(128, **_range(1, 100_000))
+    max_steps: int = Field(3_000_000, **_range(1, 10**12))
+    log_every: int = Field(10240, **_range(1, 10**9))  # agent steps between metric rows / checkpoints
+
+
 class StageConfig(_Strict):
     """One stage of a method (paper "Stage 1" / "Stage 2")."""
 
@@ -286,7 +304,7 @@ class StageConfig(_Strict):
     init_from: str | None = None  # name of an earlier stage whose final weights initialise this one
     curriculum: CurriculumConfig = CurriculumConfig()
     observation: Literal["full", "visual"] = "full"
-    algo: Literal["ppo"] = "ppo"
+    algo: Literal["ppo", "sac"] = "ppo"
     max_steps: int | None = Field(None, ge=1, json_schema_extra={"allowed": ">= 1"})
 
 
@@ -299,11 +317,15 @@ class TrainConfig(_Strict):
     env: EnvConfig = EnvConfig()
     net: NetworkConfig = NetworkConfig()
     ppo: PPOConfig = PPOConfig()
+    sac: SACTrainConfig = SACTrainConfig()
     stages: list[StageConfig]
     checkpoint_every: int = Field(1, **_range(1, 10_000))  # updates between checkpoints
     keep_checkpoints: int = Field(10, **_range(1, 1000))
     device: Literal["auto", "cpu", "cuda"] = "auto"
     torch_threads: int = Field(0, **_range(0, 256))  # 0: one per core
+    # torch threads while collecting: 1 avoids OpenMP and Mesa's render threads fighting for the
+    # cores (measured: collection 15 % faster, small-batch inference up to 5x faster); 0 = same as updates
+    collect_threads: int = Field(1, **_range(0, 256))
 
     @model_validator(mode="after")
     def _stages(self) -> "TrainConfig":

@@ -75,6 +75,8 @@ def export_onnx(net: ActorCritic, out: str | Path, deterministic: bool = False, 
     """Write ``net``'s policy as ONNX with ML-Agents' names; checks the file with ``onnx.checker``."""
     import onnx
 
+    if not hasattr(net, "pi_encoder"):
+        raise ValueError("ONNX export supports the PPO policies (recurrent, ML-Agents' interface); SAC-AEC is feed-forward")
     if not net.cfg.use_lstm:
         raise ValueError("export needs a recurrent policy (use_lstm=True): ML-Agents' interface has recurrent_in")
     net = net.eval().cpu()
@@ -140,8 +142,18 @@ def load_policy_net(path: str | Path) -> ActorCritic:
     data = load_checkpoint(resolve_model_path(path))
     cfg = validate(TrainConfig, json.loads(data["config"]))
     stage = next(s for s in cfg.stages if s.name == data["stage"])
-    net = build_net(cfg, stage, stage_env_config(cfg, stage))
-    net.load_state_dict(data["net"] if "net" in data else data["ppo"]["net"])
+    env_cfg = stage_env_config(cfg, stage)
+    state = data["net"] if "net" in data else data["ppo"]["net"]
+    if stage.algo == "sac":
+        from acemsl.algo.sac import SACConfig, SACNet
+
+        sac_cfg = SACConfig(**cfg.sac.model_dump(exclude={"log_every"}))
+        net = SACNet.from_config(sac_cfg, env_cfg.sim.image_size, env_cfg.vector_size, normalize=cfg.net.normalize)
+        net.load_state_dict(state)
+        net.image_size, net.vector_size = env_cfg.sim.image_size, env_cfg.vector_size
+        return net.eval()
+    net = build_net(cfg, stage, env_cfg)
+    net.load_state_dict(state)
     return net.eval()
 
 
@@ -152,15 +164,26 @@ class OnnxPolicy:
     when the model's inputs do not match what the caller will feed it.
     """
 
-    def __init__(self, path: str | Path, image_size: int | None = None, vector_size: int | None = None):
+    def __init__(self, path: str | Path, image_size: int | None = None, vector_size: int | None = None,
+                 seed: int | None = None, threads: int = 1):
+        import onnx
         import onnxruntime as ort
 
         self.path = Path(path)
         if not self.path.is_file():
             raise FileNotFoundError(f"{self.path}: no such ONNX model")
         so = ort.SessionOptions()
-        so.intra_op_num_threads = 1
-        self.session = ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
+        so.intra_op_num_threads = threads
+        model: bytes | str = str(self.path)
+        if seed is not None:  # seed the sampling nodes so that stochastic runs are reproducible
+            proto = onnx.load(str(self.path))
+            for i, node in enumerate(n for n in proto.graph.node if n.op_type in ("RandomNormalLike", "RandomNormal")):
+                for a in list(node.attribute):
+                    if a.name == "seed":
+                        node.attribute.remove(a)
+                node.attribute.append(onnx.helper.make_attribute("seed", float(seed + i)))
+            model = proto.SerializeToString()
+        self.session = ort.InferenceSession(model, so, providers=["CPUExecutionProvider"])
         ins = {i.name: i for i in self.session.get_inputs()}
         outs = [o.name for o in self.session.get_outputs()]
         for name in ("obs_0", "recurrent_in"):

@@ -182,10 +182,23 @@ class Trainer:
         self.env = CTSVecEnv(self.env_cfg, seed=seed)
         self.curriculum = make_curriculum(stage.curriculum, self.env.E)
         self.curriculum.attach(self.env)
-        self.net = build_net(cfg, stage, self.env_cfg)
-        ppo_cfg = cfg.ppo if stage.max_steps is None else cfg.ppo.model_copy(update={"max_steps": stage.max_steps})
-        self.ppo = PPO(self.net, ppo_cfg, self.device, seed=seed)
-        self.max_steps = ppo_cfg.max_steps
+        if stage.algo == "sac":
+            from acemsl.algo.sac import SAC, SACConfig, SACNet
+
+            sac_cfg = SACConfig(**cfg.sac.model_dump(exclude={"log_every"}))
+            if stage.max_steps is not None:
+                sac_cfg = SACConfig(**{**sac_cfg.__dict__, "max_steps": stage.max_steps})
+            self.net = SACNet.from_config(sac_cfg, self.env_cfg.sim.image_size, self.env_cfg.vector_size,
+                                          normalize=cfg.net.normalize)
+            self.ppo = SAC(self.net, sac_cfg, self.device, seed=seed)  # same driver interface as PPO
+            self.max_steps = sac_cfg.max_steps
+            self.report_every = cfg.sac.log_every
+        else:
+            self.net = build_net(cfg, stage, self.env_cfg)
+            ppo_cfg = cfg.ppo if stage.max_steps is None else cfg.ppo.model_copy(update={"max_steps": stage.max_steps})
+            self.ppo = PPO(self.net, ppo_cfg, self.device, seed=seed)
+            self.max_steps = ppo_cfg.max_steps
+            self.report_every = cfg.ppo.buffer_size
         self.episodes = 0
         self.recent: list[bool] = []
         self.wall = 0.0
@@ -283,15 +296,19 @@ class Trainer:
         ep_returns, ep_lengths, ep_success = [], [], []
         t_last, steps_last = time.perf_counter(), self.ppo.steps
         task = progress.add_task(self.stage.name, total=self.max_steps, completed=self.ppo.steps) if progress else None
+        n_threads = torch.get_num_threads()
         while self.ppo.steps < self.max_steps:
+            if self.cfg.collect_threads:
+                torch.set_num_threads(self.cfg.collect_threads)
             block = self.ppo.collect(self.env)
+            torch.set_num_threads(n_threads)
             blocks.append(block)
             buffered += block.steps
             for ep in block.episodes:
                 ep_returns.append(float(np.mean(ep["returns"])))
                 ep_lengths.append(ep["length"])
                 ep_success.append(bool(ep["success"]))
-            if buffered < self.cfg.ppo.buffer_size:
+            if buffered < self.report_every:
                 continue
             stats = self.ppo.update(blocks)
             blocks, buffered = [], 0
@@ -317,7 +334,7 @@ class Trainer:
             }
             ep_returns, ep_lengths, ep_success = [], [], []
             self._write_row(row)
-            if self.ppo.updates % self.cfg.checkpoint_every == 0:
+            if self.rows % self.cfg.checkpoint_every == 0:
                 self._save()
             if progress is not None:
                 progress.update(task, completed=self.ppo.steps,

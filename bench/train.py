@@ -26,6 +26,7 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=18)
     ap.add_argument("--separate-critic", action="store_true", help="ML-Agents' separate critic instead of the cpu preset's shared encoder")
     ap.add_argument("--buffer", type=int, default=10240)
+    ap.add_argument("--collect-threads", type=int, default=None, help="torch threads while collecting (default: as updates)")
     args = ap.parse_args()
     torch.set_num_threads(os.cpu_count() or 1)
     print(f"# bench/train.py: PPO-AEC stage 1, E = {args.envs}, buffer {args.buffer}, {os.cpu_count()} CPUs, "
@@ -45,10 +46,14 @@ def main() -> None:
         for u in range(args.updates + 1):
             blocks, buffered = [], 0
             a = time.perf_counter()
+            n_threads = torch.get_num_threads()
+            if args.collect_threads:
+                torch.set_num_threads(args.collect_threads)
             while buffered < cfg.ppo.buffer_size:
                 b = tr.ppo.collect(tr.env)
                 blocks.append(b)
                 buffered += b.steps
+            torch.set_num_threads(n_threads)
             c = time.perf_counter()
             tr.ppo.update(blocks)
             d = time.perf_counter()

@@ -18,7 +18,7 @@ from acemsl.train import METHODS, PRESETS, load_checkpoint, resolve_config, save
 
 
 def test_registry_has_every_method_and_preset():
-    assert set(METHODS) >= {"ppo-aec", "ppo-aec-sw", "ppo-no-aec", "td-a3c", "acemsl", "cm3", "direct"}
+    assert set(METHODS) == {"ppo-aec", "ppo-aec-sw", "ppo-no-aec", "td-a3c", "sac-aec", "acemsl", "cm3", "direct"}
     assert set(PRESETS) == {"paper", "cpu", "smoke"}
     acemsl = resolve_config("acemsl", "paper")
     assert [s.n_drones for s in acemsl.stages] == [1, 2] and acemsl.stages[1].init_from == "stage1"
@@ -165,3 +165,17 @@ def test_ppo_learns_to_reach_a_visible_target_on_a_small_cts(tmp_path):
     success = [float(r["success"]) if r["success"] not in ("", "nan") else 0.0 for r in rows]
     assert np.mean(success[:2]) < 0.1
     assert np.mean(success[-3:]) > 0.3
+
+
+def test_sac_aec_trains_through_the_same_pipeline(tmp_path):
+    cfg = resolve_config("sac-aec", "smoke", overrides=["sac.max_steps=300", "sac.log_every=100", "sac.hidden_units=32",
+                                                        "sac.warmup_steps=64"])
+    run = train(cfg, tmp_path / "sac", quiet=True)
+    ck = load_checkpoint(run / "stage1" / "final.pt")
+    assert ck["steps"] >= 300 and "log_entcoef" in ck["net"]
+    rows = _rows(run, "stage1")
+    assert len(rows) >= 3
+    from acemsl.evaluate import evaluate_cell, load_eval_policy
+
+    res = evaluate_cell(load_eval_policy(run), 0.3, 1, "5x5x3", episodes=2, seed=0, n_envs=2, t_max=10)
+    assert res.episodes == 2

@@ -205,9 +205,10 @@ class SAC:
             if self.net.normalizer is not None:
                 self.net.normalizer.update(torch.from_numpy(new["vector"]).to(self.device))
             steps += idx.size
-            self.steps += idx.size
-            if self.size >= min(self.cfg.warmup_steps, self.cfg.buffer_size):
-                self.credit += idx.size / self.cfg.steps_per_update
+            prev, self.steps = self.steps, self.steps + idx.size
+            warm = min(self.cfg.warmup_steps, self.cfg.buffer_size)  # credit only for steps beyond the warm-up
+            if self.steps > warm:
+                self.credit += (self.steps - max(prev, warm)) / self.cfg.steps_per_update
                 while self.credit >= 1.0:
                     self.credit -= 1.0
                     for k, v in self._learn().items():

@@ -1,0 +1,274 @@
+"""Success rate and time to reach (paper "Validation" and "Testing", Tables performance and tests).
+
+For every cell (task difficulty level epsilon, swarm size N, room) a batch of environments runs
+exactly ``episodes`` episodes of the policy with a fixed epsilon (no curriculum). Each
+environment gets a fixed quota of episodes, so short (successful) episodes are not
+over-represented. Reported per cell: success rate (%) with its 95 % Wilson score interval, and
+time to reach (mean +- std, decision steps and seconds) over the successful episodes, plus crash
+counts.
+
+Policies: a checkpoint / run directory (PyTorch) or an exported ONNX file (onnxruntime); both go
+through ML-Agents' interface (``obs_0``, ``obs_1``, ``recurrent_in``), so they give the same
+numbers up to float tolerance. Actions are *stochastic* by default (the authors' deployed ONNX
+model samples) or the mean with ``deterministic``; fixed seeds make two runs agree.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from acemsl.config import EnvConfig, validate
+
+__all__ = ["wilson_interval", "CellResult", "TorchPolicy", "load_eval_policy", "evaluate_cell", "evaluate_grid",
+           "write_tables"]
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion (as fractions in [0, 1])."""
+    if n <= 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@dataclass
+class CellResult:
+    tdl: float
+    drones: int
+    room: str
+    episodes: int
+    successes: int
+    sr: float  # percent
+    sr_low: float
+    sr_high: float
+    ttr_steps_mean: float | None
+    ttr_steps_std: float | None
+    ttr_seconds_mean: float | None
+    ttr_seconds_std: float | None
+    crashes_per_episode: float
+    mode: str
+
+
+class TorchPolicy:
+    """A checkpoint's policy through the export wrapper (so it matches the ONNX file exactly)."""
+
+    def __init__(self, path, deterministic: bool = False, seed: int = 0):
+        from acemsl.export import PolicyExport, load_policy_net
+
+        net = load_policy_net(path)
+        self.module = PolicyExport(net, deterministic=deterministic).eval()
+        self.image_size = net.cfg.image_size
+        self.vector_size = net.cfg.vector_size
+        self.memory_size = net.cfg.memory_size
+        self.seed = seed
+
+    def initial_memory(self, batch: int) -> np.ndarray:
+        return np.zeros((batch, 1, self.memory_size), np.float32)
+
+    @torch.no_grad()
+    def __call__(self, image, vector, memory):
+        img = torch.from_numpy(image).float() / 255.0 if image.dtype == np.uint8 else torch.from_numpy(image)
+        args = [img] + ([torch.from_numpy(vector)] if self.vector_size else []) + [torch.from_numpy(memory)]
+        out = self.module(*args)
+        return out[2].numpy(), out[-1].numpy()
+
+
+class SACPolicy:
+    """A SAC-AEC checkpoint's feed-forward tanh-Gaussian actor (no memory: a [B, 1, 0] dummy)."""
+
+    def __init__(self, net, deterministic: bool = False, seed: int = 0):
+        self.net = net.eval()
+        self.deterministic = deterministic
+        self.image_size = net.image_size
+        self.vector_size = net.vector_size
+        self.memory_size = 0
+        self.gen = torch.Generator().manual_seed(seed)
+
+    def initial_memory(self, batch: int) -> np.ndarray:
+        return np.zeros((batch, 1, 0), np.float32)
+
+    @torch.no_grad()
+    def __call__(self, image, vector, memory):
+        img = torch.from_numpy(np.ascontiguousarray(image))
+        vec = torch.from_numpy(vector) if self.vector_size else torch.zeros(len(img), 0)
+        mu, log_std = self.net.policy(img, vec)
+        if self.deterministic:
+            return torch.tanh(mu).numpy(), memory
+        return torch.tanh(mu + log_std.exp() * torch.randn(mu.shape, generator=self.gen)).numpy(), memory
+
+
+def load_eval_policy(model: str | Path, deterministic: bool = False, seed: int = 0):
+    """``.onnx`` -> OnnxPolicy (a sampling model is seeded; ``deterministic`` needs a mean export),
+    anything else -> TorchPolicy."""
+    path = Path(model)
+    if path.suffix == ".onnx":
+        from acemsl.export import OnnxPolicy
+
+        pol = OnnxPolicy(path, seed=seed)
+        pol.deterministic_requested = deterministic
+        return pol
+    from acemsl.export import load_policy_net
+
+    net = load_policy_net(path)
+    if not hasattr(net, "pi_encoder"):
+        return SACPolicy(net, deterministic, seed)
+    return TorchPolicy(path, deterministic=deterministic, seed=seed)
+
+
+def _env_config(policy, drones: int, room: str, tdl: float, n_envs: int, t_max: int) -> EnvConfig:
+    v = policy.vector_size
+    return validate(EnvConfig, {
+        "sim": {"room": room, "n_envs": n_envs, "n_drones": drones, "image_size": policy.image_size},
+        "t_max": t_max, "epsilon": tdl, "autoreset": False,
+        "observation": "full" if v else "visual", "teammate_obs": v != 14,
+    })
+
+
+def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", episodes: int = 100, seed: int = 0,
+                  n_envs: int = 16, t_max: int = 1000, mode: str = "stochastic", progress=None) -> CellResult:
+    """Run exactly ``episodes`` episodes (an equal quota per environment, the remainder to the first ones)."""
+    from acemsl.env.cts import CTSVecEnv
+
+    E = max(1, min(n_envs, episodes))
+    env = CTSVecEnv(_env_config(policy, drones, room, tdl, E, t_max), seed=seed)
+    torch.manual_seed(seed)
+    quota = np.full(E, episodes // E)
+    quota[: episodes % E] += 1
+    done_count = np.zeros(E, dtype=np.int64)
+    results = []
+    obs, _ = env.reset(seed=seed)
+    B = E * drones
+    memory = policy.initial_memory(B)
+    while (done_count < quota).any():
+        image = obs["image"].reshape(B, *obs["image"].shape[2:])
+        vector = obs["vector"].reshape(B, -1) if "vector" in obs else None
+        act, memory = policy(image, vector, memory)
+        obs, _, _, _, info = env.step(act.reshape(E, drones, 4))
+        ended = info["episode_done"]
+        if ended.any():
+            ids = np.flatnonzero(ended)
+            for ep in info["episodes"]:
+                e = ep["env"]
+                if done_count[e] < quota[e]:
+                    results.append(ep)
+                    done_count[e] += 1
+                    if progress is not None:
+                        progress()
+            again = ids[done_count[ids] < quota[ids]]
+            if len(again):
+                obs = env.reset_envs(again)
+                mask = np.zeros((E, drones), bool)
+                mask[again] = True
+                memory[mask.reshape(B)] = 0.0
+    env.close()
+    succ = [r for r in results if r["success"]]
+    lo, hi = wilson_interval(len(succ), len(results))
+    steps = np.array([r["ttr_steps"] for r in succ], float)
+    secs = np.array([r["ttr_seconds"] for r in succ], float)
+    stat = lambda a, f: float(f(a)) if len(a) else None  # noqa: E731
+    return CellResult(
+        tdl=float(tdl), drones=drones, room=room, episodes=len(results), successes=len(succ),
+        sr=100.0 * len(succ) / max(len(results), 1), sr_low=100.0 * lo, sr_high=100.0 * hi,
+        ttr_steps_mean=stat(steps, np.mean), ttr_steps_std=stat(steps, np.std),
+        ttr_seconds_mean=stat(secs, np.mean), ttr_seconds_std=stat(secs, np.std),
+        crashes_per_episode=float(np.mean([r["crashes"] for r in results])) if results else 0.0, mode=mode,
+    )
+
+
+def evaluate_grid(model, tdls=(0.3, 0.5, 0.7, 0.9), drones=(1,), rooms=("5x5x3",), episodes: int = 500, seed: int = 0,
+                  deterministic: bool = False, n_envs: int = 16, t_max: int | None = None, quiet: bool = False) -> list[CellResult]:
+    torch.set_num_threads(1)  # small batches: OpenMP threads only fight Mesa's render threads
+    policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
+    if t_max is None:
+        t_max = _training_t_max(model)
+    mode = "deterministic" if deterministic else "stochastic"
+    cells = [(t, n, r) for r in rooms for n in drones for t in tdls]
+    out = []
+    bar = None
+    if not quiet:
+        from rich.progress import Progress
+
+        bar = Progress()
+        bar.start()
+        task = bar.add_task("eval", total=len(cells) * episodes)
+    try:
+        for i, (t, n, r) in enumerate(cells):
+            cb = (lambda: bar.advance(task)) if bar else None
+            out.append(evaluate_cell(policy, t, n, r, episodes, seed + i, n_envs, t_max, mode, cb))
+    finally:
+        if bar:
+            bar.stop()
+    return out
+
+
+def _training_t_max(model) -> int:
+    path = Path(model)
+    if path.suffix == ".onnx":
+        return 1000
+    from acemsl.export import resolve_model_path
+    from acemsl.train import load_checkpoint
+
+    cfg = json.loads(load_checkpoint(resolve_model_path(path))["config"])
+    return int(cfg["env"]["t_max"])
+
+
+def _fmt_ttr(c: CellResult) -> str:
+    if c.ttr_steps_mean is None:
+        return "-"
+    return f"{c.ttr_steps_mean:.0f} +- {c.ttr_steps_std:.0f} ({c.ttr_seconds_mean:.1f} s)"
+
+
+def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
+    """The paper's layouts: SR/TTR by TDL (Table performance), SR/TTR by room and swarm size (Table tests)."""
+    lines = [f"Mode: {cells[0].mode if cells else '-'} actions; SR in % with 95 % Wilson interval; "
+             "TTR in decision steps (seconds) over successful episodes.", ""]
+    tdls = sorted({c.tdl for c in cells})
+    for room in sorted({c.room for c in cells}):
+        for n in sorted({c.drones for c in cells}):
+            row = {c.tdl: c for c in cells if c.room == room and c.drones == n}
+            lines.append(f"### {name}: {n} drone(s), room {room}, by TDL")
+            lines.append("| metric | " + " | ".join(f"eps={t:g}" for t in tdls) + " |")
+            lines.append("|---|" + "---|" * len(tdls))
+            lines.append("| SR (%) | " + " | ".join(
+                f"{row[t].sr:.1f} [{row[t].sr_low:.1f}, {row[t].sr_high:.1f}]" if t in row else "-" for t in tdls) + " |")
+            lines.append("| TTR | " + " | ".join(_fmt_ttr(row[t]) if t in row else "-" for t in tdls) + " |")
+            lines.append(f"| episodes | " + " | ".join(str(row[t].episodes) if t in row else "-" for t in tdls) + " |")
+            lines.append("")
+    rooms = sorted({c.room for c in cells}, key=lambda r: float(r.split("x")[0]))
+    drones = sorted({c.drones for c in cells})
+    if len(rooms) > 1 or len(drones) > 1:
+        for t in tdls:
+            lines.append(f"### {name}: room size by swarm size, eps={t:g}")
+            lines.append("| room | " + " | ".join(f"N={n}: SR (%)" for n in drones) + " | " + " | ".join(f"N={n}: TTR" for n in drones) + " |")
+            lines.append("|---|" + "---|" * (2 * len(drones)))
+            for r in rooms:
+                cs = {c.drones: c for c in cells if c.room == r and c.tdl == t}
+                lines.append(f"| {r} | " + " | ".join(f"{cs[n].sr:.1f}" if n in cs else "-" for n in drones) + " | "
+                             + " | ".join(_fmt_ttr(cs[n]) if n in cs else "-" for n in drones) + " |")
+            lines.append("")
+    return "\n".join(lines)
+
+
+def write_tables(cells: list[CellResult], out_dir: str | Path, name: str = "model") -> dict[str, Path]:
+    import csv
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out / "results.json", "csv": out / "results.csv", "md": out / "tables.md"}
+    paths["json"].write_text(json.dumps([asdict(c) for c in cells], indent=2))
+    with open(paths["csv"], "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(asdict(cells[0]).keys()))
+        w.writeheader()
+        for c in cells:
+            w.writerow(asdict(c))
+    paths["md"].write_text(markdown_tables(cells, name) + "\n")
+    return paths

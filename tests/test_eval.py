@@ -1,0 +1,67 @@
+"""Evaluation: Wilson intervals, episode quotas, tables, checkpoint/ONNX agreement, seeds."""
+
+import json
+
+import numpy as np
+import pytest
+
+from acemsl.evaluate import evaluate_cell, evaluate_grid, load_eval_policy, markdown_tables, wilson_interval, write_tables
+
+
+def test_wilson_interval_against_hand_computed_values():
+    # 8/10: p = 0.8, z = 1.96 -> centre 0.7167, half-width 0.2266 (textbook example)
+    lo, hi = wilson_interval(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+    lo, hi = wilson_interval(0, 20)
+    assert lo == 0.0 and hi == pytest.approx(0.1611, abs=1e-4)
+    lo, hi = wilson_interval(500, 500)
+    assert hi == 1.0 and lo == pytest.approx(0.99239, abs=1e-4)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    from acemsl.train import resolve_config, train
+
+    cfg = resolve_config("ppo-aec", "smoke", seed=1, overrides=["ppo.max_steps=128", "ppo.buffer_size=128"])
+    return train(cfg, tmp_path_factory.mktemp("run") / "r", quiet=True)
+
+
+def test_exactly_the_requested_episodes_and_reproducible(tiny_run):
+    pol = load_eval_policy(tiny_run, seed=3)
+    a = evaluate_cell(pol, 0.5, 1, "5x5x3", episodes=11, seed=3, n_envs=4, t_max=25)
+    b = evaluate_cell(load_eval_policy(tiny_run, seed=3), 0.5, 1, "5x5x3", episodes=11, seed=3, n_envs=4, t_max=25)
+    assert a.episodes == 11 and a == b
+    assert 0 <= a.sr_low <= a.sr <= a.sr_high <= 100
+
+
+def test_checkpoint_and_onnx_give_the_same_numbers(tiny_run, tmp_path):
+    from acemsl.export import export_onnx, load_policy_net
+
+    onnx_path = export_onnx(load_policy_net(tiny_run), tmp_path / "m.onnx", deterministic=True)
+    kw = dict(tdl=0.3, drones=2, room="5x5x3", episodes=6, seed=5, n_envs=3, t_max=30, mode="deterministic")
+    ck = evaluate_cell(load_eval_policy(tiny_run, deterministic=True), **kw)
+    ox = evaluate_cell(load_eval_policy(onnx_path), **kw)
+    assert (ck.successes, ck.episodes, ck.crashes_per_episode) == (ox.successes, ox.episodes, ox.crashes_per_episode)
+    assert ck.ttr_steps_mean == ox.ttr_steps_mean
+
+
+def test_grid_tables_have_the_papers_shapes(tiny_run, tmp_path):
+    cells = evaluate_grid(tiny_run, tdls=(0.3, 0.9), drones=(1, 2), rooms=("5x5x3", "8x8x3"), episodes=4, seed=0,
+                          n_envs=4, t_max=15, quiet=True)
+    assert len(cells) == 8 and {c.room for c in cells} == {"5x5x3", "8x8x3"}
+    md = markdown_tables(cells, "tiny")
+    assert md.count("by TDL") == 4 and md.count("room size by swarm size") == 2
+    assert "| 8x8x3 |" in md and "eps=0.9" in md
+    paths = write_tables(cells, tmp_path)
+    data = json.loads(paths["json"].read_text())
+    assert len(data) == 8 and data[0]["mode"] == "stochastic"
+    assert paths["csv"].read_text().count("\n") == 9
+
+
+def test_eval_cli(tiny_run, tmp_path, capsys):
+    from acemsl.cli import main
+
+    assert main(["eval", str(tiny_run), "--tdl", "0.5", "--episodes", "3", "--envs", "3", "--t-max", "10",
+                 "--out", str(tmp_path), "--quiet", "--deterministic"]) == 0
+    out = capsys.readouterr().out
+    assert "Mode: deterministic" in out and (tmp_path / "tables.md").exists()
