@@ -174,7 +174,7 @@ def test_sac_aec_trains_through_the_same_pipeline(tmp_path):
     ck = load_checkpoint(run / "stage1" / "final.pt")
     assert ck["steps"] >= 300 and "log_entcoef" in ck["net"]
     rows = _rows(run, "stage1")
-    assert len(rows) >= 3
+    assert len(rows) >= 2  # one row per 100 steps, at collection granularity (256 steps)
     from acemsl.evaluate import evaluate_cell, load_eval_policy
 
     res = evaluate_cell(load_eval_policy(run), 0.3, 1, "5x5x3", episodes=2, seed=0, n_envs=2, t_max=10)
