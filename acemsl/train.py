@@ -363,8 +363,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
         if saved.model_dump() != cfg.model_dump():
             raise ConfigError(f"{cfg_path}: --resume with a different configuration; use the saved one or a new run directory")
     cfg_path.write_text(yaml.safe_dump(json.loads(cfg.model_dump_json()), sort_keys=False))
-    if cfg.torch_threads:
-        torch.set_num_threads(cfg.torch_threads)
+    torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)  # never inherit the process's setting
     progress = None
     if not quiet:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
