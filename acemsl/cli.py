@@ -26,10 +26,29 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_flight(label: str, res: dict) -> None:
+    ttr = "-" if res["ttr_steps"] is None else (f"{res['ttr_steps'][0]:.0f} +- {res['ttr_steps'][1]:.0f} steps "
+                                               f"({res['ttr_seconds'][0]:.1f} +- {res['ttr_seconds'][1]:.1f} s)")
+    print(f"  {label}: SR {res['sr']:.0f} % ({res['successes']}/{res['episodes']}, 95 % CI "
+          f"{res['sr_ci'][0]:.0f}-{res['sr_ci'][1]:.0f} %), TTR {ttr}, {res['wall_s']:.0f} s")
+    for key in ("video", "png"):
+        if res.get(key):
+            print(f"    wrote {res[key]}")
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
-    from acemsl.demo import render_room, scripted_flight
+    from acemsl.demo import model_flight, render_room, scripted_flight, shipped_models
 
     out = Path(args.out)
+    models = {args.drones: Path(args.model)} if args.model else shipped_models()
+    if models:
+        print(f"acemsl demo: flying trained models in the {args.room} room, epsilon {args.epsilon}, "
+              f"{args.episodes} episodes each, stochastic actions")
+        for n, path in sorted(models.items()):
+            res = model_flight(path, out, n_drones=n, episodes=args.episodes, epsilon=args.epsilon, seed=args.seed,
+                               room=args.room)
+            _print_flight(f"{n} drone(s) [{path.name}]", res)
+        return 0
     print(f"acemsl demo: no trained model is shipped yet; flying {args.drones} scripted drone(s) in the {args.room} room")
     for p in render_room(args.room, out, n_drones=args.drones, seed=args.seed):
         print(f"  wrote {p}")
@@ -102,6 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--drones", type=int, default=2)
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--dynamics", choices=["velocity", "quadrotor"], default="velocity")
+    d.add_argument("--model", default=None, help="an ONNX file or run directory instead of the shipped models")
+    d.add_argument("--episodes", type=int, default=8)
+    d.add_argument("--epsilon", type=float, default=0.3)
     d.set_defaults(func=cmd_demo)
     from acemsl.train import METHODS, PRESETS
 

@@ -109,3 +109,106 @@ def scripted_flight(out: str | Path, room: str = "5x5x3", n_drones: int = 2, ima
         "target": goal.round(3).tolist(),
         "wall_s": wall,
     }
+
+
+# ---------------------------------------------------------------------------------------------
+# Flying trained models (shipped in acemsl/models/ or given on the command line)
+
+MODELS_DIR = Path(__file__).parent / "models"
+
+
+def shipped_models() -> dict[int, Path]:
+    """Shipped ONNX models by swarm size they were trained for: ``{1: path, 2: path}`` (those present)."""
+    import json
+
+    out = {}
+    for card in sorted(MODELS_DIR.glob("*.json")):
+        meta = json.loads(card.read_text())
+        onnx_path = MODELS_DIR / meta["file"]
+        if onnx_path.exists():
+            out[int(meta["drones"])] = onnx_path
+    return out
+
+
+def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, epsilon: float = 0.3, seed: int = 0,
+                 room: str = "5x5x3", t_max: int = 1000, video: bool = True, tag: str | None = None) -> dict:
+    """Fly ``episodes`` episodes (one per environment, batched) of an ONNX or checkpoint policy.
+
+    Writes ``{tag}_flight.mp4`` (every drone's camera beside a bird's-eye view with trajectories, for
+    the first episode) and ``{tag}_trajectories.png`` (trajectories of up to six successful
+    episodes, each with its target), and returns SR/TTR figures.
+    """
+    from acemsl.config import EnvConfig, validate
+    from acemsl.env.cts import CTSVecEnv
+    from acemsl.evaluate import load_eval_policy, wilson_interval
+    from acemsl.sim.topview import TopView
+
+    out = Path(out)
+    tag = tag or f"{n_drones}drone"
+    policy = load_eval_policy(model, seed=seed)
+    v = policy.vector_size
+    cfg = validate(EnvConfig, {"sim": {"room": room, "n_envs": episodes, "n_drones": n_drones, "image_size": policy.image_size},
+                               "t_max": t_max, "epsilon": epsilon, "autoreset": False,
+                               "observation": "full" if v else "visual", "teammate_obs": v != 14})
+    env = CTSVecEnv(cfg, seed=seed)
+    obs, _ = env.reset(seed=seed)
+    E, N = episodes, n_drones
+    memory = policy.initial_memory(E * N)
+    traj = [[[env.world.drone_pos[e, n].copy()] for n in range(N)] for e in range(E)]
+    targets = env.world.target_pos.copy()
+    results: dict[int, dict] = {}
+    top = TopView(env.world, pixels_per_metre=60 if max(env.world.layout.size) <= 6 else 40)
+    writer = None
+    if video:
+        from acemsl.video import Mp4Writer
+
+        writer = Mp4Writer(out / f"{tag}_flight.mp4", fps=10)
+    t0 = time.perf_counter()
+    while len(results) < E:
+        image = obs["image"].reshape(E * N, *obs["image"].shape[2:])
+        vector = obs["vector"].reshape(E * N, -1) if "vector" in obs else None
+        act, memory = policy(image, vector, memory)
+        obs, _, _, _, info = env.step(act.reshape(E, N, 4))
+        for e in range(E):
+            if e not in results:
+                for n in range(N):
+                    if env.world.active[e, n]:
+                        traj[e][n].append(env.world.drone_pos[e, n].copy())
+        for ep in info["episodes"]:
+            results.setdefault(ep["env"], ep)
+        if writer is not None and 0 not in results or (writer is not None and info["episode_done"][0]):
+            src = info["final_obs"]["image"][0] if info["episode_done"][0] else obs["image"][0]
+            cams = [cv2.resize(np.ascontiguousarray(im.transpose(1, 2, 0)), (240, 240), interpolation=cv2.INTER_NEAREST) for im in src]
+            view = top.render(0, trajectories=[np.asarray(t) for t in traj[0]], annotate=False)
+            h = view.shape[0]
+            cam_col = np.concatenate(cams, 0) if len(cams) > 1 else cams[0]
+            canvas = np.zeros((max(h, cam_col.shape[0]), cam_col.shape[1] + view.shape[1], 3), np.uint8)
+            canvas[: cam_col.shape[0], : cam_col.shape[1]] = cam_col
+            canvas[: h, cam_col.shape[1]:] = view
+            writer.write(canvas)
+    wall = time.perf_counter() - t0
+    if writer is not None:
+        writer.close()
+    succ = [e for e in range(E) if results[e]["success"]]
+    # trajectories of up to six successful episodes on one bird's-eye view (targets marked)
+    img = top.render(0, trajectories=None, annotate=True, show_drones=False)
+    palette = [(230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180), (70, 240, 240)]
+    for k, e in enumerate(succ[:6]):
+        col = palette[k % len(palette)]
+        for n in range(N):
+            pts = top.to_pixels(np.asarray(traj[e][n])[:, :2]).round().astype(np.int32)
+            cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, col, 2, cv2.LINE_AA)
+        tp = top.to_pixels(targets[e, :2]).round().astype(int)
+        cv2.rectangle(img, (int(tp[0]) - 6, int(tp[1]) - 6), (int(tp[0]) + 6, int(tp[1]) + 6), col, -1)
+    _save(out / f"{tag}_trajectories.png", img)
+    top.close()
+    env.close()
+    ttr = [results[e]["ttr_steps"] for e in succ]
+    lo, hi = wilson_interval(len(succ), E)
+    return {
+        "episodes": E, "successes": len(succ), "sr": 100.0 * len(succ) / E, "sr_ci": (100 * lo, 100 * hi),
+        "ttr_steps": (float(np.mean(ttr)), float(np.std(ttr))) if ttr else None,
+        "ttr_seconds": (float(np.mean(ttr)) * cfg.sim.decision_dt, float(np.std(ttr)) * cfg.sim.decision_dt) if ttr else None,
+        "wall_s": wall, "video": str(out / f"{tag}_flight.mp4") if video else None,
+        "png": str(out / f"{tag}_trajectories.png"),
+    }

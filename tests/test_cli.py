@@ -18,12 +18,43 @@ def test_render_writes_top_view_and_cameras(tmp_path, capsys):
     assert n - 1 >= 8
 
 
-def test_demo_flies_to_the_target(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    assert "reached the target" in out
-    for name in ("flight_top.png", "flight_frames.png", "room_5x5x3_top.png"):
+def test_scripted_flight_reaches_the_target(tmp_path):
+    from acemsl.demo import scripted_flight
+
+    res = scripted_flight(tmp_path, n_drones=2, image_size=64)
+    assert res["reached"] and not res["crashes"] and res["steps"] < 100
+    for name in ("flight_top.png", "flight_frames.png"):
         assert cv2.imread(str(tmp_path / name)) is not None
+
+
+def test_demo_flies_a_model_and_writes_a_playable_mp4(tmp_path, capsys):
+    from acemsl.export import export_onnx, load_policy_net
+    from acemsl.train import resolve_config, train
+    from acemsl.video import count_frames
+
+    run = train(resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=128", "ppo.buffer_size=128"]),
+                tmp_path / "run", quiet=True)
+    onnx_path = export_onnx(load_policy_net(run), tmp_path / "m.onnx")
+    assert main(["demo", "--model", str(onnx_path), "--drones", "2", "--episodes", "3", "--out", str(tmp_path / "d")]) == 0
+    out = capsys.readouterr().out
+    assert "2 drone(s)" in out and "SR" in out
+    frames, (w, h) = count_frames(tmp_path / "d" / "2drone_flight.mp4")
+    assert frames >= 2 and w > 240 and h >= 240
+    assert cv2.imread(str(tmp_path / "d" / "2drone_trajectories.png")) is not None
+
+
+def test_shipped_models_have_cards():
+    import json
+
+    from acemsl.demo import MODELS_DIR, shipped_models
+
+    for n, path in shipped_models().items():
+        card = json.loads(path.with_suffix(".json").read_text())
+        assert card["drones"] == n and card["file"] == path.name
+        for key in ("method", "preset", "steps", "seed", "command", "eval"):
+            assert key in card, key
+        assert path.stat().st_size < 10 * 2**20
+        assert (MODELS_DIR / (path.stem + ".md")).exists()
 
 
 def test_bad_room_is_rejected(capsys):

@@ -18,6 +18,13 @@ Protocol (SDK 2.0 user guide, ``shared/notes/tello-facts.md``):
   ``av.Packet`` by an ``h264`` decoder context (no container probing, no parser lag: every
   frame comes out of the decoder as soon as its last datagram arrives).
 
+Reply matching: the protocol has no sequence numbers, so a reply that comes after its command
+timed out would be taken for the next command's. :meth:`TelloClient.send` therefore drops every
+datagram waiting on the command socket before it sends, ignores datagrams not from ``host``,
+skips ``ok`` while waiting for a read command's value, and after ``emergency`` (which the EDU
+may or may not answer) first waits ``stray_window`` s. Commands are serialised by a lock; ``rc``
+bypasses it (no reply).
+
 Times returned by :meth:`TelloClient.state` and :meth:`VideoReceiver.latest` are
 ``time.monotonic()`` seconds (use them for ages, not for wall-clock time).
 
@@ -416,6 +423,7 @@ class TelloClient:
     """
 
     motion_timeout = 20.0  # takeoff / land replies come when the manoeuvre ends
+    stray_window = 0.3  # s after `emergency` during which late replies are expected
 
     def __init__(self, host: str = "192.168.10.1", cmd_port: int = 8889, bind_ip: str = "0.0.0.0",
                  local_cmd_port: int = 0, state_port: int | None = 8890, video_port: int | None = 11111,
@@ -437,6 +445,7 @@ class TelloClient:
         self._state: StateReceiver | None = None
         self.video: VideoReceiver | None = None
         self.last_command_time = 0.0  # monotonic time of the last datagram sent (the 15 s auto-land)
+        self._stray_until = 0.0  # replies to `emergency` may still come until then: wait, then drain
         self._closed = False
 
     # -- sockets ---------------------------------------------------------------------------
@@ -490,10 +499,13 @@ class TelloClient:
         timeout = self.timeout if timeout is None else float(timeout)
         retries = self.retries if retries is None else max(1, int(retries))
         with self._cmd_lock:
+            settle = self._stray_until - time.monotonic()
+            if settle > 0:  # a fire-and-forget command that may answer (emergency) was just sent
+                time.sleep(settle)
             self._drain()
             for attempt in range(retries):
                 self._sendto(cmd)
-                reply = self._await_reply(timeout)
+                reply = self._await_reply(timeout, skip_ok=cmd.rstrip().endswith("?"))
                 if reply is None:
                     log.debug("Tello %s: no reply to %r (attempt %d/%d)", self.name, cmd, attempt + 1, retries)
                     continue
@@ -503,7 +515,9 @@ class TelloClient:
                 return reply
         raise TelloError(f"Tello {self.name}: no reply to command {cmd!r} after {retries} tries of {timeout:g} s")
 
-    def _await_reply(self, timeout: float) -> str | None:
+    def _await_reply(self, timeout: float, skip_ok: bool = False) -> str | None:
+        """The next reply from the drone within ``timeout``; ``skip_ok``: a read command's answer is
+        never ``ok``, so an ``ok`` is a late reply to an earlier command and is skipped."""
         deadline = time.monotonic() + timeout
         while True:
             left = deadline - time.monotonic()
@@ -521,7 +535,10 @@ class TelloClient:
                 self._sock.settimeout(None)
             if addr[0] != self.host:
                 continue
-            return data.decode("utf-8", errors="replace").strip()
+            text = data.decode("utf-8", errors="replace").strip()
+            if skip_ok and text.lower() == "ok":
+                continue
+            return text
 
     def send_nowait(self, cmd: str) -> None:
         """Send without waiting for a reply (``rc``; ``emergency``)."""
@@ -558,9 +575,12 @@ class TelloClient:
 
     def emergency(self, repeats: int = 3) -> None:
         """Stop the motors at once. The EDU often does not answer, so no reply is awaited; the
-        datagram is sent ``repeats`` times (harmless, and survives a lost datagram)."""
+        datagram is sent ``repeats`` times (harmless, and survives a lost datagram). A reply that
+        does come would be taken for the next command's: the next :meth:`send` first waits until
+        ``stray_window`` s after the emergency, then drops whatever arrived."""
         for _ in range(max(1, repeats)):
             self.send_nowait("emergency")
+        self._stray_until = time.monotonic() + self.stray_window
 
     def query(self, what: str) -> str:
         """A read command: ``query("battery")`` sends ``battery?``."""

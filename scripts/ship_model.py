@@ -1,0 +1,80 @@
+"""Export a trained stage to ONNX into acemsl/models/ with a model card (JSON + Markdown).
+
+Usage: .venv/bin/python scripts/ship_model.py RUN_DIR_OR_CHECKPOINT --drones N --name NAME
+       [--episodes 100] [--tdl 0.3] [--seed 0]
+
+Evaluates the exported ONNX file itself (stochastic actions, as deployed) in the default room and
+writes the numbers and the commands that made the model into the card.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+
+from acemsl.demo import MODELS_DIR
+from acemsl.evaluate import evaluate_grid
+from acemsl.export import export_onnx, load_policy_net, resolve_model_path
+from acemsl.train import load_checkpoint
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("model")
+    ap.add_argument("--drones", type=int, required=True)
+    ap.add_argument("--name", required=True)
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--tdl", nargs="+", type=float, default=[0.3])
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    src = resolve_model_path(args.model)
+    ck = load_checkpoint(src)
+    cfg = json.loads(ck["config"])
+    steps = int(ck.get("steps", ck.get("ppo", {}).get("steps", 0)))
+    onnx_path = export_onnx(load_policy_net(src), MODELS_DIR / f"{args.name}.onnx")
+    cells = evaluate_grid(onnx_path, tdls=args.tdl, drones=(args.drones,), rooms=("5x5x3",), episodes=args.episodes,
+                          seed=args.seed, quiet=True, t_max=int(cfg["env"]["t_max"]))
+    stage = ck["stage"]
+    train_cmd = (f"acemsl train --method {cfg['method']} --preset {cfg['preset']} --seed {cfg['seed']} "
+                 f"--run-dir RUN  (stage {stage}, checkpoint at {steps} agent steps)")
+    ev = [{k: getattr(c, k) for k in ("tdl", "drones", "room", "episodes", "sr", "sr_low", "sr_high",
+                                      "ttr_steps_mean", "ttr_steps_std", "ttr_seconds_mean", "ttr_seconds_std", "mode")}
+          for c in cells]
+    card = {
+        "file": onnx_path.name, "drones": args.drones, "method": cfg["method"], "stage": stage, "preset": cfg["preset"],
+        "steps": steps, "seed": cfg["seed"], "image_size": cfg["env"]["sim"]["image_size"], "t_max": cfg["env"]["t_max"],
+        "command": train_cmd,
+        "ship_command": " ".join([Path(sys.argv[0]).as_posix()] + sys.argv[1:]),
+        "git": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip(),
+        "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "eval": ev,
+    }
+    (MODELS_DIR / f"{args.name}.json").write_text(json.dumps(card, indent=2) + "\n")
+    rows = "\n".join(f"| {e['tdl']:g} | {e['episodes']} | {e['sr']:.1f} [{e['sr_low']:.1f}, {e['sr_high']:.1f}] | "
+                     + ("-" if e["ttr_steps_mean"] is None else f"{e['ttr_steps_mean']:.0f} +- {e['ttr_steps_std']:.0f} "
+                        f"({e['ttr_seconds_mean']:.1f} s)") + " |" for e in ev)
+    (MODELS_DIR / f"{args.name}.md").write_text(f"""# Model card: {args.name}
+
+- File: `{onnx_path.name}` (ONNX, ML-Agents interface: obs_0 [B,3,{card['image_size']},{card['image_size']}], obs_1 [B,17], recurrent_in [B,1,256]; sampled actions).
+- Trained for {args.drones} drone(s): method `{card['method']}`, stage `{stage}`, preset `{card['preset']}`, seed {card['seed']}, {steps} agent steps.
+- Made by: `{train_cmd}`, then `{card['ship_command']}` (git {card['git']}, {card['date']}).
+- Episode limit during training and evaluation: {card['t_max']} decision steps (10 Hz).
+
+Evaluation of this ONNX file in the 5x5x3 room, stochastic actions, seed {args.seed}:
+
+| TDL epsilon | episodes | SR % [95 % Wilson] | TTR steps (s) |
+|---|---|---|---|
+{rows}
+
+Limits: trained on CPU with the `cpu` preset (64x64 images, shared CNN encoder) for far fewer steps than the
+paper's 12 million; see docs/REPRODUCTION.md when it exists.
+""")
+    print(json.dumps(card, indent=2))
+
+
+if __name__ == "__main__":
+    main()
