@@ -104,6 +104,28 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_emulate(args: argparse.Namespace) -> int:
+    import time
+
+    from acemsl.config import SimConfig
+    from acemsl.deploy.emulator import TelloEmulator
+
+    sim = SimConfig(room=args.room, n_envs=1, n_drones=args.drones, image_size=64)
+    emu = TelloEmulator(args.drones, sim=sim, seed=args.seed, fps=args.fps, packet_loss=args.packet_loss,
+                        latency=args.latency, drop_video=args.drop_video, drop_state=args.drop_state)
+    emu.start()
+    hosts = ", ".join(f"{n} at {h}:8889" for n, h in zip(emu.names, emu.hosts)) if hasattr(emu, "hosts") else ""
+    print(f"acemsl emulate: {args.drones} emulated Tello EDU(s) in the {args.room} room ({hosts}); Ctrl-C stops")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.close()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="acemsl", description="Visual drone swarms that search for a hidden target (ACEMSL).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -163,6 +185,16 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", default="out/eval")
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=cmd_eval)
+    em = sub.add_parser("emulate", help="serve emulated Tello EDUs (SDK 2.0 over UDP on 127.0.0.N) backed by the simulator")
+    em.add_argument("--drones", type=int, default=1)
+    em.add_argument("--room", type=_room, default="5x5x3")
+    em.add_argument("--seed", type=int, default=0)
+    em.add_argument("--fps", type=float, default=15.0)
+    em.add_argument("--packet-loss", type=float, default=0.0)
+    em.add_argument("--latency", type=float, default=0.0)
+    em.add_argument("--drop-video", action="store_true")
+    em.add_argument("--drop-state", action="store_true")
+    em.set_defaults(func=cmd_emulate)
     return p
 
 
