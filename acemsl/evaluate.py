@@ -186,7 +186,15 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
 
 def evaluate_grid(model, tdls=(0.3, 0.5, 0.7, 0.9), drones=(1,), rooms=("5x5x3",), episodes: int = 500, seed: int = 0,
                   deterministic: bool = False, n_envs: int = 16, t_max: int | None = None, quiet: bool = False) -> list[CellResult]:
+    threads = torch.get_num_threads()
     torch.set_num_threads(1)  # small batches: OpenMP threads only fight Mesa's render threads
+    try:
+        return _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet):
     policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
     if t_max is None:
         t_max = _training_t_max(model)

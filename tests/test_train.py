@@ -132,6 +132,7 @@ def test_ppo_lstm_learns_a_task_that_needs_memory():
     from acemsl.nn import ActorCritic, NetConfig
 
     torch.manual_seed(0)
+    torch.set_num_threads(os.cpu_count() or 1)  # do not inherit another test's setting
     env = MemoryCueEnv(n_envs=32, delay=3)
     net = ActorCritic(NetConfig(image_size=36, vector_size=2, hidden_units=64, memory_size=64, shared_encoder=True))
     ppo = PPO(net, PPOConfig(batch_size=256, buffer_size=1024, learning_rate=1e-3, time_horizon=32, sequence_length=16,
