@@ -1,0 +1,255 @@
+"""Real-time flight of an ONNX policy on Tello EDUs (paper "Physical Experiments", pipeline figure).
+
+Per decision (default 10 Hz) and per drone: take the newest decoded camera frame, centre-crop it
+to a square (720x720 on a Tello) and resize it to the model's input size; build ``obs_1`` from the
+motion-capture pose (position, quaternion, forward direction), the last action and the nearest
+teammate's relative position (the same layout as in training); run the model; map the four
+actions (v_x, v_y, v_z, omega_z in [-1, 1] x v_max / yaw-rate limit) to ``rc a b c d`` with
+:func:`~acemsl.deploy.tello.velocity_to_rc` (100 = 1 m/s, 100 deg/s; a = right, b = forward,
+c = up, d = clockwise). Success when any drone is within ``reach_distance`` of the target: every
+drone stops and lands.
+
+Frames: poses are used in the world frame of the simulator (x forward, y left, z up). A y-up
+source (OptiTrack Motive's default) is converted at the edge by :func:`y_up_to_z_up`.
+
+Safety (:class:`Safety`), checked before every command, per drone: a position outside the
+room bounds minus ``geofence_margin`` -> hover; a video frame or pose older than ``stale_hover``
+-> hover, older than ``stale_land`` -> land; battery below ``battery_floor`` -> land; a NaN action
+-> hover; commands are rate-limited to ``max_rate`` Hz. Ctrl-C (KeyboardInterrupt) lands every
+drone before re-raising.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import cv2
+import numpy as np
+
+from acemsl.deploy.tello import velocity_to_rc
+
+__all__ = ["PoseSource", "MockPoses", "EmulatorPoses", "y_up_to_z_up", "square_crop_resize", "build_vector",
+           "Safety", "Flight", "DroneLink"]
+
+
+class PoseSource(Protocol):
+    def poses(self) -> dict[str, tuple[np.ndarray, np.ndarray, float]]:
+        """``name -> (position xyz m, quaternion wxyz, monotonic time)`` in the world frame (z up)."""
+
+
+class MockPoses:
+    """Fixed poses (for tests and dry runs); ``set(name, pos, quat)`` moves them."""
+
+    def __init__(self, poses: dict[str, tuple]):
+        self._p = {k: (np.asarray(p, float), np.asarray(q, float), time.monotonic()) for k, (p, q) in poses.items()}
+
+    def set(self, name, pos, quat=(1, 0, 0, 0)):
+        self._p[name] = (np.asarray(pos, float), np.asarray(quat, float), time.monotonic())
+
+    def poses(self):
+        return dict(self._p)
+
+
+class EmulatorPoses:
+    """Poses of a :class:`~acemsl.deploy.emulator.TelloEmulator`'s drones (its mock mocap stream)."""
+
+    def __init__(self, emulator):
+        self.emu = emulator
+
+    def poses(self):
+        now = time.monotonic()
+        return {k: (np.asarray(p, float), np.asarray(q, float), now) for k, (p, q) in self.emu.poses().items()}
+
+
+def y_up_to_z_up(pos, quat) -> tuple[np.ndarray, np.ndarray]:
+    """Pose from a y-up right-handed frame (Motive: x, y up, z) to ours (x, y = -z, z = y): a +90 deg
+    rotation about x, applied to the position and composed with the orientation."""
+    x, y, z = np.asarray(pos, float)
+    r = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0])  # +90 deg about x
+    w1, x1, y1, z1 = r
+    w2, x2, y2, z2 = np.asarray(quat, float)
+    q = np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                  w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    return np.array([x, -z, y]), q / np.linalg.norm(q)
+
+
+def square_crop_resize(frame: np.ndarray, size: int) -> np.ndarray:
+    """Centre crop to a square of the frame's height (960x720 -> 720x720), resize to ``size``:
+    -> float32 ``[3, size, size]`` in [0, 1]."""
+    h, w = frame.shape[:2]
+    s = min(h, w)
+    y0, x0 = (h - s) // 2, (w - s) // 2
+    sq = cv2.resize(frame[y0:y0 + s, x0:x0 + s], (size, size), interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(sq.transpose(2, 0, 1), dtype=np.float32) / 255.0
+
+
+def _forward(quat: np.ndarray) -> np.ndarray:
+    w, x, y, z = quat
+    return np.array([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
+
+
+def build_vector(pos: np.ndarray, quat: np.ndarray, last_action: np.ndarray, active: np.ndarray, size: int) -> np.ndarray:
+    """obs_1 for N drones ``[N, size]`` (size 17, or 14 without the nearest teammate), as in training."""
+    N = len(pos)
+    fwd = np.stack([_forward(q) for q in quat])
+    fwd /= np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-9)
+    parts = [pos, quat, fwd, last_action]
+    if size == 17:
+        rel = np.zeros((N, 3))
+        for n in range(N):
+            d = [(np.linalg.norm(pos[j] - pos[n]), j) for j in range(N) if j != n and active[j]]
+            if d:
+                rel[n] = pos[min(d)[1]] - pos[n]
+        parts.append(rel)
+    vec = np.concatenate(parts, -1).astype(np.float32)
+    vec[~active] = 0.0
+    return vec
+
+
+@dataclass
+class Safety:
+    bounds: tuple[float, float, float] = (5.0, 5.0, 3.0)  # room size, centred in x and y, floor at z = 0
+    geofence_margin: float = 0.25
+    stale_hover: float = 0.5
+    stale_land: float = 2.0
+    battery_floor: int = 15
+    max_rate: float = 20.0
+
+    def check(self, pos, frame_age: float, pose_age: float, battery: int | None, action) -> str:
+        """``ok``, ``hover`` or ``land`` for one drone."""
+        if battery is not None and battery < self.battery_floor:
+            return "land"
+        age = max(frame_age, pose_age)
+        if age > self.stale_land:
+            return "land"
+        if age > self.stale_hover:
+            return "hover"
+        w, l, h = self.bounds
+        m = self.geofence_margin
+        x, y, z = pos
+        if abs(x) > w / 2 - m or abs(y) > l / 2 - m or z < m or z > h - m:
+            return "hover"
+        if action is None or not np.all(np.isfinite(action)):
+            return "hover"
+        return "ok"
+
+
+@dataclass
+class DroneLink:
+    """One drone: its SDK client and its name in the pose source."""
+
+    client: object
+    name: str
+    last_action: np.ndarray = field(default_factory=lambda: np.zeros(4, np.float32))
+    status: str = "idle"
+    landed: bool = False
+
+
+class Flight:
+    """The closed loop for N drones sharing one policy."""
+
+    def __init__(self, policy, drones: list[DroneLink], poses: PoseSource, target: np.ndarray | str,
+                 safety: Safety | None = None, reach_distance: float = 0.5, rate: float = 10.0,
+                 v_max: float = 1.0, yaw_rate: float = math.radians(100), log=print):
+        self.policy, self.drones, self.source = policy, drones, poses
+        self.target = target
+        self.safety = safety or Safety()
+        self.reach, self.period = reach_distance, 1.0 / rate
+        self.v_max, self.yaw_rate = v_max, yaw_rate
+        self.memory = policy.initial_memory(len(drones))
+        self.log = log
+        self._last_cmd = 0.0
+        if policy.vector_size not in (0, 14, 17):
+            raise ValueError(f"model obs_1 has {policy.vector_size} floats; expected 14 or 17 (or none)")
+
+    def _target_pos(self, poses) -> np.ndarray:
+        if isinstance(self.target, str):
+            if self.target not in poses:
+                raise KeyError(f"target {self.target!r} not in the pose stream (names: {sorted(poses)})")
+            return poses[self.target][0]
+        return np.asarray(self.target, float)
+
+    def land_all(self) -> None:
+        for d in self.drones:
+            if not d.landed:
+                try:
+                    d.client.rc(0, 0, 0, 0)
+                    d.client.land()
+                except Exception as err:  # keep landing the others
+                    self.log(f"{d.name}: land failed: {err}")
+                d.landed = True
+                d.status = "landed"
+
+    def step(self) -> dict:
+        """One decision for every drone; returns a status dict (``reached`` when done)."""
+        now = time.monotonic()
+        poses = self.source.poses()
+        N = len(self.drones)
+        S = self.policy.image_size
+        img = np.zeros((N, 3, S, S), np.float32)
+        pos = np.zeros((N, 3))
+        quat = np.tile([1.0, 0, 0, 0], (N, 1))
+        ages, active = np.zeros(N), np.array([not d.landed for d in self.drones])
+        for i, d in enumerate(self.drones):
+            frame, ft = d.client.frame()
+            p = poses.get(d.name)
+            if p is not None:
+                pos[i], quat[i] = p[0], p[1]
+            if frame is not None:
+                img[i] = square_crop_resize(frame, S)
+            ages[i] = max(now - ft if frame is not None else 1e9, now - p[2] if p is not None else 1e9)
+        target = self._target_pos(poses)
+        dist = np.linalg.norm(pos - target, axis=-1)
+        if np.any(active & (dist <= self.reach)):
+            self.land_all()
+            return {"reached": True, "distance": dist.tolist()}
+        last = np.stack([d.last_action for d in self.drones])
+        vec = build_vector(pos, quat, last, active, self.policy.vector_size) if self.policy.vector_size else None
+        act, self.memory = self.policy(img, vec, self.memory)
+        wait = self._last_cmd + 1.0 / self.safety.max_rate - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        for i, d in enumerate(self.drones):
+            if d.landed:
+                continue
+            battery = None
+            state, _ = d.client.state() if hasattr(d.client, "state") else (None, 0)
+            if state and "bat" in state:
+                battery = int(state["bat"])
+            verdict = self.safety.check(pos[i], 0.0, ages[i], battery, act[i])
+            d.status = verdict
+            if verdict == "land":
+                d.client.rc(0, 0, 0, 0)
+                d.client.land()
+                d.landed = True
+                continue
+            if verdict == "hover":
+                d.client.rc(0, 0, 0, 0)
+                continue
+            a = np.clip(act[i], -1, 1)
+            d.client.rc(*velocity_to_rc(a[0] * self.v_max, a[1] * self.v_max, a[2] * self.v_max, a[3] * self.yaw_rate))
+            d.last_action = a.astype(np.float32)
+        self._last_cmd = time.monotonic()
+        return {"reached": False, "distance": dist.tolist(), "status": [d.status for d in self.drones]}
+
+    def run(self, timeout: float = 120.0) -> dict:
+        """Loop at ``rate`` until a drone reaches the target, all landed, or ``timeout``; lands all at the end."""
+        t0 = time.monotonic()
+        res = {"reached": False}
+        try:
+            while time.monotonic() - t0 < timeout:
+                tick = time.monotonic()
+                res = self.step()
+                if res["reached"] or all(d.landed for d in self.drones):
+                    break
+                time.sleep(max(0.0, self.period - (time.monotonic() - tick)))
+        except KeyboardInterrupt:
+            self.land_all()
+            raise
+        finally:
+            self.land_all()
+        res["seconds"] = time.monotonic() - t0
+        return res
