@@ -114,6 +114,10 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     emu = TelloEmulator(args.drones, sim=sim, seed=args.seed, fps=args.fps, packet_loss=args.packet_loss,
                         latency=args.latency, drop_video=args.drop_video, drop_state=args.drop_state)
     emu.start()
+    from acemsl.deploy.mocap import UdpPoseServer
+
+    pose_server = UdpPoseServer(emu, "127.0.0.1", args.pose_port)
+    print(f"  mock motion capture (poses of the drones and 'target'): emulator://127.0.0.1:{args.pose_port}")
     hosts = ", ".join(f"{n} at {h}:8889" for n, h in zip(emu.names, emu.hosts)) if hasattr(emu, "hosts") else ""
     print(f"acemsl emulate: {args.drones} emulated Tello EDU(s) in the {args.room} room ({hosts}); Ctrl-C stops")
     try:
@@ -122,8 +126,53 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        pose_server.close()
         emu.close()
     return 0
+
+
+def _parse_drone(url: str):
+    """``tello://HOST[:PORT][?bind=LOCAL_IP&name=NAME]`` -> (host, port, bind_ip, name)."""
+    from urllib.parse import parse_qs, urlparse
+
+    u = urlparse(url)
+    if u.scheme != "tello" or not u.hostname:
+        raise argparse.ArgumentTypeError(f"--drone {url!r}: expected tello://HOST[?bind=LOCAL_IP&name=NAME]")
+    q = parse_qs(u.query)
+    return u.hostname, u.port or 8889, q.get("bind", ["0.0.0.0"])[0], q.get("name", [None])[0]
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    from acemsl.config import parse_room
+    from acemsl.deploy.fly import DroneLink, Flight, Safety
+    from acemsl.deploy.mocap import open_pose_source
+    from acemsl.deploy.tello import TelloClient
+    from acemsl.export import OnnxPolicy
+
+    policy = OnnxPolicy(args.model, seed=args.seed)  # validated before anything takes off
+    poses = open_pose_source(args.mocap)
+    links = []
+    try:
+        for i, url in enumerate(args.drone):
+            host, port, bind, name = _parse_drone(url)
+            c = TelloClient(host, cmd_port=port, bind_ip=bind, name=name or f"tello{i}")
+            c.connect()
+            print(f"{c.name}: battery {c.battery()} %")
+            c.streamon()
+            links.append(DroneLink(c, name or f"tello{i}"))
+        for d in links:
+            d.client.takeoff()
+        flight = Flight(policy, links, poses, target=args.target, safety=Safety(bounds=parse_room(args.room)),
+                        reach_distance=args.reach)
+        res = flight.run(timeout=args.timeout)
+        print(f"fly: {'reached the target' if res['reached'] else 'did not reach the target'} in {res['seconds']:.1f} s; "
+              f"distances {['%.2f' % d for d in res.get('distance', [])]}")
+        return 0 if res["reached"] else 1
+    finally:
+        for d in links:
+            d.client.close()
+        if hasattr(poses, "close"):
+            poses.close()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -194,7 +243,18 @@ def build_parser() -> argparse.ArgumentParser:
     em.add_argument("--latency", type=float, default=0.0)
     em.add_argument("--drop-video", action="store_true")
     em.add_argument("--drop-state", action="store_true")
+    em.add_argument("--pose-port", type=int, default=7777, help="UDP port of the mock motion-capture stream")
     em.set_defaults(func=cmd_emulate)
+    fl = sub.add_parser("fly", help="fly an ONNX policy on Tello EDUs (real or emulated) from motion-capture poses")
+    fl.add_argument("--model", required=True)
+    fl.add_argument("--drone", action="append", required=True, help="tello://HOST[?bind=LOCAL_IP&name=NAME], repeat per drone")
+    fl.add_argument("--mocap", required=True, help="emulator://HOST:PORT or vrpn|optitrack|vicon|qualisys://HOST[?y_up=1]")
+    fl.add_argument("--target", default="target", help="rigid-body name of the target in the pose stream")
+    fl.add_argument("--room", type=_room, default="5x5x3", help="room size for the geofence")
+    fl.add_argument("--reach", type=float, default=0.5)
+    fl.add_argument("--timeout", type=float, default=120.0)
+    fl.add_argument("--seed", type=int, default=0)
+    fl.set_defaults(func=cmd_fly)
     return p
 
 

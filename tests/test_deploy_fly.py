@@ -85,3 +85,62 @@ def test_shipped_model_flies_an_emulated_tello_to_a_visible_target_and_lands():
     finally:
         client.close()
         emu.close()
+
+
+def test_fly_command_against_an_emulator_with_its_pose_stream(capsys):
+    from acemsl.cli import main
+    from acemsl.demo import shipped_models
+    from acemsl.deploy.emulator import TelloEmulator
+    from acemsl.deploy.mocap import UdpPoseServer, UdpPoses
+
+    emu = TelloEmulator(1, first_host="127.0.0.71", fps=15, seed=5)
+    emu.start()
+    server = UdpPoseServer(emu, "127.0.0.1", 0)
+    try:
+        emu.set_target((0.3, 0.1, 1.1), yaw=0.2, edge=0.25)
+        port = server.address[1]
+        got = UdpPoses("127.0.0.1", port).poses()
+        assert set(got) == {emu.names[0], "target"}
+        np.testing.assert_allclose(got["target"][0], (0.3, 0.1, 1.1), atol=1e-6)
+        rc = main(["fly", "--model", str(shipped_models()[1]), "--drone", f"tello://127.0.0.71?bind=127.0.0.171&name={emu.names[0]}",
+                   "--mocap", f"emulator://127.0.0.1:{port}", "--timeout", "45"])
+        assert rc == 0 and "reached the target" in capsys.readouterr().out
+    finally:
+        server.close()
+        emu.close()
+
+
+def test_unreachable_motion_capture_fails_fast():
+    from acemsl.deploy.mocap import open_pose_source
+
+    t0 = time.monotonic()
+    with pytest.raises((ConnectionError, TimeoutError, ValueError)):
+        open_pose_source("ftp://nowhere")
+    assert time.monotonic() - t0 < 1
+
+
+def test_motion_capture_that_never_answers_cannot_hang_the_flight():
+    """optitrack/vicon constructors block forever without a server: the child process is abandoned."""
+    from acemsl.deploy.mocap import MotionCapturePoses
+
+    t0 = time.monotonic()
+    with pytest.raises((TimeoutError, ConnectionError), match="optitrack://127.0.0.1"):
+        MotionCapturePoses("optitrack", "127.0.0.1", connect_timeout=3.0)
+    assert time.monotonic() - t0 < 8
+
+
+def test_mock_motion_capture_stream_through_the_motioncapture_package():
+    from acemsl.deploy.mocap import MotionCapturePoses
+
+    src = MotionCapturePoses("mock", "unused", connect_timeout=10.0, y_up=True,
+                             options={"rigid_bodies": "cf1(1,2,3,1,0,0,0)", "frequency": "100"})
+    try:
+        deadline = time.monotonic() + 5
+        poses = {}
+        while not poses and time.monotonic() < deadline:
+            poses = src.poses()
+            time.sleep(0.05)
+        assert poses, "no poses from the mock system"
+        np.testing.assert_allclose(poses["cf1"][0], [1, -3, 2], atol=1e-6)  # y-up (1, 2, 3) -> z-up
+    finally:
+        src.close()
