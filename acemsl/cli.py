@@ -149,7 +149,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     from acemsl.deploy.tello import TelloClient
     from acemsl.export import OnnxPolicy
 
-    policy = OnnxPolicy(args.model, seed=args.seed)  # validated before anything takes off
+    policy = OnnxPolicy(args.model, seed=args.seed, threads=2)  # validated before anything takes off
     poses = open_pose_source(args.mocap)
     links = []
     try:
@@ -173,6 +173,34 @@ def cmd_fly(args: argparse.Namespace) -> int:
             d.client.close()
         if hasattr(poses, "close"):
             poses.close()
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from acemsl.deploy.bench import PAPER_LAPTOP, bench_deploy
+
+    models = list(args.model or [])
+    if not models:  # the shipped model and an untrained 224x224 one of the paper's size
+        from acemsl.demo import shipped_models
+        from acemsl.export import export_onnx
+        from acemsl.nn import ActorCritic, NetConfig
+
+        models = [str(p) for p in shipped_models().values()]
+        tmp = Path(tempfile.mkdtemp()) / "paper224.onnx"
+        export_onnx(ActorCritic(NetConfig(image_size=224, vector_size=17)), tmp)
+        models.append(str(tmp))
+    print(f"Table devices on this machine (mean +- std, ms), one drone, onnxruntime on {args.threads} CPU thread(s)")
+    print(f"{'component':>22} " + " ".join(f"{Path(m).stem[:18] + ' (' + str(bench_deploy(m, 20)['image_size']) + ')':>26}" for m in models)
+          + f" {'paper laptop (224)':>22}")
+    results = [bench_deploy(m, args.repeats, threads=args.threads) for m in models]
+    for key, label in (("image", "image processing"), ("model", "ONNX model"), ("control", "control commands"), ("all", "all process")):
+        row = " ".join(f"{r[key][0]:>17.2f} +- {r[key][1]:<5.2f}" for r in results)
+        pm, ps = PAPER_LAPTOP[key]
+        print(f"{label:>22} {row} {pm:>14.2f} +- {ps:<5.2f}")
+    print(f"{'all process (fps)':>22} " + " ".join(f"{r['fps'][0]:>17.1f} +- {r['fps'][1]:<5.1f}" for r in results)
+          + f" {51.2:>14.1f} +- {1.3:<5.1f}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -255,6 +283,12 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--timeout", type=float, default=120.0)
     fl.add_argument("--seed", type=int, default=0)
     fl.set_defaults(func=cmd_fly)
+    be = sub.add_parser("bench", help="benchmarks: `acemsl bench deploy` prints the paper's Table devices here")
+    be.add_argument("what", choices=["deploy"])
+    be.add_argument("--model", nargs="*", default=None)
+    be.add_argument("--repeats", type=int, default=300)
+    be.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
+    be.set_defaults(func=cmd_bench)
     return p
 
 

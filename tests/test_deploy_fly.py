@@ -144,3 +144,70 @@ def test_mock_motion_capture_stream_through_the_motioncapture_package():
         np.testing.assert_allclose(poses["cf1"][0], [1, -3, 2], atol=1e-6)  # y-up (1, 2, 3) -> z-up
     finally:
         src.close()
+
+
+class _Freezable:
+    """A pose source whose stream can die (``frozen = True``: the last poses, ageing)."""
+
+    def __init__(self, inner):
+        self.inner, self.frozen, self.last = inner, False, None
+
+    def poses(self):
+        if self.last is None or not self.frozen:
+            self.last = self.inner.poses()
+        return self.last
+
+
+@pytest.mark.parametrize("fault", ["video", "poses", "loss"])
+def test_faults_end_in_a_hover_then_a_safe_landing(fault):
+    from acemsl.demo import shipped_models
+    from acemsl.deploy.emulator import TelloEmulator
+    from acemsl.deploy.tello import TelloClient
+    from acemsl.export import OnnxPolicy
+
+    host = {"video": "127.0.0.81", "poses": "127.0.0.82", "loss": "127.0.0.83"}[fault]
+    emu = TelloEmulator(1, first_host=host, fps=15, seed=1)
+    emu.start()
+    client = TelloClient(host, bind_ip=host.replace(".0.", ".1."), timeout=1.0, retries=5)
+    try:
+        client.connect()
+        client.streamon()
+        client.takeoff()
+        emu.set_target((2.0, -2.0, 2.5), yaw=0.0, edge=0.2)  # far away: the flight cannot end by success
+        deadline = time.monotonic() + 10
+        while client.frame()[0] is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        poses = _Freezable(EmulatorPoses(emu))
+
+        def inject():
+            if fault == "video":
+                emu.set_faults(drop_video=True)
+            elif fault == "poses":
+                poses.frozen = True
+            else:
+                emu.set_faults(packet_loss=0.3)
+
+        seen = []
+        flight = Flight(OnnxPolicy(shipped_models()[1], seed=0), [DroneLink(client, emu.names[0])], poses,
+                        target=(2.0, -2.0, 2.5), safety=Safety(bounds=(5, 5, 3), stale_hover=0.5, stale_land=2.0))
+        orig = flight.step
+
+        def step():
+            res = orig()
+            seen.append(flight.drones[0].status)
+            if len(seen) == 5:  # the fault strikes in flight
+                inject()
+            return res
+
+        flight.step = step
+        res = flight.run(timeout=12 if fault != "loss" else 6)
+        assert not res["reached"]
+        if fault in ("video", "poses"):
+            assert seen[:5] == ["ok"] * 5 and "hover" in seen and seen[-1] == "land", seen
+        deadline = time.monotonic() + 15
+        while emu.mode(0) not in ("landed", "down") and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert emu.mode(0) == "landed", emu.status(0)  # landed, not crashed
+    finally:
+        client.close()
+        emu.close()
