@@ -245,10 +245,15 @@ class Flight:
         """Loop at ``rate`` until a drone reaches the target, all landed, or ``timeout``; lands all at the end."""
         t0 = time.monotonic()
         res = {"reached": False}
+        last_print = 0.0
         try:
             while time.monotonic() - t0 < timeout:
                 tick = time.monotonic()
                 res = self.step()
+                if tick - last_print >= 1.0:  # live per-drone status, once a second
+                    last_print = tick
+                    self.log(f"t={tick - t0:5.1f}s " + "  ".join(
+                        f"{d.name}: {d.status} {dist:.2f} m" for d, dist in zip(self.drones, res.get("distance", []))))
                 if res["reached"] or all(d.landed for d in self.drones):
                     break
                 time.sleep(max(0.0, self.period - (time.monotonic() - tick)))
