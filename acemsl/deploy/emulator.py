@@ -153,7 +153,7 @@ class TelloCamera:
     def __init__(self, world, width: int = 960, height: int = 720):
         import mujoco
 
-        from acemsl.sim.camera import gl_context
+        from acemsl.sim.camera import offscreen_scene
 
         self._mj = mujoco
         self.width, self.height = int(width), int(height)
@@ -162,16 +162,7 @@ class TelloCamera:
         template.vis.global_.offheight = max(template.vis.global_.offheight, self.height)
         self.model = world.models[0]
         self.cam_ids = np.asarray(world.index.drone_cam, dtype=np.int64)
-        self.gl = gl_context(self.width, self.height)
-        self.gl.make_current()
-        self.con = mujoco.MjrContext(template, mujoco.mjtFontScale.mjFONTSCALE_50)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
-        self.scn = mujoco.MjvScene(self.model, maxgeom=max(200, self.model.ngeom + 50))
-        for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG", "mjRND_HAZE"):
-            self.scn.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
-        self.opt = mujoco.MjvOption()
-        self.opt.geomgroup[:] = 0
-        self.opt.geomgroup[0] = self.opt.geomgroup[1] = self.opt.geomgroup[2] = 1  # 3: invisible colliders
+        self.gl, self.con, self.scn, self.opt = offscreen_scene(template, self.width, self.height)
         self.pert = mujoco.MjvPerturb()
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED

@@ -55,6 +55,26 @@ def tello_square_fov(diagonal_deg: float = 82.6, aspect: tuple[int, int] = (4, 3
 TELLO_FOVY_DEG = tello_square_fov()
 
 
+def offscreen_scene(model: mujoco.MjModel, width: int, height: int, groups=(0, 1, 2)):
+    """GL context, ``MjrContext`` (offscreen buffer), ``MjvScene`` without shadows, reflections,
+    skybox, fog or haze, and an ``MjvOption`` drawing only geom ``groups`` (3 holds the invisible
+    colliders, 2 the ceiling). Shared by every renderer of the package."""
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    gl = gl_context(width, height)
+    gl.make_current()
+    con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
+    mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
+    scn = mujoco.MjvScene(model, maxgeom=max(200, model.ngeom + 50))
+    for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG", "mjRND_HAZE"):
+        scn.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
+    opt = mujoco.MjvOption()
+    opt.geomgroup[:] = 0
+    for g in groups:
+        opt.geomgroup[g] = 1
+    return gl, con, scn, opt
+
+
 class BatchRenderer:
     """Renders ``n_envs x n_cams`` square images per call into ``[E, N, H, W, 3]`` uint8."""
 
@@ -67,18 +87,7 @@ class BatchRenderer:
         self.cols = int(math.ceil(math.sqrt(n_tiles)))
         self.rows = int(math.ceil(n_tiles / self.cols))
         self.width, self.height = self.cols * self.size, self.rows * self.size
-        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
-        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
-        self.gl = gl_context(self.width, self.height)
-        self.gl.make_current()
-        self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
-        self.scn = mujoco.MjvScene(model, maxgeom=max(200, model.ngeom + 50))
-        for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG", "mjRND_HAZE"):
-            self.scn.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
-        self.opt = mujoco.MjvOption()
-        self.opt.geomgroup[:] = 0
-        self.opt.geomgroup[0] = self.opt.geomgroup[1] = self.opt.geomgroup[2] = 1  # 3: invisible colliders
+        self.gl, self.con, self.scn, self.opt = offscreen_scene(model, self.width, self.height)
         self.pert = mujoco.MjvPerturb()
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED

@@ -13,7 +13,7 @@ import cv2
 import mujoco
 import numpy as np
 
-from acemsl.sim.camera import gl_context
+from acemsl.sim.camera import offscreen_scene
 from acemsl.sim.scene import DRONE_COLOURS
 
 __all__ = ["TopView"]
@@ -28,20 +28,10 @@ class TopView:
         self.width = int(round(2 * self.half_y * pixels_per_metre))
         self.ppm = pixels_per_metre
         m = copy.copy(world.model)
-        m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
-        m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
         self.model = m
-        self.gl = gl_context(self.width, self.height)
-        self.gl.make_current()
-        self.con = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_50)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
-        self.scn = mujoco.MjvScene(m, maxgeom=max(200, m.ngeom + 50))
-        for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX"):
-            self.scn.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
+        # groups 0 and 1: no ceiling (2) and no invisible colliders (3)
+        self.gl, self.con, self.scn, self.opt = offscreen_scene(m, self.width, self.height, groups=(0, 1))
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
-        self.opt = mujoco.MjvOption()
-        self.opt.geomgroup[:] = 0
-        self.opt.geomgroup[0] = self.opt.geomgroup[1] = 1
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.cam.lookat[:] = (0.0, 0.0, 0.0)
