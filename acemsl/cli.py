@@ -104,6 +104,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from acemsl.demo import model_flight
+
+    res = model_flight(args.model, args.out, n_drones=args.drones, episodes=args.episodes, epsilon=args.epsilon,
+                       seed=args.seed, room=args.room, t_max=args.t_max, tag=args.tag)
+    _print_flight(f"{args.drones} drone(s) [{Path(args.model).name}]", res)
+    return 0
+
+
 def cmd_emulate(args: argparse.Namespace) -> int:
     import time
 
@@ -262,6 +271,17 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", default="out/eval")
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=cmd_eval)
+    rp = sub.add_parser("replay", help="fly any model (run directory, checkpoint or ONNX) and write MP4 + PNG")
+    rp.add_argument("model")
+    rp.add_argument("--episodes", type=int, default=8)
+    rp.add_argument("--drones", type=int, default=1)
+    rp.add_argument("--epsilon", type=float, default=0.3)
+    rp.add_argument("--room", type=_room, default="5x5x3")
+    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--t-max", type=int, default=1000)
+    rp.add_argument("--tag", default=None, help="file name prefix (default: NdroneS)")
+    rp.add_argument("--out", default="out/replay")
+    rp.set_defaults(func=cmd_replay)
     em = sub.add_parser("emulate", help="serve emulated Tello EDUs (SDK 2.0 over UDP on 127.0.0.N) backed by the simulator")
     em.add_argument("--drones", type=int, default=1)
     em.add_argument("--room", type=_room, default="5x5x3")

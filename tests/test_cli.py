@@ -63,3 +63,14 @@ def test_bad_room_is_rejected(capsys):
     with pytest.raises(SystemExit):
         main(["render", "--room", "5x5", "--out", "/tmp/x"])
     assert "WxLxH" in capsys.readouterr().err
+
+
+def test_replay_of_a_run_directory(tmp_path, capsys):
+    from acemsl.train import resolve_config, train
+    from acemsl.video import count_frames
+
+    run = train(resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=128", "ppo.buffer_size=128"]),
+                tmp_path / "run", quiet=True)
+    assert main(["replay", str(run), "--episodes", "2", "--t-max", "15", "--out", str(tmp_path / "r"), "--tag", "x"]) == 0
+    assert count_frames(tmp_path / "r" / "x_flight.mp4")[0] >= 2
+    assert "SR" in capsys.readouterr().out
