@@ -176,7 +176,8 @@ def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, e
                         traj[e][n].append(env.world.drone_pos[e, n].copy())
         for ep in info["episodes"]:
             results.setdefault(ep["env"], ep)
-        if writer is not None and 0 not in results or (writer is not None and info["episode_done"][0]):
+        first_running = 0 not in results or info["episode_done"][0]  # the video follows episode 0 to its end
+        if writer is not None and first_running:
             src = info["final_obs"]["image"][0] if info["episode_done"][0] else obs["image"][0]
             cams = [cv2.resize(np.ascontiguousarray(im.transpose(1, 2, 0)), (240, 240), interpolation=cv2.INTER_NEAREST) for im in src]
             view = top.render(0, trajectories=[np.asarray(t) for t in traj[0]], annotate=False)

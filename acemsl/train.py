@@ -339,8 +339,6 @@ class Trainer:
             if progress is not None:
                 progress.update(task, completed=self.ppo.steps,
                                 description=f"{self.stage.name} {rate:5.0f} steps/s SR {row['moving_sr']:.2f} TDL {row['tdl_mean']:.2f}")
-        if not blocks:
-            pass
         last = self._save()
         final = self.dir / "final.pt"
         save_checkpoint(final, {"format": CKPT_FORMAT, "method": self.cfg.method, "stage": self.stage.name,

@@ -223,6 +223,17 @@ class _Receiver:
     def address(self) -> tuple[str, int]:
         return self.sock.getsockname()
 
+    def _wait_newer(self, attr: str, timeout: float, newer_than: float | None):
+        """Block on ``self._cond`` until ``self.<attr>`` is set and newer than ``newer_than``."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while getattr(self, attr) is None or (newer_than is not None and self._t <= newer_than):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._cond.wait(left)
+            return getattr(self, attr), self._t
+
     def start(self):
         self._thread.start()
         return self
@@ -274,11 +285,10 @@ class StateReceiver(_Receiver):
     def __init__(self, bind_ip: str = "0.0.0.0", port: int = 8890, source: str | None = None,
                  reuse_addr: bool = True, bind_device: str | None = None, start: bool = True):
         super().__init__(bind_ip, port, source, f"tello-state@{bind_ip}:{port}", reuse_addr, None, bind_device, 2048)
-        self._lock = threading.Lock()
+        self._cond = self._lock = threading.Condition()
         self._latest: dict[str, Any] | None = None
         self._t = 0.0
         self.count = 0
-        self._event = threading.Condition(self._lock)
         if start:
             self.start()
 
@@ -289,7 +299,7 @@ class StateReceiver(_Receiver):
         with self._lock:
             self._latest, self._t = state, t
             self.count += 1
-            self._event.notify_all()
+            self._cond.notify_all()
 
     def latest(self) -> tuple[dict[str, Any] | None, float]:
         with self._lock:
@@ -297,14 +307,7 @@ class StateReceiver(_Receiver):
 
     def wait(self, timeout: float = 1.0, newer_than: float | None = None) -> tuple[dict[str, Any] | None, float]:
         """Block until a state newer than ``newer_than`` (default: any) arrives or ``timeout`` passes."""
-        deadline = time.monotonic() + timeout
-        with self._lock:
-            while self._latest is None or (newer_than is not None and self._t <= newer_than):
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    break
-                self._event.wait(left)
-            return self._latest, self._t
+        return self._wait_newer("_latest", timeout, newer_than)
 
 
 class VideoReceiver(_Receiver):
@@ -327,7 +330,7 @@ class VideoReceiver(_Receiver):
         self.max_frame_bytes = int(max_frame_bytes)
         self._codec = av.CodecContext.create("h264", "r")
         self._buf = bytearray()
-        self._lock = threading.Condition()
+        self._cond = self._lock = threading.Condition()
         self._frame: np.ndarray | None = None
         self._t = 0.0
         self.frames = 0  # decoded frames
@@ -381,14 +384,7 @@ class VideoReceiver(_Receiver):
 
     def wait_frame(self, timeout: float = 5.0, newer_than: float | None = None) -> tuple[np.ndarray | None, float]:
         """Block until a frame newer than ``newer_than`` (default: any) is decoded or ``timeout`` passes."""
-        deadline = time.monotonic() + timeout
-        with self._lock:
-            while self._frame is None or (newer_than is not None and self._t <= newer_than):
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    break
-                self._lock.wait(left)
-            return self._frame, self._t
+        return self._wait_newer("_frame", timeout, newer_than)
 
     @property
     def stats(self) -> dict[str, float]:

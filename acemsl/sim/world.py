@@ -22,7 +22,7 @@ import numpy as np
 
 from acemsl.config import SimConfig
 from acemsl.sim.dynamics import make_dynamics, quat_to_rotmat
-from acemsl.sim.model import CATEGORY, CATEGORY_NAMES, build_model
+from acemsl.sim.model import CATEGORY_NAMES, build_model
 from acemsl.sim.randomize import DomainRandomizer, uniform_in_ball
 from acemsl.sim.scene import Layout, box_overlaps, boxes_to_arrays, make_layout
 
@@ -344,5 +344,3 @@ class World:
             self._renderer.close()
             self._renderer = None
 
-
-_ = CATEGORY  # re-exported names used by callers
