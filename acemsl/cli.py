@@ -62,7 +62,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     from acemsl.train import resolve_config, train
 
-    cfg = resolve_config(args.method, args.preset, args.seed, args.set)
+    cfg = resolve_config(args.method, args.preset, args.seed, args.set, stages=args.stages, init_from=args.init_from)
     run_dir = Path(args.run_dir)
     print(f"acemsl train: method {cfg.method}, preset {cfg.preset}, seed {cfg.seed}, stages "
           f"{[s.name for s in cfg.stages]} -> {run_dir}")
@@ -244,6 +244,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set ppo.max_steps=100000 --set env.sim.n_envs=8")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--stages", nargs="+", default=None, metavar="NAME",
+                   help="run only these stages of the method (e.g. stage2)")
+    t.add_argument("--init-from", default=None, metavar="CKPT",
+                   help="checkpoint (*.pt) whose weights initialise the first stage run, e.g. another run's stage1/final.pt")
     t.set_defaults(func=cmd_train)
     pl = sub.add_parser("plot", help="the paper's four-panel learning-curve figure from run directories")
     pl.add_argument("runs", nargs="+")

@@ -301,7 +301,9 @@ class StageConfig(_Strict):
 
     name: str
     n_drones: int = Field(1, **_range(1, 8))
-    init_from: str | None = None  # name of an earlier stage whose final weights initialise this one
+    # name of an earlier stage whose final weights initialise this one, or a checkpoint file
+    # (``*.pt``: another run's ``final.pt`` or ``ckpt_*.pt``), e.g. stage 2 from a stage-1 run
+    init_from: str | None = None
     curriculum: CurriculumConfig = CurriculumConfig()
     observation: Literal["full", "visual"] = "full"
     algo: Literal["ppo", "sac"] = "ppo"
@@ -335,8 +337,9 @@ class TrainConfig(_Strict):
         if len(set(names)) != len(names):
             raise ValueError(f"stages: names must be unique, got {names}")
         for i, s in enumerate(self.stages):
-            if s.init_from is not None and s.init_from not in names[:i]:
-                raise ValueError(f"stages[{i}].init_from: {s.init_from!r} is not an earlier stage (earlier: {names[:i]})")
+            if s.init_from is not None and s.init_from not in names[:i] and not s.init_from.endswith(".pt"):
+                raise ValueError(f"stages[{i}].init_from: {s.init_from!r} is neither an earlier stage "
+                                 f"(earlier: {names[:i]}) nor a checkpoint file (*.pt)")
         return self
 
 

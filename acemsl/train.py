@@ -76,8 +76,13 @@ def _set_path(d, dotted: str, value) -> None:
         d[last] = value
 
 
-def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: list[str] | None = None) -> TrainConfig:
-    """Merge a preset and a method (plus ``key.path=value`` overrides) into a validated TrainConfig."""
+def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: list[str] | None = None,
+                   stages: list[str] | None = None, init_from: str | None = None) -> TrainConfig:
+    """Merge a preset and a method (plus ``key.path=value`` overrides) into a validated TrainConfig.
+
+    ``stages`` keeps only the named stages of the method (in its order); ``init_from`` (a checkpoint
+    file) initialises the first kept stage, e.g. ``stages=["stage2"], init_from="runs/x/stage1/final.pt"``
+    runs a method's stage 2 from another run's stage-1 weights."""
     if method not in METHODS:
         raise ConfigError(f"method: unknown {method!r} (allowed: {', '.join(METHODS)})")
     if preset not in PRESETS:
@@ -90,6 +95,28 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
             raise ConfigError(f"override {item!r}: expected key.path=value")
         key, raw = item.split("=", 1)
         _set_path(data, key.strip(), yaml.safe_load(raw))
+    if stages:
+        known = [s.get("name") for s in data.get("stages", [])]
+        unknown = [n for n in stages if n not in known]
+        if unknown:
+            raise ConfigError(f"stages: unknown {unknown} for method {method!r} (allowed: {known})")
+        data["stages"] = [s for s in data["stages"] if s.get("name") in stages]
+        kept = {s["name"] for s in data["stages"]}
+        for s in data["stages"]:
+            if s.get("init_from") is not None and s["init_from"] not in kept and not str(s["init_from"]).endswith(".pt"):
+                s["init_from"] = None  # its source stage was dropped: needs init_from (checked below)
+    if init_from is not None:
+        if not str(init_from).endswith(".pt"):
+            raise ConfigError(f"init_from: {init_from!r} must be a checkpoint file (*.pt)")
+        if not Path(init_from).is_file():
+            raise ConfigError(f"init_from: {init_from} does not exist")
+        data["stages"][0]["init_from"] = str(init_from)
+    elif stages and data["stages"] and data["stages"][0].get("init_from") is None:
+        orig = yaml.safe_load((CONFIG_DIR / "methods" / f"{method}.yaml").read_text()) or {}
+        src = next((s.get("init_from") for s in orig.get("stages", []) if s.get("name") == data["stages"][0]["name"]), None)
+        if src is not None:
+            raise ConfigError(f"init_from: stage {data['stages'][0]['name']!r} starts from {src!r}, which --stages "
+                              "dropped; give a checkpoint file with --init-from")
     return validate(TrainConfig, data)
 
 
@@ -375,7 +402,11 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
             final = run_dir / stage.name / "final.pt"
             init = weights.get(stage.init_from) if stage.init_from else None
             if stage.init_from and init is None:
-                init = load_checkpoint(run_dir / stage.init_from / "final.pt")["net"]
+                src = Path(stage.init_from) if stage.init_from.endswith(".pt") else run_dir / stage.init_from / "final.pt"
+                if not src.is_file():
+                    raise ConfigError(f"stages[{i}].init_from: checkpoint {src} does not exist")
+                data = load_checkpoint(src)
+                init = data["net"] if "net" in data else data["ppo"]["net"]  # final.pt or ckpt_*.pt
             if resume and final.exists():
                 data = load_checkpoint(final)
                 weights[stage.name] = data["net"]

@@ -103,6 +103,29 @@ def test_two_stage_run_and_kill_minus_9_resume_match_an_uninterrupted_run(tmp_pa
     assert _rows(ref, "stage1") == _rows(run, "stage1")
 
 
+def test_a_stage_can_start_from_another_runs_checkpoint(tmp_path):
+    src = train(resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE), tmp_path / "s1", quiet=True)
+    ckpt = sorted((src / "stage1" / "checkpoints").glob("ckpt_*.pt"))[-1]  # a periodic checkpoint, not final.pt
+    init = load_checkpoint(ckpt)["ppo"]["net"]
+    tiny = SMOKE + ["ppo.learning_rate=1e-12"]  # Adam moves weights by about lr per step: they stay at init
+    cfg = resolve_config("acemsl", "smoke", seed=2, overrides=tiny, stages=["stage2"], init_from=str(ckpt))
+    assert [s.name for s in cfg.stages] == ["stage2"] and cfg.stages[0].init_from == str(ckpt)
+    assert cfg.stages[0].n_drones == 2
+    w = _weights(train(cfg, tmp_path / "s2", quiet=True), "stage2")
+    params = [k for k in init if "normalizer" not in k]
+    assert params and all(torch.allclose(w[k], init[k], atol=1e-6) for k in params)
+    fresh = _weights(train(resolve_config("acemsl", "smoke", seed=2, overrides=tiny, stages=["stage1"]),
+                           tmp_path / "fresh", quiet=True), "stage1")
+    assert not all(torch.allclose(fresh[k], init[k], atol=1e-3) for k in params)
+    # stage 2 alone needs the weights its method starts it from
+    with pytest.raises(ConfigError, match="init_from.*--init-from"):
+        resolve_config("acemsl", "smoke", stages=["stage2"])
+    with pytest.raises(ConfigError, match="stages: unknown"):
+        resolve_config("acemsl", "smoke", stages=["stage3"])
+    with pytest.raises(ConfigError, match="init_from.*does not exist"):
+        resolve_config("acemsl", "smoke", stages=["stage2"], init_from=str(tmp_path / "missing.pt"))
+
+
 def test_resume_refuses_a_different_config(tmp_path):
     cfg = resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=128", "ppo.buffer_size=128"])
     train(cfg, tmp_path, quiet=True)
