@@ -66,7 +66,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     run_dir = Path(args.run_dir)
     print(f"acemsl train: method {cfg.method}, preset {cfg.preset}, seed {cfg.seed}, stages "
           f"{[s.name for s in cfg.stages]} -> {run_dir}")
-    train(cfg, run_dir, resume=args.resume, quiet=args.quiet)
+    ray = None
+    if args.ray is not None:
+        from acemsl.distributed import RayOptions
+
+        ray = RayOptions(address=args.ray, workers=args.workers, cpus_per_worker=args.cpus_per_worker)
+        print(f"rollouts on Ray ({args.ray}): {args.workers} workers x {args.cpus_per_worker} CPU")
+    train(cfg, run_dir, resume=args.resume, quiet=args.quiet, ray=ray)
     print(f"done: {run_dir}")
     return 0
 
@@ -244,6 +250,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set ppo.max_steps=100000 --set env.sim.n_envs=8")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="collect rollouts in Ray actors: no ADDRESS starts a local instance on loopback, "
+                        "'auto' or HOST:PORT joins a cluster (ray start --head)")
+    t.add_argument("--workers", type=int, default=2, help="Ray rollout workers (with --ray)")
+    t.add_argument("--cpus-per-worker", type=float, default=1.0, help="CPUs Ray reserves per worker (with --ray)")
     t.add_argument("--stages", nargs="+", default=None, metavar="NAME",
                    help="run only these stages of the method (e.g. stage2)")
     t.add_argument("--init-from", default=None, metavar="CKPT",

@@ -124,7 +124,8 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
 def _to_torch(obj):
     """numpy arrays -> tagged tensors, recursively (checkpoints must load with weights_only=True)."""
     if isinstance(obj, np.ndarray):
-        return {"__ndarray__": torch.from_numpy(np.ascontiguousarray(obj))}
+        a = np.ascontiguousarray(obj)
+        return {"__ndarray__": torch.from_numpy(a if a.flags.writeable else a.copy())}
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, dict):
@@ -194,7 +195,8 @@ def stage_env_config(cfg: TrainConfig, stage: StageConfig) -> EnvConfig:
 class Trainer:
     """Runs one stage: collection, PPO updates, curriculum, metrics and checkpoints."""
 
-    def __init__(self, cfg: TrainConfig, stage: StageConfig, run_dir: Path, stage_index: int, quiet: bool = False):
+    def __init__(self, cfg: TrainConfig, stage: StageConfig, run_dir: Path, stage_index: int, quiet: bool = False,
+                 ray=None):
         from acemsl.algo.ppo import PPO
         from acemsl.curriculum import make_curriculum
         from acemsl.env.cts import CTSVecEnv
@@ -206,9 +208,17 @@ class Trainer:
         self.env_cfg = stage_env_config(cfg, stage)
         seed = int(np.random.SeedSequence([cfg.seed, stage_index]).generate_state(1)[0])
         torch.manual_seed(seed)
-        self.env = CTSVecEnv(self.env_cfg, seed=seed)
-        self.curriculum = make_curriculum(stage.curriculum, self.env.E)
-        self.curriculum.attach(self.env)
+        self.ray = None
+        if ray is not None:  # environments and curricula live in the Ray workers
+            from acemsl.distributed import RayCollector
+
+            self.env = self.curriculum = None
+            self.ray = RayCollector(cfg, stage_index, ray, self.dir, log=self._log)
+            self.ray.start()
+        else:
+            self.env = CTSVecEnv(self.env_cfg, seed=seed)
+            self.curriculum = make_curriculum(stage.curriculum, self.env.E)
+            self.curriculum.attach(self.env)
         if stage.algo == "sac":
             from acemsl.algo.sac import SAC, SACConfig, SACNet
 
@@ -231,17 +241,26 @@ class Trainer:
         self.wall = 0.0
         self.rows = 0
 
+    def _log(self, msg: str) -> None:
+        print(msg, flush=True)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        with open(self.dir / "events.log", "a") as f:
+            f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {msg}\n")
+
     # -- state
     def checkpoint_payload(self) -> dict:
+        if self.ray is not None:
+            where = {"ray_workers": [_to_torch(w) for w in self.ray.get_state()]}
+        else:
+            where = {"ppo_memory": [m.cpu() for m in self.ppo.mem], "env": _to_torch(self.env.get_state()),
+                     "curriculum": self.curriculum.state_dict()}
         return {
             "format": CKPT_FORMAT,
             "method": self.cfg.method,
             "stage": self.stage.name,
             "config": self.cfg.model_dump_json(),
             "ppo": self.ppo.state_dict(),
-            "ppo_memory": [m.cpu() for m in self.ppo.mem],
-            "env": _to_torch(self.env.get_state()),
-            "curriculum": self.curriculum.state_dict(),
+            **where,
             "episodes": self.episodes,
             "recent": list(self.recent),
             "wall": self.wall,
@@ -250,11 +269,17 @@ class Trainer:
         }
 
     def restore(self, data: dict) -> None:
+        if ("ray_workers" in data) != (self.ray is not None):
+            made = "with --ray" if "ray_workers" in data else "without --ray"
+            raise ConfigError(f"--resume: the last checkpoint was written by a run {made}; resume it the same way")
         self.ppo.load_state_dict(data["ppo"])
-        obs = self.env.set_state(_from_torch(data["env"]))
-        self.curriculum.load_state_dict(data["curriculum"])
-        self.ppo.obs = obs
-        self.ppo.mem = tuple(m.to(self.device) for m in data["ppo_memory"])
+        if self.ray is not None:
+            self.ray.set_state([_from_torch(w) for w in data["ray_workers"]])
+        else:
+            obs = self.env.set_state(_from_torch(data["env"]))
+            self.curriculum.load_state_dict(data["curriculum"])
+            self.ppo.obs = obs
+            self.ppo.mem = tuple(m.to(self.device) for m in data["ppo_memory"])
         self.episodes = int(data["episodes"])
         self.recent = [bool(x) for x in data["recent"]]
         self.wall = float(data["wall"])
@@ -311,8 +336,9 @@ class Trainer:
                 (self.dir / "metrics.csv").unlink()
             if init_weights is not None:
                 self.net.load_state_dict(init_weights)
-            obs, _ = self.env.reset(seed=int(np.random.SeedSequence([self.cfg.seed, 7]).generate_state(1)[0]))
-            self.ppo.start(self.env, obs)
+            if self.ray is None:
+                obs, _ = self.env.reset(seed=int(np.random.SeedSequence([self.cfg.seed, 7]).generate_state(1)[0]))
+                self.ppo.start(self.env, obs)
         try:
             from torch.utils.tensorboard import SummaryWriter
 
@@ -325,16 +351,24 @@ class Trainer:
         task = progress.add_task(self.stage.name, total=self.max_steps, completed=self.ppo.steps) if progress else None
         n_threads = torch.get_num_threads()
         while self.ppo.steps < self.max_steps:
-            if self.cfg.collect_threads:
-                torch.set_num_threads(self.cfg.collect_threads)
-            block = self.ppo.collect(self.env)
-            torch.set_num_threads(n_threads)
-            blocks.append(block)
-            buffered += block.steps
-            for ep in block.episodes:
-                ep_returns.append(float(np.mean(ep["returns"])))
-                ep_lengths.append(ep["length"])
-                ep_success.append(bool(ep["success"]))
+            if self.ray is not None:
+                new = self.ray.collect(self.net)
+                for block in new:  # what PPO.collect does after each local block
+                    if self.net.normalizer is not None and block.vector is not None:
+                        self.net.normalizer.update(block.vector[torch.tensor(block.valid)].to(self.device))
+                    self.ppo.steps += block.steps
+            else:
+                if self.cfg.collect_threads:
+                    torch.set_num_threads(self.cfg.collect_threads)
+                new = [self.ppo.collect(self.env)]
+                torch.set_num_threads(n_threads)
+            for block in new:
+                blocks.append(block)
+                buffered += block.steps
+                for ep in block.episodes:
+                    ep_returns.append(float(np.mean(ep["returns"])))
+                    ep_lengths.append(ep["length"])
+                    ep_success.append(bool(ep["success"]))
             if buffered < self.report_every:
                 continue
             stats = self.ppo.update(blocks)
@@ -345,8 +379,11 @@ class Trainer:
             t_last, steps_last = now, self.ppo.steps
             self.episodes += len(ep_success)
             self.recent = (self.recent + ep_success)[-100:]
-            cur = self.curriculum
-            cum_sr = cur.success_count / np.maximum(cur.finished_count, 1)
+            if self.ray is not None:
+                eps_now, succ, fin = self.ray.curriculum_arrays()
+            else:
+                eps_now, succ, fin = self.curriculum.epsilon, self.curriculum.success_count, self.curriculum.finished_count
+            cum_sr = succ / np.maximum(fin, 1)
             row = {
                 "stage": self.stage.name, "steps": self.ppo.steps, "total_steps": total_offset + self.ppo.steps,
                 "updates": self.ppo.updates, "episodes": self.episodes, "wall_s": round(self.wall, 2),
@@ -354,7 +391,7 @@ class Trainer:
                 "reward": float(np.mean(ep_returns)) if ep_returns else float("nan"),
                 "episode_length": float(np.mean(ep_lengths)) if ep_lengths else float("nan"),
                 "success": float(np.mean(ep_success)) if ep_success else float("nan"),
-                "tdl_mean": float(np.mean(cur.epsilon)), "tdl_std": float(np.std(cur.epsilon)),
+                "tdl_mean": float(np.mean(eps_now)), "tdl_std": float(np.std(eps_now)),
                 "cum_sr_mean": float(np.mean(cum_sr)), "cum_sr_std": float(np.std(cum_sr)),
                 "moving_sr": float(np.mean(self.recent)) if self.recent else float("nan"),
                 **{k: stats[k] for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate")},
@@ -373,13 +410,22 @@ class Trainer:
                                 "steps": self.ppo.steps, "episodes": self.episodes})
         if self.tb is not None:
             self.tb.close()
-        self.env.close()
+        self.close()
         return last
 
+    def close(self) -> None:
+        if self.ray is not None:
+            self.ray.close()
+        elif self.env is not None:
+            self.env.close()
 
-def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False) -> Path:
+
+def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False, ray=None) -> Path:
     """Run every stage of ``cfg`` in ``run_dir``; with ``resume`` skip finished stages and continue
-    the unfinished one from its last checkpoint. Returns the run directory."""
+    the unfinished one from its last checkpoint. Returns the run directory.
+
+    ``ray`` (an :class:`acemsl.distributed.RayOptions`) collects the rollouts in Ray actors
+    instead of this process (see :mod:`acemsl.distributed`)."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     cfg_path = run_dir / "config.yaml"
@@ -389,6 +435,11 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
             raise ConfigError(f"{cfg_path}: --resume with a different configuration; use the saved one or a new run directory")
     cfg_path.write_text(yaml.safe_dump(json.loads(cfg.model_dump_json()), sort_keys=False))
     torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)  # never inherit the process's setting
+    started_ray = False
+    if ray is not None:
+        from acemsl.distributed import init_ray
+
+        started_ray = init_ray(ray)
     progress = None
     if not quiet:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -412,11 +463,19 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
                 weights[stage.name] = data["net"]
                 offset += int(data["steps"])
                 continue
-            trainer = Trainer(cfg, stage, run_dir, i, quiet=quiet)
-            trainer.run(resume=resume, init_weights=init, total_offset=offset, progress=progress)
+            trainer = Trainer(cfg, stage, run_dir, i, quiet=quiet, ray=ray)
+            try:
+                trainer.run(resume=resume, init_weights=init, total_offset=offset, progress=progress)
+            except BaseException:
+                trainer.close()
+                raise
             weights[stage.name] = trainer.net.state_dict()
             offset += trainer.ppo.steps
     finally:
         if progress is not None:
             progress.stop()
+        if started_ray:
+            import ray as _ray
+
+            _ray.shutdown()
     return run_dir
