@@ -115,11 +115,12 @@ def main() -> None:
     u = r1["update_s"] / r1["steps"]  # learner seconds per agent step (this CPU; a GPU learner is faster)
     print(f"model: per worker of {e} environments t_collect = {t_c:.2f} s per round of {e * T} steps, "
           f"t_comm = {t_comm:.2f} s, learner {u * 1e3:.3f} ms per agent step")
-    print(f"{'workers':>8} {'projected agent-steps/s':>24} {'learner share':>14}")
+    print(f"{'workers':>8} {'projected agent-steps/s':>24} {'learner share':>14} {'collection-bound':>17}")
     for W in (1, 2, 4, 8, 16, 32):
         steps = W * e * T
         t = t_c + t_comm + steps * u
-        print(f"{W:>8} {steps / t:24.0f} {steps * u / t:14.0%}")
+        print(f"{W:>8} {steps / t:24.0f} {steps * u / t:14.0%} {steps / (t_c + t_comm):17.0f}")
+    print("(collection-bound: the ceiling when learner time vanishes, e.g. a GPU learner much faster than this CPU)")
     ray.shutdown()
 
 
