@@ -352,10 +352,10 @@ class Trainer:
         n_threads = torch.get_num_threads()
         while self.ppo.steps < self.max_steps:
             if self.ray is not None:
-                new = self.ray.collect(self.net)
+                new = [b.to(self.device) for b in self.ray.collect(self.net)]
                 for block in new:  # what PPO.collect does after each local block
                     if self.net.normalizer is not None and block.vector is not None:
-                        self.net.normalizer.update(block.vector[torch.tensor(block.valid)].to(self.device))
+                        self.net.normalizer.update(block.vector[torch.tensor(block.valid, device=self.device)])
                     self.ppo.steps += block.steps
             else:
                 if self.cfg.collect_threads:

@@ -56,6 +56,14 @@ class Block:
     def steps(self) -> int:
         return int(self.valid.sum())
 
+    def to(self, device) -> "Block":
+        """The same block with its tensors on ``device`` (blocks from Ray workers arrive on the CPU)."""
+        for k in ("image", "vector", "action", "logp", "value", "memory"):
+            v = getattr(self, k)
+            if v is not None:
+                setattr(self, k, v.to(device))
+        return self
+
 
 def compute_gae(reward, value, valid, terminated, truncated, trunc_value, last_value, gamma, lambd):
     """GAE per trajectory over a block (numpy, vectorised over agents). Returns (advantage, returns)."""
