@@ -7,13 +7,18 @@ Compares, in the same run:
   * ``sharded``: ``acemsl.sim.ShardedWorld`` with 2 worker processes (one GL thread each).
 
 Usage: ``.venv/bin/python bench/sim.py [--sizes 64 224] [--seconds 4] [--envs 16 --drones 2]``
-Prints one line per configuration and the ratios against ``plain``.
+Prints one line per configuration and the ratios against ``plain``. Each size runs in its own
+process with Mesa llvmpipe's thread count as the package chooses it (``LP_NUM_THREADS=0`` for
+tiles up to 128 px, Mesa's default above; an ``LP_NUM_THREADS`` you set is kept), because Mesa
+reads it once per process; every method of a size shares that setting.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
 import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -102,10 +107,29 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--dynamics", default="velocity")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if not args.child:
+        from acemsl.sim.camera import SMALL_TILE
+
+        for i, size in enumerate(args.sizes):
+            env = dict(os.environ)
+            if "LP_NUM_THREADS" not in os.environ and size <= SMALL_TILE:
+                env["LP_NUM_THREADS"] = "0"
+            rest = [a for a in sys.argv[1:]]
+            if "--sizes" in rest:  # drop the --sizes list and give this size alone
+                j = rest.index("--sizes")
+                k = j + 1
+                while k < len(rest) and not rest[k].startswith("--"):
+                    k += 1
+                rest = rest[:j] + rest[k:]
+            cmd = [sys.executable, __file__, "--child", "--sizes", str(size)] + rest
+            out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout.splitlines()
+            print("\n".join(out if i == 0 else out[2:]), flush=True)
+        return
     print(f"# bench/sim.py: E x N = {args.envs} x {args.drones}, {os.cpu_count()} CPUs, MUJOCO_GL={os.environ['MUJOCO_GL']}, "
           f"dynamics={args.dynamics}; medians of {args.rounds} interleaved rounds of {args.seconds} s")
-    print(f"{'size':>5} {'method':>24} {'frames/s':>9} {'(min-max)':>13} {'physics-only frames/s':>22} {'vs plain':>9}")
+    print(f"{'size':>5} {'method':>24} {'frames/s':>9} {'(min-max)':>13} {'physics-only frames/s':>22} {'vs plain':>9} {'LP_NUM_THREADS':>15}")
     for size in args.sizes:
         cfg = SimConfig(n_envs=args.envs, n_drones=args.drones, image_size=size, dynamics=args.dynamics)
         sims = {"plain mujoco.Renderer": _Plain(cfg), "World (1 process)": World(cfg, seed=0)}
@@ -127,7 +151,8 @@ def main() -> None:
         for name in sims:
             f = np.asarray(fps[name])
             print(f"{size:>5} {name:>24} {np.median(f):>9.0f} {f'({f.min():.0f}-{f.max():.0f})':>13} "
-                  f"{np.median(phys[name]):>22.0f} {np.median(f) / base:>8.2f}x", flush=True)
+                  f"{np.median(phys[name]):>22.0f} {np.median(f) / base:>8.2f}x {os.environ.get('LP_NUM_THREADS', 'default'):>15}",
+                  flush=True)
         for sim in sims.values():
             sim.close()
 

@@ -15,6 +15,7 @@ view, 2 atan(tan(41.3 deg) * 3/5) = 55.6 deg, in both directions (:data:`TELLO_F
 from __future__ import annotations
 
 import math
+import os
 
 import mujoco
 import numpy as np
@@ -55,10 +56,26 @@ def tello_square_fov(diagonal_deg: float = 82.6, aspect: tuple[int, int] = (4, 3
 TELLO_FOVY_DEG = tello_square_fov()
 
 
-def offscreen_scene(model: mujoco.MjModel, width: int, height: int, groups=(0, 1, 2)):
+# Below this tile size llvmpipe renders fastest in the calling thread (LP_NUM_THREADS=0): its
+# rasteriser threads cost more in hand-offs than they save on small viewports (docs/benchmarks.md).
+SMALL_TILE = 128
+
+
+def _default_llvmpipe_threads(tile_size: int | None) -> None:
+    """Choose Mesa llvmpipe's thread count before the first GL context of the process, unless the
+    user set ``LP_NUM_THREADS``: 0 (render in the calling thread) for small tiles."""
+    if tile_size is not None and tile_size <= SMALL_TILE and "LP_NUM_THREADS" not in os.environ \
+            and not getattr(_default_llvmpipe_threads, "done", False):
+        os.environ["LP_NUM_THREADS"] = "0"
+    _default_llvmpipe_threads.done = True  # Mesa reads it once per process
+
+
+def offscreen_scene(model: mujoco.MjModel, width: int, height: int, groups=(0, 1, 2), tile_size: int | None = None):
     """GL context, ``MjrContext`` (offscreen buffer), ``MjvScene`` without shadows, reflections,
     skybox, fog or haze, and an ``MjvOption`` drawing only geom ``groups`` (3 holds the invisible
-    colliders, 2 the ceiling). Shared by every renderer of the package."""
+    colliders, 2 the ceiling). Shared by every renderer of the package. ``tile_size``: the size of
+    the viewports drawn (for the choice of llvmpipe threads, see :data:`SMALL_TILE`)."""
+    _default_llvmpipe_threads(tile_size)
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
     gl = gl_context(width, height)
@@ -87,7 +104,7 @@ class BatchRenderer:
         self.cols = int(math.ceil(math.sqrt(n_tiles)))
         self.rows = int(math.ceil(n_tiles / self.cols))
         self.width, self.height = self.cols * self.size, self.rows * self.size
-        self.gl, self.con, self.scn, self.opt = offscreen_scene(model, self.width, self.height)
+        self.gl, self.con, self.scn, self.opt = offscreen_scene(model, self.width, self.height, tile_size=self.size)
         self.pert = mujoco.MjvPerturb()
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED

@@ -4,7 +4,8 @@ Software rendering (Mesa llvmpipe) spends most of its time in single-threaded dr
 draw call, so one process cannot use two cores well; two processes with one render thread each
 scale almost linearly (``shared/notes/measurements.md``). ``ShardedWorld`` splits the E
 environments into ``cfg.render_workers`` contiguous shards, each a ``World`` in its own process
-(``LP_NUM_THREADS=1``).
+(``LP_NUM_THREADS=0``: each renders in its own thread, the fastest at 64x64 and as fast as one
+render thread at 224x224).
 
 Data path: every batched array (commands, drone and target state, step reports, images) lives
 in one shared-memory block owned by the parent; each worker reads and writes only its slice of
@@ -166,7 +167,7 @@ class ShardedWorld:
         address = os.path.join(self._tmp.name, "sock")
         authkey = secrets.token_bytes(32)
         listener = Listener(address, family="AF_UNIX", authkey=authkey)
-        env = dict(os.environ, LP_NUM_THREADS="1", ACEMSL_SHARD_AUTHKEY=authkey.hex())
+        env = dict(os.environ, LP_NUM_THREADS=os.environ.get("LP_NUM_THREADS", "0"), ACEMSL_SHARD_AUTHKEY=authkey.hex())
         try:
             for _ in self.slices:
                 self._procs.append(
