@@ -80,7 +80,8 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
                    stages: list[str] | None = None, init_from: str | None = None) -> TrainConfig:
     """Merge a preset and a method (plus ``key.path=value`` overrides) into a validated TrainConfig.
 
-    ``stages`` keeps only the named stages of the method (in its order); ``init_from`` (a checkpoint
+    ``stages`` keeps only the named stages of the method (in its order; overrides then index the
+    kept stages: ``stages.0`` is the first stage run); ``init_from`` (a checkpoint
     file) initialises the first kept stage, e.g. ``stages=["stage2"], init_from="runs/x/stage1/final.pt"``
     runs a method's stage 2 from another run's stage-1 weights."""
     if method not in METHODS:
@@ -90,11 +91,6 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
     data = yaml.safe_load((CONFIG_DIR / "presets" / f"{preset}.yaml").read_text()) or {}
     data = _deep_merge(data, yaml.safe_load((CONFIG_DIR / "methods" / f"{method}.yaml").read_text()) or {})
     data.update(method=method, preset=preset, seed=seed)
-    for item in overrides or []:
-        if "=" not in item:
-            raise ConfigError(f"override {item!r}: expected key.path=value")
-        key, raw = item.split("=", 1)
-        _set_path(data, key.strip(), yaml.safe_load(raw))
     if stages:
         known = [s.get("name") for s in data.get("stages", [])]
         unknown = [n for n in stages if n not in known]
@@ -105,6 +101,11 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
         for s in data["stages"]:
             if s.get("init_from") is not None and s["init_from"] not in kept and not str(s["init_from"]).endswith(".pt"):
                 s["init_from"] = None  # its source stage was dropped: needs init_from (checked below)
+    for item in overrides or []:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r}: expected key.path=value")
+        key, raw = item.split("=", 1)
+        _set_path(data, key.strip(), yaml.safe_load(raw))
     if init_from is not None:
         if not str(init_from).endswith(".pt"):
             raise ConfigError(f"init_from: {init_from!r} must be a checkpoint file (*.pt)")
@@ -118,6 +119,65 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
             raise ConfigError(f"init_from: stage {data['stages'][0]['name']!r} starts from {src!r}, which --stages "
                               "dropped; give a checkpoint file with --init-from")
     return validate(TrainConfig, data)
+
+
+def _flatten(d, prefix=""):
+    out = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            out.update(_flatten(v, f"{prefix}{k}."))
+    elif isinstance(d, list) and d and all(isinstance(x, dict) for x in d):
+        for i, v in enumerate(d):
+            out.update(_flatten(v, f"{prefix}{i}."))
+    else:
+        out[prefix[:-1]] = d
+    return out
+
+
+def config_command(cfg: TrainConfig, run_dir: str = "RUN") -> str:
+    """The ``acemsl train`` command line that resolves to ``cfg`` (its ``--set`` overrides are the
+    differences from the method + preset defaults)."""
+    stages = [s.name for s in cfg.stages]
+    method_stages = [s.name for s in resolve_config(cfg.method, cfg.preset, cfg.seed).stages]
+    init = cfg.stages[0].init_from if cfg.stages[0].init_from and cfg.stages[0].init_from.endswith(".pt") else None
+    sel = stages if stages != method_stages else None
+    try:
+        base = resolve_config(cfg.method, cfg.preset, cfg.seed, stages=sel, init_from=None if init is None else init)
+    except ConfigError:  # the init checkpoint is gone: compare without it
+        base = resolve_config(cfg.method, cfg.preset, cfg.seed, stages=sel, init_from=None) if init is None else None
+    mine = _flatten(json.loads(cfg.model_dump_json()))
+    ref = _flatten(json.loads(base.model_dump_json())) if base is not None else {}
+    sets = [f"--set {k}={json.dumps(v) if not isinstance(v, str) else v}" for k, v in mine.items()
+            if k not in ("method", "preset", "seed") and ref.get(k, object()) != v and not k.endswith("init_from")]
+    parts = [f"acemsl train --method {cfg.method} --preset {cfg.preset} --seed {cfg.seed}"]
+    if sel:
+        parts.append("--stages " + " ".join(sel))
+    if init:
+        parts.append(f"--init-from {init}")
+    return " ".join(parts + sets + [f"--run-dir {run_dir}"])
+
+
+def lineage(path: str | Path) -> list[dict]:
+    """How the weights in a checkpoint were made, oldest first: for every training phase its
+    stage, agent steps, drones, curriculum and the ``acemsl train`` command (following each
+    stage's ``init_from`` checkpoint, or the run's earlier stages, as far as the files exist)."""
+    data = load_checkpoint(path)
+    cfg = validate(TrainConfig, json.loads(data["config"]))
+    name = data["stage"]
+    steps = int(data.get("steps", data.get("ppo", {}).get("steps", 0)))
+    idx = [s.name for s in cfg.stages].index(name)
+    stage = cfg.stages[idx]
+    entry = {"checkpoint": str(path), "stage": name, "steps": steps, "drones": stage.n_drones,
+             "curriculum": stage.curriculum.model_dump(), "command": config_command(cfg)}
+    src = stage.init_from
+    before: list[dict] = []
+    if src and src.endswith(".pt"):
+        before = lineage(src) if Path(src).is_file() else [{"checkpoint": src, "missing": True}]
+    elif src:  # an earlier stage of the same run
+        prev = Path(path).resolve().parent
+        prev = (prev.parent if prev.name == "checkpoints" else prev).parent / src / "final.pt"
+        before = lineage(prev) if prev.is_file() else [{"checkpoint": str(prev), "missing": True}]
+    return before + [entry]
 
 
 # ---------------------------------------------------------------------------- checkpoints

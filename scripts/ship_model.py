@@ -19,7 +19,20 @@ from pathlib import Path
 from acemsl.demo import MODELS_DIR
 from acemsl.evaluate import evaluate_grid
 from acemsl.export import export_onnx, load_policy_net, resolve_model_path
-from acemsl.train import load_checkpoint
+from acemsl.train import lineage, load_checkpoint
+
+
+def _phase_lines(phases: list[dict]) -> str:
+    lines = []
+    for i, p in enumerate(phases, 1):
+        if p.get("missing"):
+            lines.append(f"  {i}. weights from `{p['checkpoint']}` (file no longer present)")
+            continue
+        cur = p["curriculum"]
+        kind = f"`{cur['kind']}`" + (f" (window {cur['window']})" if cur["kind"] == "aec-sw" else "")
+        lines.append(f"  {i}. {p['stage']}, {p['drones']} drone(s), curriculum {kind}, {p['steps']} agent steps: "
+                     f"`{p['command']}`")
+    return "\n".join(lines)
 
 
 def main() -> None:
@@ -39,15 +52,16 @@ def main() -> None:
     cells = evaluate_grid(onnx_path, tdls=args.tdl, drones=(args.drones,), rooms=("5x5x3",), episodes=args.episodes,
                           seed=args.seed, quiet=True, t_max=int(cfg["env"]["t_max"]))
     stage = ck["stage"]
-    train_cmd = (f"acemsl train --method {cfg['method']} --preset {cfg['preset']} --seed {cfg['seed']} "
-                 f"--run-dir RUN  (stage {stage}, checkpoint at {steps} agent steps)")
+    phases = lineage(src)
+    train_cmd = phases[-1]["command"] + f"  (stage {stage}, checkpoint at {steps} agent steps)"
+    total = sum(p.get("steps", 0) for p in phases)
     ev = [{k: getattr(c, k) for k in ("tdl", "drones", "room", "episodes", "sr", "sr_low", "sr_high",
                                       "ttr_steps_mean", "ttr_steps_std", "ttr_seconds_mean", "ttr_seconds_std", "mode")}
           for c in cells]
     card = {
         "file": onnx_path.name, "drones": args.drones, "method": cfg["method"], "stage": stage, "preset": cfg["preset"],
         "steps": steps, "seed": cfg["seed"], "image_size": cfg["env"]["sim"]["image_size"], "t_max": cfg["env"]["t_max"],
-        "command": train_cmd,
+        "command": train_cmd, "lineage": phases, "total_steps": total,
         "ship_command": " ".join([Path(sys.argv[0]).as_posix()] + sys.argv[1:]),
         "git": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip(),
         "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
@@ -61,7 +75,9 @@ def main() -> None:
 
 - File: `{onnx_path.name}` (ONNX, ML-Agents interface: obs_0 [B,3,{card['image_size']},{card['image_size']}], obs_1 [B,17], recurrent_in [B,1,256]; sampled actions).
 - Trained for {args.drones} drone(s): method `{card['method']}`, stage `{stage}`, preset `{card['preset']}`, seed {card['seed']}, {steps} agent steps.
-- Made by: `{train_cmd}`, then `{card['ship_command']}` (git {card['git']}, {card['date']}).
+- Made by {len(phases)} training phase(s), {total} agent steps in all (each phase starts from the weights of the one before):
+{_phase_lines(phases)}
+- Shipped with `{card['ship_command']}` (git {card['git']}, {card['date']}).
 - Episode limit during training and evaluation: {card['t_max']} decision steps (10 Hz).
 
 Evaluation of this ONNX file in the 5x5x3 room, stochastic actions, seed {args.seed}:

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from acemsl.config import ConfigError
-from acemsl.train import METHODS, PRESETS, load_checkpoint, resolve_config, save_checkpoint, train
+from acemsl.train import METHODS, PRESETS, lineage, load_checkpoint, resolve_config, save_checkpoint, train
 
 
 def test_registry_has_every_method_and_preset():
@@ -111,7 +111,19 @@ def test_a_stage_can_start_from_another_runs_checkpoint(tmp_path):
     cfg = resolve_config("acemsl", "smoke", seed=2, overrides=tiny, stages=["stage2"], init_from=str(ckpt))
     assert [s.name for s in cfg.stages] == ["stage2"] and cfg.stages[0].init_from == str(ckpt)
     assert cfg.stages[0].n_drones == 2
+    # overrides index the stages kept: stages.0 is the first stage run
+    picked = resolve_config("acemsl", "smoke", overrides=["stages.0.max_steps=7", "stages.0.curriculum.window=20"],
+                            stages=["stage2"], init_from=str(ckpt))
+    assert picked.stages[0].max_steps == 7 and picked.stages[0].curriculum.window == 20
     w = _weights(train(cfg, tmp_path / "s2", quiet=True), "stage2")
+    # the checkpoint knows how it was made: both phases, with the commands that reproduce them
+    phases = lineage(tmp_path / "s2" / "stage2" / "final.pt")
+    assert [(p["stage"], p["drones"]) for p in phases] == [("stage1", 1), ("stage2", 2)]
+    assert phases[0]["steps"] == load_checkpoint(ckpt)["ppo"]["steps"]
+    assert phases[0]["command"].startswith("acemsl train --method ppo-aec --preset smoke --seed 1 ")
+    cmd = phases[1]["command"]
+    assert f"--stages stage2 --init-from {ckpt}" in cmd and "--set ppo.learning_rate=1e-12" in cmd
+    assert "--set env.t_max=30" in cmd and "--set ppo.max_steps=512" in cmd
     params = [k for k in init if "normalizer" not in k]
     assert params and all(torch.allclose(w[k], init[k], atol=1e-6) for k in params)
     fresh = _weights(train(resolve_config("acemsl", "smoke", seed=2, overrides=tiny, stages=["stage1"]),
