@@ -206,7 +206,10 @@ class RayCollector:
             pass
         state = self.summaries[g]["state"] if self.summaries[g] is not None else None
         self._spawn(g, state)
-        self._write_workers()
+        try:
+            self._write_workers()
+        except Exception as err2:  # another worker is failing too: its own round will restart it
+            self.log(f"ray workers: could not list the workers after the restart ({type(err2).__name__})")
 
     # -- rounds
     def collect(self, net) -> list:
