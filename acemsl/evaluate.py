@@ -56,6 +56,13 @@ class CellResult:
     ttr_seconds_std: float | None
     crashes_per_episode: float
     mode: str
+    # the same split by where the target was spawned: in plain view (set B) or hidden (set C)
+    visible_episodes: int = 0
+    visible_sr: float | None = None
+    visible_ttr_steps_mean: float | None = None
+    hidden_episodes: int = 0
+    hidden_sr: float | None = None
+    hidden_ttr_steps_mean: float | None = None
 
 
 class TorchPolicy:
@@ -175,7 +182,14 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
     steps = np.array([r["ttr_steps"] for r in succ], float)
     secs = np.array([r["ttr_seconds"] for r in succ], float)
     stat = lambda a, f: float(f(a)) if len(a) else None  # noqa: E731
-    return CellResult(
+    split = {}
+    for key, want in (("visible", False), ("hidden", True)):
+        eps = [r for r in results if bool(r["hidden"]) == want]
+        won = [r["ttr_steps"] for r in eps if r["success"]]
+        split[f"{key}_episodes"] = len(eps)
+        split[f"{key}_sr"] = 100.0 * len(won) / len(eps) if eps else None
+        split[f"{key}_ttr_steps_mean"] = float(np.mean(won)) if won else None
+    return CellResult(**split,
         tdl=float(tdl), drones=drones, room=room, episodes=len(results), successes=len(succ),
         sr=100.0 * len(succ) / max(len(results), 1), sr_low=100.0 * lo, sr_high=100.0 * hi,
         ttr_steps_mean=stat(steps, np.mean), ttr_steps_std=stat(steps, np.std),
@@ -235,6 +249,13 @@ def _fmt_ttr(c: CellResult) -> str:
     return f"{c.ttr_steps_mean:.0f} +- {c.ttr_steps_std:.0f} ({c.ttr_seconds_mean:.1f} s)"
 
 
+def _fmt_split(c: CellResult, key: str) -> str:
+    n, sr, ttr = getattr(c, f"{key}_episodes"), getattr(c, f"{key}_sr"), getattr(c, f"{key}_ttr_steps_mean")
+    if not n:
+        return "0"
+    return f"{n}, {sr:.1f}, " + ("-" if ttr is None else f"{ttr:.0f}")
+
+
 def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
     """The paper's layouts: SR/TTR by TDL (Table performance), SR/TTR by room and swarm size (Table tests)."""
     lines = [f"Mode: {cells[0].mode if cells else '-'} actions; SR in % with 95 % Wilson interval; "
@@ -250,6 +271,9 @@ def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
                 f"{row[t].sr:.1f} [{row[t].sr_low:.1f}, {row[t].sr_high:.1f}]" if t in row else "-" for t in tdls) + " |")
             lines.append("| TTR | " + " | ".join(_fmt_ttr(row[t]) if t in row else "-" for t in tdls) + " |")
             lines.append(f"| episodes | " + " | ".join(str(row[t].episodes) if t in row else "-" for t in tdls) + " |")
+            for key, label in (("visible", "in plain view (B)"), ("hidden", "hidden (C)")):
+                lines.append(f"| target {label}: episodes, SR (%), TTR steps | " + " | ".join(
+                    _fmt_split(row[t], key) if t in row else "-" for t in tdls) + " |")
             lines.append("")
     rooms = sorted({c.room for c in cells}, key=lambda r: float(r.split("x")[0]))
     drones = sorted({c.drones for c in cells})

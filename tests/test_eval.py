@@ -32,6 +32,12 @@ def test_exactly_the_requested_episodes_and_reproducible(tiny_run):
     b = evaluate_cell(load_eval_policy(tiny_run, seed=3), 0.5, 1, "5x5x3", episodes=11, seed=3, n_envs=4, t_max=25)
     assert a.episodes == 11 and a == b
     assert 0 <= a.sr_low <= a.sr <= a.sr_high <= 100
+    # the visible / hidden split partitions the episodes and their successes
+    assert a.visible_episodes + a.hidden_episodes == 11
+    won = sum(round((getattr(a, f"{k}_sr") or 0) * getattr(a, f"{k}_episodes") / 100) for k in ("visible", "hidden"))
+    assert won == a.successes
+    always_hidden = evaluate_cell(pol, 1.0, 1, "5x5x3", episodes=4, seed=3, n_envs=4, t_max=5)
+    assert (always_hidden.hidden_episodes, always_hidden.visible_episodes, always_hidden.visible_sr) == (4, 0, None)
 
 
 def test_checkpoint_and_onnx_give_the_same_numbers(tiny_run, tmp_path):
@@ -52,6 +58,7 @@ def test_grid_tables_have_the_papers_shapes(tiny_run, tmp_path):
     md = markdown_tables(cells, "tiny")
     assert md.count("by TDL") == 4 and md.count("room size by swarm size") == 2
     assert "| 8x8x3 |" in md and "eps=0.9" in md
+    assert md.count("| target hidden (C): episodes, SR (%), TTR steps |") == 4
     paths = write_tables(cells, tmp_path)
     data = json.loads(paths["json"].read_text())
     assert len(data) == 8 and data[0]["mode"] == "stochastic"
