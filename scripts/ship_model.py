@@ -22,6 +22,10 @@ from acemsl.export import export_onnx, load_policy_net, resolve_model_path
 from acemsl.train import lineage, load_checkpoint
 
 
+def _pct(x) -> str:
+    return "-" if x is None else f"{x:.0f}"
+
+
 def _phase_lines(phases: list[dict]) -> str:
     lines = []
     for i, p in enumerate(phases, 1):
@@ -56,7 +60,8 @@ def main() -> None:
     train_cmd = phases[-1]["command"] + f"  (stage {stage}, checkpoint at {steps} agent steps)"
     total = sum(p.get("steps", 0) for p in phases)
     ev = [{k: getattr(c, k) for k in ("tdl", "drones", "room", "episodes", "sr", "sr_low", "sr_high",
-                                      "ttr_steps_mean", "ttr_steps_std", "ttr_seconds_mean", "ttr_seconds_std", "mode")}
+                                      "ttr_steps_mean", "ttr_steps_std", "ttr_seconds_mean", "ttr_seconds_std", "mode",
+                                      "crashes_per_episode", "visible_episodes", "visible_sr", "hidden_episodes", "hidden_sr")}
           for c in cells]
     card = {
         "file": onnx_path.name, "drones": args.drones, "method": cfg["method"], "stage": stage, "preset": cfg["preset"],
@@ -86,8 +91,10 @@ Evaluation of this ONNX file in the 5x5x3 room, stochastic actions, seed {args.s
 |---|---|---|---|
 {rows}
 
+Target in plain view (set B) / hidden (set C), SR %: {"; ".join(f"eps {e['tdl']:g}: {_pct(e['visible_sr'])} / {_pct(e['hidden_sr'])}" for e in ev)}.
+
 Limits: trained on CPU with the `cpu` preset (64x64 images, shared CNN encoder) for far fewer steps than the
-paper's 12 million; see docs/REPRODUCTION.md when it exists.
+paper's 12 million; see docs/REPRODUCTION.md.
 """)
     print(json.dumps(card, indent=2))
 

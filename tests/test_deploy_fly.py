@@ -87,6 +87,46 @@ def test_shipped_model_flies_an_emulated_tello_to_a_visible_target_and_lands():
         emu.close()
 
 
+def test_shipped_swarm_model_flies_two_emulated_tellos_from_one_computer():
+    """Two drones, each with its own local bind address (one Wi-Fi adapter each on real hardware).
+    Both land: the second one must not keep flying its last rc while the first is landing."""
+    from acemsl.demo import shipped_models
+    from acemsl.deploy.emulator import TelloEmulator
+    from acemsl.deploy.tello import TelloClient
+    from acemsl.export import OnnxPolicy
+
+    model = shipped_models()[2]
+    emu = TelloEmulator(2, first_host="127.0.0.91", fps=15, seed=4)
+    emu.start()
+    clients = [TelloClient(f"127.0.0.{91 + i}", bind_ip=f"127.0.1.{91 + i}", timeout=2.0) for i in range(2)]
+    try:
+        for c in clients:
+            c.connect()
+            c.streamon()
+            c.takeoff()
+        start = EmulatorPoses(emu).poses()
+        p0 = start[emu.names[0]][0]
+        target = (p0[0] + 0.8, p0[1], 1.1)  # in plain view in front of drone 0
+        emu.set_target(target, yaw=0.3, edge=0.25)
+        deadline = time.monotonic() + 10
+        while any(c.frame()[0] is None for c in clients) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert all(c.frame()[0] is not None for c in clients), "no video decoded"
+        flight = Flight(OnnxPolicy(model, seed=0), [DroneLink(c, n) for c, n in zip(clients, emu.names)],
+                        EmulatorPoses(emu), target=target, safety=Safety(bounds=(5, 5, 3)), log=lambda *_: None)
+        res = flight.run(timeout=60)
+        assert res["reached"], res
+        assert min(res["distance"]) <= 0.5
+        deadline = time.monotonic() + 10
+        while any(emu.mode(i) != "landed" for i in range(2)) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert [emu.mode(i) for i in range(2)] == ["landed", "landed"]
+    finally:
+        for c in clients:
+            c.close()
+        emu.close()
+
+
 def test_fly_command_against_an_emulator_with_its_pose_stream(capsys):
     from acemsl.cli import main
     from acemsl.demo import shipped_models

@@ -179,6 +179,14 @@ class Flight:
         return np.asarray(self.target, float)
 
     def land_all(self) -> None:
+        """Stop every drone first (a Tello keeps flying its last ``rc``, and ``land`` blocks until
+        that drone is down), then land them one by one while the others hover."""
+        for d in self.drones:
+            if not d.landed:
+                try:
+                    d.client.rc(0, 0, 0, 0)
+                except Exception as err:
+                    self.log(f"{d.name}: stop failed: {err}")
         for d in self.drones:
             if not d.landed:
                 try:
