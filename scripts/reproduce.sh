@@ -37,7 +37,8 @@ turn() {  # RUN_DIR STAGES -- train args
   [ -f "$run/config.yaml" ] && resume="--resume"
   echo "$(date -u +%FT%TZ) turn: $run ($SLICE s)"
   timeout --signal=TERM "$SLICE" "$ACEMSL" train "$@" --run-dir "$run" --seed "$SEED" --quiet $resume
-  echo "$(date -u +%FT%TZ) exit $?: $run"
+  local rc=$?  # 124: the turn ended (the run resumes next turn); 0: the run finished
+  echo "$(date -u +%FT%TZ) exit $rc: $run"
   return 0
 }
 
