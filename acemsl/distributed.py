@@ -175,7 +175,7 @@ class RayCollector:
     def _spawn(self, g: int, curriculum_state: dict | None = None):
         seed, reset_seed = self._seeds(g)
         sl = self.groups[g]
-        w = self._remote.options(name=None).remote(self.cfg_json, self.stage_index, g, sl.stop - sl.start,
+        w = self._remote.remote(self.cfg_json, self.stage_index, g, sl.stop - sl.start,
                                                    seed, reset_seed, curriculum_state)
         self.workers[g] = w
         return w

@@ -98,9 +98,11 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
             raise ConfigError(f"stages: unknown {unknown} for method {method!r} (allowed: {known})")
         data["stages"] = [s for s in data["stages"] if s.get("name") in stages]
         kept = {s["name"] for s in data["stages"]}
+        dropped = {}  # stage -> the dropped stage it started from
         for s in data["stages"]:
             if s.get("init_from") is not None and s["init_from"] not in kept and not str(s["init_from"]).endswith(".pt"):
-                s["init_from"] = None  # its source stage was dropped: needs init_from (checked below)
+                dropped[s["name"]] = s["init_from"]
+                s["init_from"] = None
     for item in overrides or []:
         if "=" not in item:
             raise ConfigError(f"override {item!r}: expected key.path=value")
@@ -112,12 +114,10 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
         if not Path(init_from).is_file():
             raise ConfigError(f"init_from: {init_from} does not exist")
         data["stages"][0]["init_from"] = str(init_from)
-    elif stages and data["stages"] and data["stages"][0].get("init_from") is None:
-        orig = yaml.safe_load((CONFIG_DIR / "methods" / f"{method}.yaml").read_text()) or {}
-        src = next((s.get("init_from") for s in orig.get("stages", []) if s.get("name") == data["stages"][0]["name"]), None)
-        if src is not None:
-            raise ConfigError(f"init_from: stage {data['stages'][0]['name']!r} starts from {src!r}, which --stages "
-                              "dropped; give a checkpoint file with --init-from")
+    elif stages and data["stages"] and data["stages"][0]["name"] in dropped:
+        first = data["stages"][0]["name"]
+        raise ConfigError(f"init_from: stage {first!r} starts from {dropped[first]!r}, which --stages "
+                          "dropped; give a checkpoint file with --init-from")
     return validate(TrainConfig, data)
 
 
@@ -138,15 +138,12 @@ def config_command(cfg: TrainConfig, run_dir: str = "RUN") -> str:
     """The ``acemsl train`` command line that resolves to ``cfg`` (its ``--set`` overrides are the
     differences from the method + preset defaults)."""
     stages = [s.name for s in cfg.stages]
-    method_stages = [s.name for s in resolve_config(cfg.method, cfg.preset, cfg.seed).stages]
+    base = json.loads(resolve_config(cfg.method, cfg.preset, cfg.seed).model_dump_json())
+    sel = stages if stages != [st["name"] for st in base["stages"]] else None
     init = cfg.stages[0].init_from if cfg.stages[0].init_from and cfg.stages[0].init_from.endswith(".pt") else None
-    sel = stages if stages != method_stages else None
-    try:
-        base = resolve_config(cfg.method, cfg.preset, cfg.seed, stages=sel, init_from=None if init is None else init)
-    except ConfigError:  # the init checkpoint is gone: compare without it
-        base = resolve_config(cfg.method, cfg.preset, cfg.seed, stages=sel, init_from=None) if init is None else None
+    base["stages"] = [st for st in base["stages"] if st["name"] in stages]  # same order as cfg's
     mine = _flatten(json.loads(cfg.model_dump_json()))
-    ref = _flatten(json.loads(base.model_dump_json())) if base is not None else {}
+    ref = _flatten(base)
     sets = [f"--set {k}={json.dumps(v) if not isinstance(v, str) else v}" for k, v in mine.items()
             if k not in ("method", "preset", "seed") and ref.get(k, object()) != v and not k.endswith("init_from")]
     parts = [f"acemsl train --method {cfg.method} --preset {cfg.preset} --seed {cfg.seed}"]
@@ -413,10 +410,8 @@ class Trainer:
         while self.ppo.steps < self.max_steps:
             if self.ray is not None:
                 new = [b.to(self.device) for b in self.ray.collect(self.net)]
-                for block in new:  # what PPO.collect does after each local block
-                    if self.net.normalizer is not None and block.vector is not None:
-                        self.net.normalizer.update(block.vector[torch.tensor(block.valid, device=self.device)])
-                    self.ppo.steps += block.steps
+                for block in new:
+                    self.ppo.absorb(block)
             else:
                 if self.cfg.collect_threads:
                     torch.set_num_threads(self.cfg.collect_threads)

@@ -116,14 +116,9 @@ def main() -> None:
             env = dict(os.environ)
             if "LP_NUM_THREADS" not in os.environ and size <= SMALL_TILE:
                 env["LP_NUM_THREADS"] = "0"
-            rest = [a for a in sys.argv[1:]]
-            if "--sizes" in rest:  # drop the --sizes list and give this size alone
-                j = rest.index("--sizes")
-                k = j + 1
-                while k < len(rest) and not rest[k].startswith("--"):
-                    k += 1
-                rest = rest[:j] + rest[k:]
-            cmd = [sys.executable, __file__, "--child", "--sizes", str(size)] + rest
+            cmd = [sys.executable, __file__, "--child", "--sizes", str(size), "--envs", str(args.envs),
+                   "--drones", str(args.drones), "--seconds", str(args.seconds), "--rounds", str(args.rounds),
+                   "--workers", str(args.workers), "--dynamics", args.dynamics]
             out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout.splitlines()
             print("\n".join(out if i == 0 else out[2:]), flush=True)
         return

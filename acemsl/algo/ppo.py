@@ -210,10 +210,15 @@ class PPO:
         block.advantage, block.returns = compute_gae(
             rew, block.value.cpu().numpy(), valid, term, trunc, tval, block.last_value, self.cfg.gamma, self.cfg.lambd
         )
-        if net.normalizer is not None and block.vector is not None:
-            net.normalizer.update(block.vector[torch.from_numpy(valid).to(self.device)])
-        self.steps += block.steps
+        self.absorb(block)
         return block
+
+    def absorb(self, block: Block) -> None:
+        """Count a collected block and update the observation normaliser with its valid vectors
+        (after every local block; the learner does it for blocks collected by Ray workers)."""
+        if self.net.normalizer is not None and block.vector is not None:
+            self.net.normalizer.update(block.vector[torch.tensor(block.valid, device=self.device)])
+        self.steps += block.steps
 
     # ------------------------------------------------------------------ learning
     def update(self, blocks: list[Block]) -> dict[str, float]:

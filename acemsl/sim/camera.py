@@ -61,13 +61,16 @@ TELLO_FOVY_DEG = tello_square_fov()
 SMALL_TILE = 128
 
 
+_gl_started = False  # Mesa reads LP_NUM_THREADS once per process, at the first context
+
+
 def _default_llvmpipe_threads(tile_size: int | None) -> None:
     """Choose Mesa llvmpipe's thread count before the first GL context of the process, unless the
     user set ``LP_NUM_THREADS``: 0 (render in the calling thread) for small tiles."""
-    if tile_size is not None and tile_size <= SMALL_TILE and "LP_NUM_THREADS" not in os.environ \
-            and not getattr(_default_llvmpipe_threads, "done", False):
+    global _gl_started
+    if not _gl_started and tile_size is not None and tile_size <= SMALL_TILE and "LP_NUM_THREADS" not in os.environ:
         os.environ["LP_NUM_THREADS"] = "0"
-    _default_llvmpipe_threads.done = True  # Mesa reads it once per process
+    _gl_started = True
 
 
 def offscreen_scene(model: mujoco.MjModel, width: int, height: int, groups=(0, 1, 2), tile_size: int | None = None):
