@@ -9,6 +9,16 @@ from pathlib import Path
 from acemsl.config import ConfigError, parse_room
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return value
+
+
 def _room(v: str) -> str:
     try:
         parse_room(v)
@@ -72,8 +82,9 @@ def cmd_train(args: argparse.Namespace) -> int:
 
         ray = RayOptions(address=args.ray, workers=args.workers, cpus_per_worker=args.cpus_per_worker)
         print(f"rollouts on Ray ({args.ray}): {args.workers} workers x {args.cpus_per_worker} CPU")
-    train(cfg, run_dir, resume=args.resume, quiet=args.quiet, ray=ray)
-    print(f"done: {run_dir}")
+    train(cfg, run_dir, resume=args.resume, quiet=args.quiet, ray=ray, until=args.until)
+    paused = any(not (run_dir / s.name / "final.pt").exists() for s in cfg.stages)
+    print(f"paused at --until {args.until}: {run_dir} (--resume continues)" if paused else f"done: {run_dir}")
     return 0
 
 
@@ -259,6 +270,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run only these stages of the method (e.g. stage2)")
     t.add_argument("--init-from", default=None, metavar="CKPT",
                    help="checkpoint (*.pt) whose weights initialise the first stage run, e.g. another run's stage1/final.pt")
+    t.add_argument("--until", type=_positive_int, default=None, metavar="STEPS",
+                   help="pause once the stage being trained has STEPS agent steps (checkpoint, no final.pt); "
+                        "--resume with a larger --until or none continues, e.g. to compare methods at equal steps")
     t.set_defaults(func=cmd_train)
     pl = sub.add_parser("plot", help="the paper's four-panel learning-curve figure from run directories")
     pl.add_argument("runs", nargs="+")

@@ -382,8 +382,14 @@ class Trainer:
                     self.tb.add_scalar(k, v, row["steps"])
 
     # -- the loop
-    def run(self, resume: bool = False, init_weights: dict | None = None, total_offset: int = 0, progress=None) -> Path:
+    def run(self, resume: bool = False, init_weights: dict | None = None, total_offset: int = 0, progress=None,
+            until: int | None = None) -> Path:
+        """Train the stage to ``max_steps`` and write ``final.pt``; with ``until``, pause instead after the
+        update that brings the stage to ``until`` agent steps (a checkpoint, no ``final.pt``), so that
+        methods can be compared at an equal step budget and a later ``--resume`` continues exactly.
+        ``self.paused`` tells which of the two happened."""
         self.dir.mkdir(parents=True, exist_ok=True)
+        self.paused = False
         ckpt = self.latest_checkpoint() if resume else None
         if ckpt is not None:
             self.restore(load_checkpoint(ckpt, self.device))
@@ -407,7 +413,8 @@ class Trainer:
         t_last, steps_last = time.perf_counter(), self.ppo.steps
         task = progress.add_task(self.stage.name, total=self.max_steps, completed=self.ppo.steps) if progress else None
         n_threads = torch.get_num_threads()
-        while self.ppo.steps < self.max_steps:
+        limit = self.max_steps if until is None else min(self.max_steps, until)
+        while self.ppo.steps < limit:
             if self.ray is not None:
                 new = [b.to(self.device) for b in self.ray.collect(self.net)]
                 for block in new:
@@ -459,6 +466,13 @@ class Trainer:
                 progress.update(task, completed=self.ppo.steps,
                                 description=f"{self.stage.name} {rate:5.0f} steps/s SR {row['moving_sr']:.2f} TDL {row['tdl_mean']:.2f}")
         last = self._save()
+        if self.ppo.steps < self.max_steps:  # stopped by ``until``
+            self.paused = True
+            self._log(f"paused at {self.ppo.steps} steps (--until {until}); --resume continues")
+            if self.tb is not None:
+                self.tb.close()
+            self.close()
+            return last
         final = self.dir / "final.pt"
         save_checkpoint(final, {"format": CKPT_FORMAT, "method": self.cfg.method, "stage": self.stage.name,
                                 "config": self.cfg.model_dump_json(), "net": self.net.state_dict(),
@@ -475,9 +489,13 @@ class Trainer:
             self.env.close()
 
 
-def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False, ray=None) -> Path:
+def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False, ray=None,
+          until: int | None = None) -> Path:
     """Run every stage of ``cfg`` in ``run_dir``; with ``resume`` skip finished stages and continue
     the unfinished one from its last checkpoint. Returns the run directory.
+
+    ``until`` pauses the stage being trained once it has that many agent steps (see
+    :meth:`Trainer.run`); the later stages are not started.
 
     ``ray`` (an :class:`acemsl.distributed.RayOptions`) collects the rollouts in Ray actors
     instead of this process (see :mod:`acemsl.distributed`)."""
@@ -520,10 +538,12 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
                 continue
             trainer = Trainer(cfg, stage, run_dir, i, quiet=quiet, ray=ray)
             try:
-                trainer.run(resume=resume, init_weights=init, total_offset=offset, progress=progress)
+                trainer.run(resume=resume, init_weights=init, total_offset=offset, progress=progress, until=until)
             except BaseException:
                 trainer.close()
                 raise
+            if trainer.paused:
+                break
             weights[stage.name] = trainer.net.state_dict()
             offset += trainer.ppo.steps
     finally:

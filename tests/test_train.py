@@ -103,6 +103,25 @@ def test_two_stage_run_and_kill_minus_9_resume_match_an_uninterrupted_run(tmp_pa
     assert _rows(ref, "stage1") == _rows(run, "stage1")
 
 
+def test_until_pauses_a_stage_at_a_step_budget_and_resume_finishes_it_exactly(tmp_path):
+    cfg = resolve_config("acemsl", "smoke", seed=4, overrides=SMOKE)
+    ref = train(cfg, tmp_path / "ref", quiet=True)
+    run = tmp_path / "budget"
+    train(cfg, run, quiet=True, until=256)
+    assert not (run / "stage1" / "final.pt").exists() and not (run / "stage2").exists()
+    steps = [int(r[1]) for r in _rows(run, "stage1")]
+    assert steps[-1] >= 256 and steps[-2] < 256  # stopped after the update that reached the budget
+    last = sorted((run / "stage1" / "checkpoints").glob("ckpt_*.pt"))[-1]
+    assert load_checkpoint(last)["ppo"]["steps"] == steps[-1]
+    assert "paused at" in (run / "stage1" / "events.log").read_text()
+    train(cfg, run, resume=True, quiet=True, until=256)  # the same budget again: nothing more
+    assert [int(r[1]) for r in _rows(run, "stage1")] == steps
+    train(cfg, run, resume=True, quiet=True)  # no budget: both stages to the end, as if never paused
+    for k, v in _weights(ref, "stage2").items():
+        assert torch.equal(v, _weights(run, "stage2")[k]), k
+    assert _rows(ref, "stage1") == _rows(run, "stage1") and _rows(ref, "stage2") == _rows(run, "stage2")
+
+
 def test_a_stage_can_start_from_another_runs_checkpoint(tmp_path):
     src = train(resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE), tmp_path / "s1", quiet=True)
     ckpt = sorted((src / "stage1" / "checkpoints").glob("ckpt_*.pt"))[-1]  # a periodic checkpoint, not final.pt
