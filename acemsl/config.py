@@ -106,6 +106,8 @@ class SimConfig(_Strict):
     physics_dt: float = Field(0.02, **_range(0.001, 0.05))
     decision_period: int = Field(5, **_range(1, 50))
     collision_radius: float = Field(0.1, **_range(0.03, 0.3))
+    # skip MuJoCo's collision check where no drone can touch anything this step (same results, faster)
+    collision_broadphase: bool = True
     # Table domainR
     light_intensity: tuple[float, float] = (0.2, 1.0)
     target_scale: tuple[float, float] = (0.2, 0.3)

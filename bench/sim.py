@@ -4,7 +4,9 @@ Compares, in the same run:
   * ``plain``: MuJoCo's stock ``mujoco.Renderer``, one camera per call, on the same room built
     without merged meshes (one geom per furniture part), physics stepped the same way;
   * ``world``: ``acemsl.sim.World`` (merged static meshes, tiled viewports, one read-back);
-  * ``sharded``: ``acemsl.sim.ShardedWorld`` with 2 worker processes (one GL thread each).
+  * ``sharded``: ``acemsl.sim.ShardedWorld`` with 2 worker processes (one GL thread each);
+  * both again with ``collision_broadphase=False`` (MuJoCo's collision check in every environment
+    at every substep), the A/B of the broad phase.
 
 Usage: ``.venv/bin/python bench/sim.py [--sizes 64 224] [--seconds 4] [--envs 16 --drones 2]``
 Prints one line per configuration and the ratios against ``plain``. Each size runs in its own
@@ -44,7 +46,7 @@ class _Plain:
         from acemsl.sim.model import build_model
 
         self.mujoco = mujoco
-        w = World(cfg, seed=0)
+        w = World(cfg.model_copy(update={"collision_broadphase": False}), seed=0)  # stock: MuJoCo checks all
         model, index = build_model(w.layout, cfg.n_drones, merge_static="none")
         w.models = [model.__copy__() for _ in range(cfg.n_envs)]
         w.datas = [mujoco.MjData(m) for m in w.models]
@@ -127,11 +129,14 @@ def main() -> None:
     print(f"{'size':>5} {'method':>24} {'frames/s':>9} {'(min-max)':>13} {'physics-only frames/s':>22} {'vs plain':>9} {'LP_NUM_THREADS':>15}")
     for size in args.sizes:
         cfg = SimConfig(n_envs=args.envs, n_drones=args.drones, image_size=size, dynamics=args.dynamics)
-        sims = {"plain mujoco.Renderer": _Plain(cfg), "World (1 process)": World(cfg, seed=0)}
+        brute = cfg.model_copy(update={"collision_broadphase": False})
+        sims = {"plain mujoco.Renderer": _Plain(cfg), "World (1 process)": World(cfg, seed=0),
+                "World, no broad phase": World(brute, seed=0)}
         if args.workers > 1:
             from acemsl.sim.sharded import ShardedWorld
 
             sims[f"ShardedWorld ({args.workers} procs)"] = ShardedWorld(cfg.model_copy(update={"render_workers": args.workers}), seed=0)
+            sims["Sharded, no broad phase"] = ShardedWorld(brute.model_copy(update={"render_workers": args.workers}), seed=0)
         fps = {k: [] for k in sims}
         phys = {k: [] for k in sims}
         rng = np.random.default_rng(0)

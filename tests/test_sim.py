@@ -328,3 +328,43 @@ def test_step_rejects_a_wrong_command_shape():
     w = _world()
     with pytest.raises(ValueError, match="shape"):
         w.step(np.zeros((1, 2, 4)))
+
+
+@pytest.mark.parametrize("dynamics,room", [("velocity", "5x5x3"), ("quadrotor", "8x8x3")])
+def test_collision_broad_phase_reports_exactly_what_checking_everything_does(dynamics, room):
+    """The broad phase only skips MuJoCo where no contact can happen: same crashes, same
+    substeps, same contact points and objects, same states and images as the brute-force check."""
+    from acemsl.demo import goto_command
+
+    cfg = SimConfig(n_envs=8, n_drones=3, image_size=32, room=room, dynamics=dynamics)
+    fast, brute = World(cfg, seed=5), World(cfg.model_copy(update={"collision_broadphase": False}), seed=5)
+    assert fast.broadphase and not brute.broadphase
+    for w in (fast, brute):
+        w.reset()
+    rng = np.random.default_rng(0)
+    half = np.array(fast.layout.size) / 2
+    goals = rng.uniform(-1, 1, (8, 3, 3)) * (half[0], half[1], 1.6) + (0, 0, 1.5)
+    seen = set()
+    skipped = 0
+    for step in range(160):
+        if step % 40 == 0:  # new goals, half of the environments steer at their target
+            goals = rng.uniform(-1, 1, (8, 3, 3)) * (half[0] + 1.5, half[1] + 1.5, 1.7) + (0, 0, 1.5)
+            goals[::2] = fast.target_pos[::2, None, :]
+        cmd = goto_command(fast.dynamics.pos, fast.dynamics.yaw, goals, speed=1.0)
+        cmd += rng.normal(0, 0.2, cmd.shape)
+        skipped += int((~fast._may_touch(0.1) & fast.active.any(1)).sum())
+        a, b = fast.step(cmd), brute.step(cmd)
+        for f in ("collided", "contact_category", "contact_geom", "substep"):
+            np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f"{f} at step {step}")
+        np.testing.assert_array_equal(a.contact_pos, b.contact_pos)
+        np.testing.assert_array_equal(fast.dynamics.pos, brute.dynamics.pos)
+        seen |= {fast.category_name(c) for c in a.contact_category[a.collided]}
+        done = np.flatnonzero(~fast.active.all(1)) if step % 10 == 9 else []
+        if len(done):
+            for w in (fast, brute):
+                w.reset(done)
+    assert {"wall", "furniture"} <= seen and len(seen) >= 3, seen  # the flights did hit things
+    assert skipped > 100  # and the broad phase did skip environments
+    np.testing.assert_array_equal(fast.render()["rgb"], brute.render()["rgb"])
+    for w in (fast, brute):
+        w.close()

@@ -178,6 +178,11 @@ class Dynamics(ABC):
     @abstractmethod
     def camera_quat(self) -> np.ndarray: ...
 
+    @abstractmethod
+    def travel_bound(self, speed, t: float):
+        """An upper bound on how far (m) a drone now at ``speed`` (m/s) can move in ``t`` seconds
+        under any command, as this integrator computes it (used by the world's collision broad phase)."""
+
     # -- helpers
     def _mask(self, mask: np.ndarray | None) -> np.ndarray:
         if mask is None:
@@ -239,6 +244,10 @@ class VelocityDynamics(Dynamics):
     @property
     def camera_quat(self) -> np.ndarray:
         return self.quat
+
+    def travel_bound(self, speed, t: float):
+        # |dv| <= a_max h per substep and the trapezoid rule: at most |v| t + a_max t^2 / 2
+        return np.asarray(speed) * t + 0.5 * self.params.a_max * t * t
 
     def reset(self, pos, yaw, mask=None) -> None:
         m = self._mask(mask)
@@ -332,6 +341,12 @@ class QuadrotorDynamics(Dynamics):
     @property
     def camera_quat(self) -> np.ndarray:
         return self.quat
+
+    def travel_bound(self, speed, t: float):
+        # |R f e_z - g e_z| <= f_max + g = a; semi-implicit Euler with substeps h <= p.substep moves
+        # at most |v| t + a t (t + h) / 2
+        p = self.params
+        return np.asarray(speed) * t + 0.5 * (p.thrust_max + p.g) * t * (t + p.substep)
 
     def reset(self, pos, yaw, mask=None) -> None:
         m = self._mask(mask)

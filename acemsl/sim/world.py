@@ -9,6 +9,17 @@ MuJoCo's kinematics and collision detection report which drones touch furniture,
 ceiling, another drone or the target, and where. A drone that collides is deactivated (parked
 far outside the room, so it disappears from every camera and collides with nothing) until its
 environment is reset.
+
+Broad phase: most of the time every drone is in free space, and calling MuJoCo per environment
+and substep costs more than the dynamics of all drones together. So at the start of each decision
+step one vectorised test over all ``E x N`` drones bounds how far each can travel in the step
+(``Dynamics.travel_bound``) and looks it up in a voxel grid of the room that marks where a drone
+could come that close to a wall or furniture; the target (by its bounding sphere) and teammates
+are tested directly. Only environments where some drone might touch something run
+``mj_kinematics`` and ``mj_collision`` at every substep of that step (MuJoCo still decides every
+contact, so the reports are exactly those of checking everything: tested); the others get their
+kinematics once, at the end of the step, for the cameras. ``SimConfig.collision_broadphase =
+False`` checks every environment at every substep.
 """
 
 from __future__ import annotations
@@ -29,6 +40,40 @@ from acemsl.sim.scene import Layout, box_overlaps, boxes_to_arrays, make_layout
 __all__ = ["World", "StepReport", "CATEGORY_NAMES"]
 
 _PARK_Z = -100.0
+BROAD_MARGIN = 0.02  # m: a drone closer than its radius + this to any collision geom gets MuJoCo's check
+BROAD_VOXEL = 0.05  # m: cell of the broad phase's grid of the room
+_NEAR_GRIDS: dict = {}  # (layout, size, radius, ngeom) -> (grid, lower corner): one per process
+
+
+def _near_grid(model: mujoco.MjModel, size, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Voxel grid over the room's interior: True where some point of the voxel may be closer than
+    ``reach`` to a static collision geom (boxes exactly, other shapes by their bounding sphere; the
+    voxel's half diagonal is added, so a drone anywhere in an unmarked voxel is farther than
+    ``reach`` from everything static)."""
+    d = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, d)
+    lo = np.array([-size[0] / 2, -size[1] / 2, 0.0])
+    shape = np.ceil(np.asarray(size, float) / BROAD_VOXEL).astype(int)
+    grid = np.zeros(shape, dtype=bool)
+    thr = reach + BROAD_VOXEL * math.sqrt(3.0) / 2
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] != 0 or not (model.geom_contype[g] or model.geom_conaffinity[g]):
+            continue
+        c, rot = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
+        box = model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+        half = model.geom_size[g] if box else np.zeros(3)
+        pad = thr + (0.0 if box else model.geom_rbound[g])
+        ext = np.abs(rot) @ half + pad  # world AABB half extents, inflated
+        i0 = np.clip(np.floor((c - ext - lo) / BROAD_VOXEL).astype(int), 0, shape)
+        i1 = np.clip(np.ceil((c + ext - lo) / BROAD_VOXEL).astype(int), 0, shape)
+        if np.any(i1 <= i0):
+            continue
+        axes = [lo[k] + (np.arange(i0[k], i1[k]) + 0.5) * BROAD_VOXEL for k in range(3)]
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1)  # voxel centres
+        local = (pts - c) @ rot  # world -> geom frame
+        gap = np.maximum(np.abs(local) - half, 0.0)
+        grid[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]] |= (gap * gap).sum(-1) < pad * pad
+    return grid, lo
 
 
 @dataclass
@@ -88,6 +133,53 @@ class World:
         self.target_spot = np.zeros(self.E, dtype=np.int64)  # 0: in B, k >= 1: hidden spot k of C
         self.time = np.zeros(self.E)  # seconds since the environment's reset
         self._renderer = None
+        self.broadphase = cfg.collision_broadphase  # False: MuJoCo's check in every environment at every substep
+        self._init_broadphase()
+
+    def _init_broadphase(self) -> None:
+        """The static part of the broad phase: a voxel grid (``BROAD_VOXEL``) of the room that marks
+        every voxel with a point closer than radius + margin + sweep (the travel of one decision step)
+        to a static collision geom."""
+        horizon = self.cfg.physics_dt * self.cfg.decision_period
+        # the grid covers drones up to a little faster than the largest command (faster ones: always checked)
+        self._sweep = round(float(self.dynamics.travel_bound(math.sqrt(3.0) * self.dynamics.params.v_max + 0.25, horizon)), 3)
+        reach = self.cfg.collision_radius + BROAD_MARGIN + self._sweep
+        key = (self.layout.name, tuple(self.layout.size), reach, self.model.ngeom)
+        if key not in _NEAR_GRIDS:
+            _NEAR_GRIDS[key] = _near_grid(self.model, self.layout.size, reach)
+        grid, self._grid_lo = _NEAR_GRIDS[key]
+        self._grid_flat = grid.ravel()
+        self._grid_hi = np.array(grid.shape, dtype=np.intp) - 1
+        self._grid_strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1], dtype=np.intp)
+
+    def _may_touch(self, horizon: float) -> np.ndarray:
+        """[E] bool: environments where an active drone might come within BROAD_MARGIN of touching a
+        static geom, its target or a teammate during the next ``horizon`` seconds (conservative: a
+        drone moves at most ``dynamics.travel_bound(|v|, t)``; never misses a contact)."""
+        dyn = self.dynamics
+        pos = dyn.pos  # [E, N, 3]
+        vel = dyn.vel
+        disp = dyn.travel_bound(np.sqrt(np.einsum("eni,eni->en", vel, vel)), horizon)  # [E, N]
+        reach = self.cfg.collision_radius + BROAD_MARGIN
+        ijk = ((pos - self._grid_lo) * (1.0 / BROAD_VOXEL)).astype(np.intp)
+        np.maximum(ijk, 0, out=ijk)  # outside the room (only parked drones): a boundary voxel
+        np.minimum(ijk, self._grid_hi, out=ijk)
+        near = self._grid_flat[ijk @ self._grid_strides]  # [E, N]: within reach + BROAD_SWEEP of a wall or furniture
+        near |= disp > self._sweep  # faster than the grid allows for: always checked
+        d = pos - self.target_pos[:, None, :]  # the target, by its bounding sphere
+        r_t = reach + (0.5 * math.sqrt(3.0)) * self.target_edge[:, None] + disp
+        near |= np.einsum("eni,eni->en", d, d) < r_t * r_t
+        near &= self.active
+        env = near.any(1)
+        if self.N > 1:
+            diff = pos[:, :, None] - pos[:, None]
+            sep2 = np.einsum("enmi,enmi->enm", diff, diff)  # [E, N, N]
+            lim = self.cfg.collision_radius + reach + disp[:, :, None] + disp[:, None, :]
+            both = self.active[:, :, None] & self.active[:, None, :]
+            i = np.arange(self.N)
+            both[:, i, i] = False
+            env |= ((sep2 < lim * lim) & both).any((1, 2))
+        return env
 
     # ------------------------------------------------------------------ reset and target
     def reset(self, env_ids=None, hidden=None, seed: int | None = None) -> None:
@@ -198,10 +290,19 @@ class World:
         )
         cmd = np.where(self.active[..., None], cmd, 0.0)
         dt = self.cfg.physics_dt
+        if self.broadphase:
+            check = self._may_touch(dt * self.cfg.decision_period)
+            ids = np.flatnonzero(check)
         for k in range(self.cfg.decision_period):
             self.dynamics.step(cmd, dt)
-            self._sync(None)
-            self._collide(rep, k)
+            if not self.broadphase:
+                self._sync(None)
+                ids = np.flatnonzero(self.active.any(1))
+            elif len(ids):
+                self._sync(ids)
+            self._collide(rep, k, ids)
+        if self.broadphase and not check.all():
+            self._sync(np.flatnonzero(~check))  # the others' poses, for the cameras
         self.time += dt * self.cfg.decision_period
         return rep
 
@@ -223,9 +324,12 @@ class World:
             d.qpos[qi] = state[e]
             mujoco.mj_kinematics(self.models[e], d)
 
-    def _collide(self, rep: StepReport, substep: int) -> None:
+    def _collide(self, rep: StepReport, substep: int, env_ids) -> None:
+        """MuJoCo's contacts in ``env_ids`` (their kinematics are current) -> ``rep``; deactivates crashed drones."""
         ix = self.index
-        for e in np.flatnonzero(self.active.any(1)):
+        for e in env_ids:
+            if not self.active[e].any():
+                continue
             act = self.active[e]
             m, d = self.models[e], self.datas[e]
             mujoco.mj_collision(m, d)
