@@ -25,6 +25,7 @@ False`` checks every environment at every substep.
 from __future__ import annotations
 
 import copy
+import hashlib
 import math
 from dataclasses import dataclass
 
@@ -42,7 +43,7 @@ __all__ = ["World", "StepReport", "CATEGORY_NAMES"]
 _PARK_Z = -100.0
 BROAD_MARGIN = 0.02  # m: a drone closer than its radius + this to any collision geom gets MuJoCo's check
 BROAD_VOXEL = 0.05  # m: cell of the broad phase's grid of the room
-_NEAR_GRIDS: dict = {}  # (layout, size, radius, ngeom) -> (grid, lower corner): one per process
+_NEAR_GRIDS: dict = {}  # (room size, reach, digest of the static geoms) -> (grid, lower corner), per process
 
 
 def _near_grid(model: mujoco.MjModel, size, reach: float) -> tuple[np.ndarray, np.ndarray]:
@@ -144,7 +145,10 @@ class World:
         # the grid covers drones up to a little faster than the largest command (faster ones: always checked)
         self._sweep = round(float(self.dynamics.travel_bound(math.sqrt(3.0) * self.dynamics.params.v_max + 0.25, horizon)), 3)
         reach = self.cfg.collision_radius + BROAD_MARGIN + self._sweep
-        key = (self.layout.name, tuple(self.layout.size), reach, self.model.ngeom)
+        m = self.model
+        static = (m.geom_bodyid == 0) & ((m.geom_contype != 0) | (m.geom_conaffinity != 0))
+        geo = np.concatenate([m.geom_pos[static], m.geom_quat[static], m.geom_size[static], m.geom_type[static, None]], 1)
+        key = (tuple(self.layout.size), reach, hashlib.sha1(np.ascontiguousarray(geo).tobytes()).hexdigest())
         if key not in _NEAR_GRIDS:
             _NEAR_GRIDS[key] = _near_grid(self.model, self.layout.size, reach)
         grid, self._grid_lo = _NEAR_GRIDS[key]
