@@ -97,6 +97,8 @@ class SimConfig(_Strict):
 
     room: str = "5x5x3"
     layout_seed: int = Field(0, **_range(0, 2**31 - 1))
+    # radius rd of the sphere set B(ct, rd) of targets in plain view; None: the layout's (0.5 m in 5x5x3)
+    sphere_radius: float | None = Field(None, **_range(0.0, 5.0))
     n_envs: int = Field(1, **_range(1, 512))
     n_drones: int = Field(1, **_range(1, 8))
     image_size: int = Field(224, **_range(16, 512))

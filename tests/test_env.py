@@ -233,3 +233,42 @@ def test_step_before_reset_is_an_error():
     env = CTSVecEnv(EnvConfig(sim={"image_size": 16}))
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros((1, 1, 4)))
+
+
+def test_sphere_radius_widens_the_set_of_targets_in_plain_view():
+    def spread(**sim):
+        env = acemsl.make_env({"sim": {"n_envs": 50, "image_size": 16, **sim}, "epsilon": 0.0}, seed=0)
+        env.reset(seed=1)
+        d = []
+        for _ in range(6):
+            d.append(np.linalg.norm(np.asarray(env.world.target_pos) - env.world.layout.sphere_center, axis=1))
+            env.reset_envs(np.arange(50))
+        env.close()
+        return np.concatenate(d)
+
+    base, wide = spread(), spread(sphere_radius=1.2)
+    assert base.max() <= 0.5 + 1e-9 < wide.max() <= 1.2 + 1e-9
+    assert np.median(wide) > 2 * np.median(base)
+    with pytest.raises(ConfigError, match="sphere_radius"):
+        acemsl.make_env({"sim": {"sphere_radius": -1.0}})
+
+
+def test_place_target_moves_it_into_view_and_rejects_overlaps():
+    env = make(n_envs=2, size=32, epsilon=1.0)
+    obs, _ = env.reset(seed=2)
+    assert env.hidden.all()
+    before = obs["image"].copy()
+    start = np.asarray(env.world.drone_pos)[1, 0]
+    ahead = start + np.array([0.8, 0.0, 0.0])  # the drones start facing +x
+    obs = env.place_target([1], [ahead])
+    assert not env.hidden[1] and env.hidden[0] and np.asarray(env.world.target_spot)[1] == 0
+    np.testing.assert_allclose(np.asarray(env.world.target_pos)[1], ahead)
+    assert (obs["image"][0] == before[0]).all() and (obs["image"][1] != before[1]).any()
+    with pytest.raises(ValueError, match="positions: .*overlaps"):
+        env.place_target([0], [[0.0, 0.0, -0.05]])  # in the floor
+    # flying straight at it reaches it
+    for _ in range(30):
+        obs, _, term, trunc, info = env.step(np.tile([0.5, 0.0, 0.0, 0.0], (2, 1, 1)))
+        if info["episode_done"][1]:
+            break
+    assert info["episode_done"][1] and [ep for ep in info["episodes"] if ep["env"] == 1][0]["success"]

@@ -446,9 +446,15 @@ def _placement_ok(p: Placed, placed: list[Box], size, start, ct, rd) -> bool:
     return True
 
 
-def make_layout(room: str | tuple[float, float, float] = "5x5x3", seed: int = 0) -> Layout:
-    """The base layout for 5x5x3, else a seeded procedural layout of that size."""
+def make_layout(room: str | tuple[float, float, float] = "5x5x3", seed: int = 0,
+                sphere_radius: float | None = None) -> Layout:
+    """The base layout for 5x5x3, else a seeded procedural layout of that size; ``sphere_radius``
+    replaces the radius rd of the layout's sphere set B."""
     size = parse_room(room) if isinstance(room, str) else tuple(float(v) for v in room)
     if tuple(size) == (5.0, 5.0, 3.0) and seed == 0:
-        return base_layout()
-    return procedural_layout(size, seed)  # type: ignore[arg-type]
+        layout = base_layout()
+    else:
+        layout = procedural_layout(size, seed)  # type: ignore[arg-type]
+    if sphere_radius is not None:
+        layout.sphere_radius = float(sphere_radius)
+    return layout

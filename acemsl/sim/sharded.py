@@ -152,7 +152,7 @@ class ShardedWorld:
         self._StepReport = StepReport
         self.cfg = cfg
         self.E, self.N = cfg.n_envs, cfg.n_drones
-        self.layout = make_layout(cfg.room, cfg.layout_seed)
+        self.layout = make_layout(cfg.room, cfg.layout_seed, cfg.sphere_radius)
         self.nominal_start = self.layout.start_positions(self.N)
         P = cfg.render_workers
         bounds = np.linspace(0, self.E, P + 1).round().astype(int)
@@ -234,6 +234,14 @@ class ShardedWorld:
                 self._recv(self._conns[k])
                 return
         raise IndexError(f"environment {e} out of range [0, {self.E})")
+
+    def target_overlaps(self, pos, yaw: float, edge: float) -> bool:
+        """``World.target_overlaps``: would a target cube at ``pos`` overlap furniture, walls, floor or ceiling?"""
+        from acemsl.sim.scene import box_overlaps, boxes_to_arrays
+
+        if not hasattr(self, "_static"):
+            self._static = boxes_to_arrays(self.layout.static_boxes())
+        return bool(box_overlaps(pos, np.full(3, edge / 2), yaw, *self._static).any())
 
     def get_state(self) -> dict:
         return {"shards": self._call("get_state", [((), {})] * len(self.slices))}

@@ -101,7 +101,7 @@ class World:
     def __init__(self, cfg: SimConfig | None = None, seed: int | None = None, layout: Layout | None = None):
         self.cfg = cfg = cfg or SimConfig()
         self.E, self.N = cfg.n_envs, cfg.n_drones
-        self.layout = layout or make_layout(cfg.room, cfg.layout_seed)
+        self.layout = layout or make_layout(cfg.room, cfg.layout_seed, cfg.sphere_radius)
         from acemsl.sim.camera import TELLO_FOVY_DEG
 
         self.model, self.index = build_model(
