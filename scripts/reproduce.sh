@@ -79,7 +79,6 @@ while true; do
   single_then_snapshot "runs/ppo-no-aec-$S" "runs/ppo-no-aec-$S-$INIT.pt" --method ppo-no-aec --preset cpu && busy=1
   turn "runs/ppo-aec-sw-$S" stage1 "$SINGLE" --method ppo-aec-sw --preset cpu && busy=1
   turn "runs/td-a3c-$S" stage1 "$SINGLE" --method td-a3c --preset cpu && busy=1
-  turn "runs/sac-aec-$S" stage1 "$SINGLE" --method sac-aec --preset cpu && busy=1
   turn "runs/direct-$S" stage2 "$SWARM" --method direct --preset cpu && busy=1
   for m in acemsl:acemsl-$S-stage1-$INIT.pt cm3:ppo-no-aec-$S-$INIT.pt; do
     init="runs/${m#*:}"
@@ -88,6 +87,11 @@ while true; do
         --init-from "$init" && busy=1
     fi  # else its stage 1 has not reached INIT yet (that run keeps the loop busy)
   done
+  # SAC-AEC last: it trains ~5x slower per step here (a gradient step every 10 agent steps), so it
+  # gets the machine once every PPO run has its budget
+  if [ "$busy" = 0 ]; then
+    turn "runs/sac-aec-$S" stage1 "$SINGLE" --method sac-aec --preset cpu && busy=1
+  fi
   [ "$busy" = 1 ] || break
 done
 echo "$(date -u +%FT%TZ) every run of seed $SEED has its budget (single $SINGLE, init $INIT, swarm $SWARM)"
