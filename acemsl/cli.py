@@ -91,7 +91,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     from acemsl.plot import plot_runs
 
-    out = plot_runs(args.runs, args.out, stage=args.stage, labels=args.labels)
+    out = plot_runs(args.runs, args.out, stage=args.stage, labels=args.labels, max_steps=args.max_steps)
     print(out)
     return 0
 
@@ -279,6 +279,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", default="out/curves.png")
     pl.add_argument("--stage", default=None, help="stage to plot (default: the last stage of each run)")
     pl.add_argument("--labels", nargs="*", default=None)
+    pl.add_argument("--max-steps", type=_positive_int, default=None, metavar="STEPS",
+                    help="cut each curve at the first point at or beyond STEPS (equal-budget comparisons)")
     pl.set_defaults(func=cmd_plot)
     ex = sub.add_parser("export", help="export a trained policy to ONNX with ML-Agents' interface")
     ex.add_argument("model", help="run directory or checkpoint file")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_metrics", "plot_runs"]
+__all__ = ["read_metrics", "plot_runs", "cut_at"]
 
 PANELS = [("reward", None, "Cumulative reward"), ("episode_length", None, "Episode length"),
           ("tdl_mean", "tdl_std", "Task difficulty level"), ("cum_sr_mean", "cum_sr_std", "Cumulative success rate")]
@@ -42,13 +42,24 @@ def read_metrics(run: str | Path, stage: str | None = None) -> tuple[str, dict[s
     return label, cols
 
 
-def plot_runs(runs, out: str | Path, stage: str | None = None, labels: list[str] | None = None) -> Path:
+def cut_at(cols: dict[str, np.ndarray], max_steps: int) -> dict[str, np.ndarray]:
+    """The metric rows up to the first one at or beyond ``max_steps`` steps."""
+    n = int(np.searchsorted(cols["steps"], max_steps, side="left")) + 1
+    return {k: v[:n] for k, v in cols.items()}
+
+
+def plot_runs(runs, out: str | Path, stage: str | None = None, labels: list[str] | None = None,
+              max_steps: int | None = None) -> Path:
+    """The four panels for ``runs``; ``max_steps`` cuts every curve after the first row at or beyond
+    that many steps (to compare runs at an equal budget when some trained on)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     data = [read_metrics(r, stage) for r in runs]
+    if max_steps is not None:
+        data = [(lab, cut_at(d, max_steps)) for lab, d in data]
     if labels:
         if len(labels) != len(runs):
             raise ValueError(f"--labels: {len(labels)} labels for {len(runs)} runs")

@@ -175,6 +175,14 @@ def test_plot_draws_the_four_panels(tmp_path):
 
     img = mpimg.imread(out)
     assert img.shape[0] > 400 and img.std() > 0.05
+    from acemsl.plot import cut_at, read_metrics
+
+    steps = read_metrics(tmp_path / "r")[1]["steps"]
+    assert len(steps) == 3
+    assert cut_at({"steps": steps}, int(steps[1]) - 1)["steps"].tolist() == steps[:2].tolist()  # first row at/after
+    assert cut_at({"steps": steps}, int(steps[1]))["steps"].tolist() == steps[:2].tolist()
+    assert len(cut_at({"steps": steps}, 10**9)["steps"]) == 3
+    assert os.path.getsize(plot_runs([tmp_path / "r"], tmp_path / "cut.png", max_steps=int(steps[0]))) > 10_000
 
 
 def test_ppo_lstm_learns_a_task_that_needs_memory():
