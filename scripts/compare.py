@@ -147,7 +147,8 @@ def main() -> None:
                   f"TTR {cell.ttr_steps_mean}, visible {cell.visible_sr} / hidden {cell.hidden_sr}, {d['wall_s']} s", flush=True)
     order = [m[0] for m in METHODS]
     ordered = {k: results[k] for k in sorted(results, key=order.index)}
-    md = tables(ordered, args.tdl)
+    all_tdls = sorted({float(t) for r in ordered.values() for t in r["cells"]})
+    md = tables(ordered, all_tdls)
     (out / "tables.md").write_text(md + "\n")
     print(md)
 
