@@ -14,14 +14,14 @@
 # 2-core machine affords far less, so the methods are compared at equal budgets instead:
 #   SINGLE  single-drone methods (PPO-AEC, PPO-AEC-SW, PPO-w/o-AEC, TD-A3C, SAC-AEC)
 #   INIT    the stage-1 steps from which the two-stage swarm methods start their stage 2
-#           (ACEMSL from PPO-AEC, CM3 from PPO-w/o-AEC, as the paper's multistage pipeline)
+#           (ACEMSL and CM3 both from PPO-AEC = ACEMSL's stage 1, as in the paper)
 #   SWARM   stage-2 steps of the swarm methods (ACEMSL, CM3, Direct; Direct has no stage 1)
 # A run has reached its budget when its metrics.csv says so; raising a budget later continues the
 # same runs (the learning-rate schedule is the preset's, independent of the budget).
 #
 # Runs that another one already contains are not trained twice:
 #   PPO-AEC (seed s) = stage 1 of ACEMSL (seed s): same config, same seeds (runs/acemsl-cpu-sS/stage1);
-#   CM3 stage 1      = PPO-w/o-AEC (fixed epsilon 0.3, one drone).
+#   CM3 stage 1      = ACEMSL stage 1 (the paper starts both stage 2 runs from the same policy).
 set -u
 cd "$(dirname "$0")/.."
 SLICE="${SLICE:-600}"
@@ -76,11 +76,11 @@ S="cpu-s$SEED"
 while true; do
   busy=0
   single_then_snapshot "runs/acemsl-$S" "runs/acemsl-$S-stage1-$INIT.pt" --method acemsl --preset cpu && busy=1
-  single_then_snapshot "runs/ppo-no-aec-$S" "runs/ppo-no-aec-$S-$INIT.pt" --method ppo-no-aec --preset cpu && busy=1
+  turn "runs/ppo-no-aec-$S" stage1 "$SINGLE" --method ppo-no-aec --preset cpu && busy=1
   turn "runs/ppo-aec-sw-$S" stage1 "$SINGLE" --method ppo-aec-sw --preset cpu && busy=1
   turn "runs/td-a3c-$S" stage1 "$SINGLE" --method td-a3c --preset cpu && busy=1
   turn "runs/direct-$S" stage2 "$SWARM" --method direct --preset cpu && busy=1
-  for m in acemsl:acemsl-$S-stage1-$INIT.pt cm3:ppo-no-aec-$S-$INIT.pt; do
+  for m in acemsl:acemsl-$S-stage1-$INIT.pt cm3:acemsl-$S-stage1-$INIT.pt; do
     init="runs/${m#*:}"
     if [ -f "$init" ]; then
       turn "runs/${m%%:*}-$S-stage2" stage2 "$SWARM" --method "${m%%:*}" --preset cpu --stages stage2 \

@@ -23,8 +23,10 @@ def test_registry_has_every_method_and_preset():
     acemsl = resolve_config("acemsl", "paper")
     assert [s.n_drones for s in acemsl.stages] == [1, 2] and acemsl.stages[1].init_from == "stage1"
     assert acemsl.env.sim.image_size == 224 and acemsl.env.sim.n_envs == 18 and acemsl.ppo.buffer_size == 10240
-    assert resolve_config("cm3", "cpu").stages[0].curriculum.kind == "fixed"
-    assert resolve_config("cm3", "cpu").stages[0].curriculum.epsilon0 == 0.3
+    cm3, acemsl = resolve_config("cm3", "cpu"), resolve_config("acemsl", "cpu")
+    assert cm3.stages[0] == acemsl.stages[0]  # the paper: the same stage 1 as ACEMSL
+    assert cm3.stages[1].curriculum.kind == "fixed" and cm3.stages[1].curriculum.epsilon0 == 0.3
+    assert acemsl.stages[1].curriculum.kind == "aec"
     assert resolve_config("direct", "cpu").stages[0].n_drones == 2
     assert resolve_config("td-a3c", "cpu").stages[0].observation == "visual"
     assert resolve_config("ppo-aec-sw", "cpu").stages[0].curriculum.window == 1000
