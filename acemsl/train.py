@@ -385,7 +385,7 @@ class Trainer:
     def run(self, resume: bool = False, init_weights: dict | None = None, total_offset: int = 0, progress=None,
             until: int | None = None) -> Path:
         """Train the stage to ``max_steps`` and write ``final.pt``; with ``until``, pause instead after the
-        update that brings the stage to ``until`` agent steps (a checkpoint, no ``final.pt``), so that
+        first update at or beyond ``until`` agent steps (a checkpoint, no ``final.pt``), so that
         methods can be compared at an equal step budget and a later ``--resume`` continues exactly.
         ``self.paused`` tells which of the two happened."""
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -413,8 +413,10 @@ class Trainer:
         t_last, steps_last = time.perf_counter(), self.ppo.steps
         task = progress.add_task(self.stage.name, total=self.max_steps, completed=self.ppo.steps) if progress else None
         n_threads = torch.get_num_threads()
-        limit = self.max_steps if until is None else min(self.max_steps, until)
-        while self.ppo.steps < limit:
+        while self.ppo.steps < self.max_steps:
+            if until is not None and buffered == 0 and self.ppo.steps >= until:
+                self.paused = True  # only between updates: nothing collected is left untrained
+                break
             if self.ray is not None:
                 new = [b.to(self.device) for b in self.ray.collect(self.net)]
                 for block in new:
@@ -466,8 +468,7 @@ class Trainer:
                 progress.update(task, completed=self.ppo.steps,
                                 description=f"{self.stage.name} {rate:5.0f} steps/s SR {row['moving_sr']:.2f} TDL {row['tdl_mean']:.2f}")
         last = self._save()
-        if self.ppo.steps < self.max_steps:  # stopped by ``until``
-            self.paused = True
+        if self.paused:
             self._log(f"paused at {self.ppo.steps} steps (--until {until}); --resume continues")
             if self.tb is not None:
                 self.tb.close()

@@ -109,14 +109,16 @@ def test_until_pauses_a_stage_at_a_step_budget_and_resume_finishes_it_exactly(tm
     cfg = resolve_config("acemsl", "smoke", seed=4, overrides=SMOKE)
     ref = train(cfg, tmp_path / "ref", quiet=True)
     run = tmp_path / "budget"
-    train(cfg, run, quiet=True, until=256)
+    # 2 blocks of 64 steps per update: a budget of 150 is reached in the middle of the third update's
+    # collection, which must still be trained on before the pause
+    train(cfg, run, quiet=True, until=150)
     assert not (run / "stage1" / "final.pt").exists() and not (run / "stage2").exists()
     steps = [int(r[1]) for r in _rows(run, "stage1")]
-    assert steps[-1] >= 256 and steps[-2] < 256  # stopped after the update that reached the budget
+    assert steps == [128, 256]  # stopped after the first update at or beyond the budget
     last = sorted((run / "stage1" / "checkpoints").glob("ckpt_*.pt"))[-1]
     assert load_checkpoint(last)["ppo"]["steps"] == steps[-1]
     assert "paused at" in (run / "stage1" / "events.log").read_text()
-    train(cfg, run, resume=True, quiet=True, until=256)  # the same budget again: nothing more
+    train(cfg, run, resume=True, quiet=True, until=150)  # the same budget again: nothing more
     assert [int(r[1]) for r in _rows(run, "stage1")] == steps
     train(cfg, run, resume=True, quiet=True)  # no budget: both stages to the end, as if never paused
     for k, v in _weights(ref, "stage2").items():
