@@ -141,8 +141,12 @@ def _env_config(policy, drones: int, room: str, tdl: float, n_envs: int, t_max: 
 
 
 def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", episodes: int = 100, seed: int = 0,
-                  n_envs: int = 16, t_max: int = 1000, mode: str = "stochastic", progress=None) -> CellResult:
-    """Run exactly ``episodes`` episodes (an equal quota per environment, the remainder to the first ones)."""
+                  n_envs: int = 16, t_max: int = 1000, mode: str = "stochastic", progress=None,
+                  start=None) -> CellResult:
+    """Run exactly ``episodes`` episodes (an equal quota per environment, the remainder to the first ones).
+
+    ``start(env, env_ids) -> obs``, when given, is called whenever episodes begin in ``env_ids``
+    and may change them (e.g. ``env.place_target``, for probes); it returns the batch's observation."""
     from acemsl.env.cts import CTSVecEnv
 
     E = max(1, min(n_envs, episodes))
@@ -153,6 +157,8 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
     done_count = np.zeros(E, dtype=np.int64)
     results = []
     obs, _ = env.reset(seed=seed)
+    if start is not None:
+        obs = start(env, np.arange(E))
     B = E * drones
     memory = policy.initial_memory(B)
     while (done_count < quota).any():
@@ -173,6 +179,8 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
             again = ids[done_count[ids] < quota[ids]]
             if len(again):
                 obs = env.reset_envs(again)
+                if start is not None:
+                    obs = start(env, again)
                 mask = np.zeros((E, drones), bool)
                 mask[again] = True
                 memory[mask.reshape(B)] = 0.0

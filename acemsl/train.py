@@ -154,6 +154,12 @@ def config_command(cfg: TrainConfig, run_dir: str = "RUN") -> str:
     return " ".join(parts + sets + [f"--run-dir {run_dir}"])
 
 
+def checkpoint_steps(data: dict) -> int:
+    """Agent steps of a loaded checkpoint: ``final.pt`` stores them at the top, ``ckpt_*.pt`` in its
+    trainer state."""
+    return int(data.get("steps", data.get("ppo", {}).get("steps", 0)))
+
+
 def lineage(path: str | Path) -> list[dict]:
     """How the weights in a checkpoint were made, oldest first: for every training phase its
     stage, agent steps, drones, curriculum and the ``acemsl train`` command (following each
@@ -161,7 +167,7 @@ def lineage(path: str | Path) -> list[dict]:
     data = load_checkpoint(path)
     cfg = validate(TrainConfig, json.loads(data["config"]))
     name = data["stage"]
-    steps = int(data.get("steps", data.get("ppo", {}).get("steps", 0)))
+    steps = checkpoint_steps(data)
     idx = [s.name for s in cfg.stages].index(name)
     stage = cfg.stages[idx]
     entry = {"checkpoint": str(path), "stage": name, "steps": steps, "drones": stage.n_drones,
@@ -470,14 +476,11 @@ class Trainer:
         last = self._save()
         if self.paused:
             self._log(f"paused at {self.ppo.steps} steps (--until {until}); --resume continues")
-            if self.tb is not None:
-                self.tb.close()
-            self.close()
-            return last
-        final = self.dir / "final.pt"
-        save_checkpoint(final, {"format": CKPT_FORMAT, "method": self.cfg.method, "stage": self.stage.name,
-                                "config": self.cfg.model_dump_json(), "net": self.net.state_dict(),
-                                "steps": self.ppo.steps, "episodes": self.episodes})
+        else:
+            save_checkpoint(self.dir / "final.pt", {
+                "format": CKPT_FORMAT, "method": self.cfg.method, "stage": self.stage.name,
+                "config": self.cfg.model_dump_json(), "net": self.net.state_dict(),
+                "steps": self.ppo.steps, "episodes": self.episodes})
         if self.tb is not None:
             self.tb.close()
         self.close()

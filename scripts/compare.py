@@ -22,6 +22,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from acemsl.evaluate import evaluate_cell, load_eval_policy
+from acemsl.train import checkpoint_steps, load_checkpoint
 
 # label, group, run directory (seed filled in), stage, drones, budget key
 METHODS = [
@@ -48,13 +49,6 @@ def budget_checkpoint(run: Path, stage: str, budget: int) -> tuple[Path | None, 
         return None, None
     path = run / stage / "checkpoints" / f"ckpt_{at:012d}.pt"
     return (path if path.is_file() else None), at
-
-
-def _steps_of(path: Path) -> int:
-    from acemsl.train import load_checkpoint
-
-    ck = load_checkpoint(path)
-    return int(ck.get("steps", ck.get("ppo", {}).get("steps", 0)))
 
 
 def _pct(c: dict) -> str:
@@ -119,7 +113,7 @@ def main() -> None:
         run = Path(run.format(seed=args.seed))
         if label in over:
             ckpt = over[label]
-            steps = _steps_of(ckpt)
+            steps = checkpoint_steps(load_checkpoint(ckpt))
         else:
             ckpt, steps = budget_checkpoint(run, stage, budgets[key])
         if ckpt is None:

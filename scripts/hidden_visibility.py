@@ -42,8 +42,7 @@ def main() -> None:
     ys = np.arange(-sy / 2 + args.step / 2, sy / 2, args.step)
     yaws = np.arange(args.yaws) * 2 * np.pi / args.yaws
     grid = np.stack(np.meshgrid(xs, ys, args.heights, yaws, indexing="ij"), -1).reshape(-1, 4)
-    ijk = ((grid[:, :3] - w._grid_lo) / 0.05).astype(int)  # broad-phase grid: near a wall or furniture
-    free = ~w._grid_flat[np.clip(ijk, 0, w._grid_hi) @ w._grid_strides]
+    free = ~w.near_static(grid[:, :3])  # leave out poses within a step's reach of a wall or furniture
     poses = grid[free]
     tg = w.index.target_geom
     print(f"# {args.room}: {len(poses)} free poses ({len(xs)}x{len(ys)} positions x {len(args.heights)} heights x "

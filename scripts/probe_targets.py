@@ -19,8 +19,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from acemsl.env.cts import CTSVecEnv  # noqa: E402
-from acemsl.evaluate import _env_config, load_eval_policy  # noqa: E402
+from acemsl.evaluate import evaluate_cell, load_eval_policy  # noqa: E402
 
 PROBES = {  # name: offset of the target from B's centre (m; the drones start facing +x)
     "in B (as trained)": (0.0, 0.0, 0.0),
@@ -35,39 +34,26 @@ PROBES = {  # name: offset of the target from B's centre (m; the drones start fa
 }
 
 
-def probe(policy, drones: int, offset, episodes: int, seed: int, t_max: int = 1000) -> dict:
-    env = CTSVecEnv(_env_config(policy, drones, "5x5x3", 0.0, episodes, t_max), seed=seed)
-    env.reset(seed=seed)
-    w = env.world
+def probe(policy, drones: int, offset, episodes: int, seed: int, t_max: int = 1000):
+    """``evaluate_cell`` at eps = 0 with every target moved to within 0.25 m of B's centre + offset."""
     rng = np.random.default_rng(seed)
-    centre = np.asarray(w.layout.sphere_center) + offset
-    pos = []
-    for e in range(episodes):
-        for _ in range(1000):
-            p = centre + rng.uniform(-0.25, 0.25, 3)
-            if not w.target_overlaps(p, float(w.target_yaw[e]), float(w.target_edge[e])):
-                break
-        else:
-            raise RuntimeError(f"no free target position near {centre}")
-        pos.append(p)
-    obs = env.place_target(np.arange(episodes), np.array(pos))
-    B = episodes * drones
-    memory = policy.initial_memory(B)
-    done = np.zeros(episodes, bool)
-    results = []
-    while not done.all():
-        vec = obs["vector"].reshape(B, -1) if "vector" in obs else None
-        act, memory = policy(obs["image"].reshape(B, *obs["image"].shape[2:]), vec, memory)
-        obs, _, _, _, info = env.step(act.reshape(episodes, drones, 4))
-        for ep in info.get("episodes", []):
-            if not done[ep["env"]]:
-                results.append(ep)
-        done |= info["episode_done"]
-    env.close()
-    won = [r["ttr_steps"] for r in results if r["success"]]
-    return {"centre": centre.round(2).tolist(), "sr": 100.0 * len(won) / len(results),
-            "ttr": float(np.mean(won)) if won else None, "episodes": len(results),
-            "crashed": sum(r["end"] == "all_crashed" for r in results)}
+
+    def start(env, ids):
+        w = env.world
+        centre = np.asarray(w.layout.sphere_center) + offset
+        pos = []
+        for e in ids:
+            for _ in range(1000):
+                p = centre + rng.uniform(-0.25, 0.25, 3)
+                if not w.target_overlaps(p, float(w.target_yaw[e]), float(w.target_edge[e])):
+                    break
+            else:
+                raise RuntimeError(f"no free target position near {centre}")
+            pos.append(p)
+        return env.place_target(ids, np.array(pos))
+
+    return evaluate_cell(policy, 0.0, drones=drones, episodes=episodes, seed=seed, n_envs=episodes, t_max=t_max,
+                         start=start)
 
 
 def main() -> None:
@@ -80,11 +66,11 @@ def main() -> None:
     torch.set_num_threads(1)
     policy = load_eval_policy(args.model, seed=0)
     print(f"# {args.model}: {args.drones} drone(s), {args.episodes} episodes per probe, stochastic actions")
-    print(f"| target | centre (m) | SR % | TTR steps | all crashed |\n|---|---|---|---|---|")
+    print("| target | offset from B's centre (m) | SR % | TTR steps | crashes per episode |\n|---|---|---|---|---|")
     for name, off in PROBES.items():
-        r = probe(policy, args.drones, np.array(off), args.episodes, args.seed)
-        ttr = "-" if r["ttr"] is None else f"{r['ttr']:.0f}"
-        print(f"| {name} | {r['centre']} | {r['sr']:.0f} | {ttr} | {r['crashed']} |", flush=True)
+        c = probe(policy, args.drones, np.array(off), args.episodes, args.seed)
+        ttr = "-" if c.ttr_steps_mean is None else f"{c.ttr_steps_mean:.0f}"
+        print(f"| {name} | {list(off)} | {c.sr:.0f} | {ttr} | {c.crashes_per_episode:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

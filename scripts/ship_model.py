@@ -19,7 +19,7 @@ from pathlib import Path
 from acemsl.demo import MODELS_DIR
 from acemsl.evaluate import evaluate_grid
 from acemsl.export import export_onnx, load_policy_net, resolve_model_path
-from acemsl.train import lineage, load_checkpoint
+from acemsl.train import checkpoint_steps, lineage, load_checkpoint
 
 
 def _pct(x) -> str:
@@ -51,7 +51,7 @@ def main() -> None:
     src = resolve_model_path(args.model)
     ck = load_checkpoint(src)
     cfg = json.loads(ck["config"])
-    steps = int(ck.get("steps", ck.get("ppo", {}).get("steps", 0)))
+    steps = checkpoint_steps(ck)
     onnx_path = export_onnx(load_policy_net(src), MODELS_DIR / f"{args.name}.onnx")
     cells = evaluate_grid(onnx_path, tdls=args.tdl, drones=(args.drones,), rooms=("5x5x3",), episodes=args.episodes,
                           seed=args.seed, quiet=True, t_max=int(cfg["env"]["t_max"]))

@@ -137,7 +137,6 @@ class CTSVecEnv:
                 raise ValueError(f"positions: a target of edge {a:.3f} m at {np.round(p, 3).tolist()} overlaps the room or furniture")
         for e, p, y, a in zip(ids, pos, yaws, edges):
             w.set_target(int(e), p, float(y), float(a), 0)
-        w.place_drones(np.asarray(w.drone_pos)[ids], np.asarray(w.drone_yaw)[ids], ids)  # refreshes poses
         self.hidden[ids] = False
         fresh = w.render(depth=False, segmentation=False, env_ids=ids, channels_first=True)["rgb"]
         self._images[ids] = fresh[ids]

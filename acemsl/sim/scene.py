@@ -237,6 +237,7 @@ class Layout:
     start_yaw: float = 0.0
     name: str = ""
     _boxes: list[Box] | None = field(default=None, repr=False)
+    _arrays: tuple | None = field(default=None, repr=False)
 
     def room_boxes(self, thickness: float = 0.1) -> list[Box]:
         """Floor, ceiling and four walls as slabs just outside the room volume."""
@@ -258,6 +259,13 @@ class Layout:
 
     def static_boxes(self) -> list[Box]:
         return self.room_boxes() + self.furniture_boxes()
+
+    def cube_overlaps(self, pos, yaw: float, edge: float) -> bool:
+        """Would a cube (a target) of ``edge`` at ``pos``, rotated by ``yaw``, overlap furniture,
+        walls, floor or ceiling?"""
+        if self._arrays is None:
+            self._arrays = boxes_to_arrays(self.static_boxes())
+        return bool(box_overlaps(pos, np.full(3, edge / 2), yaw, *self._arrays).any())
 
     def start_positions(self, n: int, spacing: float = 0.65) -> np.ndarray:
         """Nominal start positions ci of n drones: rows of up to 4 across y, facing ``start_yaw``."""

@@ -236,12 +236,8 @@ class ShardedWorld:
         raise IndexError(f"environment {e} out of range [0, {self.E})")
 
     def target_overlaps(self, pos, yaw: float, edge: float) -> bool:
-        """``World.target_overlaps``: would a target cube at ``pos`` overlap furniture, walls, floor or ceiling?"""
-        from acemsl.sim.scene import box_overlaps, boxes_to_arrays
-
-        if not hasattr(self, "_static"):
-            self._static = boxes_to_arrays(self.layout.static_boxes())
-        return bool(box_overlaps(pos, np.full(3, edge / 2), yaw, *self._static).any())
+        """``World.target_overlaps``."""
+        return self.layout.cube_overlaps(pos, yaw, edge)
 
     def get_state(self) -> dict:
         return {"shards": self._call("get_state", [((), {})] * len(self.slices))}

@@ -36,7 +36,7 @@ from acemsl.config import SimConfig
 from acemsl.sim.dynamics import make_dynamics, quat_to_rotmat
 from acemsl.sim.model import CATEGORY_NAMES, build_model
 from acemsl.sim.randomize import DomainRandomizer, uniform_in_ball
-from acemsl.sim.scene import Layout, box_overlaps, boxes_to_arrays, make_layout
+from acemsl.sim.scene import Layout, make_layout
 
 __all__ = ["World", "StepReport", "CATEGORY_NAMES"]
 
@@ -44,6 +44,12 @@ _PARK_Z = -100.0
 BROAD_MARGIN = 0.02  # m: a drone closer than its radius + this to any collision geom gets MuJoCo's check
 BROAD_VOXEL = 0.05  # m: cell of the broad phase's grid of the room
 _NEAR_GRIDS: dict = {}  # (room size, reach, digest of the static geoms) -> (grid, lower corner), per process
+
+
+def _static_collision_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """Ids of the geoms that collide and do not move (those of the world body)."""
+    collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    return np.flatnonzero((model.geom_bodyid == 0) & collides)
 
 
 def _near_grid(model: mujoco.MjModel, size, reach: float) -> tuple[np.ndarray, np.ndarray]:
@@ -57,9 +63,7 @@ def _near_grid(model: mujoco.MjModel, size, reach: float) -> tuple[np.ndarray, n
     shape = np.ceil(np.asarray(size, float) / BROAD_VOXEL).astype(int)
     grid = np.zeros(shape, dtype=bool)
     thr = reach + BROAD_VOXEL * math.sqrt(3.0) / 2
-    for g in range(model.ngeom):
-        if model.geom_bodyid[g] != 0 or not (model.geom_contype[g] or model.geom_conaffinity[g]):
-            continue
+    for g in _static_collision_geoms(model):
         c, rot = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
         box = model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
         half = model.geom_size[g] if box else np.zeros(3)
@@ -113,7 +117,6 @@ class World:
         self.dynamics = make_dynamics(cfg.dynamics, params, (self.E, self.N))
         self.randomizer = DomainRandomizer(cfg)
         self.rng = np.random.default_rng(seed)
-        self._static = boxes_to_arrays(self.layout.static_boxes())
         self.nominal_start = self.layout.start_positions(self.N)
         ix = self.index
         self._q_pos = ix.drone_qpos[:, None] + np.arange(3)  # [N, 3] qpos addresses
@@ -146,7 +149,7 @@ class World:
         self._sweep = round(float(self.dynamics.travel_bound(math.sqrt(3.0) * self.dynamics.params.v_max + 0.25, horizon)), 3)
         reach = self.cfg.collision_radius + BROAD_MARGIN + self._sweep
         m = self.model
-        static = (m.geom_bodyid == 0) & ((m.geom_contype != 0) | (m.geom_conaffinity != 0))
+        static = _static_collision_geoms(m)
         geo = np.concatenate([m.geom_pos[static], m.geom_quat[static], m.geom_size[static], m.geom_type[static, None]], 1)
         key = (tuple(self.layout.size), reach, hashlib.sha1(np.ascontiguousarray(geo).tobytes()).hexdigest())
         if key not in _NEAR_GRIDS:
@@ -155,6 +158,15 @@ class World:
         self._grid_flat = grid.ravel()
         self._grid_hi = np.array(grid.shape, dtype=np.intp) - 1
         self._grid_strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1], dtype=np.intp)
+
+    def near_static(self, pos) -> np.ndarray:
+        """For drone positions ``[..., 3]``: True where a drone there may come within reach of a wall
+        or furniture in one decision step (its collision radius + ``BROAD_MARGIN`` + the travel of a
+        step at full speed; conservative). False means free space."""
+        ijk = ((np.asarray(pos, np.float64) - self._grid_lo) * (1.0 / BROAD_VOXEL)).astype(np.intp)
+        np.maximum(ijk, 0, out=ijk)  # outside the room (only parked drones): a boundary voxel
+        np.minimum(ijk, self._grid_hi, out=ijk)
+        return self._grid_flat[ijk @ self._grid_strides]
 
     def _may_touch(self, horizon: float) -> np.ndarray:
         """[E] bool: environments where an active drone might come within BROAD_MARGIN of touching a
@@ -165,10 +177,7 @@ class World:
         vel = dyn.vel
         disp = dyn.travel_bound(np.sqrt(np.einsum("eni,eni->en", vel, vel)), horizon)  # [E, N]
         reach = self.cfg.collision_radius + BROAD_MARGIN
-        ijk = ((pos - self._grid_lo) * (1.0 / BROAD_VOXEL)).astype(np.intp)
-        np.maximum(ijk, 0, out=ijk)  # outside the room (only parked drones): a boundary voxel
-        np.minimum(ijk, self._grid_hi, out=ijk)
-        near = self._grid_flat[ijk @ self._grid_strides]  # [E, N]: within reach + BROAD_SWEEP of a wall or furniture
+        near = self.near_static(pos)  # [E, N]
         near |= disp > self._sweep  # faster than the grid allows for: always checked
         d = pos - self.target_pos[:, None, :]  # the target, by its bounding sphere
         r_t = reach + (0.5 * math.sqrt(3.0)) * self.target_edge[:, None] + disp
@@ -257,7 +266,7 @@ class World:
 
     def target_overlaps(self, pos, yaw: float, edge: float) -> bool:
         """Would a target cube at ``pos`` overlap furniture, walls, floor or ceiling?"""
-        return bool(box_overlaps(pos, np.full(3, edge / 2), yaw, *self._static).any())
+        return self.layout.cube_overlaps(pos, yaw, edge)
 
     def set_target(self, e: int, pos, yaw: float, edge: float, spot: int = 0) -> None:
         """Place environment ``e``'s target (centre, yaw about z, cube edge) and resize its geom."""
@@ -273,6 +282,7 @@ class World:
         d = self.datas[e]
         d.qpos[self._t_pos] = pos
         d.qpos[self._t_quat] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        mujoco.mj_kinematics(m, d)  # the cameras and collisions see the target where it now is
 
     # ------------------------------------------------------------------ stepping
     def step(self, cmd: np.ndarray) -> StepReport:
@@ -294,19 +304,15 @@ class World:
         )
         cmd = np.where(self.active[..., None], cmd, 0.0)
         dt = self.cfg.physics_dt
-        if self.broadphase:
-            check = self._may_touch(dt * self.cfg.decision_period)
-            ids = np.flatnonzero(check)
+        # environments that get MuJoCo's collision check at every substep of this step
+        check = self._may_touch(dt * self.cfg.decision_period) if self.broadphase else np.ones(self.E, bool)
+        ids = np.flatnonzero(check)
         for k in range(self.cfg.decision_period):
             self.dynamics.step(cmd, dt)
-            if not self.broadphase:
-                self._sync(None)
-                ids = np.flatnonzero(self.active.any(1))
-            elif len(ids):
-                self._sync(ids)
+            self._sync(ids)
             self._collide(rep, k, ids)
-        if self.broadphase and not check.all():
-            self._sync(np.flatnonzero(~check))  # the others' poses, for the cameras
+        if not check.all():
+            self._sync(np.flatnonzero(~check))  # the others' poses, once, for the cameras
         self.time += dt * self.cfg.decision_period
         return rep
 
@@ -318,6 +324,8 @@ class World:
 
     def _sync(self, env_ids) -> None:
         """Write drone poses (active: dynamics state; inactive: parked) into qpos and run kinematics."""
+        if env_ids is not None and len(env_ids) == 0:
+            return
         state = np.concatenate([self.dynamics.pos, self.dynamics.quat], -1)  # [E, N, 7]
         if not self.active.all():
             state = np.where(self.active[..., None], state, self._park7)
