@@ -178,6 +178,11 @@ class RewardConfig(_Strict):
     reach: float = Field(5.0, **_range(0.1, 10.0))
     crash: float = Field(3.0, **_range(0.0, 10.0))
     existential: float = Field(1.0, **_range(0.0, 1.0))
+    # Extension, not in the paper (0 = off = the paper's reward): an episodic coverage bonus. The
+    # room is cut into cubes of ``coverage_cell`` m; a drone that enters a cube no drone of its team
+    # has entered in this episode receives ``+coverage``.
+    coverage: float = Field(0.0, **_range(0.0, 1.0))
+    coverage_cell: float = Field(0.5, **_range(0.1, 2.0))
 
     @model_validator(mode="after")
     def _paper_constraints(self) -> "RewardConfig":

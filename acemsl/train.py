@@ -45,7 +45,13 @@ METRIC_FIELDS = [
     "stage", "steps", "total_steps", "updates", "episodes", "wall_s", "steps_per_s",
     "reward", "episode_length", "success", "tdl_mean", "tdl_std", "cum_sr_mean", "cum_sr_std", "moving_sr",
     "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate",
+    "hidden_sr", "coverage",
 ]
+
+
+def _mean(values) -> float:
+    """Mean of a list of numbers (NaN when empty)."""
+    return float(np.mean(values)) if len(values) else float("nan")
 
 
 def _deep_merge(a: dict, b: dict) -> dict:
@@ -415,7 +421,7 @@ class Trainer:
         except Exception:  # pragma: no cover - tensorboard missing or unwritable
             self.tb = None
         blocks, buffered = [], 0
-        ep_returns, ep_lengths, ep_success = [], [], []
+        ep_returns, ep_lengths, ep_success, ep_hidden, ep_cover = [], [], [], [], []
         t_last, steps_last = time.perf_counter(), self.ppo.steps
         task = progress.add_task(self.stage.name, total=self.max_steps, completed=self.ppo.steps) if progress else None
         n_threads = torch.get_num_threads()
@@ -439,6 +445,8 @@ class Trainer:
                     ep_returns.append(float(np.mean(ep["returns"])))
                     ep_lengths.append(ep["length"])
                     ep_success.append(bool(ep["success"]))
+                    ep_hidden.append(bool(ep["success"]) if ep["hidden"] else None)
+                    ep_cover.append(ep.get("coverage", np.nan))
             if buffered < self.report_every:
                 continue
             stats = self.ppo.update(blocks)
@@ -458,15 +466,15 @@ class Trainer:
                 "stage": self.stage.name, "steps": self.ppo.steps, "total_steps": total_offset + self.ppo.steps,
                 "updates": self.ppo.updates, "episodes": self.episodes, "wall_s": round(self.wall, 2),
                 "steps_per_s": round(rate, 1),
-                "reward": float(np.mean(ep_returns)) if ep_returns else float("nan"),
-                "episode_length": float(np.mean(ep_lengths)) if ep_lengths else float("nan"),
-                "success": float(np.mean(ep_success)) if ep_success else float("nan"),
+                "reward": _mean(ep_returns), "episode_length": _mean(ep_lengths), "success": _mean(ep_success),
                 "tdl_mean": float(np.mean(eps_now)), "tdl_std": float(np.std(eps_now)),
                 "cum_sr_mean": float(np.mean(cum_sr)), "cum_sr_std": float(np.std(cum_sr)),
                 "moving_sr": float(np.mean(self.recent)) if self.recent else float("nan"),
                 **{k: stats[k] for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate")},
+                "hidden_sr": _mean([h for h in ep_hidden if h is not None]),
+                "coverage": _mean(ep_cover),
             }
-            ep_returns, ep_lengths, ep_success = [], [], []
+            ep_returns, ep_lengths, ep_success, ep_hidden, ep_cover = [], [], [], [], []
             self._write_row(row)
             if self.rows % self.cfg.checkpoint_every == 0:
                 self._save()

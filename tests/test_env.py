@@ -272,3 +272,45 @@ def test_place_target_moves_it_into_view_and_rejects_overlaps():
         if info["episode_done"][1]:
             break
     assert info["episode_done"][1] and [ep for ep in info["episodes"] if ep["env"] == 1][0]["success"]
+
+
+def test_coverage_bonus_pays_each_new_cube_of_the_team_once():
+    # two drones side by side fly forward together, then back over the same cubes
+    actions = [np.array([[[1.0, 0.0, 0.0, 0.0]] * 2])] * 12 + [np.array([[[-1.0, 0.0, 0.0, 0.0]] * 2])] * 12
+    runs = {}
+    for bonus in (0.0, 0.05):
+        env = make(n_drones=2, t_max=1000, reward={"coverage": bonus, "coverage_cell": 0.5})
+        env.reset(seed=3)
+        w = env.world
+        w.set_target(0, (1.9, 1.9, 0.3), 0.0, 0.25)  # out of the way
+        w.place_drones(np.array([[[-1.6, -0.5, 1.2], [-1.6, 0.5, 1.2]]]), np.array([[0.0, 0.0]]))
+        env._visited[:] = False
+        env._visit(np.ones((1, 2), bool))
+        rewards, cubes, new = [], [set(env._cells(np.asarray(w.drone_pos))[0].tolist())], []
+        for a in actions:
+            _, r, _, _, info = env.step(a)
+            assert not info["crashed"].any() and not info["episode_done"].any()
+            c = env._cells(np.asarray(w.drone_pos))[0].tolist()
+            new.append([c[n] not in cubes[-1] for n in range(2)])
+            cubes.append(cubes[-1] | set(c))
+            rewards.append(r[0])
+        runs[bonus] = (np.array(rewards), np.array(new), cubes[-1], int(env._visited[0].sum()))
+    r0, new0, cubes0, count0 = runs[0.0]
+    r1, new1, cubes1, count1 = runs[0.05]
+    assert np.array_equal(new0, new1) and cubes0 == cubes1
+    assert count0 == len(cubes0) >= 2 * 4  # forward ~1.2 m at 1 m/s: each drone crosses 2-3 cubes
+    assert r0 == pytest.approx(np.full_like(r0, -1 / 1000))  # bonus off: the paper's reward
+    assert r1 - r0 == pytest.approx(0.05 * new1)  # bonus on: +0.05 for every new cube of the team
+    assert new1[:12].sum() >= 4 and not new1[16:].any()  # back over visited cubes (after the braking) pays nothing
+
+
+def test_episode_summary_reports_coverage_and_reset_clears_it():
+    env = make(n_envs=2, t_max=20)
+    env.reset(seed=0)
+    episodes = []
+    for _ in range(20):
+        _, _, _, _, info = env.step(np.tile([[[0.6, 0.3, 0.0, 0.5]]], (2, 1, 1)))
+        episodes += info["episodes"]
+    assert len(episodes) == 2 and all(ep["end"] in ("timeout", "all_crashed", "success") for ep in episodes)
+    assert all(1 <= ep["coverage"] <= 600 for ep in episodes)
+    assert (env._visited.sum(1) == 1).all()  # the new episodes start with the start cube only

@@ -24,6 +24,12 @@ a terminal state (its crash, or the team's success); ``truncated[e, n]`` marks t
 drone still flying. ``info["alive"][e, n]`` says which drones acted in this step: rewards and
 flags of other drones are zero/False and must be ignored.
 
+Coverage: the room is cut into cubes of ``RewardConfig.coverage_cell`` m (0.5 m: 600 in the 5x5x3
+room); the episode summary's ``coverage`` counts the cubes the team's drones entered. With
+``RewardConfig.coverage > 0`` (an extension, off by default and not in the paper) a drone that
+enters a cube its team has not visited in the episode receives that bonus: an episodic novelty
+reward that pays for searching, shared by the team so that teammates gain by splitting up.
+
 Autoreset (``EnvConfig.autoreset``, default on) follows Gymnasium's *same-step* convention
 (``AutoresetMode.SAME_STEP``): when an environment's episode ends, ``step`` returns the first
 observation of its next episode; the last observation is in ``info["final_obs"]`` (a dict of
@@ -77,6 +83,13 @@ class CTSVecEnv:
         self.done = np.zeros(E, dtype=bool)  # finished and waiting for a reset (autoreset off)
         self.episode_end_callbacks: list[Callable[[np.ndarray, np.ndarray], None]] = []
         self._images = np.zeros((E, N, 3, self.size, self.size), dtype=np.uint8)
+        # cubes of the room visited by each team in its episode (episode summaries' "coverage", and
+        # the optional coverage bonus RewardConfig.coverage)
+        room = np.asarray(self.world.layout.size, dtype=np.float64)
+        self._cell = float(cfg.reward.coverage_cell)
+        self._cell_lo = np.array([-room[0] / 2, -room[1] / 2, 0.0])
+        self._cell_dims = np.maximum(np.ceil(room / self._cell - 1e-9).astype(np.int64), 1)
+        self._visited = np.zeros((E, int(np.prod(self._cell_dims))), dtype=bool)
         self._started = False
 
     # ------------------------------------------------------------------ spaces
@@ -142,6 +155,22 @@ class CTSVecEnv:
         self._images[ids] = fresh[ids]
         return self._observe()
 
+    def _cells(self, pos: np.ndarray) -> np.ndarray:
+        """Flat index of the coverage cube of positions ``[..., 3]`` (clipped to the room)."""
+        ijk = np.floor((pos - self._cell_lo) / self._cell).astype(np.int64)
+        ijk = np.clip(ijk, 0, self._cell_dims - 1)
+        d = self._cell_dims
+        return (ijk[..., 0] * d[1] + ijk[..., 1]) * d[2] + ijk[..., 2]
+
+    def _visit(self, alive: np.ndarray) -> np.ndarray:
+        """Mark the cubes of the ``alive [E, N]`` drones as visited; True where a drone entered a cube
+        its team had not visited in this episode (two drones entering the same new cube both count)."""
+        cells = self._cells(np.asarray(self.world.drone_pos))
+        rows = np.arange(self.E)[:, None].repeat(self.N, 1)
+        new = alive & ~self._visited[rows, cells]
+        self._visited[rows[alive], cells[alive]] = True
+        return new
+
     def _start(self, ids: np.ndarray, seed: int | None = None) -> None:
         eps = self.epsilon[ids].copy()
         hidden = draw_hidden(self.rng, eps)
@@ -154,6 +183,10 @@ class CTSVecEnv:
         self.crash_step[ids] = -1
         self.crash_category[ids] = 0
         self.done[ids] = False
+        self._visited[ids] = False
+        start = np.zeros((self.E, self.N), dtype=bool)
+        start[ids] = np.asarray(self.world.active)[ids]
+        self._visit(start)
 
     # ------------------------------------------------------------------ observation
     def _vector(self) -> np.ndarray:
@@ -216,6 +249,9 @@ class CTSVecEnv:
         reached = active_now & (dist <= cfg.reach_distance)
         success = reached.any(1)
         reward = np.where(alive, self._r_exist, 0.0)
+        new_cells = self._visit(active_now)
+        if cfg.reward.coverage > 0.0:
+            reward += np.where(new_cells, cfg.reward.coverage, 0.0)
         if crashed.any():
             r_c = crash_penalty(cfg.reward, rep.contact_pos, np.asarray(w.target_pos)[:, None],
                                 np.asarray(w.start_pos), np.asarray(w.camera_forward))
@@ -270,12 +306,13 @@ class CTSVecEnv:
             "epsilon": float(self.episode_epsilon[e]),
             "hidden": bool(self.hidden[e]),
             "spot": int(np.asarray(self.world.target_spot)[e]),
+            "coverage": int(self._visited[e].sum()),
             "returns": self.returns[e].tolist(),
         }
 
     # ------------------------------------------------------------------ snapshots
     _STATE = ("epsilon", "last_action", "steps", "returns", "hidden", "episode_epsilon", "crash_step",
-              "crash_category", "done", "_images")
+              "crash_category", "done", "_images", "_visited")
 
     def get_state(self) -> dict:
         """The environment's full state (world included) for an exact resume."""
@@ -286,6 +323,9 @@ class CTSVecEnv:
     def set_state(self, state: dict) -> dict[str, np.ndarray]:
         """Restore :meth:`get_state`; returns the current observation."""
         for k in self._STATE:
+            if k == "_visited" and k not in state:  # checkpoints written before coverage was tracked
+                self._visited[:] = False
+                continue
             setattr(self, k, np.array(state[k]))
         self.rng.bit_generator.state = state["rng"]
         self.world.set_state(state["world"])
