@@ -63,6 +63,9 @@ class CellResult:
     hidden_episodes: int = 0
     hidden_sr: float | None = None
     hidden_ttr_steps_mean: float | None = None
+    # how much of the room the team searched: cubes (RewardConfig.coverage_cell) entered per episode
+    coverage_mean: float | None = None
+    hidden_coverage_mean: float | None = None
 
 
 class TorchPolicy:
@@ -197,6 +200,9 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
         split[f"{key}_episodes"] = len(eps)
         split[f"{key}_sr"] = 100.0 * len(won) / len(eps) if eps else None
         split[f"{key}_ttr_steps_mean"] = float(np.mean(won)) if won else None
+    cover = lambda rs: float(np.mean([r["coverage"] for r in rs])) if rs else None  # noqa: E731
+    split["coverage_mean"] = cover(results)
+    split["hidden_coverage_mean"] = cover([r for r in results if r["hidden"]])
     return CellResult(**split,
         tdl=float(tdl), drones=drones, room=room, episodes=len(results), successes=len(succ),
         sr=100.0 * len(succ) / max(len(results), 1), sr_low=100.0 * lo, sr_high=100.0 * hi,
@@ -257,6 +263,11 @@ def _fmt_ttr(c: CellResult) -> str:
     return f"{c.ttr_steps_mean:.0f} +- {c.ttr_steps_std:.0f} ({c.ttr_seconds_mean:.1f} s)"
 
 
+def _fmt_cover(c: CellResult) -> str:
+    f = lambda v: "-" if v is None else f"{v:.0f}"  # noqa: E731
+    return f"{f(c.coverage_mean)} / {f(c.hidden_coverage_mean)}"
+
+
 def _fmt_split(c: CellResult, key: str) -> str:
     n, sr, ttr = getattr(c, f"{key}_episodes"), getattr(c, f"{key}_sr"), getattr(c, f"{key}_ttr_steps_mean")
     if not n:
@@ -282,6 +293,8 @@ def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
             for key, label in (("visible", "in plain view (B)"), ("hidden", "hidden (C)")):
                 lines.append(f"| target {label}: episodes, SR (%), TTR steps | " + " | ".join(
                     _fmt_split(row[t], key) if t in row else "-" for t in tdls) + " |")
+            lines.append("| cubes of the room searched per episode (all / hidden target) | " + " | ".join(
+                _fmt_cover(row[t]) if t in row else "-" for t in tdls) + " |")
             lines.append("")
     rooms = sorted({c.room for c in cells}, key=lambda r: float(r.split("x")[0]))
     drones = sorted({c.drones for c in cells})

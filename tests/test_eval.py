@@ -38,6 +38,8 @@ def test_exactly_the_requested_episodes_and_reproducible(tiny_run):
     assert won == a.successes
     always_hidden = evaluate_cell(pol, 1.0, 1, "5x5x3", episodes=4, seed=3, n_envs=4, t_max=5)
     assert (always_hidden.hidden_episodes, always_hidden.visible_episodes, always_hidden.visible_sr) == (4, 0, None)
+    # coverage: at least the start cube, at most what 5 steps at <= 2 m/s can reach; all episodes hidden
+    assert 1 <= always_hidden.coverage_mean <= 8 and always_hidden.hidden_coverage_mean == always_hidden.coverage_mean
 
 
 def test_checkpoint_and_onnx_give_the_same_numbers(tiny_run, tmp_path):
@@ -59,6 +61,7 @@ def test_grid_tables_have_the_papers_shapes(tiny_run, tmp_path):
     assert md.count("by TDL") == 4 and md.count("room size by swarm size") == 2
     assert "| 8x8x3 |" in md and "eps=0.9" in md
     assert md.count("| target hidden (C): episodes, SR (%), TTR steps |") == 4
+    assert md.count("| cubes of the room searched per episode (all / hidden target) |") == 4
     paths = write_tables(cells, tmp_path)
     data = json.loads(paths["json"].read_text())
     assert len(data) == 8 and data[0]["mode"] == "stochastic"
