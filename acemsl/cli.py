@@ -269,7 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--stages", nargs="+", default=None, metavar="NAME",
                    help="run only these stages of the method (e.g. stage2)")
     t.add_argument("--init-from", default=None, metavar="CKPT",
-                   help="checkpoint (*.pt) whose weights initialise the first stage run, e.g. another run's stage1/final.pt")
+                   help="checkpoint (*.pt) or exported policy (*.onnx, e.g. a shipped model: its critic starts "
+                        "fresh) whose weights initialise the first stage run, e.g. another run's stage1/final.pt")
     t.add_argument("--until", type=_positive_int, default=None, metavar="STEPS",
                    help="pause once the stage being trained has STEPS agent steps (checkpoint, no final.pt); "
                         "--resume with a larger --until or none continues, e.g. to compare methods at equal steps")

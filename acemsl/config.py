@@ -311,7 +311,8 @@ class StageConfig(_Strict):
     name: str
     n_drones: int = Field(1, **_range(1, 8))
     # name of an earlier stage whose final weights initialise this one, or a checkpoint file
-    # (``*.pt``: another run's ``final.pt`` or ``ckpt_*.pt``), e.g. stage 2 from a stage-1 run
+    # (``*.pt``: another run's ``final.pt`` or ``ckpt_*.pt``; ``*.onnx``: an exported policy such as a
+    # shipped model, whose critic then starts fresh), e.g. stage 2 from a stage-1 run
     init_from: str | None = None
     curriculum: CurriculumConfig = CurriculumConfig()
     observation: Literal["full", "visual"] = "full"
@@ -346,9 +347,9 @@ class TrainConfig(_Strict):
         if len(set(names)) != len(names):
             raise ValueError(f"stages: names must be unique, got {names}")
         for i, s in enumerate(self.stages):
-            if s.init_from is not None and s.init_from not in names[:i] and not s.init_from.endswith(".pt"):
+            if s.init_from is not None and s.init_from not in names[:i] and not s.init_from.endswith((".pt", ".onnx")):
                 raise ValueError(f"stages[{i}].init_from: {s.init_from!r} is neither an earlier stage "
-                                 f"(earlier: {names[:i]}) nor a checkpoint file (*.pt)")
+                                 f"(earlier: {names[:i]}) nor a checkpoint (*.pt) or exported policy (*.onnx)")
         return self
 
 

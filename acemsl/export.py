@@ -26,7 +26,7 @@ from torch import nn
 
 from acemsl.nn import ActorCritic
 
-__all__ = ["PolicyExport", "export_onnx", "OnnxPolicy", "load_policy_net"]
+__all__ = ["PolicyExport", "export_onnx", "OnnxPolicy", "load_policy_net", "import_onnx_policy"]
 
 MLAGENTS_VERSION = 3
 
@@ -218,3 +218,152 @@ class OnnxPolicy:
             feed["obs_1"] = vector.astype(np.float32, copy=False)
         res = self.session.run(None, feed)
         return res[self._out_index["continuous_actions"]], res[self._out_index["recurrent_out"]]
+
+
+# ---------------------------------------------------------------------------- import (fine-tuning)
+
+#: ONNX's LSTM gate order is (i, o, f, c); PyTorch's is (i, f, g, o) with g = c.
+_ONNX_TO_TORCH_GATES = (0, 2, 3, 1)
+#: The normaliser's sample count after an import: the file keeps the statistics, not how many
+#: observations made them; a large count keeps them from being overwritten by the first batches.
+IMPORTED_NORMALIZER_COUNT = 1e6
+
+
+def _lstm_gates(w: np.ndarray, h: int) -> np.ndarray:
+    return np.concatenate([w[k * h:(k + 1) * h] for k in _ONNX_TO_TORCH_GATES], 0)
+
+
+def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -> list[str]:
+    """Load the policy of an ML-Agents-style ONNX file written by :func:`export_onnx` into ``net``.
+
+    The file holds the policy only (as ML-Agents' do): the CNN, dense layers, LSTM, action mean
+    and log-std, and the vector normalisation folded into the graph. The weights are read by
+    tracing the graph (constant folding renames and transposes them), checked for shape against
+    ``net`` (``ValueError`` naming the parameter), and then, with ``check``, the imported ``net``
+    must reproduce the file's ``recurrent_out`` (and, for a deterministic file, its actions) on
+    random inputs. The critic, which the file does not hold, starts as a copy of the policy's
+    trunk (and CNN) with ``net``'s own value head. Returns the names of the parameters that did
+    not come from the file.
+    """
+    import onnx
+    from onnx import numpy_helper
+
+    path = Path(path)
+    if not hasattr(net, "pi_encoder") or not net.cfg.use_lstm:
+        raise ValueError(f"{path}: only the recurrent PPO policies can start from an ONNX file")
+    OnnxPolicy(path, image_size=net.cfg.image_size, vector_size=net.cfg.vector_size)  # validates the interface
+    graph = onnx.load(str(path)).graph
+    const = {t.name: numpy_helper.to_array(t) for t in graph.initializer}
+    for node in graph.node:
+        if node.op_type == "Constant" and node.attribute and node.attribute[0].name == "value":
+            const[node.output[0]] = numpy_helper.to_array(node.attribute[0].t)
+    consumers: dict[str, list] = {}
+    for node in graph.node:
+        for name in node.input:
+            consumers.setdefault(name, []).append(node)
+
+    def ops(kind: str) -> list:
+        return [n for n in graph.node if n.op_type == kind]
+
+    def c(node, idx: int) -> np.ndarray:
+        name = node.input[idx] if idx < len(node.input) else ""
+        if name not in const:
+            raise ValueError(f"{path}: {node.op_type} node {node.name!r} input {idx} is not a constant")
+        return const[name]
+
+    def attr(node, name: str, default):
+        for a in node.attribute:
+            if a.name == name:
+                return onnx.helper.get_attribute_value(a)
+        return default
+
+    def linear(node) -> tuple[np.ndarray, np.ndarray]:  # Gemm -> torch (weight [out, in], bias [out])
+        if attr(node, "alpha", 1.0) != 1.0 or attr(node, "beta", 1.0) != 1.0 or attr(node, "transA", 0):
+            raise ValueError(f"{path}: Gemm {node.name!r} is not a plain linear layer")
+        w = c(node, 1)
+        return (w if attr(node, "transB", 0) else w.T), c(node, 2)
+
+    new: dict[str, np.ndarray] = {}
+    convs = ops("Conv")
+    if len(convs) != 3:
+        raise ValueError(f"{path}: expected the 3 convolutions of the Nature CNN, found {len(convs)}")
+    for k, node in zip((0, 2, 4), convs):
+        new[f"pi_encoder.conv.{k}.weight"], new[f"pi_encoder.conv.{k}.bias"] = c(node, 1), c(node, 2)
+    gemms = ops("Gemm")
+    if len(gemms) != 2:
+        raise ValueError(f"{path}: expected 2 Gemm nodes (CNN dense layer, action mean), found {len(gemms)}")
+    new["pi_encoder.dense.0.weight"], new["pi_encoder.dense.0.bias"] = linear(gemms[0])
+    new["mu.weight"], new["mu.bias"] = linear(gemms[1])
+    matmuls = ops("MatMul")
+    if len(matmuls) != net.cfg.num_layers:
+        raise ValueError(f"{path}: {len(matmuls)} dense layers in the trunk, the config has "
+                         f"net.num_layers={net.cfg.num_layers}")
+    for k, node in enumerate(matmuls):
+        adds = [n for n in consumers.get(node.output[0], []) if n.op_type == "Add"]
+        if len(adds) != 1:
+            raise ValueError(f"{path}: MatMul {node.name!r} has no bias Add")
+        bias_idx = 1 if adds[0].input[0] == node.output[0] else 0
+        new[f"pi.mlp.{2 * k}.weight"], new[f"pi.mlp.{2 * k}.bias"] = c(node, 1).T, c(adds[0], bias_idx)
+    lstms = ops("LSTM")
+    if len(lstms) != 1:
+        raise ValueError(f"{path}: expected one LSTM node, found {len(lstms)}")
+    lstm, h = lstms[0], net.cfg.lstm_hidden
+    if attr(lstm, "hidden_size", None) != h or attr(lstm, "direction", b"forward") not in (b"forward", "forward"):
+        raise ValueError(f"{path}: LSTM hidden_size {attr(lstm, 'hidden_size', None)}, the config has "
+                         f"net.memory_size={net.cfg.memory_size} (hidden {h})")
+    bias = c(lstm, 3)[0]
+    new["pi.lstm.weight_ih_l0"] = _lstm_gates(c(lstm, 1)[0], h)
+    new["pi.lstm.weight_hh_l0"] = _lstm_gates(c(lstm, 2)[0], h)
+    new["pi.lstm.bias_ih_l0"] = _lstm_gates(bias[:4 * h], h)
+    new["pi.lstm.bias_hh_l0"] = _lstm_gates(bias[4 * h:], h)
+    exps = ops("Exp")
+    if exps:
+        new["log_std"] = c(exps[0], 0)
+    if net.normalizer is not None:
+        subs = [n for n in ops("Sub") if any(i in const for i in n.input)]
+        divs = [n for n in consumers.get(subs[0].output[0], []) if n.op_type == "Div"] if subs else []
+        if not divs:
+            raise ValueError(f"{path}: no vector normalisation (Sub, Div) in the graph, the config has net.normalize=true")
+        mean, std = c(subs[0], 1).astype(np.float64), c(divs[0], 1).astype(np.float64)
+        new["normalizer.mean"], new["normalizer.var"] = mean, np.maximum(std**2 - 1e-8, 0.0)
+        new["normalizer.count"] = np.array(IMPORTED_NORMALIZER_COUNT)
+
+    tensors = dict(net.named_parameters())
+    tensors.update(net.named_buffers())  # one name per tensor (shared modules are listed once)
+    with torch.no_grad():
+        for name, arr in new.items():
+            if name not in tensors:
+                raise ValueError(f"{path}: {name} has no place in the configured network")
+            if tuple(tensors[name].shape) != tuple(arr.shape):
+                raise ValueError(f"{path}: {name} has shape {tuple(arr.shape)}, the configured network "
+                                 f"needs {tuple(tensors[name].shape)}")
+            tensors[name].copy_(torch.tensor(np.asarray(arr)))
+        copied = set()
+        for name, t in tensors.items():  # the critic starts from the policy's trunk (and CNN, if separate)
+            for dst, src in (("v.mlp.", "pi.mlp."), ("v.lstm.", "pi.lstm."), ("v_encoder.", "pi_encoder.")):
+                if name.startswith(dst) and src + name[len(dst):] in new:
+                    t.copy_(tensors[src + name[len(dst):]])
+                    copied.add(name)
+    if check:
+        _check_import(path, net, deterministic=not exps)
+    return [n for n in tensors if n not in new and n not in copied]
+
+
+def _check_import(path: Path, net: ActorCritic, deterministic: bool, batch: int = 4) -> None:
+    gen = np.random.default_rng(0)
+    s, v, m = net.cfg.image_size, net.cfg.vector_size, net.cfg.memory_size
+    img = gen.random((batch, 3, s, s), dtype=np.float32)
+    vec = gen.normal(size=(batch, v)).astype(np.float32) if v else None
+    mem = gen.normal(scale=0.5, size=(batch, 1, m)).astype(np.float32)
+    act, mem_out = OnnxPolicy(path)(img, vec, mem)
+    wrapper = PolicyExport(net.eval(), deterministic=True)
+    with torch.no_grad():
+        args = [torch.from_numpy(img)] + ([torch.from_numpy(vec)] if v else []) + [torch.from_numpy(mem)]
+        out = wrapper(*args)
+    err = float(np.abs(out[-1].numpy() - mem_out).max())
+    if deterministic:
+        err = max(err, float(np.abs(out[2].numpy() - act).max()))
+    if err > 1e-4:
+        raise ValueError(f"{path}: the imported weights do not reproduce the file's outputs (max error {err:.2e}); "
+                         "the graph is not one acemsl exported")
+    net.train()

@@ -106,7 +106,7 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
         kept = {s["name"] for s in data["stages"]}
         dropped = {}  # stage -> the dropped stage it started from
         for s in data["stages"]:
-            if s.get("init_from") is not None and s["init_from"] not in kept and not str(s["init_from"]).endswith(".pt"):
+            if s.get("init_from") is not None and s["init_from"] not in kept and not is_weights_file(s["init_from"]):
                 dropped[s["name"]] = s["init_from"]
                 s["init_from"] = None
     for item in overrides or []:
@@ -115,8 +115,8 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
         key, raw = item.split("=", 1)
         _set_path(data, key.strip(), yaml.safe_load(raw))
     if init_from is not None:
-        if not str(init_from).endswith(".pt"):
-            raise ConfigError(f"init_from: {init_from!r} must be a checkpoint file (*.pt)")
+        if not is_weights_file(init_from):
+            raise ConfigError(f"init_from: {init_from!r} must be a checkpoint (*.pt) or an exported policy (*.onnx)")
         if not Path(init_from).is_file():
             raise ConfigError(f"init_from: {init_from} does not exist")
         data["stages"][0]["init_from"] = str(init_from)
@@ -146,7 +146,7 @@ def config_command(cfg: TrainConfig, run_dir: str = "RUN") -> str:
     stages = [s.name for s in cfg.stages]
     base = json.loads(resolve_config(cfg.method, cfg.preset, cfg.seed).model_dump_json())
     sel = stages if stages != [st["name"] for st in base["stages"]] else None
-    init = cfg.stages[0].init_from if cfg.stages[0].init_from and cfg.stages[0].init_from.endswith(".pt") else None
+    init = cfg.stages[0].init_from if cfg.stages[0].init_from and is_weights_file(cfg.stages[0].init_from) else None
     base["stages"] = [st for st in base["stages"] if st["name"] in stages]  # same order as cfg's
     mine = _flatten(json.loads(cfg.model_dump_json()))
     ref = _flatten(base)
@@ -180,7 +180,9 @@ def lineage(path: str | Path) -> list[dict]:
              "curriculum": stage.curriculum.model_dump(), "command": config_command(cfg)}
     src = stage.init_from
     before: list[dict] = []
-    if src and src.endswith(".pt"):
+    if src and src.endswith(".onnx"):
+        before = onnx_lineage(src)
+    elif src and src.endswith(".pt"):
         before = lineage(src) if Path(src).is_file() else [{"checkpoint": src, "missing": True}]
     elif src:  # an earlier stage of the same run
         prev = Path(path).resolve().parent
@@ -238,6 +240,44 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
     if not isinstance(data, dict) or data.get("format") != CKPT_FORMAT:
         raise ValueError(f"{path}: not an acemsl checkpoint (format {data.get('format') if isinstance(data, dict) else type(data).__name__!r})")
     return data
+
+
+def is_weights_file(path) -> bool:
+    """A stage's ``init_from`` names a file (a checkpoint or an exported policy), not a stage."""
+    return str(path).endswith((".pt", ".onnx"))
+
+
+def onnx_init_weights(cfg: TrainConfig, stage: StageConfig, path: str | Path, field: str = "init_from") -> dict:
+    """Initial weights for ``stage`` from an exported policy (e.g. a shipped model): the policy from
+    the file (:func:`acemsl.export.import_onnx_policy`), the critic a copy of its trunk with a
+    fresh value head (seeded by ``cfg.seed``). The optimiser starts fresh, as from a ``*.pt``."""
+    from acemsl.export import import_onnx_policy
+
+    if stage.algo != "ppo":
+        raise ConfigError(f"{field}: an ONNX policy can start a PPO stage only (stage {stage.name!r} uses {stage.algo})")
+    if not cfg.net.use_lstm:
+        raise ConfigError(f"{field}: an ONNX policy is recurrent; the config has net.use_lstm=false")
+    with torch.random.fork_rng():
+        torch.manual_seed(cfg.seed)
+        net = build_net(cfg, stage, stage_env_config(cfg, stage))
+    try:
+        import_onnx_policy(path, net)
+    except ValueError as e:
+        raise ConfigError(f"{field}: {e}") from None
+    return net.state_dict()
+
+
+def onnx_lineage(path: str | Path) -> list[dict]:
+    """The lineage of an exported policy: its model card's (the ``.json`` beside it), then the file."""
+    path = Path(path)
+    card = path.with_suffix(".json")
+    before: list[dict] = []
+    if card.is_file():
+        try:
+            before = list(json.loads(card.read_text()).get("lineage", []))
+        except (ValueError, AttributeError):
+            before = []
+    return before + [{"checkpoint": str(path), "onnx": True, "missing": not path.is_file()}]
 
 
 def build_net(cfg: TrainConfig, stage: StageConfig, env_cfg: EnvConfig):
@@ -538,11 +578,14 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
             final = run_dir / stage.name / "final.pt"
             init = weights.get(stage.init_from) if stage.init_from else None
             if stage.init_from and init is None:
-                src = Path(stage.init_from) if stage.init_from.endswith(".pt") else run_dir / stage.init_from / "final.pt"
+                src = Path(stage.init_from) if is_weights_file(stage.init_from) else run_dir / stage.init_from / "final.pt"
                 if not src.is_file():
                     raise ConfigError(f"stages[{i}].init_from: checkpoint {src} does not exist")
-                data = load_checkpoint(src)
-                init = data["net"] if "net" in data else data["ppo"]["net"]  # final.pt or ckpt_*.pt
+                if src.suffix == ".onnx":
+                    init = onnx_init_weights(cfg, stage, src, f"stages[{i}].init_from")
+                else:
+                    data = load_checkpoint(src)
+                    init = data["net"] if "net" in data else data["ppo"]["net"]  # final.pt or ckpt_*.pt
             if resume and final.exists():
                 data = load_checkpoint(final)
                 weights[stage.name] = data["net"]

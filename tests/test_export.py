@@ -7,7 +7,7 @@ import onnx
 import pytest
 import torch
 
-from acemsl.export import OnnxPolicy, export_onnx
+from acemsl.export import OnnxPolicy, export_onnx, import_onnx_policy
 from acemsl.nn import ActorCritic, NetConfig, squash_action
 
 
@@ -100,3 +100,67 @@ def test_export_cli_from_a_run_directory(tmp_path):
     pol = OnnxPolicy(tmp_path / "p.onnx", image_size=36, vector_size=17)
     a, m = pol(np.zeros((2, 3, 36, 36), np.float32), np.zeros((2, 17), np.float32), pol.initial_memory(2))
     assert a.shape == (2, 4) and m.shape == (2, 1, 32)
+
+
+def _randomised(net):
+    with torch.no_grad():  # weights unlike any fresh initialisation, so that a misplaced one shows
+        for p in net.parameters():
+            p.add_(torch.randn_like(p) * 0.1)
+    return net
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_import_recovers_the_exported_policy_exactly(tmp_path, shared):
+    src = _randomised(_net(shared_encoder=shared))
+    path = export_onnx(src, tmp_path / "m.onnx")  # stochastic (as shipped): log_std is in the graph
+    torch.manual_seed(123)
+    dst = ActorCritic(NetConfig(image_size=36, vector_size=17, hidden_units=32, memory_size=32, shared_encoder=shared))
+    head = dst.value_head.weight.detach().clone()
+    missing = import_onnx_policy(path, dst)
+    assert missing == ["value_head.weight", "value_head.bias"]
+    ref = src.state_dict()
+    for k, v in dst.state_dict().items():
+        if k.startswith(("pi", "mu", "log_std")):
+            assert torch.allclose(v, ref[k], atol=1e-6), k
+    assert torch.allclose(dst.normalizer.mean, ref["normalizer.mean"], atol=1e-5)
+    assert torch.allclose(dst.normalizer.var, ref["normalizer.var"], rtol=1e-4)
+    # the critic starts from the policy's trunk (its own CNN too when not shared) and its own head
+    for k in ("mlp.0.weight", "lstm.weight_hh_l0", "lstm.bias_ih_l0"):
+        assert torch.equal(dst.state_dict()["v." + k], dst.state_dict()["pi." + k])
+    if not shared:
+        assert torch.equal(dst.v_encoder.dense[0].weight, src.pi_encoder.dense[0].weight)
+    assert torch.equal(dst.value_head.weight, head)
+    # same actions as the source, step by step through the LSTM
+    rng = np.random.default_rng(1)
+    s1, s2 = src.initial_state(2), dst.initial_state(2)
+    for _ in range(5):
+        img = torch.from_numpy(rng.random((1, 2, 3, 36, 36), dtype=np.float32))
+        vec = torch.from_numpy(rng.normal(size=(1, 2, 17)).astype(np.float32))
+        with torch.no_grad():
+            mu1, ls1, _, s1 = src(img, vec, s1)
+            mu2, ls2, _, s2 = dst.eval()(img, vec, s2)
+        assert torch.allclose(mu1, mu2, atol=1e-5) and torch.allclose(ls1, ls2)
+
+
+def test_import_refuses_a_network_of_another_shape(tmp_path):
+    path = export_onnx(_net(), tmp_path / "m.onnx", deterministic=True)
+    wider = ActorCritic(NetConfig(image_size=36, vector_size=17, hidden_units=64, memory_size=32))
+    with pytest.raises(ValueError, match=r"pi_encoder.dense.0.weight has shape \(32, 64\).*needs \(64, 64\)"):
+        import_onnx_policy(path, wider)
+    with pytest.raises(ValueError, match="obs_1 expects 17"):
+        import_onnx_policy(path, ActorCritic(NetConfig(image_size=36, vector_size=14, hidden_units=32, memory_size=32)))
+
+
+def test_import_check_catches_a_graph_it_misreads(tmp_path):
+    path = export_onnx(_randomised(_net()), tmp_path / "m.onnx", deterministic=True)
+    m = onnx.load(str(path))
+    lstm = next(n for n in m.graph.node if n.op_type == "LSTM")
+    for a in lstm.attribute:  # a graph that computes something else from the same weights
+        if a.name == "activations":
+            a.strings[:] = [b"Sigmoid", b"Sigmoid", b"Tanh"]
+    if not any(a.name == "activations" for a in lstm.attribute):
+        lstm.attribute.append(onnx.helper.make_attribute("activations", ["Sigmoid", "Sigmoid", "Tanh"]))
+    onnx.save(m, str(tmp_path / "odd.onnx"))
+    net = ActorCritic(NetConfig(image_size=36, vector_size=17, hidden_units=32, memory_size=32))
+    with pytest.raises(ValueError, match="do not reproduce the file's outputs"):
+        import_onnx_policy(tmp_path / "odd.onnx", net)

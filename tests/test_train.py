@@ -161,6 +161,31 @@ def test_a_stage_can_start_from_another_runs_checkpoint(tmp_path):
         resolve_config("acemsl", "smoke", stages=["stage2"], init_from=str(tmp_path / "missing.pt"))
 
 
+def test_a_stage_can_start_from_an_exported_policy(tmp_path):
+    from acemsl.export import export_onnx, load_policy_net
+
+    src = train(resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE), tmp_path / "s1", quiet=True)
+    onnx_path = export_onnx(load_policy_net(src), tmp_path / "shipped" / "policy.onnx")
+    (onnx_path.with_suffix(".json")).write_text('{"lineage": [{"stage": "stage1", "steps": 512, "drones": 1}]}')
+    ref = load_checkpoint(src / "stage1" / "final.pt")["net"]
+    tiny = SMOKE + ["ppo.learning_rate=1e-12"]  # the weights stay where the file put them
+    cfg = resolve_config("acemsl", "smoke", seed=2, overrides=tiny, stages=["stage2"], init_from=str(onnx_path))
+    w = _weights(train(cfg, tmp_path / "s2", quiet=True), "stage2")
+    policy = [k for k in ref if k.startswith(("pi", "mu", "log_std"))]
+    assert policy and all(torch.allclose(w[k], ref[k], atol=1e-5) for k in policy)
+    assert torch.allclose(w["v.mlp.0.weight"], ref["pi.mlp.0.weight"], atol=1e-5)  # critic trunk from the policy's
+    phases = lineage(tmp_path / "s2" / "stage2" / "final.pt")
+    assert [p.get("stage") for p in phases] == ["stage1", None, "stage2"] and phases[1]["onnx"] is True
+    assert f"--init-from {onnx_path}" in phases[2]["command"]
+    # a network configured otherwise than the file is refused before any training, naming the parameter
+    wider = resolve_config("acemsl", "smoke", overrides=tiny + ["net.hidden_units=48"], stages=["stage2"],
+                           init_from=str(onnx_path))
+    with pytest.raises(ConfigError, match=r"stages\[0\].init_from: .*pi_encoder.dense.0.weight has shape"):
+        train(wider, tmp_path / "s3", quiet=True)
+    with pytest.raises(ConfigError, match=r"init_from: .*\(\*.pt\) or an exported policy \(\*.onnx\)"):
+        resolve_config("acemsl", "smoke", stages=["stage2"], init_from=str(tmp_path / "weights.bin"))
+
+
 def test_resume_refuses_a_different_config(tmp_path):
     cfg = resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=128", "ppo.buffer_size=128"])
     train(cfg, tmp_path, quiet=True)
