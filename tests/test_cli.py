@@ -57,6 +57,18 @@ def test_shipped_models_have_cards():
         assert (MODELS_DIR / (path.stem + ".md")).exists()
 
 
+def test_shipped_models_can_seed_a_training_run():
+    """The cpu preset's network takes the shipped policies back (fine-tuning, --init-from *.onnx)."""
+    from acemsl.demo import shipped_models
+    from acemsl.train import onnx_init_weights, resolve_config
+
+    for n, path in shipped_models().items():
+        cfg = resolve_config("acemsl", "cpu", stages=["stage2"], init_from=str(path),
+                             overrides=[f"stages.0.n_drones={n}"])
+        state = onnx_init_weights(cfg, cfg.stages[0], path)
+        assert state["normalizer.count"] > 1e5 and float(state["log_std"].abs().sum()) > 0
+
+
 def test_bad_room_is_rejected(capsys):
     import pytest
 
