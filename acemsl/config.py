@@ -183,6 +183,12 @@ class RewardConfig(_Strict):
     # has entered in this episode receives ``+coverage``.
     coverage: float = Field(0.0, **_range(0.0, 1.0))
     coverage_cell: float = Field(0.5, **_range(0.1, 2.0))
+    # Extension, not in the paper (0 = off): approach shaping. Each step a drone receives
+    # ``approach`` times the metres it came nearer to the target's centre (negative when it moved
+    # away): the difference of the potential -approach * distance (Ng et al. 1999 with gamma = 1),
+    # so over an episode it sums to approach * (start distance - end distance). It uses the
+    # target's position, which only the simulator knows: a training signal, never an input.
+    approach: float = Field(0.0, **_range(0.0, 5.0))
 
     @model_validator(mode="after")
     def _paper_constraints(self) -> "RewardConfig":

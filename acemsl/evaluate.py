@@ -145,11 +145,13 @@ def _env_config(policy, drones: int, room: str, tdl: float, n_envs: int, t_max: 
 
 def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", episodes: int = 100, seed: int = 0,
                   n_envs: int = 16, t_max: int = 1000, mode: str = "stochastic", progress=None,
-                  start=None) -> CellResult:
+                  start=None, on_step=None) -> CellResult:
     """Run exactly ``episodes`` episodes (an equal quota per environment, the remainder to the first ones).
 
     ``start(env, env_ids) -> obs``, when given, is called whenever episodes begin in ``env_ids``
-    and may change them (e.g. ``env.place_target``, for probes); it returns the batch's observation."""
+    and may change them (e.g. ``env.place_target``, for probes); it returns the batch's observation.
+    ``on_step(env, info)``, when given, is called after every step, before ended episodes restart
+    (for probes that measure something along the way)."""
     from acemsl.env.cts import CTSVecEnv
 
     E = max(1, min(n_envs, episodes))
@@ -169,6 +171,8 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
         vector = obs["vector"].reshape(B, -1) if "vector" in obs else None
         act, memory = policy(image, vector, memory)
         obs, _, _, _, info = env.step(act.reshape(E, drones, 4))
+        if on_step is not None:
+            on_step(env, info)
         ended = info["episode_done"]
         if ended.any():
             ids = np.flatnonzero(ended)

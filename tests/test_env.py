@@ -304,6 +304,32 @@ def test_coverage_bonus_pays_each_new_cube_of_the_team_once():
     assert new1[:12].sum() >= 4 and not new1[16:].any()  # back over visited cubes (after the braking) pays nothing
 
 
+def test_approach_shaping_pays_the_metres_gained_toward_the_target():
+    # one drone flies toward the target, then away again
+    actions = [np.array([[[1.0, 0.0, 0.0, 0.0]]])] * 10 + [np.array([[[-1.0, 0.0, 0.0, 0.0]]])] * 10
+    runs = {}
+    for k in (0.0, 0.5):
+        env = make(n_drones=1, t_max=1000, reward={"approach": k})
+        env.reset(seed=3)
+        env.world.place_drones(np.array([[[-1.6, 0.0, 1.2]]]), np.array([[0.0]]))
+        env.place_target([0], [(1.6, 0.0, 1.2)])  # 3.2 m ahead
+        d = [float(env._distances()[0, 0])]
+        rewards = []
+        for a in actions:
+            _, r, _, _, info = env.step(a)
+            assert not info["crashed"].any() and not info["episode_done"].any()
+            d.append(float(env._distances()[0, 0]))
+            rewards.append(float(r[0, 0]))
+        runs[k] = (np.array(rewards), np.array(d))
+    (r0, d0), (r1, d1) = runs[0.0], runs[0.5]
+    assert np.allclose(d0, d1) and d1[0] == pytest.approx(3.2) and d1[10] < 2.5
+    assert r0 == pytest.approx(np.full_like(r0, -1 / 1000))  # off: the paper's reward
+    gained = d1[:-1] - d1[1:]
+    assert r1 - r0 == pytest.approx(0.5 * gained, abs=1e-6)
+    assert (gained[:10] > 0).all() and (r1 - r0)[-3:].max() < 0  # flying away costs
+    assert (r1 - r0).sum() == pytest.approx(0.5 * (d1[0] - d1[-1]), abs=1e-6)  # it telescopes
+
+
 def test_episode_summary_reports_coverage_and_reset_clears_it():
     env = make(n_envs=2, t_max=20)
     env.reset(seed=0)

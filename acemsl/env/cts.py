@@ -29,6 +29,8 @@ room); the episode summary's ``coverage`` counts the cubes the team's drones ent
 ``RewardConfig.coverage > 0`` (an extension, off by default and not in the paper) a drone that
 enters a cube its team has not visited in the episode receives that bonus: an episodic novelty
 reward that pays for searching, shared by the team so that teammates gain by splitting up.
+With ``RewardConfig.approach > 0`` (an extension too) each drone also receives that factor times
+the metres it came nearer to the target's centre in the step (potential-based shaping).
 
 Autoreset (``EnvConfig.autoreset``, default on) follows Gymnasium's *same-step* convention
 (``AutoresetMode.SAME_STEP``): when an environment's episode ends, ``step`` returns the first
@@ -90,6 +92,7 @@ class CTSVecEnv:
         self._cell_lo = np.array([-room[0] / 2, -room[1] / 2, 0.0])
         self._cell_dims = np.maximum(np.ceil(room / self._cell - 1e-9).astype(np.int64), 1)
         self._visited = np.zeros((E, int(np.prod(self._cell_dims))), dtype=bool)
+        self._target_dist = np.zeros((E, N))  # each drone's distance to the target's centre (m)
         self._started = False
 
     # ------------------------------------------------------------------ spaces
@@ -151,6 +154,7 @@ class CTSVecEnv:
         for e, p, y, a in zip(ids, pos, yaws, edges):
             w.set_target(int(e), p, float(y), float(a), 0)
         self.hidden[ids] = False
+        self._target_dist[ids] = self._distances()[ids]
         fresh = w.render(depth=False, segmentation=False, env_ids=ids, channels_first=True)["rgb"]
         self._images[ids] = fresh[ids]
         return self._observe()
@@ -187,6 +191,12 @@ class CTSVecEnv:
         start = np.zeros((self.E, self.N), dtype=bool)
         start[ids] = np.asarray(self.world.active)[ids]
         self._visit(start)
+        self._target_dist[ids] = self._distances()[ids]
+
+    def _distances(self) -> np.ndarray:
+        """[E, N]: every drone's distance to its environment's target centre (m)."""
+        w = self.world
+        return np.linalg.norm(np.asarray(w.drone_pos) - np.asarray(w.target_pos)[:, None], axis=-1)
 
     # ------------------------------------------------------------------ observation
     def _vector(self) -> np.ndarray:
@@ -245,10 +255,13 @@ class CTSVecEnv:
         self.steps[running] += 1
         active_now = np.asarray(w.active) & running[:, None]
         crashed = rep.collided & alive
-        dist = np.linalg.norm(np.asarray(w.drone_pos) - np.asarray(w.target_pos)[:, None], axis=-1)
+        dist = self._distances()
         reached = active_now & (dist <= cfg.reach_distance)
         success = reached.any(1)
         reward = np.where(alive, self._r_exist, 0.0)
+        if cfg.reward.approach > 0.0:
+            reward += np.where(alive, cfg.reward.approach * (self._target_dist - dist), 0.0)
+        self._target_dist = np.where(alive, dist, self._target_dist)
         new_cells = self._visit(active_now)
         if cfg.reward.coverage > 0.0:
             reward += np.where(new_cells, cfg.reward.coverage, 0.0)
@@ -312,7 +325,7 @@ class CTSVecEnv:
 
     # ------------------------------------------------------------------ snapshots
     _STATE = ("epsilon", "last_action", "steps", "returns", "hidden", "episode_epsilon", "crash_step",
-              "crash_category", "done", "_images", "_visited")
+              "crash_category", "done", "_images", "_visited", "_target_dist")
 
     def get_state(self) -> dict:
         """The environment's full state (world included) for an exact resume."""
@@ -323,12 +336,15 @@ class CTSVecEnv:
     def set_state(self, state: dict) -> dict[str, np.ndarray]:
         """Restore :meth:`get_state`; returns the current observation."""
         for k in self._STATE:
-            if k == "_visited" and k not in state:  # checkpoints written before coverage was tracked
-                self._visited[:] = False
+            if k in ("_visited", "_target_dist") and k not in state:  # checkpoints written before these
                 continue
             setattr(self, k, np.array(state[k]))
         self.rng.bit_generator.state = state["rng"]
         self.world.set_state(state["world"])
+        if "_visited" not in state:
+            self._visited[:] = False
+        if "_target_dist" not in state:
+            self._target_dist = self._distances()
         self._started = bool(state["started"])
         return self._observe()
 

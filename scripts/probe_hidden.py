@@ -1,0 +1,89 @@
+"""Why are hidden targets not found: never seen, or seen and not reached?
+
+Usage: .venv/bin/python scripts/probe_hidden.py MODEL [--drones 2] [--episodes 32] [--seed 5]
+       [--min-pixels 6]
+
+Flies MODEL (checkpoint or ONNX, stochastic actions) in episodes whose target is always hidden
+(TDL 1.0: a spot of the set C), and renders the segmentation of every drone's camera at every
+decision step besides the RGB the policy sees. Per episode it records whether the target came
+into any drone's view (at least MIN_PIXELS pixels), when first, for how many steps, and how close
+any drone came to it. Prints the share of hidden-target episodes where the target was seen at
+all, and of those, the share reached. Costs about twice an evaluation of the same episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+from acemsl.evaluate import evaluate_cell, load_eval_policy  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("model")
+    ap.add_argument("--drones", type=int, default=2)
+    ap.add_argument("--episodes", type=int, default=32)
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--min-pixels", type=int, default=6)
+    ap.add_argument("--envs", type=int, default=16)
+    args = ap.parse_args()
+    policy = load_eval_policy(args.model, seed=args.seed)
+    E = max(1, min(args.envs, args.episodes))
+    first_seen = np.full(E, -1)
+    seen_steps = np.zeros(E, dtype=np.int64)
+    nearest = np.full(E, np.inf)
+    most = np.zeros(E, dtype=np.int64)
+    per_episode: list[dict] = []
+
+    def on_step(env, info):
+        w = env.world
+        seg = w.render(segmentation=True)["segmentation"]  # [E, N, H, W]
+        px = (seg == w.index.target_geom).sum((2, 3)).max(1)
+        seen = px >= args.min_pixels
+        new = seen & (first_seen < 0)
+        first_seen[new] = env.steps[new]
+        seen_steps[seen] += 1
+        np.maximum(most, px, out=most)
+        d = np.linalg.norm(np.asarray(w.drone_pos) - w.target_pos[:, None], axis=-1)
+        d[~np.asarray(w.active)] = np.inf
+        np.minimum(nearest, d.min(1), out=nearest)
+        for ep in info.get("episodes", []):
+            e = ep["env"]
+            per_episode.append({"success": ep["success"], "hidden": ep["hidden"], "first_seen": int(first_seen[e]),
+                                "seen_steps": int(seen_steps[e]), "nearest": float(nearest[e]),
+                                "coverage": ep.get("coverage"), "spot": int(w.target_spot[e]), "pixels": int(most[e])})
+            first_seen[e], seen_steps[e], nearest[e], most[e] = -1, 0, np.inf, 0
+
+    res = evaluate_cell(policy, 1.0, drones=args.drones, episodes=args.episodes, seed=args.seed, n_envs=E,
+                        on_step=on_step)
+    eps = [r for r in per_episode if r["hidden"]][: args.episodes]
+    seen = [r for r in eps if r["first_seen"] >= 0]
+    reached = [r for r in seen if r["success"]]
+    print(f"# {args.model}: {len(eps)} hidden-target episodes, {args.drones} drone(s), SR {res.sr:.1f} %, "
+          f"seen = at least {args.min_pixels} target pixels in a camera")
+    print(f"target seen in {len(seen)} of {len(eps)} episodes ({100 * len(seen) / max(1, len(eps)):.0f} %); "
+          f"reached in {len(reached)} of those; reached unseen: {sum(r['success'] for r in eps) - len(reached)}")
+    if seen:
+        fs = np.array([r["first_seen"] for r in seen])
+        st = np.array([r["seen_steps"] for r in seen])
+        print(f"first seen at step {np.median(fs):.0f} (median; {fs.min()}-{fs.max()}), in view for "
+              f"{np.median(st):.0f} steps (median) of the episode")
+    near = np.array([r["nearest"] for r in eps])
+    print(f"nearest approach of any drone: median {np.median(near):.2f} m, under 1 m in "
+          f"{int((near < 1.0).sum())} of {len(eps)} episodes; cubes visited: "
+          f"{np.mean([r['coverage'] for r in eps]):.0f} (mean)")
+    print(f"{'spot':>4} {'episodes':>8} {'seen':>5} {'most pixels (median)':>21} {'reached':>7} {'nearest (median, m)':>20}")
+    for spot in sorted({r["spot"] for r in eps}):
+        rs = [r for r in eps if r["spot"] == spot]
+        print(f"{spot:>4} {len(rs):>8} {sum(r['first_seen'] >= 0 for r in rs):>5} "
+              f"{np.median([r['pixels'] for r in rs]):>21.0f} {sum(r['success'] for r in rs):>7} "
+              f"{np.median([r['nearest'] for r in rs]):>20.2f}")
+
+
+if __name__ == "__main__":
+    main()
