@@ -1,7 +1,7 @@
 """Why are hidden targets not found: never seen, or seen and not reached?
 
 Usage: .venv/bin/python scripts/probe_hidden.py MODEL [--drones 2] [--episodes 32] [--seed 5]
-       [--min-pixels 6]
+       [--min-pixels 6] [--snapshots DIR]
 
 Flies MODEL (checkpoint or ONNX, stochastic actions) in episodes whose target is always hidden
 (TDL 1.0: a spot of the set C), and renders the segmentation of every drone's camera at every
@@ -9,6 +9,8 @@ decision step besides the RGB the policy sees. Per episode it records whether th
 into any drone's view (at least MIN_PIXELS pixels), when first, for how many steps, and how close
 any drone came to it. Prints the share of hidden-target episodes where the target was seen at
 all, and of those, the share reached. Costs about twice an evaluation of the same episodes.
+``--snapshots DIR`` writes, for every episode where the target was seen, the camera frame (4x
+enlarged) in which it covered the most pixels.
 """
 
 from __future__ import annotations
@@ -18,9 +20,19 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from pathlib import Path  # noqa: E402
+
 import numpy as np  # noqa: E402
 
 from acemsl.evaluate import evaluate_cell, load_eval_policy  # noqa: E402
+
+
+def save_frame(rgb: np.ndarray, path: Path) -> None:
+    import cv2
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    big = cv2.resize(rgb, (rgb.shape[1] * 4, rgb.shape[0] * 4), interpolation=cv2.INTER_NEAREST)
+    cv2.imwrite(str(path), big[..., ::-1])
 
 
 def main() -> None:
@@ -31,6 +43,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--min-pixels", type=int, default=6)
     ap.add_argument("--envs", type=int, default=16)
+    ap.add_argument("--snapshots", default=None, metavar="DIR")
     args = ap.parse_args()
     policy = load_eval_policy(args.model, seed=args.seed)
     E = max(1, min(args.envs, args.episodes))
@@ -38,12 +51,17 @@ def main() -> None:
     seen_steps = np.zeros(E, dtype=np.int64)
     nearest = np.full(E, np.inf)
     most = np.zeros(E, dtype=np.int64)
+    best_frame: dict[int, np.ndarray] = {}
     per_episode: list[dict] = []
 
     def on_step(env, info):
         w = env.world
-        seg = w.render(segmentation=True)["segmentation"]  # [E, N, H, W]
-        px = (seg == w.index.target_geom).sum((2, 3)).max(1)
+        views = w.render(segmentation=True)  # rgb [E, N, H, W, 3], segmentation [E, N, H, W]
+        per_drone = (views["segmentation"] == w.index.target_geom).sum((2, 3))
+        px = per_drone.max(1)
+        if args.snapshots:
+            for e in np.flatnonzero(px > most):
+                best_frame[int(e)] = views["rgb"][e, int(per_drone[e].argmax())].copy()
         seen = px >= args.min_pixels
         new = seen & (first_seen < 0)
         first_seen[new] = env.steps[new]
@@ -54,6 +72,9 @@ def main() -> None:
         np.minimum(nearest, d.min(1), out=nearest)
         for ep in info.get("episodes", []):
             e = ep["env"]
+            if args.snapshots and e in best_frame and most[e] >= args.min_pixels:
+                save_frame(best_frame.pop(e), Path(args.snapshots) / f"episode{len(per_episode):03d}_spot{int(w.target_spot[e])}.png")
+            best_frame.pop(e, None)
             per_episode.append({"success": ep["success"], "hidden": ep["hidden"], "first_seen": int(first_seen[e]),
                                 "seen_steps": int(seen_steps[e]), "nearest": float(nearest[e]),
                                 "coverage": ep.get("coverage"), "spot": int(w.target_spot[e]), "pixels": int(most[e])})
