@@ -42,6 +42,24 @@ def test_exactly_the_requested_episodes_and_reproducible(tiny_run):
     assert 1 <= always_hidden.coverage_mean <= 8 and always_hidden.hidden_coverage_mean == always_hidden.coverage_mean
 
 
+def test_on_step_sees_every_step_of_every_episode_before_it_restarts(tiny_run):
+    calls, ended = [], []
+
+    def on_step(env, info):
+        calls.append(env.steps.copy())
+        ended.extend((ep["env"], ep["length"]) for ep in info["episodes"])
+        assert (env.steps[info["episode_done"]] > 0).all()  # not yet reset to a new episode
+
+    res = evaluate_cell(load_eval_policy(tiny_run, seed=3), 0.5, 1, "5x5x3", episodes=6, seed=3, n_envs=3,
+                        t_max=12, on_step=on_step)
+    plain = evaluate_cell(load_eval_policy(tiny_run, seed=3), 0.5, 1, "5x5x3", episodes=6, seed=3, n_envs=3, t_max=12)
+    assert res == plain  # watching does not change the episodes
+    # 2 episodes per environment, back to back: the loop lasts as long as the slowest environment
+    per_env = [sum(n for e, n in ended if e == i) for i in range(3)]
+    assert len(ended) == 6 and all(1 <= n <= 12 for _, n in ended)
+    assert len(calls) == max(per_env)
+
+
 def test_checkpoint_and_onnx_give_the_same_numbers(tiny_run, tmp_path):
     from acemsl.export import export_onnx, load_policy_net
 
