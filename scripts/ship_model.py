@@ -32,6 +32,10 @@ def _phase_lines(phases: list[dict]) -> str:
         if p.get("missing"):
             lines.append(f"  {i}. weights from `{p['checkpoint']}` (file no longer present)")
             continue
+        if p.get("onnx"):
+            lines.append(f"  {i}. policy read back from the exported `{p['checkpoint']}` (`--init-from`; the critic "
+                         "started fresh)")
+            continue
         cur = p["curriculum"]
         kind = f"`{cur['kind']}`" + (f" (window {cur['window']})" if cur["kind"] == "aec-sw" else "")
         lines.append(f"  {i}. {p['stage']}, {p['drones']} drone(s), curriculum {kind}, {p['steps']} agent steps: "
@@ -52,11 +56,11 @@ def main() -> None:
     ck = load_checkpoint(src)
     cfg = json.loads(ck["config"])
     steps = checkpoint_steps(ck)
+    phases = lineage(src)  # before the export: it may replace the ONNX file (and card) this run started from
     onnx_path = export_onnx(load_policy_net(src), MODELS_DIR / f"{args.name}.onnx")
     cells = evaluate_grid(onnx_path, tdls=args.tdl, drones=(args.drones,), rooms=("5x5x3",), episodes=args.episodes,
                           seed=args.seed, quiet=True, t_max=int(cfg["env"]["t_max"]))
     stage = ck["stage"]
-    phases = lineage(src)
     train_cmd = phases[-1]["command"] + f"  (stage {stage}, checkpoint at {steps} agent steps)"
     total = sum(p.get("steps", 0) for p in phases)
     ev = [{k: getattr(c, k) for k in ("tdl", "drones", "room", "episodes", "sr", "sr_low", "sr_high",
