@@ -188,7 +188,10 @@ class RewardConfig(_Strict):
     # away): the difference of the potential -approach * distance (Ng et al. 1999 with gamma = 1),
     # so over an episode it sums to approach * (start distance - end distance). It uses the
     # target's position, which only the simulator knows: a training signal, never an input.
+    # ``approach_by="team"`` pays every drone the metres the team's nearest drone gained instead
+    # (equal credit, as the reach reward): per drone, both drones are drawn to the same point.
     approach: float = Field(0.0, **_range(0.0, 5.0))
+    approach_by: Literal["drone", "team"] = "drone"
 
     @model_validator(mode="after")
     def _paper_constraints(self) -> "RewardConfig":

@@ -77,7 +77,8 @@ def main() -> None:
             best_frame.pop(e, None)
             per_episode.append({"success": ep["success"], "hidden": ep["hidden"], "first_seen": int(first_seen[e]),
                                 "seen_steps": int(seen_steps[e]), "nearest": float(nearest[e]),
-                                "coverage": ep.get("coverage"), "spot": int(w.target_spot[e]), "pixels": int(most[e])})
+                                "coverage": ep.get("coverage"), "spot": int(w.target_spot[e]), "pixels": int(most[e]),
+                                "end": ep["end"], "crash_with": ep["crash_with"]})
             first_seen[e], seen_steps[e], nearest[e], most[e] = -1, 0, np.inf, 0
 
     res = evaluate_cell(policy, 1.0, drones=args.drones, episodes=args.episodes, seed=args.seed, n_envs=E,
@@ -98,6 +99,13 @@ def main() -> None:
     print(f"nearest approach of any drone: median {np.median(near):.2f} m, under 1 m in "
           f"{int((near < 1.0).sum())} of {len(eps)} episodes; cubes visited: "
           f"{np.mean([r['coverage'] for r in eps]):.0f} (mean)")
+    ends = {k: sum(r["end"] == k for r in eps) for k in ("timeout", "all_crashed", "success")}
+    hits: dict[str, int] = {}
+    for r in eps:
+        for c in r["crash_with"]:
+            hits[c] = hits.get(c, 0) + 1
+    print("episode ends: " + ", ".join(f"{k} {v}" for k, v in ends.items()) + "; drones crashed into: "
+          + (", ".join(f"{k} {v}" for k, v in sorted(hits.items(), key=lambda kv: -kv[1])) or "nothing"))
     print(f"{'spot':>4} {'episodes':>8} {'seen':>5} {'most pixels (median)':>21} {'reached':>7} {'nearest (median, m)':>20}")
     for spot in sorted({r["spot"] for r in eps}):
         rs = [r for r in eps if r["spot"] == spot]

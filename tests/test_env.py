@@ -330,6 +330,30 @@ def test_approach_shaping_pays_the_metres_gained_toward_the_target():
     assert (r1 - r0).sum() == pytest.approx(0.5 * (d1[0] - d1[-1]), abs=1e-6)  # it telescopes
 
 
+def test_team_approach_shaping_pays_everyone_the_nearest_drones_gain():
+    # drone 0 flies toward the target, drone 1 (farther away) hovers
+    act = np.array([[[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]])
+    out = {}
+    for by in ("drone", "team"):
+        env = make(n_drones=2, t_max=1000, reward={"approach": 0.5, "approach_by": by})
+        env.reset(seed=3)
+        env.world.place_drones(np.array([[[-1.6, -0.5, 1.2], [-1.9, 0.8, 1.2]]]), np.array([[0.0, 0.0]]))
+        env.place_target([0], [(1.6, -0.5, 1.2)])
+        d, r = [env._distances()[0].copy()], []
+        for _ in range(8):
+            _, rew, _, _, info = env.step(act)
+            assert not info["crashed"].any()
+            d.append(env._distances()[0].copy())
+            r.append(rew[0] + 1 / 1000)  # the shaping alone
+        out[by] = (np.array(r), np.array(d))
+    (r_d, d_d), (r_t, d_t) = out["drone"], out["team"]
+    assert np.allclose(d_d, d_t)
+    assert r_d[:, 0] == pytest.approx(0.5 * (d_d[:-1, 0] - d_d[1:, 0]), abs=1e-6) and np.abs(r_d[:, 1]).max() < 0.01
+    team = d_t.min(1)  # drone 0 is the nearest throughout
+    assert r_t[:, 0] == pytest.approx(0.5 * (team[:-1] - team[1:]), abs=1e-6)
+    assert r_t[:, 1] == pytest.approx(r_t[:, 0], abs=1e-6) and r_t[:, 1].sum() > 0.2
+
+
 def test_episode_summary_reports_coverage_and_reset_clears_it():
     env = make(n_envs=2, t_max=20)
     env.reset(seed=0)

@@ -30,7 +30,8 @@ room); the episode summary's ``coverage`` counts the cubes the team's drones ent
 enters a cube its team has not visited in the episode receives that bonus: an episodic novelty
 reward that pays for searching, shared by the team so that teammates gain by splitting up.
 With ``RewardConfig.approach > 0`` (an extension too) each drone also receives that factor times
-the metres it came nearer to the target's centre in the step (potential-based shaping).
+the metres it came nearer to the target's centre in the step (potential-based shaping), or with
+``approach_by="team"`` the metres the team's nearest drone came nearer.
 
 Autoreset (``EnvConfig.autoreset``, default on) follows Gymnasium's *same-step* convention
 (``AutoresetMode.SAME_STEP``): when an environment's episode ends, ``step`` returns the first
@@ -260,7 +261,12 @@ class CTSVecEnv:
         success = reached.any(1)
         reward = np.where(alive, self._r_exist, 0.0)
         if cfg.reward.approach > 0.0:
-            reward += np.where(alive, cfg.reward.approach * (self._target_dist - dist), 0.0)
+            if cfg.reward.approach_by == "team":  # the nearest of the drones that flew this step
+                near = lambda d: np.where(alive, d, np.inf).min(1, keepdims=True)  # noqa: E731
+                gain = np.where(alive, near(self._target_dist) - near(dist), 0.0)
+            else:
+                gain = self._target_dist - dist
+            reward += np.where(alive, cfg.reward.approach * gain, 0.0)
         self._target_dist = np.where(alive, dist, self._target_dist)
         new_cells = self._visit(active_now)
         if cfg.reward.coverage > 0.0:
