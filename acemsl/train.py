@@ -180,13 +180,15 @@ def lineage(path: str | Path) -> list[dict]:
              "curriculum": stage.curriculum.model_dump(), "command": config_command(cfg)}
     src = stage.init_from
     before: list[dict] = []
-    if src and src.endswith(".onnx"):
-        before = onnx_lineage(src)
+    here = Path(path).resolve().parent
+    here = here.parent if here.name == "checkpoints" else here  # the stage's directory
+    if src and src.endswith(".onnx"):  # as recorded when training started (the file may be replaced since)
+        rec = here / ONNX_LINEAGE
+        before = json.loads(rec.read_text()) if rec.is_file() else onnx_lineage(src)
     elif src and src.endswith(".pt"):
         before = lineage(src) if Path(src).is_file() else [{"checkpoint": src, "missing": True}]
     elif src:  # an earlier stage of the same run
-        prev = Path(path).resolve().parent
-        prev = (prev.parent if prev.name == "checkpoints" else prev).parent / src / "final.pt"
+        prev = here.parent / src / "final.pt"
         before = lineage(prev) if prev.is_file() else [{"checkpoint": str(prev), "missing": True}]
     return before + [entry]
 
@@ -267,8 +269,15 @@ def onnx_init_weights(cfg: TrainConfig, stage: StageConfig, path: str | Path, fi
     return net.state_dict()
 
 
+#: where a stage started from an ONNX file records that file's lineage (and hash) when it starts
+ONNX_LINEAGE = "init_lineage.json"
+
+
 def onnx_lineage(path: str | Path) -> list[dict]:
-    """The lineage of an exported policy: its model card's (the ``.json`` beside it), then the file."""
+    """The lineage of an exported policy: its model card's (the ``.json`` beside it), then the file
+    (with its SHA-256)."""
+    import hashlib
+
     path = Path(path)
     card = path.with_suffix(".json")
     before: list[dict] = []
@@ -277,7 +286,10 @@ def onnx_lineage(path: str | Path) -> list[dict]:
             before = list(json.loads(card.read_text()).get("lineage", []))
         except (ValueError, AttributeError):
             before = []
-    return before + [{"checkpoint": str(path), "onnx": True, "missing": not path.is_file()}]
+    entry = {"checkpoint": str(path), "onnx": True, "missing": not path.is_file()}
+    if path.is_file():
+        entry["sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return before + [entry]
 
 
 def build_net(cfg: TrainConfig, stage: StageConfig, env_cfg: EnvConfig):
@@ -583,6 +595,12 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
                     raise ConfigError(f"stages[{i}].init_from: checkpoint {src} does not exist")
                 if src.suffix == ".onnx":
                     init = onnx_init_weights(cfg, stage, src, f"stages[{i}].init_from")
+                    rec = run_dir / stage.name / ONNX_LINEAGE
+                    if not rec.exists():  # a resumed run keeps what it recorded when it started
+                        rec.parent.mkdir(parents=True, exist_ok=True)
+                        tmp = rec.with_name(rec.name + ".tmp")
+                        tmp.write_text(json.dumps(onnx_lineage(src), indent=1))
+                        tmp.replace(rec)
                 else:
                     data = load_checkpoint(src)
                     init = data["net"] if "net" in data else data["ppo"]["net"]  # final.pt or ckpt_*.pt

@@ -177,6 +177,9 @@ def test_a_stage_can_start_from_an_exported_policy(tmp_path):
     phases = lineage(tmp_path / "s2" / "stage2" / "final.pt")
     assert [p.get("stage") for p in phases] == ["stage1", None, "stage2"] and phases[1]["onnx"] is True
     assert f"--init-from {onnx_path}" in phases[2]["command"]
+    # the lineage is the one recorded at the start: replacing the file and its card later changes nothing
+    onnx_path.with_suffix(".json").write_text('{"lineage": [{"stage": "other", "steps": 1, "drones": 1}]}')
+    assert lineage(tmp_path / "s2" / "stage2" / "final.pt") == phases and len(phases[1]["sha256"]) == 64
     # a network configured otherwise than the file is refused before any training, naming the parameter
     wider = resolve_config("acemsl", "smoke", overrides=tiny + ["net.hidden_units=48"], stages=["stage2"],
                            init_from=str(onnx_path))
