@@ -314,6 +314,11 @@ class SACTrainConfig(_Strict):
     log_every: int = Field(10240, **_range(1, 10**9))  # agent steps between metric rows / checkpoints
 
 
+def is_weights_file(path) -> bool:
+    """A stage's ``init_from`` names a file (a checkpoint or an exported policy), not a stage."""
+    return str(path).endswith((".pt", ".onnx"))
+
+
 class StageConfig(_Strict):
     """One stage of a method (paper "Stage 1" / "Stage 2")."""
 
@@ -356,7 +361,7 @@ class TrainConfig(_Strict):
         if len(set(names)) != len(names):
             raise ValueError(f"stages: names must be unique, got {names}")
         for i, s in enumerate(self.stages):
-            if s.init_from is not None and s.init_from not in names[:i] and not s.init_from.endswith((".pt", ".onnx")):
+            if s.init_from is not None and s.init_from not in names[:i] and not is_weights_file(s.init_from):
                 raise ValueError(f"stages[{i}].init_from: {s.init_from!r} is neither an earlier stage "
                                  f"(earlier: {names[:i]}) nor a checkpoint (*.pt) or exported policy (*.onnx)")
         return self

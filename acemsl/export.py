@@ -251,7 +251,7 @@ def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -
     path = Path(path)
     if not hasattr(net, "pi_encoder") or not net.cfg.use_lstm:
         raise ValueError(f"{path}: only the recurrent PPO policies can start from an ONNX file")
-    OnnxPolicy(path, image_size=net.cfg.image_size, vector_size=net.cfg.vector_size)  # validates the interface
+    policy = OnnxPolicy(path, image_size=net.cfg.image_size, vector_size=net.cfg.vector_size)  # validates the interface
     graph = onnx.load(str(path)).graph
     const = {t.name: numpy_helper.to_array(t) for t in graph.initializer}
     for node in graph.node:
@@ -345,17 +345,17 @@ def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -
                     t.copy_(tensors[src + name[len(dst):]])
                     copied.add(name)
     if check:
-        _check_import(path, net, deterministic=not exps)
+        _check_import(policy, net, deterministic=not exps)
     return [n for n in tensors if n not in new and n not in copied]
 
 
-def _check_import(path: Path, net: ActorCritic, deterministic: bool, batch: int = 4) -> None:
+def _check_import(policy: OnnxPolicy, net: ActorCritic, deterministic: bool, batch: int = 4) -> None:
     gen = np.random.default_rng(0)
     s, v, m = net.cfg.image_size, net.cfg.vector_size, net.cfg.memory_size
     img = gen.random((batch, 3, s, s), dtype=np.float32)
     vec = gen.normal(size=(batch, v)).astype(np.float32) if v else None
     mem = gen.normal(scale=0.5, size=(batch, 1, m)).astype(np.float32)
-    act, mem_out = OnnxPolicy(path)(img, vec, mem)
+    act, mem_out = policy(img, vec, mem)
     wrapper = PolicyExport(net.eval(), deterministic=True)
     with torch.no_grad():
         args = [torch.from_numpy(img)] + ([torch.from_numpy(vec)] if v else []) + [torch.from_numpy(mem)]
@@ -364,6 +364,6 @@ def _check_import(path: Path, net: ActorCritic, deterministic: bool, batch: int 
     if deterministic:
         err = max(err, float(np.abs(out[2].numpy() - act).max()))
     if err > 1e-4:
-        raise ValueError(f"{path}: the imported weights do not reproduce the file's outputs (max error {err:.2e}); "
+        raise ValueError(f"{policy.path}: the imported weights do not reproduce the file's outputs (max error {err:.2e}); "
                          "the graph is not one acemsl exported")
     net.train()

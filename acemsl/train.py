@@ -32,7 +32,7 @@ import numpy as np
 import torch
 import yaml
 
-from acemsl.config import ConfigError, EnvConfig, StageConfig, TrainConfig, validate
+from acemsl.config import ConfigError, EnvConfig, StageConfig, TrainConfig, is_weights_file, validate
 
 __all__ = ["METHODS", "PRESETS", "resolve_config", "train", "Trainer", "load_checkpoint", "save_checkpoint", "build_net"]
 
@@ -219,12 +219,17 @@ def _from_torch(obj):
 
 
 def save_checkpoint(path: Path, payload: dict) -> None:
-    """Write atomically: a temporary file in the same folder, fsync, then rename over ``path``."""
+    """Write atomically (see :func:`atomic_write`)."""
+    atomic_write(path, lambda f: torch.save(payload, f))
+
+
+def atomic_write(path: Path, write) -> None:
+    """``write(f)`` into a temporary file in the same folder, fsync, then rename over ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     with open(tmp, "wb") as f:
-        torch.save(payload, f)
+        write(f)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
@@ -242,11 +247,6 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
     if not isinstance(data, dict) or data.get("format") != CKPT_FORMAT:
         raise ValueError(f"{path}: not an acemsl checkpoint (format {data.get('format') if isinstance(data, dict) else type(data).__name__!r})")
     return data
-
-
-def is_weights_file(path) -> bool:
-    """A stage's ``init_from`` names a file (a checkpoint or an exported policy), not a stage."""
-    return str(path).endswith((".pt", ".onnx"))
 
 
 def onnx_init_weights(cfg: TrainConfig, stage: StageConfig, path: str | Path, field: str = "init_from") -> dict:
@@ -597,10 +597,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
                     init = onnx_init_weights(cfg, stage, src, f"stages[{i}].init_from")
                     rec = run_dir / stage.name / ONNX_LINEAGE
                     if not rec.exists():  # a resumed run keeps what it recorded when it started
-                        rec.parent.mkdir(parents=True, exist_ok=True)
-                        tmp = rec.with_name(rec.name + ".tmp")
-                        tmp.write_text(json.dumps(onnx_lineage(src), indent=1))
-                        tmp.replace(rec)
+                        text = json.dumps(onnx_lineage(src), indent=1).encode()
+                        atomic_write(rec, lambda f: f.write(text))
                 else:
                     data = load_checkpoint(src)
                     init = data["net"] if "net" in data else data["ppo"]["net"]  # final.pt or ckpt_*.pt

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from collections import Counter
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -67,8 +68,7 @@ def main() -> None:
         first_seen[new] = env.steps[new]
         seen_steps[seen] += 1
         np.maximum(most, px, out=most)
-        d = np.linalg.norm(np.asarray(w.drone_pos) - w.target_pos[:, None], axis=-1)
-        d[~np.asarray(w.active)] = np.inf
+        d = np.where(np.asarray(w.active), env._distances(), np.inf)
         np.minimum(nearest, d.min(1), out=nearest)
         for ep in info.get("episodes", []):
             e = ep["env"]
@@ -100,12 +100,9 @@ def main() -> None:
           f"{int((near < 1.0).sum())} of {len(eps)} episodes; cubes visited: "
           f"{np.mean([r['coverage'] for r in eps]):.0f} (mean)")
     ends = {k: sum(r["end"] == k for r in eps) for k in ("timeout", "all_crashed", "success")}
-    hits: dict[str, int] = {}
-    for r in eps:
-        for c in r["crash_with"]:
-            hits[c] = hits.get(c, 0) + 1
+    hits = Counter(c for r in eps for c in r["crash_with"])
     print("episode ends: " + ", ".join(f"{k} {v}" for k, v in ends.items()) + "; drones crashed into: "
-          + (", ".join(f"{k} {v}" for k, v in sorted(hits.items(), key=lambda kv: -kv[1])) or "nothing"))
+          + (", ".join(f"{k} {v}" for k, v in hits.most_common()) or "nothing"))
     print(f"{'spot':>4} {'episodes':>8} {'seen':>5} {'most pixels (median)':>21} {'reached':>7} {'nearest (median, m)':>20}")
     for spot in sorted({r["spot"] for r in eps}):
         rs = [r for r in eps if r["spot"] == spot]
