@@ -99,6 +99,13 @@ class SimConfig(_Strict):
     layout_seed: int = Field(0, **_range(0, 2**31 - 1))
     # radius rd of the sphere set B(ct, rd) of targets in plain view; None: the layout's (0.5 m in 5x5x3)
     sphere_radius: float | None = Field(None, **_range(0.0, 5.0))
+    # Extension, not in the paper (0 = off = the paper's target distribution): the share of the
+    # targets drawn for B that go beside a random hiding spot of C instead, in the open: just
+    # outside the footprint of the spot's piece (``near_spot_gap`` m beyond its edge, in a uniform
+    # direction), at the spot's height. They count as targets in plain view (not hidden). Meant to
+    # teach the low approach to furniture on targets that can be seen from afar.
+    near_spot: float = Field(0.0, **_range(0.0, 1.0))
+    near_spot_gap: tuple[float, float] = (0.05, 0.4)
     n_envs: int = Field(1, **_range(1, 512))
     n_drones: int = Field(1, **_range(1, 8))
     image_size: int = Field(224, **_range(16, 512))
@@ -136,6 +143,11 @@ class SimConfig(_Strict):
     @classmethod
     def _scale(cls, v: tuple[float, float]) -> tuple[float, float]:
         return _check_interval("target_scale", v, 0.05, 0.5)
+
+    @field_validator("near_spot_gap")
+    @classmethod
+    def _gap(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _check_interval("near_spot_gap", v, 0.0, 2.0)
 
     @field_validator("target_yaw_deg")
     @classmethod

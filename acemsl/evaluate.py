@@ -134,10 +134,10 @@ def load_eval_policy(model: str | Path, deterministic: bool = False, seed: int =
     return TorchPolicy(path, deterministic=deterministic, seed=seed)
 
 
-def _env_config(policy, drones: int, room: str, tdl: float, n_envs: int, t_max: int) -> EnvConfig:
+def _env_config(policy, drones: int, room: str, tdl: float, n_envs: int, t_max: int, sim: dict | None = None) -> EnvConfig:
     v = policy.vector_size
     return validate(EnvConfig, {
-        "sim": {"room": room, "n_envs": n_envs, "n_drones": drones, "image_size": policy.image_size},
+        "sim": {**(sim or {}), "room": room, "n_envs": n_envs, "n_drones": drones, "image_size": policy.image_size},
         "t_max": t_max, "epsilon": tdl, "autoreset": False,
         "observation": "full" if v else "visual", "teammate_obs": v != 14,
     })
@@ -145,17 +145,18 @@ def _env_config(policy, drones: int, room: str, tdl: float, n_envs: int, t_max: 
 
 def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", episodes: int = 100, seed: int = 0,
                   n_envs: int = 16, t_max: int = 1000, mode: str = "stochastic", progress=None,
-                  start=None, on_step=None) -> CellResult:
+                  start=None, on_step=None, sim: dict | None = None) -> CellResult:
     """Run exactly ``episodes`` episodes (an equal quota per environment, the remainder to the first ones).
 
     ``start(env, env_ids) -> obs``, when given, is called whenever episodes begin in ``env_ids``
     and may change them (e.g. ``env.place_target``, for probes); it returns the batch's observation.
     ``on_step(env, info)``, when given, is called after every step, before ended episodes restart
-    (for probes that measure something along the way)."""
+    (for probes that measure something along the way). ``sim`` sets further ``SimConfig`` fields
+    (validated; for probes such as ``{"near_spot": 1.0}``); tables use the paper's world."""
     from acemsl.env.cts import CTSVecEnv
 
     E = max(1, min(n_envs, episodes))
-    env = CTSVecEnv(_env_config(policy, drones, room, tdl, E, t_max), seed=seed)
+    env = CTSVecEnv(_env_config(policy, drones, room, tdl, E, t_max, sim), seed=seed)
     torch.manual_seed(seed)
     quota = np.full(E, episodes // E)
     quota[: episodes % E] += 1

@@ -1,7 +1,7 @@
 """Why are hidden targets not found: never seen, or seen and not reached?
 
 Usage: .venv/bin/python scripts/probe_hidden.py MODEL [--drones 2] [--episodes 32] [--seed 5]
-       [--min-pixels 6] [--snapshots DIR]
+       [--min-pixels 6] [--snapshots DIR] [--near]
 
 Flies MODEL (checkpoint or ONNX, stochastic actions) in episodes whose target is always hidden
 (TDL 1.0: a spot of the set C), and renders the segmentation of every drone's camera at every
@@ -10,7 +10,9 @@ into any drone's view (at least MIN_PIXELS pixels), when first, for how many ste
 any drone came to it. Prints the share of hidden-target episodes where the target was seen at
 all, and of those, the share reached. Costs about twice an evaluation of the same episodes.
 ``--snapshots DIR`` writes, for every episode where the target was seen, the camera frame (4x
-enlarged) in which it covered the most pixels.
+enlarged) in which it covered the most pixels. ``--near`` puts every target beside a hiding spot
+instead, in the open (``SimConfig.near_spot = 1``; spots are printed as -k): can the policy reach
+the places where the targets hide when it can see the target?
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ def main() -> None:
     ap.add_argument("--min-pixels", type=int, default=6)
     ap.add_argument("--envs", type=int, default=16)
     ap.add_argument("--snapshots", default=None, metavar="DIR")
+    ap.add_argument("--near", action="store_true", help="targets beside the hiding spots, in the open")
     args = ap.parse_args()
     policy = load_eval_policy(args.model, seed=args.seed)
     E = max(1, min(args.envs, args.episodes))
@@ -81,12 +84,13 @@ def main() -> None:
                                 "end": ep["end"], "crash_with": ep["crash_with"]})
             first_seen[e], seen_steps[e], nearest[e], most[e] = -1, 0, np.inf, 0
 
-    res = evaluate_cell(policy, 1.0, drones=args.drones, episodes=args.episodes, seed=args.seed, n_envs=E,
-                        on_step=on_step)
-    eps = [r for r in per_episode if r["hidden"]][: args.episodes]
+    tdl, sim, kind = (0.0, {"near_spot": 1.0}, "beside-a-hiding-spot") if args.near else (1.0, None, "hidden-target")
+    res = evaluate_cell(policy, tdl, drones=args.drones, episodes=args.episodes, seed=args.seed, n_envs=E,
+                        on_step=on_step, sim=sim)
+    eps = [r for r in per_episode if (r["spot"] < 0 if args.near else r["hidden"])][: args.episodes]
     seen = [r for r in eps if r["first_seen"] >= 0]
     reached = [r for r in seen if r["success"]]
-    print(f"# {args.model}: {len(eps)} hidden-target episodes, {args.drones} drone(s), SR {res.sr:.1f} %, "
+    print(f"# {args.model}: {len(eps)} {kind} episodes, {args.drones} drone(s), SR {res.sr:.1f} %, "
           f"seen = at least {args.min_pixels} target pixels in a camera")
     print(f"target seen in {len(seen)} of {len(eps)} episodes ({100 * len(seen) / max(1, len(eps)):.0f} %); "
           f"reached in {len(reached)} of those; reached unseen: {sum(r['success'] for r in eps) - len(reached)}")

@@ -128,6 +128,70 @@ def test_target_never_overlaps_anything_over_many_spawns(room):
     assert len(spots) >= 8  # uniform over C reaches (nearly) every spot in 100 hidden draws
 
 
+@pytest.mark.parametrize("room", ROOMS)
+def test_near_spot_targets_sit_in_the_open_beside_each_hiding_spot(room):
+    lo, hi = 0.1, 0.3
+    w = World(SimConfig(room=room, n_envs=8, n_drones=1, image_size=16, near_spot=1.0, near_spot_gap=(lo, hi)), seed=2)
+    pairs = {s.number: (s, p) for s, p in w.layout.spot_pieces()}
+    seen = set()
+    for i in range(15):
+        hidden = np.arange(8) < 2  # hidden draws still go to C
+        w.reset(hidden=hidden)
+        for e in range(8):
+            spot = int(w.target_spot[e])
+            edge, pos = float(w.target_edge[e]), w.target_pos[e]
+            m, d = w.models[e], w.datas[e]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            contacts = np.stack([d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]], -1)
+            assert not (contacts == w.index.target_geom).any(), (room, e, pos)
+            if hidden[e]:
+                assert spot >= 1
+                continue
+            assert spot <= -1
+            seen.add(-spot)
+            s, piece = pairs[-spot]
+            assert pos[2] == pytest.approx(s.position[2] + edge / 2 + 0.005)  # at the spot's height
+            # outside the piece's footprint, by the cube's half diagonal plus a gap in [lo, hi]
+            c, sn = math.cos(piece.yaw), math.sin(piece.yaw)
+            dx, dy = pos[0] - piece.x, pos[1] - piece.y
+            lx, ly = c * dx + sn * dy, -sn * dx + c * dy
+            hx, hy = piece.furniture.footprint
+            outside = math.hypot(max(abs(lx) - hx, 0.0), max(abs(ly) - hy, 0.0))
+            assert lo - 1e-9 <= outside - edge / math.sqrt(2) <= hi + 1e-9
+            sx, sy, _ = w.layout.size
+            assert abs(pos[0]) < sx / 2 and abs(pos[1]) < sy / 2
+            assert np.hypot(*(pos[:2] - np.asarray(s.position[:2]))) <= math.hypot(2 * hx, 2 * hy) + hi + edge
+    assert len(seen) >= len(pairs) - 1  # a uniform spot per draw reaches (nearly) all of them
+
+
+def test_near_spot_share_and_the_papers_draw_unchanged_at_zero():
+    share = World(SimConfig(n_envs=64, n_drones=1, image_size=16, near_spot=0.5), seed=1)
+    kinds = []
+    for _ in range(6):
+        share.reset()
+        kinds.append(share.target_spot < 0)
+    frac = np.mean(kinds)
+    assert 0.38 < frac < 0.62  # 384 draws at p = 0.5
+    assert (share.target_spot[share.target_spot == 0] == 0).all()
+    # near_spot = 0 draws no extra random numbers: the paper's stream is untouched
+    a = World(SimConfig(n_envs=4, n_drones=1, image_size=16), seed=3)
+    b = World(SimConfig(n_envs=4, n_drones=1, image_size=16, near_spot=0.0, near_spot_gap=(0.0, 1.0)), seed=3)
+    for w in (a, b):
+        w.reset(hidden=[True, False, False, True])
+    np.testing.assert_array_equal(a.target_pos, b.target_pos)
+    np.testing.assert_array_equal(a.start_pos, b.start_pos)
+
+
+@pytest.mark.parametrize("field, value, words", [("near_spot", 1.5, "near_spot"),
+                                                 ("near_spot_gap", (0.5, 0.1), "near_spot_gap must be an interval")])
+def test_near_spot_config_is_validated(field, value, words):
+    from acemsl.config import validate
+
+    with pytest.raises(Exception, match=words):
+        validate(SimConfig, {field: value})
+
+
 def _world(**kw):
     return World(SimConfig(n_envs=1, n_drones=kw.pop("n_drones", 1), image_size=kw.pop("image_size", 64), **kw), seed=0)
 

@@ -267,6 +267,17 @@ class Layout:
             self._arrays = boxes_to_arrays(self.static_boxes())
         return bool(box_overlaps(pos, np.full(3, edge / 2), yaw, *self._arrays).any())
 
+    def spot_pieces(self) -> list[tuple[HiddenSpot, Placed]]:
+        """Every hidden spot of C with the piece it belongs to (matched by its world position)."""
+        out = []
+        for spot in self.hidden:
+            owner = next((p for p in self.pieces for _, xyz in p.world_spots()
+                          if np.allclose(xyz, spot.position, atol=1e-9)), None)
+            if owner is None:
+                raise ValueError(f"layout {self.name}: hidden spot {spot.number} ({spot.name}) belongs to no piece")
+            out.append((spot, owner))
+        return out
+
     def start_positions(self, n: int, spacing: float = 0.65) -> np.ndarray:
         """Nominal start positions ci of n drones: rows of up to 4 across y, facing ``start_yaw``."""
         cx, cy, cz = self.start_center

@@ -134,8 +134,10 @@ class World:
         self.target_pos = np.zeros((self.E, 3))
         self.target_yaw = np.zeros(self.E)
         self.target_edge = np.full(self.E, 0.25)
-        self.target_spot = np.zeros(self.E, dtype=np.int64)  # 0: in B, k >= 1: hidden spot k of C
+        # 0: in B, k >= 1: hidden spot k of C, -k: beside hidden spot k, in the open (SimConfig.near_spot)
+        self.target_spot = np.zeros(self.E, dtype=np.int64)
         self.time = np.zeros(self.E)  # seconds since the environment's reset
+        self._spot_pieces = None  # (spot, piece) pairs of C, for SimConfig.near_spot
         self._renderer = None
         self.broadphase = cfg.collision_broadphase  # False: MuJoCo's check in every environment at every substep
         self._init_broadphase()
@@ -223,8 +225,10 @@ class World:
         self.dynamics.reset(full_pos, full_yaw, mask)
         self.active[ids] = True
         self.time[ids] = 0.0
+        # the paper's draw uses no extra random numbers: the stream is the same with near_spot = 0
+        near = (self.rng.random(k) < self.cfg.near_spot) & ~hidden if self.cfg.near_spot > 0 else np.zeros(k, bool)
         for j, e in enumerate(ids):
-            p, spot = self.sample_target(bool(hidden[j]), float(edges[j]), float(yaws[j]))
+            p, spot = self.sample_target(bool(hidden[j]), float(edges[j]), float(yaws[j]), near=bool(near[j]))
             self.set_target(int(e), p, float(yaws[j]), float(edges[j]), spot)
         self._sync(ids)
 
@@ -242,14 +246,22 @@ class World:
         self.active[ids] = True
         self._sync(ids)
 
-    def sample_target(self, hidden: bool, edge: float, yaw: float, max_tries: int = 1000) -> tuple[np.ndarray, int]:
-        """A target centre that overlaps nothing: uniform in B(ct, rd), or a uniform spot of C.
+    def sample_target(self, hidden: bool, edge: float, yaw: float, max_tries: int = 1000,
+                      near: bool = False) -> tuple[np.ndarray, int]:
+        """A target centre that overlaps nothing: uniform in B(ct, rd), or a uniform spot of C, or
+        (``near``) beside a uniform spot of C, in the open (see ``SimConfig.near_spot``).
 
-        Returns (position, spot number; 0 for B). Raises RuntimeError if nothing fits.
+        Returns (position, spot number: 0 for B, k for spot k of C, -k beside it). Raises
+        RuntimeError if nothing fits.
         """
         lay = self.layout
-        half = np.full(3, edge / 2)
+        near_spot = self._near_spot_choice() if near and not hidden else None
         for _ in range(max_tries):
+            if near_spot is not None:
+                p, number = self._near_spot_draw(near_spot, edge)
+                if self._inside_room(p, edge) and not self.target_overlaps(p, yaw, edge):
+                    return p, number
+                continue
             if hidden:
                 if not lay.hidden:
                     raise RuntimeError(f"layout {lay.name} has no hidden locations")
@@ -263,6 +275,45 @@ class World:
             if not self.target_overlaps(p, yaw, edge):
                 return p, number
         raise RuntimeError(f"no valid target position after {max_tries} draws (hidden={hidden}, edge={edge:.3f})")
+
+    def _near_spot_choice(self):
+        """A uniform (spot, piece) pair of C (for ``SimConfig.near_spot``)."""
+        if self._spot_pieces is None:
+            if not self.layout.hidden:
+                raise RuntimeError(f"layout {self.layout.name} has no hidden locations")
+            self._spot_pieces = self.layout.spot_pieces()
+        return self._spot_pieces[int(self.rng.integers(len(self._spot_pieces)))]
+
+    def _near_spot_draw(self, spot_piece, edge: float) -> tuple[np.ndarray, int]:
+        """One candidate beside a spot of C, at the height a target resting on the spot would have:
+        from the spot (moved into its piece's footprint if it lies outside), in a uniform horizontal
+        direction, to where the cube's centre is the cube's half diagonal plus a gap drawn from
+        ``near_spot_gap`` away from the footprint."""
+        spot, piece = spot_piece
+        c, s = math.cos(piece.yaw), math.sin(piece.yaw)
+        x, y, z = spot.position
+        hx, hy = piece.furniture.footprint
+        lx, ly = c * (x - piece.x) + s * (y - piece.y), -s * (x - piece.x) + c * (y - piece.y)
+        lx, ly = min(max(lx, -hx), hx), min(max(ly, -hy), hy)
+        a = self.rng.uniform(0.0, 2.0 * math.pi)
+        ux, uy = math.cos(a), math.sin(a)
+        want = edge * math.sqrt(0.5) + self.rng.uniform(*self.cfg.near_spot_gap)
+
+        def away(t: float) -> float:  # distance from the footprint, non-decreasing in t from inside it
+            return math.hypot(max(abs(lx + t * ux) - hx, 0.0), max(abs(ly + t * uy) - hy, 0.0))
+
+        lo, hi = 0.0, 2.0 * (hx + hy) + want
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if away(mid) < want else (lo, mid)
+        px, py = lx + hi * ux, ly + hi * uy
+        world = (piece.x + c * px - s * py, piece.y + s * px + c * py, z + edge / 2 + 0.005)
+        return np.array(world), -spot.number
+
+    def _inside_room(self, p, edge: float) -> bool:
+        """Is a cube of ``edge`` at ``p`` inside the room, whatever its yaw?"""
+        half = np.asarray(self.layout.size[:2]) / 2 - edge * math.sqrt(0.5)
+        return bool((np.abs(np.asarray(p)[:2]) <= half).all())
 
     def target_overlaps(self, pos, yaw: float, edge: float) -> bool:
         """Would a target cube at ``pos`` overlap furniture, walls, floor or ceiling?"""
