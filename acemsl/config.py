@@ -204,6 +204,12 @@ class RewardConfig(_Strict):
     # (equal credit, as the reach reward): per drone, both drones are drawn to the same point.
     approach: float = Field(0.0, **_range(0.0, 5.0))
     approach_by: Literal["drone", "team"] = "drone"
+    # Extension, not in the paper (0 = off): teammate separation. Each step a drone whose nearest
+    # active teammate is nearer than ``separation_radius`` m receives
+    # ``-separation * (1 - distance / separation_radius)``: a dense warning before the crash
+    # penalty, for the drone-drone collisions of the hidden-target search.
+    separation: float = Field(0.0, **_range(0.0, 0.1))
+    separation_radius: float = Field(0.6, **_range(0.2, 2.0))
 
     @model_validator(mode="after")
     def _paper_constraints(self) -> "RewardConfig":

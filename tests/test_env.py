@@ -354,6 +354,32 @@ def test_team_approach_shaping_pays_everyone_the_nearest_drones_gain():
     assert r_t[:, 1] == pytest.approx(r_t[:, 0], abs=1e-6) and r_t[:, 1].sum() > 0.2
 
 
+def test_separation_term_warns_both_drones_as_they_close_in():
+    act = np.array([[[0.0, 0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]])  # drone 0 drifts towards drone 1
+    out = {}
+    for k in (0.0, 0.05):
+        env = make(n_drones=2, t_max=1000, reward={"separation": k, "separation_radius": 0.6})
+        env.reset(seed=3)
+        env.world.place_drones(np.array([[[-1.0, -0.5, 1.2], [-1.0, 0.5, 1.2]]]), np.array([[0.0, 0.0]]))
+        gaps, r = [], []
+        for _ in range(16):
+            _, rew, _, _, info = env.step(act)
+            if info["crashed"].any():
+                break
+            pos = np.asarray(env.world.drone_pos)[0]
+            gaps.append(float(np.linalg.norm(pos[0] - pos[1])))
+            r.append(rew[0] + 1 / 1000)  # the term alone
+        out[k] = (np.array(gaps), np.array(r))
+    (g0, r0), (g1, r1) = out[0.0], out[0.05]
+    assert np.allclose(g0, g1) and g1[0] > 0.6 and g1[-1] < 0.45  # it closed in, past the radius
+    assert np.abs(r0).max() < 1e-6  # off: the paper's reward
+    want = np.where(g1 < 0.6, -0.05 * (1 - g1 / 0.6), 0.0)
+    assert r1[:, 0] == pytest.approx(want, abs=1e-6) and r1[:, 1] == pytest.approx(want, abs=1e-6)
+    assert (want[g1 < 0.6] < 0).all() and (want == 0).any()
+    with pytest.raises(Exception, match="separation"):
+        make(n_drones=2, reward={"separation": 0.5})
+
+
 def test_episode_summary_reports_coverage_and_reset_clears_it():
     env = make(n_envs=2, t_max=20)
     env.reset(seed=0)

@@ -268,6 +268,10 @@ class CTSVecEnv:
                 gain = self._target_dist - dist
             reward += np.where(alive, cfg.reward.approach * gain, 0.0)
         self._target_dist = np.where(alive, dist, self._target_dist)
+        if cfg.reward.separation > 0.0 and self.N > 1:  # drones that flew this step, after it
+            gap = np.linalg.norm(self._nearest_teammate(np.asarray(w.drone_pos), alive), axis=-1)
+            close = alive & (alive.sum(1, keepdims=True) > 1) & (gap < cfg.reward.separation_radius)
+            reward -= np.where(close, cfg.reward.separation * (1.0 - gap / cfg.reward.separation_radius), 0.0)
         new_cells = self._visit(active_now)
         if cfg.reward.coverage > 0.0:
             reward += np.where(new_cells, cfg.reward.coverage, 0.0)
