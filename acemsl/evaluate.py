@@ -80,6 +80,7 @@ class TorchPolicy:
         self.vector_size = net.cfg.vector_size
         self.memory_size = net.cfg.memory_size
         self.seed = seed
+        self.mode = "deterministic" if deterministic else "stochastic"
 
     def initial_memory(self, batch: int) -> np.ndarray:
         return np.zeros((batch, 1, self.memory_size), np.float32)
@@ -98,6 +99,7 @@ class SACPolicy:
     def __init__(self, net, deterministic: bool = False, seed: int = 0):
         self.net = net.eval()
         self.deterministic = deterministic
+        self.mode = "deterministic" if deterministic else "stochastic"
         self.image_size = net.image_size
         self.vector_size = net.vector_size
         self.memory_size = 0
@@ -117,15 +119,14 @@ class SACPolicy:
 
 
 def load_eval_policy(model: str | Path, deterministic: bool = False, seed: int = 0):
-    """``.onnx`` -> OnnxPolicy (a sampling model is seeded; ``deterministic`` needs a mean export),
-    anything else -> TorchPolicy."""
+    """``.onnx`` -> OnnxPolicy (a sampling model is seeded; ``deterministic`` needs a mean export
+    or the extra deterministic output, else ``ValueError``), anything else -> TorchPolicy. Every
+    policy's ``mode`` says what its actions are."""
     path = Path(model)
     if path.suffix == ".onnx":
         from acemsl.export import OnnxPolicy
 
-        pol = OnnxPolicy(path, seed=seed)
-        pol.deterministic_requested = deterministic
-        return pol
+        return OnnxPolicy(path, seed=seed, deterministic=deterministic)
     from acemsl.export import load_policy_net
 
     net = load_policy_net(path)
@@ -231,7 +232,7 @@ def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_m
     policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
     if t_max is None:
         t_max = _training_t_max(model)
-    mode = "deterministic" if deterministic else "stochastic"
+    mode = policy.mode  # what the actions are (a mean-export ONNX file is deterministic whatever was asked)
     cells = [(t, n, r) for r in rooms for n in drones for t in tdls]
     out = []
     bar = None

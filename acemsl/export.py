@@ -165,7 +165,7 @@ class OnnxPolicy:
     """
 
     def __init__(self, path: str | Path, image_size: int | None = None, vector_size: int | None = None,
-                 seed: int | None = None, threads: int = 1):
+                 seed: int | None = None, threads: int = 1, deterministic: bool = False):
         import onnx
         import onnxruntime as ort
 
@@ -175,9 +175,10 @@ class OnnxPolicy:
         so = ort.SessionOptions()
         so.intra_op_num_threads = threads
         model: bytes | str = str(self.path)
-        if seed is not None:  # seed the sampling nodes so that stochastic runs are reproducible
-            proto = onnx.load(str(self.path))
-            for i, node in enumerate(n for n in proto.graph.node if n.op_type in ("RandomNormalLike", "RandomNormal")):
+        proto = onnx.load(str(self.path))
+        samplers = [n for n in proto.graph.node if n.op_type in ("RandomNormalLike", "RandomNormal")]
+        if seed is not None and samplers:  # seed the sampling nodes so that stochastic runs are reproducible
+            for i, node in enumerate(samplers):
                 for a in list(node.attribute):
                     if a.name == "seed":
                         node.attribute.remove(a)
@@ -202,6 +203,16 @@ class OnnxPolicy:
         if vector_size is not None and vector_size != self.vector_size:
             raise ValueError(f"{self.path}: obs_1 expects {self.vector_size} floats, caller gives {vector_size}")
         self._out_index = {n: i for i, n in enumerate(outs)}
+        # which output gives the actions, and what they are: the file decides, not the request
+        self._actions = "continuous_actions"
+        if deterministic and samplers:
+            if "deterministic_continuous_actions" not in outs:
+                raise ValueError(f"{self.path}: the file samples its actions and has no deterministic_continuous_actions "
+                                 "output; for mean actions export with --deterministic or --extra-deterministic-output, "
+                                 "or evaluate the checkpoint")
+            self._actions = "deterministic_continuous_actions"
+        #: "stochastic" when the actions returned are samples, else "deterministic"
+        self.mode = "stochastic" if samplers and self._actions == "continuous_actions" else "deterministic"
 
     def initial_memory(self, batch: int = 1) -> np.ndarray:
         return np.zeros((batch, 1, self.memory_size), np.float32)
@@ -217,7 +228,7 @@ class OnnxPolicy:
                 raise ValueError(f"vector must be [B, {self.vector_size}], got {None if vector is None else vector.shape}")
             feed["obs_1"] = vector.astype(np.float32, copy=False)
         res = self.session.run(None, feed)
-        return res[self._out_index["continuous_actions"]], res[self._out_index["recurrent_out"]]
+        return res[self._out_index[self._actions]], res[self._out_index["recurrent_out"]]
 
 
 # ---------------------------------------------------------------------------- import (fine-tuning)

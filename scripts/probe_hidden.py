@@ -1,7 +1,7 @@
 """Why are hidden targets not found: never seen, or seen and not reached?
 
 Usage: .venv/bin/python scripts/probe_hidden.py MODEL [--drones 2] [--episodes 32] [--seed 5]
-       [--min-pixels 6] [--snapshots DIR] [--near]
+       [--min-pixels 6] [--snapshots DIR] [--near] [--deterministic]
 
 Flies MODEL (checkpoint or ONNX, stochastic actions) in episodes whose target is always hidden
 (TDL 1.0: a spot of the set C), and renders the segmentation of every drone's camera at every
@@ -48,8 +48,9 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=16)
     ap.add_argument("--snapshots", default=None, metavar="DIR")
     ap.add_argument("--near", action="store_true", help="targets beside the hiding spots, in the open")
+    ap.add_argument("--deterministic", action="store_true", help="mean actions (a checkpoint or a mean export)")
     args = ap.parse_args()
-    policy = load_eval_policy(args.model, seed=args.seed)
+    policy = load_eval_policy(args.model, deterministic=args.deterministic, seed=args.seed)
     E = max(1, min(args.envs, args.episodes))
     first_seen = np.full(E, -1)
     seen_steps = np.zeros(E, dtype=np.int64)
@@ -86,11 +87,11 @@ def main() -> None:
 
     tdl, sim, kind = (0.0, {"near_spot": 1.0}, "beside-a-hiding-spot") if args.near else (1.0, None, "hidden-target")
     res = evaluate_cell(policy, tdl, drones=args.drones, episodes=args.episodes, seed=args.seed, n_envs=E,
-                        on_step=on_step, sim=sim)
+                        on_step=on_step, sim=sim, mode="deterministic" if args.deterministic else "stochastic")
     eps = [r for r in per_episode if (r["spot"] < 0 if args.near else r["hidden"])][: args.episodes]
     seen = [r for r in eps if r["first_seen"] >= 0]
     reached = [r for r in seen if r["success"]]
-    print(f"# {args.model}: {len(eps)} {kind} episodes, {args.drones} drone(s), SR {res.sr:.1f} %, "
+    print(f"# {args.model}: {len(eps)} {kind} episodes, {args.drones} drone(s), {res.mode} actions, SR {res.sr:.1f} %, "
           f"seen = at least {args.min_pixels} target pixels in a camera")
     print(f"target seen in {len(seen)} of {len(eps)} episodes ({100 * len(seen) / max(1, len(eps)):.0f} %); "
           f"reached in {len(reached)} of those; reached unseen: {sum(r['success'] for r in eps) - len(reached)}")

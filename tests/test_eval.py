@@ -84,6 +84,23 @@ def test_checkpoint_and_onnx_give_the_same_numbers(tiny_run, tmp_path):
     assert ck.ttr_steps_mean == ox.ttr_steps_mean
 
 
+def test_onnx_mode_is_what_the_file_does_not_what_was_asked(tiny_run, tmp_path):
+    from acemsl.export import export_onnx, load_policy_net
+
+    net = load_policy_net(tiny_run)
+    sampling = export_onnx(net, tmp_path / "s.onnx")
+    with pytest.raises(ValueError, match="samples its actions.*--extra-deterministic-output"):
+        load_eval_policy(sampling, deterministic=True)
+    assert load_eval_policy(sampling).mode == "stochastic"
+    assert load_eval_policy(export_onnx(net, tmp_path / "d.onnx", deterministic=True)).mode == "deterministic"
+    both = load_eval_policy(export_onnx(net, tmp_path / "x.onnx", extra_deterministic_output=True), deterministic=True)
+    assert both.mode == "deterministic"
+    kw = dict(tdl=0.3, drones=1, room="5x5x3", episodes=4, seed=2, n_envs=2, t_max=20, mode="deterministic")
+    ck = evaluate_cell(load_eval_policy(tiny_run, deterministic=True), **kw)
+    ox = evaluate_cell(both, **kw)
+    assert (ck.successes, ck.crashes_per_episode, ck.ttr_steps_mean) == (ox.successes, ox.crashes_per_episode, ox.ttr_steps_mean)
+
+
 def test_grid_tables_have_the_papers_shapes(tiny_run, tmp_path):
     cells = evaluate_grid(tiny_run, tdls=(0.3, 0.9), drones=(1, 2), rooms=("5x5x3", "8x8x3"), episodes=4, seed=0,
                           n_envs=4, t_max=15, quiet=True)
