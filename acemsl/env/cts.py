@@ -31,7 +31,9 @@ enters a cube its team has not visited in the episode receives that bonus: an ep
 reward that pays for searching, shared by the team so that teammates gain by splitting up.
 With ``RewardConfig.approach > 0`` (an extension too) each drone also receives that factor times
 the metres it came nearer to the target's centre in the step (potential-based shaping), or with
-``approach_by="team"`` the metres the team's nearest drone came nearer.
+``approach_by="team"`` the metres the team's nearest drone came nearer. With
+``RewardConfig.separation > 0`` (an extension too) a drone whose nearest teammate is nearer than
+``separation_radius`` after the step loses ``separation * (1 - distance / separation_radius)``.
 
 Autoreset (``EnvConfig.autoreset``, default on) follows Gymnasium's *same-step* convention
 (``AutoresetMode.SAME_STEP``): when an environment's episode ends, ``step`` returns the first
