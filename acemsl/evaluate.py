@@ -145,7 +145,7 @@ def _env_config(policy, drones: int, room: str, tdl: float, n_envs: int, t_max: 
 
 
 def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", episodes: int = 100, seed: int = 0,
-                  n_envs: int = 16, t_max: int = 1000, mode: str = "stochastic", progress=None,
+                  n_envs: int = 16, t_max: int = 1000, mode: str | None = None, progress=None,
                   start=None, on_step=None, sim: dict | None = None) -> CellResult:
     """Run exactly ``episodes`` episodes (an equal quota per environment, the remainder to the first ones).
 
@@ -153,9 +153,11 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
     and may change them (e.g. ``env.place_target``, for probes); it returns the batch's observation.
     ``on_step(env, info)``, when given, is called after every step, before ended episodes restart
     (for probes that measure something along the way). ``sim`` sets further ``SimConfig`` fields
-    (validated; for probes such as ``{"near_spot": 1.0}``); tables use the paper's world."""
+    (validated; for probes such as ``{"near_spot": 1.0}``); tables use the paper's world.
+    ``mode`` labels the actions; by default the policy's own ``mode``."""
     from acemsl.env.cts import CTSVecEnv
 
+    mode = mode or getattr(policy, "mode", "stochastic")
     E = max(1, min(n_envs, episodes))
     env = CTSVecEnv(_env_config(policy, drones, room, tdl, E, t_max, sim), seed=seed)
     torch.manual_seed(seed)
@@ -232,7 +234,6 @@ def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_m
     policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
     if t_max is None:
         t_max = _training_t_max(model)
-    mode = policy.mode  # what the actions are (a mean-export ONNX file is deterministic whatever was asked)
     cells = [(t, n, r) for r in rooms for n in drones for t in tdls]
     out = []
     bar = None
@@ -245,7 +246,7 @@ def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_m
     try:
         for i, (t, n, r) in enumerate(cells):
             cb = (lambda: bar.advance(task)) if bar else None
-            out.append(evaluate_cell(policy, t, n, r, episodes, seed + i, n_envs, t_max, mode, cb))
+            out.append(evaluate_cell(policy, t, n, r, episodes, seed + i, n_envs, t_max, progress=cb))
     finally:
         if bar:
             bar.stop()

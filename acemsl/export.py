@@ -203,6 +203,7 @@ class OnnxPolicy:
         if vector_size is not None and vector_size != self.vector_size:
             raise ValueError(f"{self.path}: obs_1 expects {self.vector_size} floats, caller gives {vector_size}")
         self._out_index = {n: i for i, n in enumerate(outs)}
+        self.graph = proto.graph  # as read (sampling seeds aside), for import_onnx_policy
         # which output gives the actions, and what they are: the file decides, not the request
         self._actions = "continuous_actions"
         if deterministic and samplers:
@@ -263,7 +264,7 @@ def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -
     if not hasattr(net, "pi_encoder") or not net.cfg.use_lstm:
         raise ValueError(f"{path}: only the recurrent PPO policies can start from an ONNX file")
     policy = OnnxPolicy(path, image_size=net.cfg.image_size, vector_size=net.cfg.vector_size)  # validates the interface
-    graph = onnx.load(str(path)).graph
+    graph = policy.graph
     const = {t.name: numpy_helper.to_array(t) for t in graph.initializer}
     for node in graph.node:
         if node.op_type == "Constant" and node.attribute and node.attribute[0].name == "value":

@@ -87,7 +87,7 @@ def main() -> None:
 
     tdl, sim, kind = (0.0, {"near_spot": 1.0}, "beside-a-hiding-spot") if args.near else (1.0, None, "hidden-target")
     res = evaluate_cell(policy, tdl, drones=args.drones, episodes=args.episodes, seed=args.seed, n_envs=E,
-                        on_step=on_step, sim=sim, mode="deterministic" if args.deterministic else "stochastic")
+                        on_step=on_step, sim=sim)
     eps = [r for r in per_episode if (r["spot"] < 0 if args.near else r["hidden"])][: args.episodes]
     seen = [r for r in eps if r["first_seen"] >= 0]
     reached = [r for r in seen if r["success"]]

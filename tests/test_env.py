@@ -266,6 +266,9 @@ def test_place_target_moves_it_into_view_and_rejects_overlaps():
     assert (obs["image"][0] == before[0]).all() and (obs["image"][1] != before[1]).any()
     with pytest.raises(ValueError, match="positions: .*overlaps"):
         env.place_target([0], [[0.0, 0.0, -0.05]])  # in the floor
+    for outside in ([3.0, 0.0, 1.0], [0.0, -4.0, 1.0], [0.0, 0.0, 5.0]):  # beyond a wall or the ceiling
+        with pytest.raises(ValueError, match="positions: .*overlaps"):
+            env.place_target([0], [outside])
     # flying straight at it reaches it
     for _ in range(30):
         obs, _, term, trunc, info = env.step(np.tile([0.5, 0.0, 0.0, 0.0], (2, 1, 1)))

@@ -173,7 +173,9 @@ def test_near_spot_share_and_the_papers_draw_unchanged_at_zero():
         kinds.append(share.target_spot < 0)
     frac = np.mean(kinds)
     assert 0.38 < frac < 0.62  # 384 draws at p = 0.5
-    assert (share.target_spot[share.target_spot == 0] == 0).all()
+    in_b = share.target_spot == 0
+    off = np.linalg.norm(share.target_pos[in_b] - np.asarray(share.layout.sphere_center), axis=-1)
+    assert in_b.any() and (off <= share.layout.sphere_radius + 1e-9).all()  # the others stay in B
     # near_spot = 0 draws no extra random numbers: the paper's stream is untouched
     a = World(SimConfig(n_envs=4, n_drones=1, image_size=16), seed=3)
     b = World(SimConfig(n_envs=4, n_drones=1, image_size=16, near_spot=0.0, near_spot_gap=(0.0, 1.0)), seed=3)

@@ -262,7 +262,12 @@ class Layout:
 
     def cube_overlaps(self, pos, yaw: float, edge: float) -> bool:
         """Would a cube (a target) of ``edge`` at ``pos``, rotated by ``yaw``, overlap furniture,
-        walls, floor or ceiling?"""
+        walls, floor or ceiling, or lie (partly) outside the room?"""
+        x, y, z = (float(v) for v in pos)
+        reach = edge / 2 * (abs(math.cos(yaw)) + abs(math.sin(yaw)))  # the rotated cube's half extent in x and y
+        w, l, h = self.size
+        if abs(x) + reach > w / 2 or abs(y) + reach > l / 2 or not edge / 2 <= z <= h - edge / 2:
+            return True
         if self._arrays is None:
             self._arrays = boxes_to_arrays(self.static_boxes())
         return bool(box_overlaps(pos, np.full(3, edge / 2), yaw, *self._arrays).any())

@@ -259,7 +259,7 @@ class World:
         for _ in range(max_tries):
             if near_spot is not None:
                 p, number = self._near_spot_draw(near_spot, edge)
-                if self._inside_room(p, edge) and not self.target_overlaps(p, yaw, edge):
+                if self._clear_of_walls(p, edge) and not self.target_overlaps(p, yaw, edge):
                     return p, number
                 continue
             if hidden:
@@ -310,13 +310,13 @@ class World:
         world = (piece.x + c * px - s * py, piece.y + s * px + c * py, z + edge / 2 + 0.005)
         return np.array(world), -spot.number
 
-    def _inside_room(self, p, edge: float) -> bool:
-        """Is a cube of ``edge`` at ``p`` inside the room, whatever its yaw?"""
-        half = np.asarray(self.layout.size[:2]) / 2 - edge * math.sqrt(0.5)
-        return bool((np.abs(np.asarray(p)[:2]) <= half).all())
+    def _clear_of_walls(self, p, edge: float) -> bool:
+        """Part of the near-spot set's definition (as its arms were trained): the box keeps half its
+        diagonal from the walls, whatever its yaw (``target_overlaps`` alone allows less at yaw 0)."""
+        return bool((np.abs(np.asarray(p)[:2]) <= np.asarray(self.layout.size[:2]) / 2 - edge * math.sqrt(0.5)).all())
 
     def target_overlaps(self, pos, yaw: float, edge: float) -> bool:
-        """Would a target cube at ``pos`` overlap furniture, walls, floor or ceiling?"""
+        """Would a target cube at ``pos`` overlap furniture, walls, floor or ceiling, or leave the room?"""
         return self.layout.cube_overlaps(pos, yaw, edge)
 
     def set_target(self, e: int, pos, yaw: float, edge: float, spot: int = 0) -> None:
