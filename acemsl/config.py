@@ -106,6 +106,16 @@ class SimConfig(_Strict):
     # teach the low approach to furniture on targets that can be seen from afar.
     near_spot: float = Field(0.0, **_range(0.0, 1.0))
     near_spot_gap: tuple[float, float] = (0.05, 0.4)
+    # Extension, not in the paper (0 = off = the paper's start area): the share of the episodes with
+    # a hidden target in which the drones start near it instead of in the start area: each drone in
+    # free space ``start_near_distance`` m (uniform) from the target's centre, in a uniform
+    # horizontal direction, ``start_near_height`` m (uniform) above or below it (kept 0.3 m from
+    # floor and ceiling), facing the target within +-``start_yaw_noise_deg``. A reverse curriculum
+    # for the last metres of the approach to hidden places (Florensa et al. 2017 start the agent
+    # near the goal too); the evaluation always starts in the start area.
+    start_near: float = Field(0.0, **_range(0.0, 1.0))
+    start_near_distance: tuple[float, float] = (0.8, 2.0)
+    start_near_height: tuple[float, float] = (-0.2, 0.8)
     n_envs: int = Field(1, **_range(1, 512))
     n_drones: int = Field(1, **_range(1, 8))
     image_size: int = Field(224, **_range(16, 512))
@@ -148,6 +158,16 @@ class SimConfig(_Strict):
     @classmethod
     def _gap(cls, v: tuple[float, float]) -> tuple[float, float]:
         return _check_interval("near_spot_gap", v, 0.0, 2.0)
+
+    @field_validator("start_near_distance")
+    @classmethod
+    def _near_distance(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _check_interval("start_near_distance", v, 0.3, 5.0)
+
+    @field_validator("start_near_height")
+    @classmethod
+    def _near_height(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _check_interval("start_near_height", v, -2.0, 2.0)
 
     @field_validator("target_yaw_deg")
     @classmethod
@@ -237,6 +257,16 @@ class EnvConfig(_Strict):
     observation: Literal["full", "visual"] = "full"
     teammate_obs: bool = True
     autoreset: bool = True
+
+    @model_validator(mode="after")
+    def _start_near(self) -> "EnvConfig":
+        lo = self.sim.start_near_distance[0]
+        if self.sim.start_near > 0 and lo <= self.reach_distance:
+            raise ValueError(
+                f"sim.start_near_distance must start beyond reach_distance ({self.reach_distance:g} m), "
+                f"got {lo:g}: the drones would start at the target"
+            )
+        return self
 
     @property
     def vector_size(self) -> int:

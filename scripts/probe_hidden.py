@@ -1,7 +1,7 @@
 """Why are hidden targets not found: never seen, or seen and not reached?
 
 Usage: .venv/bin/python scripts/probe_hidden.py MODEL [--drones 2] [--episodes 32] [--seed 5]
-       [--min-pixels 6] [--snapshots DIR] [--near] [--deterministic]
+       [--min-pixels 6] [--snapshots DIR] [--near] [--start-near] [--deterministic]
 
 Flies MODEL (checkpoint or ONNX, stochastic actions) in episodes whose target is always hidden
 (TDL 1.0: a spot of the set C), and renders the segmentation of every drone's camera at every
@@ -12,7 +12,9 @@ all, and of those, the share reached. Costs about twice an evaluation of the sam
 ``--snapshots DIR`` writes, for every episode where the target was seen, the camera frame (4x
 enlarged) in which it covered the most pixels. ``--near`` puts every target beside a hiding spot
 instead, in the open (``SimConfig.near_spot = 1``; spots are printed as -k): can the policy reach
-the places where the targets hide when it can see the target?
+the places where the targets hide when it can see the target? ``--start-near`` keeps the targets
+hidden and starts the drones near them instead (``SimConfig.start_near = 1``, 0.8-2 m away,
+facing them): can the policy do the last metres of the approach?
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=16)
     ap.add_argument("--snapshots", default=None, metavar="DIR")
     ap.add_argument("--near", action="store_true", help="targets beside the hiding spots, in the open")
+    ap.add_argument("--start-near", action="store_true", help="hidden targets, the drones starting 0.8-2 m from them")
     ap.add_argument("--deterministic", action="store_true", help="mean actions (a checkpoint or a mean export)")
     args = ap.parse_args()
     policy = load_eval_policy(args.model, deterministic=args.deterministic, seed=args.seed)
@@ -82,10 +85,14 @@ def main() -> None:
             per_episode.append({"success": ep["success"], "hidden": ep["hidden"], "first_seen": int(first_seen[e]),
                                 "seen_steps": int(seen_steps[e]), "nearest": float(nearest[e]),
                                 "coverage": ep.get("coverage"), "spot": int(w.target_spot[e]), "pixels": int(most[e]),
-                                "end": ep["end"], "crash_with": ep["crash_with"]})
+                                "end": ep["end"], "crash_with": ep["crash_with"], "start_near": ep["start_near"]})
             first_seen[e], seen_steps[e], nearest[e], most[e] = -1, 0, np.inf, 0
 
-    tdl, sim, kind = (0.0, {"near_spot": 1.0}, "beside-a-hiding-spot") if args.near else (1.0, None, "hidden-target")
+    if args.near and args.start_near:
+        ap.error("--near and --start-near are two different probes: choose one")
+    tdl, sim, kind = ((0.0, {"near_spot": 1.0}, "beside-a-hiding-spot") if args.near else
+                      (1.0, {"start_near": 1.0}, "hidden-target, start-near") if args.start_near else
+                      (1.0, None, "hidden-target"))
     res = evaluate_cell(policy, tdl, drones=args.drones, episodes=args.episodes, seed=args.seed, n_envs=E,
                         on_step=on_step, sim=sim)
     eps = [r for r in per_episode if (r["spot"] < 0 if args.near else r["hidden"])][: args.episodes]
@@ -93,6 +100,9 @@ def main() -> None:
     reached = [r for r in seen if r["success"]]
     print(f"# {args.model}: {len(eps)} {kind} episodes, {args.drones} drone(s), {res.mode} actions, SR {res.sr:.1f} %, "
           f"seen = at least {args.min_pixels} target pixels in a camera")
+    if args.start_near:
+        print(f"drones started near the target in {sum(r['start_near'] for r in eps)} of {len(eps)} episodes "
+              "(elsewhere no free placement was found: the start area)")
     print(f"target seen in {len(seen)} of {len(eps)} episodes ({100 * len(seen) / max(1, len(eps)):.0f} %); "
           f"reached in {len(reached)} of those; reached unseen: {sum(r['success'] for r in eps) - len(reached)}")
     if seen:

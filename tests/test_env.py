@@ -393,3 +393,20 @@ def test_episode_summary_reports_coverage_and_reset_clears_it():
     assert len(episodes) == 2 and all(ep["end"] in ("timeout", "all_crashed", "success") for ep in episodes)
     assert all(1 <= ep["coverage"] <= 600 for ep in episodes)
     assert (env._visited.sum(1) == 1).all()  # the new episodes start with the start cube only
+
+
+def test_episode_summaries_say_where_the_drones_started():
+    env = make(n_envs=4, n_drones=2, t_max=3, epsilon=1.0,
+               sim={"n_envs": 4, "n_drones": 2, "image_size": 16, "start_near": 1.0})
+    env.reset(seed=1)
+    start = np.asarray(env.world.start_pos).copy()
+    d0 = np.linalg.norm(start - np.asarray(env.world.target_pos)[:, None], axis=-1)
+    assert (d0 <= 2.0 + 1e-9).all()  # every target hidden (eps 1), every team started near it
+    for _ in range(3):
+        *_, info = env.step(np.zeros((4, 2, 4), np.float32))
+    eps = info["episodes"]
+    assert len(eps) == 4 and all(ep["hidden"] and ep["start_near"] for ep in eps)
+    plain = make(n_envs=2, t_max=1, epsilon=0.0, sim={"n_envs": 2, "n_drones": 1, "image_size": 16, "start_near": 1.0})
+    plain.reset(seed=1)
+    *_, info = plain.step(np.zeros((2, 1, 4), np.float32))
+    assert [ep["start_near"] for ep in info["episodes"]] == [False, False]  # only hidden targets move the start

@@ -64,3 +64,15 @@ def test_make_world_picks_the_implementation():
     w = make_world(SimConfig(n_envs=1, n_drones=1, image_size=16))
     assert isinstance(w, World)
     w.close()
+
+
+def test_start_near_is_published_by_the_workers():
+    w = ShardedWorld(SimConfig(n_envs=3, n_drones=2, image_size=16, render_workers=2, start_near=1.0), seed=2)
+    try:
+        w.reset(hidden=[False, False, True])  # env 2 lives in the second worker
+        assert w.start_near.tolist() == [False, False, True]
+        d = np.linalg.norm(w.drone_pos[2] - w.target_pos[2], axis=-1)
+        assert (d <= 2.0 + 1e-9).all()
+        np.testing.assert_allclose(w.start_pos[2], w.drone_pos[2])
+    finally:
+        w.close()

@@ -194,6 +194,68 @@ def test_near_spot_config_is_validated(field, value, words):
         validate(SimConfig, {field: value})
 
 
+@pytest.mark.parametrize("room", ROOMS)
+def test_start_near_puts_the_drones_in_free_space_near_the_hidden_target_facing_it(room):
+    lo, hi = 0.9, 1.8
+    cfg = SimConfig(room=room, n_envs=8, n_drones=2, image_size=16, start_near=1.0, start_near_distance=(lo, hi),
+                    start_yaw_noise_deg=0.0)
+    w = World(cfg, seed=4)
+    hidden = np.arange(8) % 2 == 0
+    moved = 0
+    for _ in range(6):
+        w.reset(hidden=hidden)
+        assert not w.start_near[~hidden].any()  # targets in plain view: the start area, as in the paper
+        far = np.linalg.norm(w.start_pos[~hidden] - w.nominal_start[None], axis=-1)
+        assert (far <= cfg.start_noise_radius + 1e-9).all()
+        moved += int(w.start_near.sum())
+        for e in np.flatnonzero(w.start_near):
+            pos = w.drone_pos[e]
+            np.testing.assert_allclose(pos, w.start_pos[e])
+            d = np.linalg.norm(pos - w.target_pos[e], axis=-1)
+            assert ((d >= lo - 1e-9) & (d <= hi + 1e-9)).all(), d
+            assert (np.abs(pos[:, :2]) <= np.asarray(w.layout.size[:2]) / 2 - 0.3 + 1e-9).all()
+            assert ((pos[:, 2] >= 0.3 - 1e-9) & (pos[:, 2] <= w.layout.size[2] - 0.3 + 1e-9)).all()
+            assert np.linalg.norm(pos[0] - pos[1]) >= 4 * cfg.collision_radius
+            to = w.target_pos[e, :2] - pos[:, :2]
+            fwd = w.camera_forward[e, :, :2]
+            cos = (to * fwd).sum(-1) / np.linalg.norm(to, axis=-1) / np.linalg.norm(fwd, axis=-1)
+            np.testing.assert_allclose(cos, 1.0, atol=1e-6)  # facing the target (no yaw noise here)
+            np.testing.assert_allclose(w.drone_vel[e], 0.0)
+        rep = w.step(np.zeros((8, 2, 4)))  # a free start: hovering one step touches nothing
+        assert not rep.collided[w.start_near].any()
+    assert moved >= 0.9 * 6 * hidden.sum()  # a placement is found for (nearly) every hidden target
+    twin = World(cfg, seed=0)
+    twin.set_state(w.get_state())  # part of the snapshot, for an exact resume
+    np.testing.assert_array_equal(twin.start_near, w.start_near)
+
+
+def test_start_near_draws_after_the_papers_numbers():
+    base = dict(n_envs=6, n_drones=2, image_size=16)
+    a = World(SimConfig(**base), seed=3)
+    off = World(SimConfig(**base, start_near=0.0, start_near_distance=(1.0, 3.0)), seed=3)
+    on = World(SimConfig(**base, start_near=1.0), seed=3)
+    hidden = [True, False, True, False, True, True]
+    for w in (a, off, on):
+        w.reset(hidden=hidden)
+    np.testing.assert_array_equal(a.start_pos, off.start_pos)  # off: the same stream, no extra numbers
+    np.testing.assert_array_equal(a.target_pos, off.target_pos)
+    np.testing.assert_array_equal(a.target_pos, on.target_pos)  # on: the same targets, drones moved
+    assert on.start_near.tolist() == hidden
+    np.testing.assert_array_equal(a.start_pos[~on.start_near], on.start_pos[~on.start_near])
+
+
+@pytest.mark.parametrize("sim, words", [({"start_near": 1.5}, "start_near"),
+                                        ({"start_near_distance": (2.0, 1.0)}, "start_near_distance must be an interval"),
+                                        ({"start_near": 0.5, "start_near_distance": (0.4, 1.0)}, "beyond reach_distance")])
+def test_start_near_config_is_validated(sim, words):
+    from acemsl.config import EnvConfig, validate
+
+    with pytest.raises(Exception, match=words):
+        validate(EnvConfig, {"sim": sim})
+    if "beyond" in words:
+        validate(EnvConfig, {"sim": {**sim, "start_near": 0.0}})  # off: any distance is accepted
+
+
 def _world(**kw):
     return World(SimConfig(n_envs=1, n_drones=kw.pop("n_drones", 1), image_size=kw.pop("image_size", 64), **kw), seed=0)
 

@@ -331,6 +331,7 @@ class CTSVecEnv:
             "epsilon": float(self.episode_epsilon[e]),
             "hidden": bool(self.hidden[e]),
             "spot": int(np.asarray(self.world.target_spot)[e]),
+            "start_near": bool(np.asarray(self.world.start_near)[e]),
             "coverage": int(self._visited[e].sum()),
             "returns": self.returns[e].tolist(),
         }

@@ -136,6 +136,7 @@ class World:
         self.target_edge = np.full(self.E, 0.25)
         # 0: in B, k >= 1: hidden spot k of C, -k: beside hidden spot k, in the open (SimConfig.near_spot)
         self.target_spot = np.zeros(self.E, dtype=np.int64)
+        self.start_near = np.zeros(self.E, dtype=bool)  # the drones started near the hidden target (SimConfig.start_near)
         self.time = np.zeros(self.E)  # seconds since the environment's reset
         self._spot_pieces = None  # (spot, piece) pairs of C, for SimConfig.near_spot
         self._renderer = None
@@ -230,7 +231,49 @@ class World:
         for j, e in enumerate(ids):
             p, spot = self.sample_target(bool(hidden[j]), float(edges[j]), float(yaws[j]), near=bool(near[j]))
             self.set_target(int(e), p, float(yaws[j]), float(edges[j]), spot)
+        self.start_near[ids] = False
+        if self.cfg.start_near > 0:  # drawn after the paper's numbers: its stream is the same with start_near = 0
+            moved = ids[(self.rng.random(k) < self.cfg.start_near) & hidden]
+            for e in moved:
+                self._start_near_target(int(e))
         self._sync(ids)
+
+    def _start_near_target(self, e: int, candidates: int = 4096) -> bool:
+        """Move environment ``e``'s drones (already reset) to start near its target (see
+        ``SimConfig.start_near``); False, and the drones stay in the start area, when no free
+        placement is among the drawn candidates."""
+        cfg, N = self.cfg, self.N
+        t = self.target_pos[e]
+        lo, hi = cfg.start_near_distance
+        d = self.rng.uniform(lo, hi, candidates)
+        a = self.rng.uniform(0.0, 2.0 * math.pi, candidates)
+        dz = np.clip(self.rng.uniform(*cfg.start_near_height, candidates), -0.9 * d, 0.9 * d)
+        h = np.sqrt(d * d - dz * dz)
+        p = t + np.stack([h * np.cos(a), h * np.sin(a), dz], -1)
+        p[:, 2] = np.clip(p[:, 2], 0.3, self.layout.size[2] - 0.3)
+        dist = np.linalg.norm(p - t, axis=1)  # the clamp to the room's height may have moved them
+        r = cfg.collision_radius
+        clear = 0.5 * math.sqrt(3.0) * self.target_edge[e] + r + 0.05  # never touching the target
+        ok = (np.abs(p[:, :2]) <= np.asarray(self.layout.size[:2]) / 2 - 0.3).all(1)
+        ok &= (dist >= max(lo, clear)) & (dist <= hi) & ~self.near_static(p)
+        free = p[ok]
+        pos = np.zeros((N, 3))
+        placed = 0
+        for q in free:  # the first free candidates, apart from each other
+            if not placed or (np.linalg.norm(pos[:placed] - q, axis=1) >= 4 * r).all():
+                pos[placed] = q
+                placed += 1
+                if placed == N:
+                    break
+        if placed < N:
+            return False
+        to = t[None, :2] - pos[:, :2]
+        noise = math.radians(cfg.start_yaw_noise_deg)
+        yaw = np.arctan2(to[:, 1], to[:, 0]) + self.rng.uniform(-noise, noise, size=N)
+        self.place_drones(pos[None], yaw[None], [e])
+        self.start_pos[e], self.start_yaw[e] = pos, yaw
+        self.start_near[e] = True
+        return True
 
     def place_drones(self, pos, yaw, env_ids=None) -> None:
         """Put drones at rest at ``pos [k, N, 3]`` with heading ``yaw [k, N]`` in ``env_ids`` (all by default),
@@ -437,6 +480,7 @@ class World:
             "target_yaw": self.target_yaw.copy(),
             "target_edge": self.target_edge.copy(),
             "target_spot": self.target_spot.copy(),
+            "start_near": self.start_near.copy(),
             "time": self.time.copy(),
             "rng": self.rng.bit_generator.state,
         }
@@ -446,6 +490,7 @@ class World:
         self.active[...] = state["active"]
         self.start_pos[...] = state["start_pos"]
         self.start_yaw[...] = state["start_yaw"]
+        self.start_near[...] = state.get("start_near", False)  # absent from snapshots before the extension
         self.light[...] = state["light"]
         self.time[...] = state["time"]
         self.rng.bit_generator.state = state["rng"]
