@@ -45,7 +45,7 @@ METRIC_FIELDS = [
     "stage", "steps", "total_steps", "updates", "episodes", "wall_s", "steps_per_s",
     "reward", "episode_length", "success", "tdl_mean", "tdl_std", "cum_sr_mean", "cum_sr_std", "moving_sr",
     "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate",
-    "hidden_sr", "coverage",
+    "hidden_sr", "coverage", "start_near_sr",
 ]
 
 
@@ -420,7 +420,8 @@ class Trainer:
 
     # -- metrics
     def _csv_truncate(self) -> None:
-        """On resume, drop rows written after the checkpoint (they will be produced again)."""
+        """On resume, drop rows written after the checkpoint (they will be produced again). The file
+        is rewritten with today's columns: a file begun by an older version gets the new ones empty."""
         path = self.dir / "metrics.csv"
         if not path.exists():
             return
@@ -473,7 +474,7 @@ class Trainer:
         except Exception:  # pragma: no cover - tensorboard missing or unwritable
             self.tb = None
         blocks, buffered = [], 0
-        ep_returns, ep_lengths, ep_success, ep_hidden, ep_cover = [], [], [], [], []
+        ep_returns, ep_lengths, ep_success, ep_hidden, ep_cover, ep_near = [], [], [], [], [], []
         t_last, steps_last = time.perf_counter(), self.ppo.steps
         task = progress.add_task(self.stage.name, total=self.max_steps, completed=self.ppo.steps) if progress else None
         n_threads = torch.get_num_threads()
@@ -497,7 +498,9 @@ class Trainer:
                     ep_returns.append(float(np.mean(ep["returns"])))
                     ep_lengths.append(ep["length"])
                     ep_success.append(bool(ep["success"]))
-                    ep_hidden.append(bool(ep["success"]) if ep["hidden"] else None)
+                    near = bool(ep.get("start_near", False))  # SimConfig.start_near: not the task the tables measure
+                    ep_hidden.append(bool(ep["success"]) if ep["hidden"] and not near else None)
+                    ep_near.append(bool(ep["success"]) if near else None)
                     ep_cover.append(ep.get("coverage", np.nan))
             if buffered < self.report_every:
                 continue
@@ -525,8 +528,9 @@ class Trainer:
                 **{k: stats[k] for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate")},
                 "hidden_sr": _mean([h for h in ep_hidden if h is not None]),
                 "coverage": _mean(ep_cover),
+                "start_near_sr": _mean([h for h in ep_near if h is not None]),
             }
-            ep_returns, ep_lengths, ep_success, ep_hidden, ep_cover = [], [], [], [], []
+            ep_returns, ep_lengths, ep_success, ep_hidden, ep_cover, ep_near = [], [], [], [], [], []
             self._write_row(row)
             if self.rows % self.cfg.checkpoint_every == 0:
                 self._save()

@@ -274,3 +274,30 @@ def test_sac_aec_trains_through_the_same_pipeline(tmp_path):
 
     res = evaluate_cell(load_eval_policy(run), 0.3, 1, "5x5x3", episodes=2, seed=0, n_envs=2, t_max=10)
     assert res.episodes == 2
+
+
+def test_start_near_episodes_are_logged_apart_and_an_older_metrics_file_keeps_its_columns(tmp_path):
+    import csv
+
+    over = ["ppo.max_steps=512", "ppo.buffer_size=128", "env.t_max=20", "env.sim.start_near=1.0",
+            "stages.0.curriculum.kind=fixed", "stages.0.curriculum.epsilon0=1.0"]
+    cfg = resolve_config("ppo-aec", "smoke", seed=2, overrides=over)
+    run = tmp_path / "near"
+    train(cfg, run, quiet=True, until=256)
+    path = run / "stage1" / "metrics.csv"
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    assert "start_near_sr" in rows[0]
+    near = [float(r["start_near_sr"]) for r in rows if r["start_near_sr"] not in ("", "nan")]
+    assert near and all(0.0 <= v <= 1.0 for v in near)  # every target hidden, (nearly) every team started near it
+    # a run begun before the column existed: on resume its file takes the new column, empty in the old rows
+    with open(path) as f:
+        old = [line[: line.rindex(",")] for line in f.read().splitlines()]
+    path.write_text("\n".join(old) + "\n")
+    train(cfg, run, resume=True, quiet=True)
+    with open(path) as f:
+        table = list(csv.reader(f))
+    assert table[0][-1] == "start_near_sr" and len(table) > len(old)
+    assert {len(r) for r in table} == {len(table[0])}
+    assert [r[-1] for r in table[1:len(old)]] == [""] * (len(old) - 1)
+    assert any(r[-1] not in ("", "nan") for r in table[len(old):])
