@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Any, ClassVar, Literal, TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 __all__ = [
     "ConfigError",
@@ -144,35 +144,16 @@ class SimConfig(_Strict):
         parse_room(v)
         return v
 
-    @field_validator("light_intensity")
-    @classmethod
-    def _light(cls, v: tuple[float, float]) -> tuple[float, float]:
-        return _check_interval("light_intensity", v, 0.0, 2.0)
+    # the bounds of every [min, max] interval field
+    _INTERVALS: ClassVar[dict[str, tuple[float, float]]] = {
+        "light_intensity": (0.0, 2.0), "target_scale": (0.05, 0.5), "target_yaw_deg": (-360.0, 720.0),
+        "near_spot_gap": (0.0, 2.0), "start_near_distance": (0.3, 5.0), "start_near_height": (-2.0, 2.0),
+    }
 
-    @field_validator("target_scale")
+    @field_validator(*_INTERVALS)
     @classmethod
-    def _scale(cls, v: tuple[float, float]) -> tuple[float, float]:
-        return _check_interval("target_scale", v, 0.05, 0.5)
-
-    @field_validator("near_spot_gap")
-    @classmethod
-    def _gap(cls, v: tuple[float, float]) -> tuple[float, float]:
-        return _check_interval("near_spot_gap", v, 0.0, 2.0)
-
-    @field_validator("start_near_distance")
-    @classmethod
-    def _near_distance(cls, v: tuple[float, float]) -> tuple[float, float]:
-        return _check_interval("start_near_distance", v, 0.3, 5.0)
-
-    @field_validator("start_near_height")
-    @classmethod
-    def _near_height(cls, v: tuple[float, float]) -> tuple[float, float]:
-        return _check_interval("start_near_height", v, -2.0, 2.0)
-
-    @field_validator("target_yaw_deg")
-    @classmethod
-    def _yaw(cls, v: tuple[float, float]) -> tuple[float, float]:
-        return _check_interval("target_yaw_deg", v, -360.0, 720.0)
+    def _interval(cls, v: tuple[float, float], info: ValidationInfo) -> tuple[float, float]:
+        return _check_interval(info.field_name, v, *cls._INTERVALS[info.field_name])
 
     @model_validator(mode="after")
     def _workers(self) -> "SimConfig":
