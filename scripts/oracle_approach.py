@@ -1,7 +1,7 @@
 """How far does a straight line get to the hidden targets? A privileged scripted baseline.
 
-Usage: .venv/bin/python scripts/oracle_approach.py [--start-near] [--drones 2] [--episodes 96]
-       [--speed 0.5] [--t-max 400] [--seed 7]
+Usage: .venv/bin/python scripts/oracle_approach.py [--start-near] [--random] [--drones 2]
+       [--episodes 96] [--speed 0.5] [--t-max 400] [--seed 7]
 
 Every drone knows the target's true position (which no policy observes) and flies straight at its
 centre at SPEED m/s, turning to face it, with no obstacle avoidance, in episodes whose target is
@@ -9,6 +9,7 @@ always hidden (TDL 1.0). From the start area by default; ``--start-near`` starts
 0.8-2 m from the target as ``env.sim.start_near = 1`` does. Prints how the episodes end, what the
 drones crashed into, and the ends per hiding spot: where a straight line succeeds, only the
 approach has to be learned; where it crashes, the way around the furniture has to be learned too.
+``--random`` flies uniform random actions instead (no privilege): what chance alone reaches.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ def straight_at_target(world, speed: float) -> np.ndarray:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--start-near", action="store_true", help="the drones start 0.8-2 m from the target")
+    ap.add_argument("--random", action="store_true", help="uniform random actions instead of the straight line")
     ap.add_argument("--drones", type=int, default=2)
     ap.add_argument("--episodes", type=int, default=96)
     ap.add_argument("--envs", type=int, default=16)
@@ -52,14 +54,20 @@ def main() -> None:
                                    "start_near": 1.0 if args.start_near else 0.0},
                            "t_max": args.t_max, "epsilon": 1.0}, seed=args.seed)
     env.reset(seed=args.seed)
+    rng = np.random.default_rng(args.seed)
     episodes: list[dict] = []
     while len(episodes) < args.episodes:
-        *_, info = env.step(straight_at_target(env.world, args.speed))
+        if args.random:
+            act = rng.uniform(-1.0, 1.0, (E, args.drones, 4)).astype(np.float32)
+        else:
+            act = straight_at_target(env.world, args.speed)
+        *_, info = env.step(act)
         episodes.extend(info["episodes"])
     episodes = episodes[: args.episodes]
     env.close()
     where = "0.8-2 m from the target" if args.start_near else "the start area"
-    print(f"# straight line at {args.speed} m/s to hidden targets from {where}: {len(episodes)} episodes, "
+    how = "uniform random actions" if args.random else f"straight line at {args.speed} m/s"
+    print(f"# {how} to hidden targets from {where}: {len(episodes)} episodes, "
           f"{args.drones} drone(s), {args.t_max}-step limit")
     ends = Counter(ep["end"] for ep in episodes)
     print("episode ends: " + ", ".join(f"{k} {ends.get(k, 0)}" for k in ("success", "all_crashed", "timeout"))
