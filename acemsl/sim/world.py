@@ -223,7 +223,6 @@ class World:
         full_pos = np.zeros((self.E, self.N, 3))
         full_yaw = np.zeros((self.E, self.N))
         full_pos[ids], full_yaw[ids] = pos, yaw
-        self.dynamics.reset(full_pos, full_yaw, mask)
         self.active[ids] = True
         self.time[ids] = 0.0
         # the paper's draw uses no extra random numbers: the stream is the same with near_spot = 0
@@ -235,12 +234,17 @@ class World:
         if self.cfg.start_near > 0:  # drawn after the paper's numbers: its stream is the same with start_near = 0
             moved = ids[(self.rng.random(k) < self.cfg.start_near) & hidden]
             for e in moved:
-                self._start_near_target(int(e))
+                start = self._start_near_target(int(e))
+                if start is not None:
+                    full_pos[e], full_yaw[e] = start
+                    self.start_pos[e], self.start_yaw[e] = start
+                    self.start_near[e] = True
+        self.dynamics.reset(full_pos, full_yaw, mask)  # once, where the drones finally start
         self._sync(ids)
 
-    def _start_near_target(self, e: int, candidates: int = 4096) -> bool:
-        """Move environment ``e``'s drones (already reset) to start near its target (see
-        ``SimConfig.start_near``); False, and the drones stay in the start area, when no free
+    def _start_near_target(self, e: int, candidates: int = 4096) -> tuple[np.ndarray, np.ndarray] | None:
+        """Start positions ``[N, 3]`` and yaws ``[N]`` near environment ``e``'s target (see
+        ``SimConfig.start_near``); None, and the drones stay in the start area, when no free
         placement is among the drawn candidates."""
         cfg, N = self.cfg, self.N
         t = self.target_pos[e]
@@ -266,14 +270,10 @@ class World:
                 if placed == N:
                     break
         if placed < N:
-            return False
+            return None
         to = t[None, :2] - pos[:, :2]
         noise = math.radians(cfg.start_yaw_noise_deg)
-        yaw = np.arctan2(to[:, 1], to[:, 0]) + self.rng.uniform(-noise, noise, size=N)
-        self.place_drones(pos[None], yaw[None], [e])
-        self.start_pos[e], self.start_yaw[e] = pos, yaw
-        self.start_near[e] = True
-        return True
+        return pos, np.arctan2(to[:, 1], to[:, 0]) + self.rng.uniform(-noise, noise, size=N)
 
     def place_drones(self, pos, yaw, env_ids=None) -> None:
         """Put drones at rest at ``pos [k, N, 3]`` with heading ``yaw [k, N]`` in ``env_ids`` (all by default),
