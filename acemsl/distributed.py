@@ -16,7 +16,9 @@ process killed, its node lost) the learner starts a new actor for the same envir
 with new environments (seeded from the group and the restart count) and the group's curriculum
 state from the last round it reported. Lost: that worker's block of the failed round (at most
 ``time_horizon`` steps per environment of the group) and its unfinished episodes, which are not
-counted by the curriculum. Training goes on.
+counted by the curriculum. Training goes on. A worker that dies while the learner checkpoints or
+resumes is restarted the same way (nothing of a block is lost then), and the call is made again
+on the new actor: a checkpoint then holds the new worker's fresh environments.
 
 Ray is imported only here, and this module only when ``--ray`` is given.
 """
@@ -194,12 +196,16 @@ class RayCollector:
         tmp.write_text(json.dumps(infos, indent=1))
         os.replace(tmp, self.dir / "ray_workers.json")
 
-    def _restart(self, g: int, err: Exception) -> None:
+    def _restart(self, g: int, err: Exception, during_round: bool = True) -> None:
         self.restarts[g] += 1
         sl = self.groups[g]
-        self.lost_steps += (sl.stop - sl.start) * self.cfg.stages[self.stage_index].n_drones * self.cfg.ppo.time_horizon
+        if during_round:
+            self.lost_steps += (sl.stop - sl.start) * self.cfg.stages[self.stage_index].n_drones * self.cfg.ppo.time_horizon
+            lost = "its block of this round is lost"
+        else:
+            lost = "its unfinished episodes are lost"
         self.log(f"ray worker {g} (environments {sl.start}-{sl.stop - 1}) failed ({type(err).__name__}); "
-                 f"restart {self.restarts[g]}, its block of this round is lost")
+                 f"restart {self.restarts[g]}, {lost}")
         try:
             self.ray.kill(self.workers[g], no_restart=True)
         except Exception:  # already gone
@@ -210,6 +216,24 @@ class RayCollector:
             self._write_workers()
         except Exception as err2:  # another worker is failing too: its own round will restart it
             self.log(f"ray workers: could not list the workers after the restart ({type(err2).__name__})")
+
+    def _failures(self) -> tuple[type[Exception], ...]:
+        e = self.ray.exceptions
+        return (e.RayActorError, e.GetTimeoutError, e.WorkerCrashedError, e.ObjectLostError)
+
+    def _call_each(self, method: str, args: list[tuple] | None = None) -> list:
+        """Call ``method`` on every worker (outside a round: checkpoint, resume). A worker that dies
+        meanwhile is restarted (from the curriculum state of its last round) and asked once more."""
+        args = args or [()] * len(self.workers)
+        futures = [getattr(w, method).remote(*a) for w, a in zip(self.workers, args)]
+        out = []
+        for g, f in enumerate(futures):
+            try:
+                out.append(self.ray.get(f, timeout=self.opt.timeout_s))
+            except self._failures() as err:
+                self._restart(g, err, during_round=False)
+                out.append(self.ray.get(getattr(self.workers[g], method).remote(*args[g]), timeout=self.opt.timeout_s))
+        return out
 
     # -- rounds
     def collect(self, net) -> list:
@@ -223,8 +247,7 @@ class RayCollector:
         for g, f in enumerate(futures):
             try:
                 block, summary = ray.get(f, timeout=self.opt.timeout_s)
-            except (ray.exceptions.RayActorError, ray.exceptions.GetTimeoutError,
-                    ray.exceptions.WorkerCrashedError, ray.exceptions.ObjectLostError) as err:
+            except self._failures() as err:
                 self._restart(g, err)
                 continue
             self.summaries[g] = summary
@@ -241,13 +264,13 @@ class RayCollector:
         return cat("epsilon"), cat("success_count"), cat("finished_count")
 
     def get_state(self) -> list[dict]:
-        return self.ray.get([w.get_state.remote() for w in self.workers], timeout=self.opt.timeout_s)
+        return self._call_each("get_state")
 
     def set_state(self, states: list[dict]) -> None:
         if len(states) != len(self.workers):
             raise ConfigError(f"--workers: the checkpoint holds {len(states)} worker groups, this run has "
                               f"{len(self.workers)}; resume with --workers {len(states)}")
-        self.ray.get([w.set_state.remote(s) for w, s in zip(self.workers, states)], timeout=self.opt.timeout_s)
+        self._call_each("set_state", [(s,) for s in states])
         self.summaries = [{"epsilon": np.array(s["curriculum"]["epsilon"]),
                            "success_count": np.array(s["curriculum"]["success_count"]),
                            "finished_count": np.array(s["curriculum"]["finished_count"]),

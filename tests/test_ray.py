@@ -98,3 +98,33 @@ def test_a_ray_run_resumes_from_its_checkpoint_and_refuses_the_local_trainer(loc
     rows = _rows(run / "stage1" / "metrics.csv")
     assert [int(r["updates"]) for r in rows] == [1, 2, 3, 4]
     assert load_checkpoint(run / "stage1" / "final.pt")["steps"] == int(rows[-1]["steps"])
+
+
+def test_a_worker_that_dies_during_a_checkpoint_is_restarted_and_asked_again(local_ray, tmp_path):
+    from acemsl.distributed import RayCollector
+
+    cfg = resolve_config("ppo-aec", "smoke", seed=3, overrides=SMOKE)
+    logged = []
+    col = RayCollector(cfg, 0, local_ray, tmp_path, log=logged.append)
+    try:
+        col.start()
+        pid = json.loads((tmp_path / "ray_workers.json").read_text())[0]["pid"]
+        os.kill(pid, signal.SIGKILL)
+        states = col.get_state()
+        assert len(states) == 2 and all(set(s) >= {"env", "curriculum", "memory"} for s in states)
+        assert col.restarts == [1, 0] and col.lost_steps == 0
+        assert "ray worker 0 (environments 0-0) failed" in logged[0] and "unfinished episodes" in logged[0]
+        workers = json.loads((tmp_path / "ray_workers.json").read_text())
+        assert workers[0]["pid"] != pid and workers[0]["restarts"] == 1
+        # resuming from those states works on the live workers
+        col.set_state(states)
+        assert len(col.collect(_net(cfg))) == 2
+    finally:
+        col.close()
+
+
+def _net(cfg):
+    from acemsl.train import build_net, stage_env_config
+
+    stage = cfg.stages[0]
+    return build_net(cfg, stage, stage_env_config(cfg, stage))
