@@ -316,6 +316,13 @@ class PPOConfig(_Strict):
     lambd: float = Field(0.95, **_range(0.0, 1.0))
     gamma: float = Field(0.99, **_range(0.0, 1.0))
     max_steps: int = Field(12_000_000, **_range(1, 10**12))
+    # An extension, not in the paper (0 = off): weight of an auxiliary loss in which a linear head
+    # on the policy's LSTM output predicts where the target is, in the drone's camera frame (unit
+    # direction and distance / 5 m, privileged labels read from the simulator during training only;
+    # the exported policy does not have the head). Auxiliary tasks of this kind (Jaderberg et al.
+    # 2017 "UNREAL"; Lample & Chaplot 2017, who predict game features such as "an enemy is in view")
+    # give a dense learning signal to the image encoder and the memory where the reward is sparse.
+    aux_target: float = Field(0.0, **_range(0.0, 100.0))
 
     @model_validator(mode="after")
     def _sizes(self) -> "PPOConfig":

@@ -41,6 +41,7 @@ class NetConfig:
     use_lstm: bool = True
     shared_encoder: bool = False
     normalize: bool = True
+    aux_dim: int = 0  # outputs of the auxiliary head on the policy trunk (0: none; PPOConfig.aux_target)
 
     @property
     def lstm_hidden(self) -> int:
@@ -138,6 +139,8 @@ class ActorCritic(nn.Module):
         nn.init.zeros_(self.mu.bias)
         self.log_std = nn.Parameter(torch.zeros(cfg.action_dim))
         self.value_head = nn.Linear(self.v.out, 1)
+        # training-only auxiliary prediction from the policy's features (not exported)
+        self.aux_head = nn.Linear(self.pi.out, cfg.aux_dim) if cfg.aux_dim else None
 
     # -- recurrent state
     def initial_state(self, batch: int, device=None) -> tuple[torch.Tensor, ...]:
@@ -158,14 +161,24 @@ class ActorCritic(nn.Module):
 
     def forward(self, image, vector, state, with_value: bool = True):
         """-> (mu [T,B,A], log_std [A], value [T,B] or None, new state)."""
+        return self._forward(image, vector, state, with_value)[:4]
+
+    def forward_aux(self, image, vector, state):
+        """:meth:`forward` with the value, plus the auxiliary head's prediction ``[T, B, aux_dim]``."""
+        if self.aux_head is None:
+            raise ValueError("forward_aux: this network has no auxiliary head (NetConfig.aux_dim = 0)")
+        mu, log_std, v, st, f_pi = self._forward(image, vector, state, True)
+        return mu, log_std, v, st, self.aux_head(f_pi)
+
+    def _forward(self, image, vector, state, with_value: bool):
         vec = self._vec(vector)
         e_pi, e_v = self._encode(image) if with_value else (self._encode_pi(image), None)
         f_pi, (ph, pc) = self.pi(e_pi, vec, state[:2])
         mu = self.mu(f_pi)
         if not with_value:
-            return mu, self.log_std, None, (ph, pc, state[2], state[3])
+            return mu, self.log_std, None, (ph, pc, state[2], state[3]), f_pi
         f_v, (vh, vc) = self.v(e_v, vec, state[2:])
-        return mu, self.log_std, self.value_head(f_v).squeeze(-1), (ph, pc, vh, vc)
+        return mu, self.log_std, self.value_head(f_v).squeeze(-1), (ph, pc, vh, vc), f_pi
 
     def _encode_pi(self, image):
         T, B = image.shape[:2]

@@ -45,7 +45,7 @@ METRIC_FIELDS = [
     "stage", "steps", "total_steps", "updates", "episodes", "wall_s", "steps_per_s",
     "reward", "episode_length", "success", "tdl_mean", "tdl_std", "cum_sr_mean", "cum_sr_std", "moving_sr",
     "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate",
-    "hidden_sr", "coverage", "start_near_sr",
+    "hidden_sr", "coverage", "start_near_sr", "aux_loss",
 ]
 
 
@@ -299,7 +299,7 @@ def build_net(cfg: TrainConfig, stage: StageConfig, env_cfg: EnvConfig):
     return ActorCritic(NetConfig(
         image_size=env_cfg.sim.image_size, vector_size=env_cfg.vector_size, hidden_units=n.hidden_units,
         num_layers=n.num_layers, memory_size=n.memory_size, use_lstm=n.use_lstm, shared_encoder=n.shared_encoder,
-        normalize=n.normalize,
+        normalize=n.normalize, aux_dim=4 if cfg.ppo.aux_target > 0.0 else 0,
     ))
 
 
@@ -310,6 +310,16 @@ def stage_env_config(cfg: TrainConfig, stage: StageConfig) -> EnvConfig:
     data["epsilon"] = stage.curriculum.epsilon0
     data["autoreset"] = True
     return validate(EnvConfig, data)
+
+
+def _with_aux_head(net, weights: dict) -> dict:
+    """``weights`` fitted to ``net``'s auxiliary head (``PPOConfig.aux_target``): a network trained
+    without the head starts one with the head freshly initialised, and the head of one trained with
+    it is dropped when this run has none. Any other mismatch is left to ``load_state_dict``."""
+    own = net.state_dict()
+    out = {k: v for k, v in weights.items() if not k.startswith("aux_head.") or k in own}
+    out.update({k: v for k, v in own.items() if k.startswith("aux_head.") and k not in out})
+    return out
 
 
 # ---------------------------------------------------------------------------- the trainer
@@ -463,7 +473,7 @@ class Trainer:
             if not resume and (self.dir / "metrics.csv").exists():
                 (self.dir / "metrics.csv").unlink()
             if init_weights is not None:
-                self.net.load_state_dict(init_weights)
+                self.net.load_state_dict(_with_aux_head(self.net, init_weights))
             if self.ray is None:
                 obs, _ = self.env.reset(seed=int(np.random.SeedSequence([self.cfg.seed, 7]).generate_state(1)[0]))
                 self.ppo.start(self.env, obs)
@@ -526,6 +536,7 @@ class Trainer:
                 "cum_sr_mean": float(np.mean(cum_sr)), "cum_sr_std": float(np.std(cum_sr)),
                 "moving_sr": float(np.mean(self.recent)) if self.recent else float("nan"),
                 **{k: stats[k] for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate")},
+                "aux_loss": stats.get("aux_loss", float("nan")),
                 "hidden_sr": _mean([h for h in ep_hidden if h is not None]),
                 "coverage": _mean(ep_cover),
                 "start_near_sr": _mean([h for h in ep_near if h is not None]),

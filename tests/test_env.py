@@ -410,3 +410,38 @@ def test_episode_summaries_say_where_the_drones_started():
     plain.reset(seed=1)
     *_, info = plain.step(np.zeros((2, 1, 4), np.float32))
     assert [ep["start_near"] for ep in info["episodes"]] == [False, False]  # only hidden targets move the start
+
+
+def test_target_label_gives_the_targets_direction_in_each_drones_camera_frame():
+    env = make(n_envs=2, n_drones=2, size=32, epsilon=0.0)
+    env.reset(seed=4)
+    pos = np.asarray(env.world.drone_pos).copy()
+    fwd = np.asarray(env.world.camera_forward)
+    # environment 0: the target 1.2 m straight ahead of drone 0; environment 1: 1 m to drone 0's left
+    left = np.stack([-fwd[1, 0, 1], fwd[1, 0, 0], 0.0])
+    env.place_target([0, 1], [pos[0, 0] + 1.2 * fwd[0, 0], pos[1, 0] + 1.0 * left])
+    lab = env.target_label()
+    assert lab.shape == (2, 2, 4) and lab.dtype == np.float32
+    np.testing.assert_allclose(lab[0, 0], [1.0, 0.0, 0.0, 1.2 / 5.0], atol=1e-5)
+    np.testing.assert_allclose(lab[1, 0], [0.0, 1.0, 0.0, 1.0 / 5.0], atol=1e-5)
+    # every drone: unit direction, and direction x distance is the world offset seen from the camera
+    np.testing.assert_allclose(np.linalg.norm(lab[..., :3], axis=-1), 1.0, atol=1e-5)
+    rel = np.asarray(env.world.target_pos)[:, None] - pos
+    np.testing.assert_allclose(np.linalg.norm(rel, axis=-1) / 5.0, lab[..., 3], atol=1e-5)
+    np.testing.assert_allclose(lab[..., 0], (fwd * rel).sum(-1) / np.linalg.norm(rel, axis=-1), atol=1e-5)
+    # turning a drone turns the label with it, and a crashed drone's label is zero
+    for _ in range(5):
+        env.step(np.tile([0.0, 0.0, 0.0, 1.0], (2, 2, 1)))
+    turned = env.target_label()
+    assert turned[0, 0, 1] < -0.3  # the target drifted to the right of a drone that turned left
+    # a crashed drone's label is zero
+    env = make(n_drones=2, t_max=1000)
+    env.reset(seed=3)
+    env.world.place_drones(np.array([[[-1.0, 0.0, 0.15], [-1.0, 0.6, 0.25]]]), np.zeros((1, 2)))
+    act = np.zeros((1, 2, 4))
+    act[0, 0, 2] = -1.0
+    for _ in range(5):
+        env.step(act)
+    assert not env.world.active[0, 0]
+    lab = env.target_label()
+    assert (lab[0, 0] == 0).all() and lab[0, 1, 3] > 0

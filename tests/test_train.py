@@ -290,14 +290,59 @@ def test_start_near_episodes_are_logged_apart_and_an_older_metrics_file_keeps_it
     assert "start_near_sr" in rows[0]
     near = [float(r["start_near_sr"]) for r in rows if r["start_near_sr"] not in ("", "nan")]
     assert near and all(0.0 <= v <= 1.0 for v in near)  # every target hidden, (nearly) every team started near it
-    # a run begun before the column existed: on resume its file takes the new column, empty in the old rows
+    # a run begun before the columns start_near_sr and aux_loss existed: on resume its file takes the
+    # new columns, empty in the old rows
     with open(path) as f:
-        old = [line[: line.rindex(",")] for line in f.read().splitlines()]
+        old = [",".join(line.split(",")[:-2]) for line in f.read().splitlines()]
     path.write_text("\n".join(old) + "\n")
     train(cfg, run, resume=True, quiet=True)
     with open(path) as f:
         table = list(csv.reader(f))
-    assert table[0][-1] == "start_near_sr" and len(table) > len(old)
+    assert table[0][-2:] == ["start_near_sr", "aux_loss"] and len(table) > len(old)
     assert {len(r) for r in table} == {len(table[0])}
-    assert [r[-1] for r in table[1:len(old)]] == [""] * (len(old) - 1)
-    assert any(r[-1] not in ("", "nan") for r in table[len(old):])
+    assert [r[-2:] for r in table[1:len(old)]] == [["", ""]] * (len(old) - 1)
+    assert any(r[-2] not in ("", "nan") for r in table[len(old):])
+
+
+def test_aux_target_head_learns_the_labels_and_stays_out_of_the_export(tmp_path):
+    """ppo.aux_target (an extension): the head's loss falls on a fixed block; a run with it starts
+    from a checkpoint without it, logs aux_loss, and exports the same policy graph as without it."""
+    import acemsl
+    from acemsl.algo.ppo import PPO
+    from acemsl.config import PPOConfig
+    from acemsl.export import OnnxPolicy, export_onnx, load_policy_net
+    from acemsl.nn import ActorCritic, NetConfig
+
+    torch.manual_seed(0)
+    env = acemsl.make_env({"sim": {"n_envs": 4, "image_size": 36}, "t_max": 40, "epsilon": 0.5}, seed=0)
+    net = ActorCritic(NetConfig(image_size=36, vector_size=17, hidden_units=64, memory_size=64, aux_dim=4))
+    ppo = PPO(net, PPOConfig(batch_size=64, buffer_size=128, learning_rate=1e-3, time_horizon=32, sequence_length=16,
+                             aux_target=1.0), seed=0)
+    obs, _ = env.reset(seed=0)
+    ppo.start(env, obs)
+    block = ppo.collect(env)
+    assert block.aux.shape == (32, 4, 4) and np.isfinite(block.aux.numpy()).all()
+    losses = [ppo.update([block])["aux_loss"] for _ in range(12)]
+    assert losses[-1] < 0.5 * losses[0], losses
+    with pytest.raises(ValueError, match="no auxiliary head"):
+        ActorCritic(NetConfig(image_size=36, hidden_units=64, memory_size=64)).forward_aux(None, None, None)
+
+    plain = train(resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE), tmp_path / "plain", quiet=True)
+    init = load_checkpoint(plain / "stage1" / "final.pt")["net"]
+    assert not any(k.startswith("aux_head.") for k in init)  # checkpoints without the extension are unchanged
+    cfg = resolve_config("acemsl", "smoke", seed=2, overrides=SMOKE + ["ppo.aux_target=0.5"], stages=["stage2"],
+                         init_from=str(plain / "stage1" / "final.pt"))
+    run = train(cfg, tmp_path / "aux", quiet=True)
+    w = _weights(run, "stage2")
+    assert w["aux_head.weight"].shape == (4, cfg.net.memory_size // 2)  # on the policy LSTM output
+    import csv
+
+    with open(run / "stage2" / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert all(np.isfinite(float(r["aux_loss"])) and float(r["aux_loss"]) >= 0 for r in rows)
+    with open(plain / "stage1" / "metrics.csv") as f:
+        assert all(r["aux_loss"] == "nan" for r in csv.DictReader(f))
+    # the exported graph has the policy only: the same inputs and outputs as a run without the head
+    a = OnnxPolicy(export_onnx(load_policy_net(run), tmp_path / "aux.onnx", deterministic=True))
+    b = OnnxPolicy(export_onnx(load_policy_net(plain), tmp_path / "plain.onnx", deterministic=True))
+    assert [i.name for i in a.session.get_outputs()] == [i.name for i in b.session.get_outputs()]

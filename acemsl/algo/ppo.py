@@ -17,6 +17,9 @@
   0.1 and 1e-5.
 * Actions sent to the environment are ``clamp(sample, -3, 3) / 3``; the buffer keeps the
   unclipped sample for the log-probabilities.
+* Extension (``aux_target > 0``, not in the paper): the block also keeps the environment's
+  privileged target labels (:meth:`~acemsl.env.cts.CTSVecEnv.target_label`) and the loss gains
+  ``aux_target`` times the masked mean squared error of the network's auxiliary head.
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ class Block:
     advantage: np.ndarray | None = None
     returns: np.ndarray | None = None
     episodes: list = field(default_factory=list)
+    aux: torch.Tensor | None = None  # [T, B, 4] privileged target labels (PPOConfig.aux_target)
 
     @property
     def steps(self) -> int:
@@ -58,7 +62,7 @@ class Block:
 
     def to(self, device) -> "Block":
         """The same block with its tensors on ``device`` (blocks from Ray workers arrive on the CPU)."""
-        for k in ("image", "vector", "action", "logp", "value", "memory"):
+        for k in ("image", "vector", "action", "logp", "value", "memory", "aux"):
             v = getattr(self, k)
             if v is not None:
                 setattr(self, k, v.to(device))
@@ -152,7 +156,8 @@ class PPO:
         B = E * N
         net = self.net
         net.eval()
-        imgs, vecs, acts, logps, vals, mems = [], [], [], [], [], []
+        imgs, vecs, acts, logps, vals, mems, auxs = [], [], [], [], [], [], []
+        with_aux = self.cfg.aux_target > 0.0
         rew = np.zeros((T, B))
         valid = np.zeros((T, B), bool)
         term = np.zeros((T, B), bool)
@@ -171,6 +176,8 @@ class PPO:
             logps.append(gaussian_log_prob(sample, mu, log_std)[0])
             vals.append(v[0])
             mems.append(torch.stack(mem, 1))
+            if with_aux:  # the labels of the state this observation shows
+                auxs.append(torch.from_numpy(env.target_label().reshape(B, -1)).to(self.device))
             a_env = squash_action(sample[0]).cpu().numpy().reshape(E, N, -1)
             obs, r, te, tr, info = env.step(a_env)
             rew[t] = r.reshape(B)
@@ -206,6 +213,7 @@ class PPO:
             trunc_value=tval,
             last_value=last[0].cpu().numpy(),
             episodes=episodes,
+            aux=torch.stack(auxs) if with_aux else None,
         )
         block.advantage, block.returns = compute_gae(
             rew, block.value.cpu().numpy(), valid, term, trunc, tval, block.last_value, self.cfg.gamma, self.cfg.lambd
@@ -239,6 +247,11 @@ class PPO:
         logp_old = cat([b.logp for b in blocks])
         v_old = cat([b.value for b in blocks])
         memory = cat([b.memory for b in blocks])
+        with_aux = cfg.aux_target > 0.0
+        if with_aux:
+            if any(b.aux is None for b in blocks) or net.aux_head is None:
+                raise ValueError("ppo.aux_target > 0 needs blocks with target labels and a network with an auxiliary head")
+            aux = cat([b.aux for b in blocks])
         adv = np.concatenate([b.advantage.reshape(-1) for b in blocks])
         ret = np.concatenate([b.returns.reshape(-1) for b in blocks])
         valid = np.concatenate([b.valid.reshape(-1) for b in blocks])
@@ -260,7 +273,8 @@ class PPO:
             g["lr"] = lr
         per_mb = max(1, cfg.batch_size // L)
         n_mb = max(1, S // per_mb)
-        stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_fraction": 0.0}
+        stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_fraction": 0.0,
+                 "aux_loss": 0.0}
         count = 0
         net.train()
         for _ in range(cfg.num_epoch):
@@ -275,7 +289,10 @@ class PPO:
                 vec = vector[flat].reshape(*shape, -1) if vector is not None else None
                 mem0 = memory[idx[0]]  # [S_mb, 4, h]
                 state = tuple(mem0[:, i] for i in range(4))
-                mu, log_std, v, _ = net(img, vec, state)
+                if with_aux:
+                    mu, log_std, v, _, pred = net.forward_aux(img, vec, state)
+                else:
+                    mu, log_std, v, _ = net(img, vec, state)
                 a = action[flat].reshape(*shape, -1)
                 logp = gaussian_log_prob(a, mu, log_std)
                 ratio = torch.exp(logp - logp_old[flat].reshape(shape))
@@ -289,6 +306,11 @@ class PPO:
                 value_loss = (torch.max((R - v) ** 2, (R - v_clip) ** 2) * m).sum() / denom
                 entropy = (0.5 + 0.5 * np.log(2 * np.pi) + log_std).sum()
                 loss = policy_loss + 0.5 * value_loss - beta * entropy
+                if with_aux:
+                    label = aux[flat].reshape(*shape, -1)
+                    aux_loss = (((pred - label) ** 2).sum(-1) * m).sum() / denom
+                    loss = loss + cfg.aux_target * aux_loss
+                    stats["aux_loss"] += aux_loss.item()
                 self.opt.zero_grad(set_to_none=True)
                 loss.backward()
                 self.opt.step()
@@ -304,6 +326,8 @@ class PPO:
                 count += 1
         self.updates += 1
         out = {k: v / max(count, 1) for k, v in stats.items()}
+        if not with_aux:
+            out["aux_loss"] = float("nan")
         out.update(learning_rate=lr, epsilon=eps, beta=beta, sequences=S, minibatches=count)
         return out
 

@@ -53,6 +53,7 @@ import numpy as np
 from acemsl.config import EnvConfig
 from acemsl.env.reward import crash_penalty, existential_penalty
 from acemsl.env.spawn import draw_hidden
+from acemsl.sim.dynamics import quat_to_rotmat
 from acemsl.sim.model import CATEGORY_NAMES
 from acemsl.sim.sharded import make_world
 
@@ -200,6 +201,23 @@ class CTSVecEnv:
         """[E, N]: every drone's distance to its environment's target centre (m)."""
         w = self.world
         return np.linalg.norm(np.asarray(w.drone_pos) - np.asarray(w.target_pos)[:, None], axis=-1)
+
+    # ------------------------------------------------------------------ privileged labels
+    def target_label(self) -> np.ndarray:
+        """``[E, N, 4]`` float32, where the target's centre is for every drone in its camera frame
+        (x forward, y left, z up): the unit direction (3) and the distance / 5 m. Privileged: the
+        simulator's state, for auxiliary training losses (``PPOConfig.aux_target``), never part of
+        the observation. It describes the current state, i.e. the last observation returned."""
+        w = self.world
+        rel = np.asarray(w.target_pos)[:, None] - np.asarray(w.drone_pos)  # [E, N, 3] world frame
+        # the camera's orientation is the drone's (yaw-only for the velocity model; the quadrotor's
+        # camera is fixed to its body): rotate by the inverse quaternion, R^T v
+        R = quat_to_rotmat(np.asarray(w.drone_quat))
+        local = np.einsum("enji,enj->eni", R, rel)
+        dist = np.linalg.norm(local, axis=-1, keepdims=True)
+        out = np.concatenate([local / np.maximum(dist, 1e-6), dist / 5.0], -1).astype(np.float32)
+        out[~np.asarray(w.active)] = 0.0
+        return out
 
     # ------------------------------------------------------------------ observation
     def _vector(self) -> np.ndarray:
