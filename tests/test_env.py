@@ -94,15 +94,21 @@ def test_reaching_the_target_pays_every_active_drone():
     assert ep["crashed_drones"] == [2] and ep["crash_with"] == ["floor"]
 
 
-def test_crashed_drone_does_not_collide_any_more():
+def _two_drones_the_first_crashed():
+    """One environment, two drones: drone 0 flown into the floor (crashed), drone 1 flying."""
     env = make(n_drones=2, t_max=1000)
     env.reset(seed=3)
     env.world.place_drones(np.array([[[-1.0, 0.0, 0.15], [-1.0, 0.6, 0.25]]]), np.zeros((1, 2)))
     act = np.zeros((1, 2, 4))
     act[0, 0, 2] = -1.0
     for _ in range(5):
-        _, _, _, _, info = env.step(act)
-    assert not env.world.active[0, 0]
+        env.step(act)
+    assert not env.world.active[0, 0] and env.world.active[0, 1]
+    return env
+
+
+def test_crashed_drone_does_not_collide_any_more():
+    env = _two_drones_the_first_crashed()
     # drone 1 flies through the place where drone 0 crashed
     act = np.zeros((1, 2, 4))
     act[0, 1] = (0.0, -1.0, -0.1, 0.0)
@@ -435,13 +441,5 @@ def test_target_label_gives_the_targets_direction_in_each_drones_camera_frame():
     turned = env.target_label()
     assert turned[0, 0, 1] < -0.3  # the target drifted to the right of a drone that turned left
     # a crashed drone's label is zero
-    env = make(n_drones=2, t_max=1000)
-    env.reset(seed=3)
-    env.world.place_drones(np.array([[[-1.0, 0.0, 0.15], [-1.0, 0.6, 0.25]]]), np.zeros((1, 2)))
-    act = np.zeros((1, 2, 4))
-    act[0, 0, 2] = -1.0
-    for _ in range(5):
-        env.step(act)
-    assert not env.world.active[0, 0]
-    lab = env.target_label()
+    lab = _two_drones_the_first_crashed().target_label()
     assert (lab[0, 0] == 0).all() and lab[0, 1, 3] > 0
