@@ -14,10 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_metrics", "plot_runs", "cut_at"]
+__all__ = ["read_metrics", "plot_runs", "cut_at", "band_limits"]
 
 PANELS = [("reward", None, "Cumulative reward"), ("episode_length", None, "Episode length"),
           ("tdl_mean", "tdl_std", "Task difficulty level"), ("cum_sr_mean", "cum_sr_std", "Cumulative success rate")]
+#: quantities that live in [0, 1]: their +-1 std band is clipped there
+BOUNDED = {"tdl_mean", "cum_sr_mean"}
+
+
+def band_limits(key: str, mean: np.ndarray, std: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The +-1 std band of a panel, clipped to [0, 1] for the TDL and the success rate."""
+    lo, hi = mean - std, mean + std
+    if key in BOUNDED:
+        lo, hi = np.clip(lo, 0.0, 1.0), np.clip(hi, 0.0, 1.0)
+    return lo, hi
 
 
 def read_metrics(run: str | Path, stage: str | None = None) -> tuple[str, dict[str, np.ndarray]]:
@@ -82,7 +92,7 @@ def plot_runs(runs, out: str | Path, stage: str | None = None, labels: list[str]
                 band = None
             ax.plot(x, mean, label=f"{lab} (n={len(ds)})")
             if band is not None:
-                ax.fill_between(x, mean - band, mean + band, alpha=0.25)
+                ax.fill_between(x, *band_limits(key, mean, band), alpha=0.25)
         ax.set_title(f"({letter}) {title}")
         ax.set_xlabel("training steps")
         ax.grid(alpha=0.3)

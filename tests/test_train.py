@@ -215,6 +215,12 @@ def test_plot_draws_the_four_panels(tmp_path):
     assert cut_at({"steps": steps}, int(steps[1]))["steps"].tolist() == steps[:2].tolist()
     assert len(cut_at({"steps": steps}, 10**9)["steps"]) == 3
     assert os.path.getsize(plot_runs([tmp_path / "r"], tmp_path / "cut.png", max_steps=int(steps[0]))) > 10_000
+    # bands of quantities in [0, 1] stay there; the reward's does not
+    from acemsl.plot import band_limits
+
+    lo, hi = band_limits("tdl_mean", np.array([0.1, 0.9]), np.array([0.3, 0.3]))
+    assert lo.tolist() == pytest.approx([0.0, 0.6]) and hi.tolist() == pytest.approx([0.4, 1.0])
+    assert band_limits("reward", np.array([0.1]), np.array([0.3]))[0].tolist() == pytest.approx([-0.2])
 
 
 def test_ppo_lstm_learns_a_task_that_needs_memory():
