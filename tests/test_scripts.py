@@ -36,3 +36,20 @@ def test_the_straight_line_oracle_reaches_the_targets_in_plain_view():
     # B lies in open space ahead of the start: a straight line gets there, in about 2.4 m / 0.5 m/s
     assert [ends[e]["end"] for e in range(4)] == ["success"] * 4
     assert all(20 <= ends[e]["ttr_steps"] <= 80 for e in range(4))
+
+
+def test_the_feature_probe_reads_features_labels_and_the_aux_head(tmp_path):
+    from acemsl.train import resolve_config, train
+
+    probe = _load("probe_features")
+    lab = np.array([[0.0, 1.0], [1.0, 3.0], [2.0, 5.0]])
+    np.testing.assert_allclose(probe.r2(lab, lab), [1.0, 1.0])
+    np.testing.assert_allclose(probe.r2(np.broadcast_to(lab.mean(0), lab.shape), lab), [0.0, 0.0])
+    cfg = resolve_config("ppo-aec", "smoke", seed=1, overrides=["ppo.max_steps=128", "ppo.buffer_size=128",
+                                                                 "env.t_max=30", "ppo.aux_target=0.5"])
+    run = train(cfg, tmp_path / "r", quiet=True)
+    F, L, where, P = probe.collect(str(run / "stage1" / "final.pt"), envs=2, steps=12, tdl=0.3, seed=0)
+    assert F.shape == (len(L), cfg.net.memory_size // 2) and P.shape == L.shape == (len(L), 4)
+    assert sorted(set(where.tolist())) == [0, 1] and len(L) >= 2 * 12 - 2  # a drone may crash in 12 steps
+    np.testing.assert_allclose(np.linalg.norm(L[:, :3], axis=1), 1.0, atol=1e-5)
+    assert probe.main([str(run / "stage1" / "final.pt"), "--envs", "2", "--steps", "6"]) == 0
