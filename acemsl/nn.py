@@ -161,16 +161,18 @@ class ActorCritic(nn.Module):
 
     def forward(self, image, vector, state, with_value: bool = True):
         """-> (mu [T,B,A], log_std [A], value [T,B] or None, new state)."""
-        return self._forward(image, vector, state, with_value)[:4]
+        return self.forward_features(image, vector, state, with_value)[:4]
 
     def forward_aux(self, image, vector, state):
         """:meth:`forward` with the value, plus the auxiliary head's prediction ``[T, B, aux_dim]``."""
         if self.aux_head is None:
             raise ValueError("forward_aux: this network has no auxiliary head (NetConfig.aux_dim = 0)")
-        mu, log_std, v, st, f_pi = self._forward(image, vector, state, True)
+        mu, log_std, v, st, f_pi = self.forward_features(image, vector, state, True)
         return mu, log_std, v, st, self.aux_head(f_pi)
 
-    def _forward(self, image, vector, state, with_value: bool):
+    def forward_features(self, image, vector, state, with_value: bool = True):
+        """:meth:`forward` plus the policy trunk's output ``[T, B, F]``, the features the action head
+        (and the auxiliary head) read."""
         vec = self._vec(vector)
         e_pi, e_v = self._encode(image) if with_value else (self._encode_pi(image), None)
         f_pi, (ph, pc) = self.pi(e_pi, vec, state[:2])

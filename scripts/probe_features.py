@@ -1,22 +1,21 @@
 """Does a policy's memory know where the target is? A linear probe of its LSTM output.
 
-Usage: .venv/bin/python scripts/probe_features.py CHECKPOINT [CHECKPOINT ...] [--envs 16]
-       [--steps 400] [--tdl 0.3] [--seed 5]
+Usage: .venv/bin/python scripts/probe_features.py CHECKPOINT [CHECKPOINT ...] [--drones 1]
+       [--envs 16] [--episodes 32] [--tdl 0.3] [--seed 5] [--t-max 1000]
 
-Flies every PPO checkpoint (stochastic actions, the training config's environment at TDL
-``--tdl``) for ``--steps`` decision steps in ``--envs`` environments and records, for every
-active drone at every step, the policy trunk's output (the LSTM features the action head reads)
-and the privileged label of :meth:`acemsl.env.cts.CTSVecEnv.target_label` (the target's unit
-direction in the camera frame and its distance / 5 m). A ridge regression is fitted on the
-first half of the environments and scored on the other half (other episodes): R^2 per label
-dimension, 1 = the features hold the label linearly, 0 = no better than its mean. A checkpoint
-trained with ``ppo.aux_target`` also reports the R^2 of its own auxiliary head.
+Flies every PPO checkpoint through the evaluation's rollout (``acemsl.evaluate.evaluate_cell``: the
+paper's 5x5x3 world, stochastic actions, TDL ``--tdl``) and records, for every active drone at
+every decision step, the policy trunk's output (the LSTM features the action head reads) and the
+privileged label of :meth:`acemsl.env.cts.CTSVecEnv.target_label` (the target's unit direction in
+the camera frame and its distance / 5 m). A ridge regression is fitted on the first half of the
+environments and scored on the other half (other episodes): R^2 per label dimension, 1 = the
+features hold the label linearly, 0 = no better than its mean. A checkpoint trained with
+``ppo.aux_target`` also reports the R^2 of its own auxiliary head.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -24,52 +23,62 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from acemsl.config import TrainConfig, validate  # noqa: E402
-from acemsl.env.cts import CTSVecEnv  # noqa: E402
+from acemsl.evaluate import evaluate_cell  # noqa: E402
+from acemsl.export import load_policy_net  # noqa: E402
 from acemsl.nn import squash_action  # noqa: E402
-from acemsl.train import build_net, load_checkpoint, stage_env_config  # noqa: E402
 
 LABELS = ("dir x (forward)", "dir y (left)", "dir z (up)", "distance / 5 m")
 
 
-def collect(path: str, envs: int, steps: int, tdl: float, seed: int):
+class FeatureRecorder:
+    """An evaluation policy (``evaluate_cell``'s interface) that samples the network's actions and
+    records its features with the labels of the state each observation shows."""
+
+    mode = "stochastic"
+
+    def __init__(self, net, seed: int):
+        if not hasattr(net, "pi_encoder"):
+            raise SystemExit("probe_features: a PPO checkpoint is needed (this one holds a SAC network)")
+        self.net = net.eval()
+        self.image_size, self.vector_size, self.memory_size = net.cfg.image_size, net.cfg.vector_size, net.cfg.memory_size
+        self.gen = torch.Generator().manual_seed(seed)
+        self.env = None
+        self.feats, self.labels, self.where, self.preds = [], [], [], []
+
+    def attach(self, env, env_ids):
+        """``evaluate_cell``'s ``start`` hook: keeps the environment, changes nothing."""
+        self.env = env
+        return env.reset_envs([])
+
+    def initial_memory(self, batch: int) -> np.ndarray:
+        return np.zeros((batch, 1, self.memory_size), np.float32)
+
+    @torch.no_grad()
+    def __call__(self, image, vector, memory):
+        env, net = self.env, self.net
+        B = len(image)
+        h, c = torch.from_numpy(memory[:, 0]).split(self.memory_size // 2, -1)
+        zeros = torch.zeros_like(h)  # the critic's memory: not used without the value
+        vec = None if vector is None else torch.from_numpy(vector)[None]
+        mu, log_std, _, (ph, pc, _, _), f = net.forward_features(torch.from_numpy(image)[None], vec,
+                                                                 (h, c, zeros, zeros), with_value=False)
+        # drones flying in a running episode (an environment that has done its episodes idles)
+        active = (np.asarray(env.world.active) & ~env.done[:, None]).reshape(B)
+        self.feats.append(f[0].numpy()[active])
+        self.labels.append(env.target_label().reshape(B, -1)[active])
+        self.where.append((np.arange(B) // env.N)[active])
+        if net.aux_head is not None:
+            self.preds.append(net.aux_head(f[0]).numpy()[active])
+        action = squash_action(mu + log_std.exp() * torch.randn(mu.shape, generator=self.gen))[0]
+        return action.numpy(), torch.cat([ph, pc], -1)[:, None].numpy()
+
+
+def collect(path: str, drones: int, envs: int, episodes: int, tdl: float, seed: int, t_max: int = 1000):
     """-> features [M, F], labels [M, 4], environment index [M], head predictions [M, 4] or None."""
-    data = load_checkpoint(path)
-    cfg = validate(TrainConfig, json.loads(data["config"]))
-    stage = next(s for s in cfg.stages if s.name == data["stage"])
-    if stage.algo != "ppo":
-        raise SystemExit(f"{path}: a PPO checkpoint is needed (stage {stage.name!r} uses {stage.algo})")
-    env_cfg = stage_env_config(cfg, stage)
-    env_cfg = env_cfg.model_copy(update={"sim": env_cfg.sim.model_copy(update={"n_envs": envs}), "epsilon": tdl})
-    net = build_net(cfg, stage, env_cfg)
-    net.load_state_dict(data["net"] if "net" in data else data["ppo"]["net"])
-    net.eval()
-    env = CTSVecEnv(env_cfg, seed=seed)
-    obs, _ = env.reset(seed=seed)
-    E, N = env.E, env.N
-    B = E * N
-    mem = net.initial_state(B)
-    gen = torch.Generator().manual_seed(seed)
-    feats, labels, where, preds = [], [], [], []
-    env_of = np.repeat(np.arange(E), N)
-    with torch.no_grad():
-        for _ in range(steps):
-            img = torch.from_numpy(obs["image"]).reshape(1, B, *obs["image"].shape[2:])
-            vec = torch.from_numpy(obs["vector"]).reshape(1, B, -1) if "vector" in obs else None
-            mu, log_std, _, new, f = net._forward(img, vec, mem, True)
-            active = np.asarray(env.world.active).reshape(B) & ~np.repeat(env.done, N)
-            feats.append(f[0].numpy()[active])
-            labels.append(env.target_label().reshape(B, -1)[active])
-            where.append(env_of[active])
-            if net.aux_head is not None:
-                preds.append(net.aux_head(f[0]).numpy()[active])
-            action = squash_action(mu + log_std.exp() * torch.randn(mu.shape, generator=gen))[0]
-            obs, _, term, trunc, info = env.step(action.numpy().reshape(E, N, -1))
-            reset = (term | trunc).reshape(B) | np.repeat(info["episode_done"], N)
-            mem = tuple(m * torch.from_numpy(~reset).float()[:, None] for m in new)
-    env.close()
+    rec = FeatureRecorder(load_policy_net(path), seed)
+    evaluate_cell(rec, tdl, drones, "5x5x3", episodes=episodes, seed=seed, n_envs=envs, t_max=t_max, start=rec.attach)
     cat = np.concatenate
-    return cat(feats), cat(labels), cat(where), (cat(preds) if preds else None)
+    return cat(rec.feats), cat(rec.labels), cat(rec.where), (cat(rec.preds) if rec.preds else None)
 
 
 def r2(pred: np.ndarray, label: np.ndarray) -> np.ndarray:
@@ -79,19 +88,23 @@ def r2(pred: np.ndarray, label: np.ndarray) -> np.ndarray:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="+")
+    ap.add_argument("--drones", type=int, default=1)
     ap.add_argument("--envs", type=int, default=16)
-    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--episodes", type=int, default=32)
     ap.add_argument("--tdl", type=float, default=0.3)
     ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--t-max", type=int, default=1000)
     ap.add_argument("--ridge", type=float, default=1.0)
     args = ap.parse_args(argv)
-    if args.envs < 2:
-        ap.error("--envs: at least 2 (half of them fit the probe, the other half score it)")
-    print(f"linear probe of the policy LSTM output, {args.envs} environments x {args.steps} steps at TDL {args.tdl}, "
-          f"fit on environments 0-{args.envs // 2 - 1}, scored on the rest; R^2 per label: " + ", ".join(LABELS))
+    envs = min(args.envs, args.episodes)  # as evaluate_cell runs them
+    if envs < 2:
+        ap.error("--envs, --episodes: at least 2 each (half of the environments fit the probe, the other half score it)")
+    print(f"linear probe of the policy LSTM output, {args.episodes} episodes in {args.envs} environments, "
+          f"{args.drones} drone(s), TDL {args.tdl}, "
+          f"fit on environments 0-{envs // 2 - 1}, scored on the rest; R^2 per label: " + ", ".join(LABELS))
     for path in args.checkpoints:
-        F, L, where, P = collect(path, args.envs, args.steps, args.tdl, args.seed)
-        fit, test = where < args.envs // 2, where >= args.envs // 2
+        F, L, where, P = collect(path, args.drones, envs, args.episodes, args.tdl, args.seed, args.t_max)
+        fit, test = where < envs // 2, where >= envs // 2
         X = np.c_[F, np.ones(len(F))]
         w = np.linalg.solve(X[fit].T @ X[fit] + args.ridge * np.eye(X.shape[1]), X[fit].T @ L[fit])
         line = f"{path}: {int(test.sum())} test samples, probe R^2 " + " ".join(f"{v:+.2f}" for v in r2(X[test] @ w, L[test]))

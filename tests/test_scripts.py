@@ -48,8 +48,10 @@ def test_the_feature_probe_reads_features_labels_and_the_aux_head(tmp_path):
     cfg = resolve_config("ppo-aec", "smoke", seed=1, overrides=["ppo.max_steps=128", "ppo.buffer_size=128",
                                                                  "env.t_max=30", "ppo.aux_target=0.5"])
     run = train(cfg, tmp_path / "r", quiet=True)
-    F, L, where, P = probe.collect(str(run / "stage1" / "final.pt"), envs=2, steps=12, tdl=0.3, seed=0)
+    F, L, where, P = probe.collect(str(run / "stage1" / "final.pt"), drones=1, envs=2, episodes=2, tdl=0.3, seed=0,
+                                   t_max=12)
     assert F.shape == (len(L), cfg.net.memory_size // 2) and P.shape == L.shape == (len(L), 4)
-    assert sorted(set(where.tolist())) == [0, 1] and len(L) >= 2 * 12 - 2  # a drone may crash in 12 steps
+    # one episode per environment, at most 12 steps each, at least its first observation
+    assert sorted(set(where.tolist())) == [0, 1] and 2 <= len(L) <= 2 * 12
     np.testing.assert_allclose(np.linalg.norm(L[:, :3], axis=1), 1.0, atol=1e-5)
-    assert probe.main([str(run / "stage1" / "final.pt"), "--envs", "2", "--steps", "6"]) == 0
+    assert probe.main([str(run / "stage1" / "final.pt"), "--envs", "2", "--episodes", "2", "--t-max", "6"]) == 0

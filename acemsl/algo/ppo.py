@@ -273,8 +273,9 @@ class PPO:
             g["lr"] = lr
         per_mb = max(1, cfg.batch_size // L)
         n_mb = max(1, S // per_mb)
-        stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_fraction": 0.0,
-                 "aux_loss": 0.0}
+        stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_fraction": 0.0}
+        if with_aux:
+            stats["aux_loss"] = 0.0
         count = 0
         net.train()
         for _ in range(cfg.num_epoch):
@@ -325,9 +326,7 @@ class PPO:
                 stats["clip_fraction"] += float(cf)
                 count += 1
         self.updates += 1
-        out = {k: v / max(count, 1) for k, v in stats.items()}
-        if not with_aux:
-            out["aux_loss"] = float("nan")
+        out = {"aux_loss": float("nan")} | {k: v / max(count, 1) for k, v in stats.items()}
         out.update(learning_rate=lr, epsilon=eps, beta=beta, sequences=S, minibatches=count)
         return out
 
