@@ -293,13 +293,14 @@ def onnx_lineage(path: str | Path) -> list[dict]:
 
 
 def build_net(cfg: TrainConfig, stage: StageConfig, env_cfg: EnvConfig):
+    from acemsl.env.cts import TARGET_LABEL_SIZE
     from acemsl.nn import ActorCritic, NetConfig
 
     n = cfg.net
     return ActorCritic(NetConfig(
         image_size=env_cfg.sim.image_size, vector_size=env_cfg.vector_size, hidden_units=n.hidden_units,
         num_layers=n.num_layers, memory_size=n.memory_size, use_lstm=n.use_lstm, shared_encoder=n.shared_encoder,
-        normalize=n.normalize, aux_dim=4 if cfg.ppo.aux_target > 0.0 else 0,
+        normalize=n.normalize, aux_dim=TARGET_LABEL_SIZE if cfg.ppo.aux_target > 0.0 else 0,
     ))
 
 

@@ -430,12 +430,13 @@ def test_target_label_gives_the_targets_direction_in_each_drones_camera_frame():
     assert lab.shape == (2, 2, 4) and lab.dtype == np.float32
     np.testing.assert_allclose(lab[0, 0], [1.0, 0.0, 0.0, 1.2 / 5.0], atol=1e-5)
     np.testing.assert_allclose(lab[1, 0], [0.0, 1.0, 0.0, 1.0 / 5.0], atol=1e-5)
-    # every drone: unit direction, and direction x distance is the world offset seen from the camera
+    # every drone: a unit direction, the distance, and a forward component that is the cosine
+    # between the camera's axis and the offset to the target
     np.testing.assert_allclose(np.linalg.norm(lab[..., :3], axis=-1), 1.0, atol=1e-5)
     rel = np.asarray(env.world.target_pos)[:, None] - pos
     np.testing.assert_allclose(np.linalg.norm(rel, axis=-1) / 5.0, lab[..., 3], atol=1e-5)
     np.testing.assert_allclose(lab[..., 0], (fwd * rel).sum(-1) / np.linalg.norm(rel, axis=-1), atol=1e-5)
-    # turning a drone turns the label with it, and a crashed drone's label is zero
+    # turning a drone turns the label with it
     for _ in range(5):
         env.step(np.tile([0.0, 0.0, 0.0, 1.0], (2, 2, 1)))
     turned = env.target_label()

@@ -57,7 +57,10 @@ from acemsl.sim.dynamics import quat_to_rotmat
 from acemsl.sim.model import CATEGORY_NAMES
 from acemsl.sim.sharded import make_world
 
-__all__ = ["CTSVecEnv", "make_env"]
+__all__ = ["CTSVecEnv", "make_env", "TARGET_LABEL_SIZE"]
+
+#: width of :meth:`CTSVecEnv.target_label` (unit direction 3, distance 1)
+TARGET_LABEL_SIZE = 4
 
 
 class CTSVecEnv:
@@ -204,7 +207,7 @@ class CTSVecEnv:
 
     # ------------------------------------------------------------------ privileged labels
     def target_label(self) -> np.ndarray:
-        """``[E, N, 4]`` float32, where the target's centre is for every drone in its camera frame
+        """``[E, N, TARGET_LABEL_SIZE]`` float32, where the target's centre is for every drone in its camera frame
         (x forward, y left, z up): the unit direction (3) and the distance / 5 m. Privileged: the
         simulator's state, for auxiliary training losses (``PPOConfig.aux_target``), never part of
         the observation. It describes the current state, i.e. the last observation returned."""
