@@ -292,6 +292,10 @@ class NetworkConfig(_Strict):
     use_lstm: bool = True
     shared_encoder: bool = False  # False: ML-Agents' separate critic; True: critic reuses the CNN
     normalize: bool = True
+    # an extension: a pretrained image encoder (a file of acemsl.train.save_encoder, e.g. from
+    # scripts/probe_encoder.py --save) for the policy's and the critic's CNNs when a run starts from
+    # scratch; weights from init_from, an earlier stage or a resumed checkpoint take precedence
+    encoder_init: str | None = None
 
     @field_validator("memory_size")
     @classmethod

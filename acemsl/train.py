@@ -40,6 +40,7 @@ CONFIG_DIR = resources.files("acemsl") / "configs"
 METHODS = sorted(p.name[:-5] for p in (CONFIG_DIR / "methods").iterdir() if p.name.endswith(".yaml"))
 PRESETS = sorted(p.name[:-5] for p in (CONFIG_DIR / "presets").iterdir() if p.name.endswith(".yaml"))
 CKPT_FORMAT = "acemsl-checkpoint-1"
+ENCODER_FORMAT = "acemsl-encoder-1"
 
 METRIC_FIELDS = [
     "stage", "steps", "total_steps", "updates", "episodes", "wall_s", "steps_per_s",
@@ -247,6 +248,33 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
     if not isinstance(data, dict) or data.get("format") != CKPT_FORMAT:
         raise ValueError(f"{path}: not an acemsl checkpoint (format {data.get('format') if isinstance(data, dict) else type(data).__name__!r})")
     return data
+
+
+def save_encoder(path: str | Path, encoder, image_size: int, note: str = "") -> None:
+    """Write a ``NatureCNN``'s weights for ``NetworkConfig.encoder_init`` (atomically)."""
+    data = {"format": ENCODER_FORMAT, "image_size": int(image_size), "width": int(encoder.dense[0].out_features),
+            "note": note,
+            "encoder": {k: v.detach().cpu() for k, v in encoder.state_dict().items()}}
+    save_checkpoint(Path(path), data)
+
+
+def load_encoder(path: str | Path, image_size: int, width: int, field: str = "net.encoder_init") -> dict:
+    """The encoder weights of a :func:`save_encoder` file (``weights_only=True``), checked against
+    the run's image size and encoder width (``net.hidden_units``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{field}: {path} does not exist")
+    data = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(data, dict) or data.get("format") != ENCODER_FORMAT:
+        raise ConfigError(f"{field}: {path} is not an acemsl encoder file (format {ENCODER_FORMAT!r}, "
+                          "written by acemsl.train.save_encoder)")
+    if int(data["image_size"]) != image_size:
+        raise ConfigError(f"{field}: {path} holds an encoder for {data['image_size']}x{data['image_size']} images; "
+                          f"this run renders {image_size}x{image_size} (env.sim.image_size)")
+    if int(data["width"]) != width:
+        raise ConfigError(f"{field}: {path} holds an encoder of {data['width']} outputs; this run's is {width} "
+                          "(net.hidden_units)")
+    return data["encoder"]
 
 
 def onnx_init_weights(cfg: TrainConfig, stage: StageConfig, path: str | Path, field: str = "init_from") -> dict:
@@ -475,6 +503,13 @@ class Trainer:
                 (self.dir / "metrics.csv").unlink()
             if init_weights is not None:
                 self.net.load_state_dict(_with_aux_head(self.net, init_weights))
+            elif self.cfg.net.encoder_init:
+                if not hasattr(self.net, "pi_encoder"):
+                    raise ConfigError(f"net.encoder_init: stage {self.stage.name!r} trains SAC; only PPO stages take a pretrained encoder")
+                enc = load_encoder(self.cfg.net.encoder_init, self.env_cfg.sim.image_size, self.cfg.net.hidden_units)
+                for cnn in (self.net.pi_encoder, self.net.v_encoder):
+                    if cnn is not None:
+                        cnn.load_state_dict(enc)
             if self.ray is None:
                 obs, _ = self.env.reset(seed=int(np.random.SeedSequence([self.cfg.seed, 7]).generate_state(1)[0]))
                 self.ppo.start(self.env, obs)

@@ -55,3 +55,19 @@ def test_the_feature_probe_reads_features_labels_and_the_aux_head(tmp_path):
     assert sorted(set(where.tolist())) == [0, 1] and 2 <= len(L) <= 2 * 12
     np.testing.assert_allclose(np.linalg.norm(L[:, :3], axis=1), 1.0, atol=1e-5)
     assert probe.main([str(run / "stage1" / "final.pt"), "--envs", "2", "--episodes", "2", "--t-max", "6"]) == 0
+
+
+def test_the_encoder_probe_labels_what_the_camera_sees(tmp_path):
+    probe = _load("probe_encoder")
+    truth = np.array([True, True, False, False, False])
+    # 1 of 2 in view found, 2 of 3 not in view found: (1/2 + 2/3) / 2
+    assert abs(probe.balanced_accuracy(np.array([True, False, False, True, False]), truth) - 7 / 12) < 1e-12
+    images, pixels, labels, scene = probe.render_dataset(frames=96, size=36, epsilon=0.0, seed=2, envs=16)
+    seen = pixels >= 4
+    assert images.shape == (96, 3, 36, 36) and images.dtype == np.uint8 and labels.shape == (96, 4)
+    assert scene.tolist() == [0] * 64 + [1] * 32  # a new target every 4 batches of poses
+    np.testing.assert_allclose(np.linalg.norm(labels[:, :3], axis=1), 1.0, atol=1e-5)
+    assert 0 < seen.sum() < 96  # half the poses face the targets in plain view, the others anywhere
+    # a target in the camera's segmentation is ahead of the camera, within the field of view
+    assert np.all(labels[seen, 0] > 0.5)
+    assert probe.main(["--frames", "160", "--size", "36", "--epochs", "1"]) == 0

@@ -352,3 +352,37 @@ def test_aux_target_head_learns_the_labels_and_stays_out_of_the_export(tmp_path)
     a = OnnxPolicy(export_onnx(load_policy_net(run), tmp_path / "aux.onnx", deterministic=True))
     b = OnnxPolicy(export_onnx(load_policy_net(plain), tmp_path / "plain.onnx", deterministic=True))
     assert [i.name for i in a.session.get_outputs()] == [i.name for i in b.session.get_outputs()]
+
+
+def test_a_pretrained_encoder_starts_both_cnns_and_bad_files_are_refused(tmp_path):
+    """net.encoder_init (an extension): a fresh run's policy and critic CNNs start from the file;
+    a missing file, another format or another image size is refused naming the field."""
+    from acemsl.config import ConfigError
+    from acemsl.nn import NatureCNN
+    from acemsl.train import load_encoder, save_encoder
+
+    smoke = resolve_config("ppo-aec", "smoke")
+    size, width = smoke.env.sim.image_size, smoke.net.hidden_units
+    torch.manual_seed(3)
+    enc = NatureCNN(size, width)
+    save_encoder(tmp_path / "enc.pt", enc, size, note="test")
+    runs = {}
+    for name, extra in (("pre", [f"net.encoder_init={tmp_path / 'enc.pt'}"]), ("plain", [])):
+        cfg = resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE + ["net.shared_encoder=false"] + extra)
+        run = train(cfg, tmp_path / name, quiet=True, until=0)  # paused before the first update
+        ckpt = sorted((run / "stage1" / "checkpoints").glob("ckpt_*.pt"))[-1]
+        runs[name] = load_checkpoint(ckpt)["ppo"]["net"]
+    want = enc.state_dict()
+    for prefix in ("pi_encoder.", "v_encoder."):
+        for k, v in want.items():
+            assert torch.equal(runs["pre"][prefix + k], v)
+    assert not torch.equal(runs["plain"]["pi_encoder.dense.0.weight"], want["dense.0.weight"])
+    with pytest.raises(ConfigError, match=r"net.encoder_init: .* does not exist"):
+        load_encoder(tmp_path / "missing.pt", size, width)
+    with pytest.raises(ConfigError, match="not an acemsl encoder file"):
+        load_encoder(sorted((tmp_path / "plain" / "stage1" / "checkpoints").glob("ckpt_*.pt"))[-1], size, width)
+    save_encoder(tmp_path / "enc64.pt", NatureCNN(64, width), 64)
+    with pytest.raises(ConfigError, match=r"64x64 images; this run renders .*env.sim.image_size"):
+        load_encoder(tmp_path / "enc64.pt", size, width)
+    with pytest.raises(ConfigError, match=rf"of {width} outputs; this run's is {width + 1} \(net.hidden_units\)"):
+        load_encoder(tmp_path / "enc.pt", size, width + 1)
