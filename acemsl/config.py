@@ -296,6 +296,9 @@ class NetworkConfig(_Strict):
     # scripts/probe_encoder.py --save) for the policy's and the critic's CNNs when a run starts from
     # scratch; weights from init_from, an earlier stage or a resumed checkpoint take precedence
     encoder_init: str | None = None
+    # an extension: the CNNs are not trained (PPO updates only the rest), keeping the weights they
+    # start with: encoder_init's, init_from's or an earlier stage's
+    freeze_encoder: bool = False
 
     @field_validator("memory_size")
     @classmethod

@@ -362,6 +362,9 @@ class Trainer:
         from acemsl.env.cts import CTSVecEnv
 
         self.cfg, self.stage, self.quiet = cfg, stage, quiet
+        for field in ("encoder_init", "freeze_encoder"):
+            if stage.algo == "sac" and getattr(cfg.net, field):
+                raise ConfigError(f"net.{field}: stage {stage.name!r} trains SAC; it is for PPO stages only")
         self.dir = Path(run_dir) / stage.name
         self.ckpt_dir = self.dir / "checkpoints"
         self.device = "cuda" if cfg.device == "auto" and torch.cuda.is_available() else ("cpu" if cfg.device == "auto" else cfg.device)
@@ -392,6 +395,10 @@ class Trainer:
             self.report_every = cfg.sac.log_every
         else:
             self.net = build_net(cfg, stage, self.env_cfg)
+            if cfg.net.freeze_encoder:
+                for cnn in (self.net.pi_encoder, self.net.v_encoder):
+                    if cnn is not None:
+                        cnn.requires_grad_(False)
             ppo_cfg = cfg.ppo if stage.max_steps is None else cfg.ppo.model_copy(update={"max_steps": stage.max_steps})
             self.ppo = PPO(self.net, ppo_cfg, self.device, seed=seed)
             self.max_steps = ppo_cfg.max_steps
@@ -504,8 +511,6 @@ class Trainer:
             if init_weights is not None:
                 self.net.load_state_dict(_with_aux_head(self.net, init_weights))
             elif self.cfg.net.encoder_init:
-                if not hasattr(self.net, "pi_encoder"):
-                    raise ConfigError(f"net.encoder_init: stage {self.stage.name!r} trains SAC; only PPO stages take a pretrained encoder")
                 enc = load_encoder(self.cfg.net.encoder_init, self.env_cfg.sim.image_size, self.cfg.net.hidden_units)
                 for cnn in (self.net.pi_encoder, self.net.v_encoder):
                     if cnn is not None:

@@ -384,5 +384,16 @@ def test_a_pretrained_encoder_starts_both_cnns_and_bad_files_are_refused(tmp_pat
     save_encoder(tmp_path / "enc64.pt", NatureCNN(64, width), 64)
     with pytest.raises(ConfigError, match=r"64x64 images; this run renders .*env.sim.image_size"):
         load_encoder(tmp_path / "enc64.pt", size, width)
+    # frozen (net.freeze_encoder): PPO trains the rest and leaves both CNNs as they started
+    cfg = resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE + [
+        "net.shared_encoder=false", f"net.encoder_init={tmp_path / 'enc.pt'}", "net.freeze_encoder=true"])
+    final = _weights(train(cfg, tmp_path / "frozen", quiet=True), "stage1")
+    for prefix in ("pi_encoder.", "v_encoder."):
+        for k, v in want.items():
+            assert torch.equal(final[prefix + k], v)
+    assert not torch.equal(final["mu.weight"], runs["pre"]["mu.weight"])
+    with pytest.raises(ConfigError, match="net.freeze_encoder: stage 'stage1' trains SAC"):
+        train(resolve_config("sac-aec", "smoke", seed=1, overrides=["net.freeze_encoder=true"]), tmp_path / "sac",
+              quiet=True)
     with pytest.raises(ConfigError, match=rf"of {width} outputs; this run's is {width + 1} \(net.hidden_units\)"):
         load_encoder(tmp_path / "enc.pt", size, width + 1)
