@@ -14,12 +14,13 @@ face anywhere. Labels, from the simulator: "in view" (at least MIN_PIXELS target
 segmentation image) and, where in view, the target's direction in the camera frame (left, up;
 unit vector components) and its distance / 5 m (:meth:`acemsl.env.cts.CTSVecEnv.target_label`).
 
-Two readers, each fitted on the first 80 % of the scenes and scored on the rest:
+Readers, each fitted on the first 80 % of the scenes and scored on the rest:
 
 * ``fresh CNN``: a new encoder of the policy's architecture (``NatureCNN``) with a linear head,
   trained by Adam for EPOCHS epochs (in view: cross entropy; direction and distance: MSE on the
   frames in view);
-* every CHECKPOINT's frozen policy encoder, read by a ridge regression on its 512 outputs.
+* every CHECKPOINT's frozen policy encoder, read by a ridge regression on its 512 outputs;
+* as a reference, a linear fit on the centroid of the target's pixels (from the segmentation).
 
 Prints the balanced accuracy of "in view" (0.5 = chance) and R^2 of left / up / distance on the
 test frames in view (0 = no better than the mean, 1 = exact), and on those with at least 20 target
@@ -60,15 +61,16 @@ def free_poses(world, rng: np.random.Generator, k: int) -> np.ndarray:
 
 
 def render_dataset(frames: int, size: int, epsilon: float, seed: int, envs: int = 16, face: float = 0.5):
-    """-> images [M, 3, S, S] uint8, the target's pixels in the segmentation [M], labels [M, 4] (the
-    camera-frame unit direction: forward, left, up; distance / 5 m), scene [M] (frames of one scene
-    share the targets)."""
+    """-> images [M, 3, S, S] uint8, the target's pixels in the segmentation [M], their centroid
+    [M, 2] (column, row in [-1, 1]; 0 where none), labels [M, 4] (the camera-frame unit direction:
+    forward, left, up; distance / 5 m), scene [M] (frames of one scene share the targets)."""
     cfg = EnvConfig(epsilon=epsilon, sim=SimConfig(n_envs=envs, n_drones=1, image_size=size))
     env = CTSVecEnv(cfg, seed=seed)
     env.reset(seed=seed)
     w, rng = env.world, np.random.default_rng(seed)
     tg = w.index.target_geom
-    images, pixels, labels, scene = [], [], [], []
+    images, pixels, centroid, labels, scene = [], [], [], [], []
+    axis = (np.arange(size) - (size - 1) / 2) / (size / 2)
     batches = -(-frames // envs)
     for b in range(batches):
         if b % 4 == 0:  # a new target per environment every 4 batches of poses
@@ -80,12 +82,15 @@ def render_dataset(frames: int, size: int, epsilon: float, seed: int, envs: int 
         w.place_drones(pos[:, None], yaw[:, None])
         views = w.render(segmentation=True, channels_first=True)
         images.append(views["rgb"][:, 0])
-        pixels.append((views["segmentation"][:, 0] == tg).sum((1, 2)))
+        mask = views["segmentation"][:, 0] == tg
+        n = mask.sum((1, 2))
+        pixels.append(n)
+        centroid.append(np.stack([(mask.sum(1) * axis).sum(1), (mask.sum(2) * axis).sum(1)], 1) / np.maximum(n, 1)[:, None])
         labels.append(env.target_label()[:, 0])
         scene.append(np.full(envs, b // 4))
     env.close()
     cat = np.concatenate
-    return cat(images)[:frames], cat(pixels)[:frames], cat(labels)[:frames], cat(scene)[:frames]
+    return tuple(cat(x)[:frames] for x in (images, pixels, centroid, labels, scene))
 
 
 def balanced_accuracy(pred: np.ndarray, truth: np.ndarray) -> float:
@@ -159,7 +164,8 @@ def main(argv=None) -> int:
     if args.frames < 160:
         ap.error("--frames: at least 160 (10 batches of 16 poses; a scene is 4 batches)")
     t0 = time.time()
-    images, pixels, labels, scene = render_dataset(args.frames, args.size, args.epsilon, args.seed, face=args.face)
+    images, pixels, centroid, labels, scene = render_dataset(args.frames, args.size, args.epsilon, args.seed,
+                                                             face=args.face)
     seen = pixels >= args.min_pixels
     labels = labels[:, 1:]  # left, up, distance: "forward" is nearly 1 wherever the target is in view
     fit = scene < np.quantile(scene, 0.8)
@@ -167,6 +173,11 @@ def main(argv=None) -> int:
     print(f"# {len(images)} frames at {args.size}x{args.size} ({scene.max() + 1} scenes, eps {args.epsilon}), "
           f"in view (>= {args.min_pixels} px): {seen.mean():.0%}; fit on {fit.sum()}, scored on {test.sum()} "
           f"({(test & seen).sum()} in view); rendered in {time.time() - t0:.0f} s", flush=True)
+    # a reference, not an encoder: where the target's pixels are, read from the segmentation
+    v_fit, v_test = fit & seen, test & seen
+    pred = ridge_predict(ridge(centroid[v_fit], labels[v_fit], 1e-6), centroid[v_test])
+    print("the target's pixel centroid (from the segmentation), linear\n    R^2 on frames in view: " + " ".join(
+        f"{n} {x:+.2f}" for n, x in zip(LABELS, r2(pred, labels[v_test]))), flush=True)
     for path in args.checkpoints:
         from acemsl.export import load_policy_net
 

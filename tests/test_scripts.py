@@ -62,7 +62,7 @@ def test_the_encoder_probe_labels_what_the_camera_sees(tmp_path):
     truth = np.array([True, True, False, False, False])
     # 1 of 2 in view found, 2 of 3 not in view found: (1/2 + 2/3) / 2
     assert abs(probe.balanced_accuracy(np.array([True, False, False, True, False]), truth) - 7 / 12) < 1e-12
-    images, pixels, labels, scene = probe.render_dataset(frames=96, size=36, epsilon=0.0, seed=2, envs=16)
+    images, pixels, centroid, labels, scene = probe.render_dataset(frames=96, size=36, epsilon=0.0, seed=2, envs=16)
     seen = pixels >= 4
     assert images.shape == (96, 3, 36, 36) and images.dtype == np.uint8 and labels.shape == (96, 4)
     assert scene.tolist() == [0] * 64 + [1] * 32  # a new target every 4 batches of poses
@@ -70,4 +70,8 @@ def test_the_encoder_probe_labels_what_the_camera_sees(tmp_path):
     assert 0 < seen.sum() < 96  # half the poses face the targets in plain view, the others anywhere
     # a target in the camera's segmentation is ahead of the camera, within the field of view
     assert np.all(labels[seen, 0] > 0.5)
+    # and where its pixels lie says which way: left in the image (column < 0) is left of the camera
+    assert np.all(np.abs(centroid[seen]) <= 1.0) and np.all(centroid[pixels == 0] == 0.0)
+    big = (pixels >= 20) & (np.abs(labels[:, 1]) > 0.05)  # clearly in view, clearly off the centre
+    assert big.sum() >= 5 and np.all(np.sign(centroid[big, 0]) == -np.sign(labels[big, 1]))
     assert probe.main(["--frames", "160", "--size", "36", "--epochs", "1"]) == 0
