@@ -142,6 +142,10 @@ class ActorCritic(nn.Module):
         # training-only auxiliary prediction from the policy's features (not exported)
         self.aux_head = nn.Linear(self.pi.out, cfg.aux_dim) if cfg.aux_dim else None
 
+    def encoders(self) -> list[NatureCNN]:
+        """The image encoders: the policy's, and the critic's unless it shares the policy's."""
+        return [e for e in (self.pi_encoder, self.v_encoder) if e is not None]
+
     # -- recurrent state
     def initial_state(self, batch: int, device=None) -> tuple[torch.Tensor, ...]:
         h = self.cfg.lstm_hidden

@@ -253,8 +253,7 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
 def save_encoder(path: str | Path, encoder, image_size: int, note: str = "") -> None:
     """Write a ``NatureCNN``'s weights for ``NetworkConfig.encoder_init`` (atomically)."""
     data = {"format": ENCODER_FORMAT, "image_size": int(image_size), "width": int(encoder.dense[0].out_features),
-            "note": note,
-            "encoder": {k: v.detach().cpu() for k, v in encoder.state_dict().items()}}
+            "note": note, "encoder": {k: v.detach().cpu() for k, v in encoder.state_dict().items()}}
     save_checkpoint(Path(path), data)
 
 
@@ -396,9 +395,8 @@ class Trainer:
         else:
             self.net = build_net(cfg, stage, self.env_cfg)
             if cfg.net.freeze_encoder:
-                for cnn in (self.net.pi_encoder, self.net.v_encoder):
-                    if cnn is not None:
-                        cnn.requires_grad_(False)
+                for cnn in self.net.encoders():
+                    cnn.requires_grad_(False)
             ppo_cfg = cfg.ppo if stage.max_steps is None else cfg.ppo.model_copy(update={"max_steps": stage.max_steps})
             self.ppo = PPO(self.net, ppo_cfg, self.device, seed=seed)
             self.max_steps = ppo_cfg.max_steps
@@ -512,9 +510,8 @@ class Trainer:
                 self.net.load_state_dict(_with_aux_head(self.net, init_weights))
             elif self.cfg.net.encoder_init:
                 enc = load_encoder(self.cfg.net.encoder_init, self.env_cfg.sim.image_size, self.cfg.net.hidden_units)
-                for cnn in (self.net.pi_encoder, self.net.v_encoder):
-                    if cnn is not None:
-                        cnn.load_state_dict(enc)
+                for cnn in self.net.encoders():
+                    cnn.load_state_dict(enc)
             if self.ray is None:
                 obs, _ = self.env.reset(seed=int(np.random.SeedSequence([self.cfg.seed, 7]).generate_state(1)[0]))
                 self.ppo.start(self.env, obs)
