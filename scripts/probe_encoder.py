@@ -43,6 +43,8 @@ from torch import nn  # noqa: E402
 
 from acemsl.config import EnvConfig, SimConfig  # noqa: E402
 from acemsl.env.cts import CTSVecEnv  # noqa: E402
+from acemsl.evaluate import r_squared, ridge_fit, ridge_predict  # noqa: E402
+from acemsl.export import load_policy_net  # noqa: E402
 from acemsl.nn import NatureCNN  # noqa: E402
 
 LABELS = ("left", "up", "distance")
@@ -97,10 +99,6 @@ def balanced_accuracy(pred: np.ndarray, truth: np.ndarray) -> float:
     return 0.5 * (float((pred[truth]).mean()) + float((~pred[~truth]).mean()))
 
 
-def r2(pred: np.ndarray, label: np.ndarray) -> np.ndarray:
-    return 1.0 - ((pred - label) ** 2).mean(0) / np.maximum(label.var(0), 1e-12)
-
-
 def train_fresh(images, seen, labels, fit, size: int, epochs: int, seed: int, batch: int = 128):
     """A new NatureCNN + linear head (in view logit, 3 labels), trained on the ``fit`` frames. Half
     of every batch is mirrored left-right, with the label "left" negated (twice the data)."""
@@ -131,21 +129,12 @@ def encode(enc, images, batch: int = 512) -> np.ndarray:
     return np.concatenate([enc(torch.from_numpy(images[i:i + batch])).numpy() for i in range(0, len(images), batch)])
 
 
-def ridge(X: np.ndarray, Y: np.ndarray, lam: float = 1.0) -> np.ndarray:
-    X1 = np.c_[X, np.ones(len(X))]
-    return np.linalg.solve(X1.T @ X1 + lam * np.eye(X1.shape[1]), X1.T @ Y)
-
-
-def ridge_predict(w: np.ndarray, X: np.ndarray) -> np.ndarray:
-    return np.c_[X, np.ones(len(X))] @ w
-
-
 def score(name: str, seen_pred, seen, lab_pred, labels, test, pixels, big: int = BIG_PIXELS) -> str:
     acc = balanced_accuracy(seen_pred[test], seen[test])
     line = f"{name}\n    in view: balanced accuracy {acc:.2f}"
     for what, v in (("in view", test & seen), (f">= {big} px", test & seen & (pixels >= big))):
         line += f"; R^2 on frames {what} ({v.sum()}): " + " ".join(
-            f"{n} {x:+.2f}" for n, x in zip(LABELS, r2(lab_pred[v], labels[v])))
+            f"{n} {x:+.2f}" for n, x in zip(LABELS, r_squared(lab_pred[v], labels[v])))
     return line
 
 
@@ -175,19 +164,17 @@ def main(argv=None) -> int:
           f"({(test & seen).sum()} in view); rendered in {time.time() - t0:.0f} s", flush=True)
     # a reference, not an encoder: where the target's pixels are, read from the segmentation
     v_fit, v_test = fit & seen, test & seen
-    pred = ridge_predict(ridge(centroid[v_fit], labels[v_fit], 1e-6), centroid[v_test])
+    pred = ridge_predict(ridge_fit(centroid[v_fit], labels[v_fit], 1e-6), centroid[v_test])
     print("the target's pixel centroid (from the segmentation), linear\n    R^2 on frames in view: " + " ".join(
-        f"{n} {x:+.2f}" for n, x in zip(LABELS, r2(pred, labels[v_test]))), flush=True)
+        f"{n} {x:+.2f}" for n, x in zip(LABELS, r_squared(pred, labels[v_test]))), flush=True)
     for path in args.checkpoints:
-        from acemsl.export import load_policy_net
-
         net = load_policy_net(path)
         if not hasattr(net, "pi_encoder") or net.pi_encoder is None or net.cfg.image_size != args.size:
             print(f"{path}: skipped (needs a PPO checkpoint with a {args.size}x{args.size} image encoder)")
             continue
         F = encode(net.pi_encoder.eval(), images)
-        w_seen = ridge(F[fit], seen[fit].astype(np.float64))
-        w_lab = ridge(F[fit & seen], labels[fit & seen])
+        w_seen = ridge_fit(F[fit], seen[fit].astype(np.float64))
+        w_lab = ridge_fit(F[fit & seen], labels[fit & seen])
         print(score(f"{path} (frozen, ridge)", ridge_predict(w_seen, F) > 0.5, seen, ridge_predict(w_lab, F),
                     labels, test, pixels), flush=True)
     if args.epochs == 0:
@@ -204,8 +191,8 @@ def main(argv=None) -> int:
         save_encoder(args.save, enc, args.size, note="scripts/probe_encoder.py " + " ".join(sys.argv[1:] if argv is None else argv))
         print(f"wrote {args.save}")
     F = encode(enc, images)  # the same encoder read by the ridge, as the checkpoints are
-    w_lab = ridge(F[fit & seen], labels[fit & seen])
-    print(score("fresh CNN's features (ridge)", ridge_predict(ridge(F[fit], seen[fit].astype(np.float64)), F) > 0.5,
+    w_lab = ridge_fit(F[fit & seen], labels[fit & seen])
+    print(score("fresh CNN's features (ridge)", ridge_predict(ridge_fit(F[fit], seen[fit].astype(np.float64)), F) > 0.5,
                 seen, ridge_predict(w_lab, F), labels, test, pixels), flush=True)
     return 0
 

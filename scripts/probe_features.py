@@ -23,7 +23,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from acemsl.evaluate import evaluate_cell  # noqa: E402
+from acemsl.evaluate import evaluate_cell, r_squared, ridge_fit, ridge_predict  # noqa: E402
 from acemsl.export import load_policy_net  # noqa: E402
 from acemsl.nn import squash_action  # noqa: E402
 
@@ -81,10 +81,6 @@ def collect(path: str, drones: int, envs: int, episodes: int, tdl: float, seed: 
     return cat(rec.feats), cat(rec.labels), cat(rec.where), (cat(rec.preds) if rec.preds else None)
 
 
-def r2(pred: np.ndarray, label: np.ndarray) -> np.ndarray:
-    return 1.0 - ((pred - label) ** 2).mean(0) / np.maximum(label.var(0), 1e-12)
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="+")
@@ -105,11 +101,11 @@ def main(argv=None) -> int:
     for path in args.checkpoints:
         F, L, where, P = collect(path, args.drones, envs, args.episodes, args.tdl, args.seed, args.t_max)
         fit, test = where < envs // 2, where >= envs // 2
-        X = np.c_[F, np.ones(len(F))]
-        w = np.linalg.solve(X[fit].T @ X[fit] + args.ridge * np.eye(X.shape[1]), X[fit].T @ L[fit])
-        line = f"{path}: {int(test.sum())} test samples, probe R^2 " + " ".join(f"{v:+.2f}" for v in r2(X[test] @ w, L[test]))
+        w = ridge_fit(F[fit], L[fit], args.ridge)
+        line = f"{path}: {int(test.sum())} test samples, probe R^2 " + " ".join(
+            f"{v:+.2f}" for v in r_squared(ridge_predict(w, F[test]), L[test]))
         if P is not None:
-            line += ", own head R^2 " + " ".join(f"{v:+.2f}" for v in r2(P[test], L[test]))
+            line += ", own head R^2 " + " ".join(f"{v:+.2f}" for v in r_squared(P[test], L[test]))
         print(line, flush=True)
     return 0
 

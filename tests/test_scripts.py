@@ -41,10 +41,15 @@ def test_the_straight_line_oracle_reaches_the_targets_in_plain_view():
 def test_the_feature_probe_reads_features_labels_and_the_aux_head(tmp_path):
     from acemsl.train import resolve_config, train
 
+    from acemsl.evaluate import r_squared, ridge_fit, ridge_predict
+
     probe = _load("probe_features")
     lab = np.array([[0.0, 1.0], [1.0, 3.0], [2.0, 5.0]])
-    np.testing.assert_allclose(probe.r2(lab, lab), [1.0, 1.0])
-    np.testing.assert_allclose(probe.r2(np.broadcast_to(lab.mean(0), lab.shape), lab), [0.0, 0.0])
+    np.testing.assert_allclose(r_squared(lab, lab), [1.0, 1.0])
+    np.testing.assert_allclose(r_squared(np.broadcast_to(lab.mean(0), lab.shape), lab), [0.0, 0.0])
+    # a nearly unregularised ridge recovers an exact linear map with its intercept
+    X = np.array([[0.0], [1.0], [2.0]])
+    np.testing.assert_allclose(ridge_predict(ridge_fit(X, lab, 1e-9), X), lab, atol=1e-6)
     cfg = resolve_config("ppo-aec", "smoke", seed=1, overrides=["ppo.max_steps=128", "ppo.buffer_size=128",
                                                                  "env.t_max=30", "ppo.aux_target=0.5"])
     run = train(cfg, tmp_path / "r", quiet=True)
