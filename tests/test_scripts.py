@@ -6,6 +6,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import acemsl
 
@@ -67,8 +68,9 @@ def test_the_encoder_probe_labels_what_the_camera_sees(tmp_path):
     truth = np.array([True, True, False, False, False])
     # 1 of 2 in view found, 2 of 3 not in view found: (1/2 + 2/3) / 2
     assert abs(probe.balanced_accuracy(np.array([True, False, False, True, False]), truth) - 7 / 12) < 1e-12
-    images, pixels, centroid, labels, scene = probe.render_dataset(frames=96, size=36, epsilon=0.0, seed=2, envs=16)
+    images, pixels, centroid, labels, scene, hidden = probe.render_dataset(frames=96, size=36, epsilon=0.0, seed=2, envs=16)
     seen = pixels >= 4
+    assert not hidden.any()  # epsilon 0: every target in plain view
     assert images.shape == (96, 3, 36, 36) and images.dtype == np.uint8 and labels.shape == (96, 4)
     assert scene.tolist() == [0] * 64 + [1] * 32  # a new target every 4 batches of poses
     np.testing.assert_allclose(np.linalg.norm(labels[:, :3], axis=1), 1.0, atol=1e-5)
@@ -79,4 +81,19 @@ def test_the_encoder_probe_labels_what_the_camera_sees(tmp_path):
     assert np.all(np.abs(centroid[seen]) <= 1.0) and np.all(centroid[pixels == 0] == 0.0)
     big = (pixels >= 20) & (np.abs(labels[:, 1]) > 0.05)  # clearly in view, clearly off the centre
     assert big.sum() >= 5 and np.all(np.sign(centroid[big, 0]) == -np.sign(labels[big, 1]))
-    assert probe.main(["--frames", "160", "--size", "36", "--epochs", "1"]) == 0
+    enc = tmp_path / "enc.pt"
+    assert probe.main(["--frames", "160", "--size", "36", "--epochs", "1", "--save", str(enc)]) == 0
+    assert probe.main(["--frames", "160", "--size", "36", "--epochs", "0", "--near", "1", "--encoder", str(enc)]) == 0
+    with pytest.raises(SystemExit):
+        probe.main(["--frames", "160", "--near", "1.5"])
+
+
+def test_the_encoder_probe_can_put_the_camera_near_hidden_targets():
+    probe = _load("probe_encoder")
+    _, _, _, labels, _, hidden = probe.render_dataset(frames=64, size=36, epsilon=1.0, seed=4, envs=16, near=1.0, face=1.0)
+    assert hidden.all()  # epsilon 1: every target on a spot of C
+    dist = labels[:, 3] * 5.0  # metres
+    # 0.5-2 m horizontally, at most 0.8 m above or 0.2 m below (or the room's free fallback where none fits)
+    assert np.mean((dist >= 0.5) & (dist <= np.hypot(2.0, 0.8) + 1e-6)) > 0.9
+    # facing the target: it is ahead of the camera (forward component) in nearly every frame
+    assert np.mean(labels[:, 0] > 0.35) > 0.9
