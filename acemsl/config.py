@@ -299,6 +299,13 @@ class NetworkConfig(_Strict):
     # an extension: the CNNs are not trained (PPO updates only the rest), keeping the weights they
     # start with: encoder_init's, init_from's or an earlier stage's
     freeze_encoder: bool = False
+    # an extension, not in the paper: an asymmetric critic (Pinto et al. 2018, "Asymmetric Actor
+    # Critic for Image-Based Robot Learning"). The critic also reads where the target is in each
+    # drone's camera frame (CTSVecEnv.target_label: unit direction and distance / 5 m), which the
+    # simulator knows during training; the policy, and so the exported model, never sees it. A
+    # critic that knows where a hidden target lies can value the approach to it before the reach
+    # reward comes, so the advantages say which moves were toward it.
+    critic_target: bool = False
 
     @field_validator("memory_size")
     @classmethod

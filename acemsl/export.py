@@ -354,7 +354,12 @@ def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -
         for name, t in tensors.items():  # the critic starts from the policy's trunk (and CNN, if separate)
             for dst, src in (("v.mlp.", "pi.mlp."), ("v.lstm.", "pi.lstm."), ("v_encoder.", "pi_encoder.")):
                 if name.startswith(dst) and src + name[len(dst):] in new:
-                    t.copy_(tensors[src + name[len(dst):]])
+                    s = tensors[src + name[len(dst):]]
+                    if s.shape != t.shape:  # an asymmetric critic's first layer: privileged columns start at 0
+                        t.zero_()
+                        t[:, :s.shape[1]].copy_(s)
+                    else:
+                        t.copy_(s)
                     copied.add(name)
     if check:
         _check_import(policy, net, deterministic=not exps)

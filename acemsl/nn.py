@@ -12,6 +12,9 @@
   ``clamp(sample, -3, 3) / 3`` (ML-Agents); log-probabilities use the unclipped sample.
 * Critic: by default a separate network of the same shape (own encoder, MLP and LSTM: ML-Agents'
   separate critic); ``shared_encoder=True`` lets the critic reuse the policy's CNN (for speed).
+  With ``critic_extra > 0`` (an extension: an asymmetric critic) the critic's dense layers also
+  read that many privileged inputs (``privileged=`` ``[T, B, critic_extra]``, e.g. where the
+  target is) after the vector; the policy never sees them.
 
 Shapes: images ``[T, B, 3, H, W]`` uint8 (scaled to [0, 1] inside), vectors ``[T, B, V]``,
 recurrent state a tuple of tensors ``[B, hidden]`` (policy h, c; critic h, c).
@@ -42,6 +45,7 @@ class NetConfig:
     shared_encoder: bool = False
     normalize: bool = True
     aux_dim: int = 0  # outputs of the auxiliary head on the policy trunk (0: none; PPOConfig.aux_target)
+    critic_extra: int = 0  # privileged inputs of the critic only (0: none; NetworkConfig.critic_target)
 
     @property
     def lstm_hidden(self) -> int:
@@ -97,11 +101,11 @@ class Normalizer(nn.Module):
 class Trunk(nn.Module):
     """Encoder (optional) + dense layers + LSTM: features ``[T, B, lstm_hidden]``."""
 
-    def __init__(self, cfg: NetConfig, encoder: NatureCNN | None):
+    def __init__(self, cfg: NetConfig, encoder: NatureCNN | None, extra: int = 0):
         super().__init__()
         self.cfg = cfg
         self.encoder = encoder
-        layers, width = [], cfg.hidden_units + cfg.vector_size
+        layers, width = [], cfg.hidden_units + cfg.vector_size + extra
         for _ in range(cfg.num_layers):
             layers += [nn.Linear(width, cfg.hidden_units), nn.SiLU()]
             width = cfg.hidden_units
@@ -133,7 +137,7 @@ class ActorCritic(nn.Module):
         self.pi_encoder = NatureCNN(cfg.image_size, cfg.hidden_units)
         self.v_encoder = None if cfg.shared_encoder else NatureCNN(cfg.image_size, cfg.hidden_units)
         self.pi = Trunk(cfg, self.pi_encoder)
-        self.v = Trunk(cfg, self.v_encoder)
+        self.v = Trunk(cfg, self.v_encoder, cfg.critic_extra)
         self.mu = nn.Linear(self.pi.out, cfg.action_dim)
         nn.init.orthogonal_(self.mu.weight, gain=0.2)
         nn.init.zeros_(self.mu.bias)
@@ -163,18 +167,19 @@ class ActorCritic(nn.Module):
         e_v = e_pi if self.v_encoder is None else self.v_encoder(flat).reshape(T, B, -1)
         return e_pi, e_v
 
-    def forward(self, image, vector, state, with_value: bool = True):
-        """-> (mu [T,B,A], log_std [A], value [T,B] or None, new state)."""
-        return self.forward_features(image, vector, state, with_value)[:4]
+    def forward(self, image, vector, state, with_value: bool = True, privileged=None):
+        """-> (mu [T,B,A], log_std [A], value [T,B] or None, new state). ``privileged`` feeds the
+        critic only (``NetConfig.critic_extra``)."""
+        return self.forward_features(image, vector, state, with_value, privileged)[:4]
 
-    def forward_aux(self, image, vector, state):
+    def forward_aux(self, image, vector, state, privileged=None):
         """:meth:`forward` with the value, plus the auxiliary head's prediction ``[T, B, aux_dim]``."""
         if self.aux_head is None:
             raise ValueError("forward_aux: this network has no auxiliary head (NetConfig.aux_dim = 0)")
-        mu, log_std, v, st, f_pi = self.forward_features(image, vector, state, True)
+        mu, log_std, v, st, f_pi = self.forward_features(image, vector, state, True, privileged)
         return mu, log_std, v, st, self.aux_head(f_pi)
 
-    def forward_features(self, image, vector, state, with_value: bool = True):
+    def forward_features(self, image, vector, state, with_value: bool = True, privileged=None):
         """:meth:`forward` plus the policy trunk's output ``[T, B, F]``, the features the action head
         (and the auxiliary head) read."""
         vec = self._vec(vector)
@@ -183,20 +188,33 @@ class ActorCritic(nn.Module):
         mu = self.mu(f_pi)
         if not with_value:
             return mu, self.log_std, None, (ph, pc, state[2], state[3]), f_pi
-        f_v, (vh, vc) = self.v(e_v, vec, state[2:])
+        f_v, (vh, vc) = self.v(e_v, self._critic_vec(vec, privileged), state[2:])
         return mu, self.log_std, self.value_head(f_v).squeeze(-1), (ph, pc, vh, vc), f_pi
+
+    def _critic_vec(self, vec, privileged):
+        """The critic's vector input: the (normalised) observation vector, then the privileged inputs."""
+        k = self.cfg.critic_extra
+        if not k:
+            if privileged is not None:
+                raise ValueError("privileged inputs given to a critic without them (NetConfig.critic_extra = 0)")
+            return vec
+        if privileged is None or privileged.shape[-1] != k:
+            got = None if privileged is None else tuple(privileged.shape)
+            raise ValueError(f"the critic needs privileged inputs [..., {k}] (NetConfig.critic_extra), got {got}")
+        privileged = privileged.to(torch.float32)
+        return privileged if vec is None else torch.cat([vec, privileged], -1)
 
     def _encode_pi(self, image):
         T, B = image.shape[:2]
         return self.pi_encoder(image.reshape(T * B, *image.shape[2:])).reshape(T, B, -1)
 
-    def value(self, image, vector, state):
+    def value(self, image, vector, state, privileged=None):
         """Critic only: -> (value [T,B], new critic state (h, c))."""
         vec = self._vec(vector)
         T, B = image.shape[:2]
         enc = self.pi_encoder if self.v_encoder is None else self.v_encoder
         e = enc(image.reshape(T * B, *image.shape[2:])).reshape(T, B, -1)
-        f, st = self.v(e, vec, state[2:])
+        f, st = self.v(e, self._critic_vec(vec, privileged), state[2:])
         return self.value_head(f).squeeze(-1), st
 
 

@@ -328,6 +328,7 @@ def build_net(cfg: TrainConfig, stage: StageConfig, env_cfg: EnvConfig):
         image_size=env_cfg.sim.image_size, vector_size=env_cfg.vector_size, hidden_units=n.hidden_units,
         num_layers=n.num_layers, memory_size=n.memory_size, use_lstm=n.use_lstm, shared_encoder=n.shared_encoder,
         normalize=n.normalize, aux_dim=TARGET_LABEL_SIZE if cfg.ppo.aux_target > 0.0 else 0,
+        critic_extra=TARGET_LABEL_SIZE if n.critic_target else 0,
     ))
 
 
@@ -340,13 +341,31 @@ def stage_env_config(cfg: TrainConfig, stage: StageConfig) -> EnvConfig:
     return validate(EnvConfig, data)
 
 
-def _with_aux_head(net, weights: dict) -> dict:
-    """``weights`` fitted to ``net``'s auxiliary head (``PPOConfig.aux_target``): a network trained
-    without the head starts one with the head freshly initialised, and the head of one trained with
-    it is dropped when this run has none. Any other mismatch is left to ``load_state_dict``."""
+#: the critic's first dense layer, whose input widens with privileged inputs (NetworkConfig.critic_target)
+CRITIC_INPUT = "v.mlp.0.weight"
+
+
+def fit_extensions(net, weights: dict) -> dict:
+    """``weights`` fitted to ``net``'s training-only extensions, so that a run with or without them
+    can start from a network trained the other way:
+
+    * the auxiliary head (``PPOConfig.aux_target``): a network trained without the head starts one
+      freshly initialised, and the head of one trained with it is dropped when this run has none;
+    * the asymmetric critic (``NetworkConfig.critic_target``): the critic's first layer keeps the
+      weights of the inputs both networks have; the columns of privileged inputs this run adds
+      start at zero (so the critic starts as the one it came from), and those it lacks are dropped.
+
+    Any other mismatch is left to ``load_state_dict``."""
     own = net.state_dict()
     out = {k: v for k, v in weights.items() if not k.startswith("aux_head.") or k in own}
     out.update({k: v for k, v in own.items() if k.startswith("aux_head.") and k not in out})
+    w, mine = out.get(CRITIC_INPUT), own.get(CRITIC_INPUT)
+    if w is not None and mine is not None and w.shape != mine.shape and w.shape[0] == mine.shape[0]:
+        base = net.cfg.hidden_units + net.cfg.vector_size  # the columns of the CNN features and the vector
+        if min(w.shape[1], mine.shape[1]) >= base:
+            fitted = torch.zeros_like(mine)
+            fitted[:, :base] = torch.as_tensor(w)[:, :base]
+            out[CRITIC_INPUT] = fitted
     return out
 
 
@@ -361,7 +380,7 @@ class Trainer:
         from acemsl.env.cts import CTSVecEnv
 
         self.cfg, self.stage, self.quiet = cfg, stage, quiet
-        for field in ("encoder_init", "freeze_encoder"):
+        for field in ("encoder_init", "freeze_encoder", "critic_target"):
             if stage.algo == "sac" and getattr(cfg.net, field):
                 raise ConfigError(f"net.{field}: stage {stage.name!r} trains SAC; it is for PPO stages only")
         self.dir = Path(run_dir) / stage.name
@@ -507,7 +526,7 @@ class Trainer:
             if not resume and (self.dir / "metrics.csv").exists():
                 (self.dir / "metrics.csv").unlink()
             if init_weights is not None:
-                self.net.load_state_dict(_with_aux_head(self.net, init_weights))
+                self.net.load_state_dict(fit_extensions(self.net, init_weights))
             elif self.cfg.net.encoder_init:
                 enc = load_encoder(self.cfg.net.encoder_init, self.env_cfg.sim.image_size, self.cfg.net.hidden_units)
                 for cnn in self.net.encoders():

@@ -397,3 +397,69 @@ def test_a_pretrained_encoder_starts_both_cnns_and_bad_files_are_refused(tmp_pat
               quiet=True)
     with pytest.raises(ConfigError, match=rf"of {width} outputs; this run's is {width + 1} \(net.hidden_units\)"):
         load_encoder(tmp_path / "enc.pt", size, width + 1)
+
+
+def test_an_asymmetric_critic_reads_the_target_and_the_policy_does_not(tmp_path):
+    """net.critic_target (an extension): the critic's value moves with the privileged label and
+    the policy's action does not; PPO feeds the labels and trains their weights; a run with it
+    starts from a checkpoint and from an ONNX file without it (the critic keeps its old weights,
+    the new columns start at 0), resumes, and exports the policy graph of a run without it."""
+    import acemsl
+    from acemsl.algo.ppo import PPO
+    from acemsl.config import PPOConfig
+    from acemsl.export import OnnxPolicy, export_onnx, load_policy_net
+    from acemsl.nn import ActorCritic, NetConfig
+    from acemsl.train import CRITIC_INPUT, build_net, fit_extensions, stage_env_config
+
+    torch.manual_seed(0)
+    cfg = NetConfig(image_size=36, vector_size=17, hidden_units=64, memory_size=64, critic_extra=4)
+    net = ActorCritic(cfg)
+    with torch.no_grad():
+        net.v.mlp[0].weight[:, -4:].normal_()
+    img = torch.randint(0, 255, (1, 3, 3, 36, 36), dtype=torch.uint8)
+    vec = torch.randn(1, 3, 17)
+    state = net.initial_state(3)
+    lab_a, lab_b = torch.zeros(1, 3, 4), torch.ones(1, 3, 4)
+    mu_a, _, v_a, _ = net(img, vec, state, privileged=lab_a)
+    mu_b, _, v_b, _ = net(img, vec, state, privileged=lab_b)
+    assert torch.equal(mu_a, mu_b) and not torch.allclose(v_a, v_b)
+    assert torch.allclose(net.value(img, vec, state, privileged=lab_b)[0], v_b)
+    with pytest.raises(ValueError, match="critic_extra"):
+        net(img, vec, state)
+    with pytest.raises(ValueError, match="critic_extra"):
+        ActorCritic(NetConfig(image_size=36, hidden_units=64, memory_size=64)).value(img, vec, state, privileged=lab_a)
+
+    env = acemsl.make_env({"sim": {"n_envs": 4, "image_size": 36}, "t_max": 12, "epsilon": 0.5}, seed=0)
+    ppo = PPO(ActorCritic(cfg), PPOConfig(batch_size=64, buffer_size=128, learning_rate=1e-3, time_horizon=32,
+                                          sequence_length=16), seed=0)
+    obs, _ = env.reset(seed=0)
+    ppo.start(env, obs)
+    block = ppo.collect(env)  # t_max 12 < 32 steps: truncated episodes take the final labels
+    assert block.truncated.any() and block.aux.shape == (32, 4, 4)
+    before = ppo.net.v.mlp[0].weight[:, -4:].clone()
+    ppo.update([block])
+    assert not torch.equal(before, ppo.net.v.mlp[0].weight[:, -4:])
+
+    plain = train(resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE), tmp_path / "plain", quiet=True)
+    init = _weights(plain, "stage1")
+    run_cfg = resolve_config("acemsl", "smoke", seed=2, overrides=SMOKE + ["net.critic_target=true"], stages=["stage2"],
+                             init_from=str(plain / "stage1" / "final.pt"))
+    base = run_cfg.net.hidden_units + 17
+    fitted = fit_extensions(build_net(run_cfg, run_cfg.stages[0], stage_env_config(run_cfg, run_cfg.stages[0])), init)
+    assert torch.equal(fitted[CRITIC_INPUT][:, :base], init[CRITIC_INPUT]) and not fitted[CRITIC_INPUT][:, base:].any()
+    paused = train(run_cfg, tmp_path / "asym", quiet=True, until=1)  # one update from the plain checkpoint
+    assert not (paused / "stage2" / "final.pt").exists()
+    resumed = train(run_cfg, tmp_path / "asym", quiet=True, resume=True)
+    assert _weights(resumed, "stage2")[CRITIC_INPUT].shape == (init[CRITIC_INPUT].shape[0], base + 4)
+    assert (resumed / "stage2" / "final.pt").is_file()
+    a = OnnxPolicy(export_onnx(load_policy_net(resumed), tmp_path / "asym.onnx", deterministic=True))
+    b = OnnxPolicy(export_onnx(load_policy_net(plain), tmp_path / "plain.onnx", deterministic=True))
+    assert [i.name for i in a.session.get_inputs()] == [i.name for i in b.session.get_inputs()]
+    assert [i.name for i in a.session.get_outputs()] == [i.name for i in b.session.get_outputs()]
+    # from an ONNX file: the critic copies the policy's first layer and the label columns are 0
+    onnx_cfg = resolve_config("acemsl", "smoke", seed=2, overrides=SMOKE + ["net.critic_target=true"],
+                              stages=["stage2"], init_from=str(tmp_path / "plain.onnx"))
+    from acemsl.train import onnx_init_weights
+
+    ow = onnx_init_weights(onnx_cfg, onnx_cfg.stages[0], tmp_path / "plain.onnx")
+    assert torch.equal(ow[CRITIC_INPUT][:, :base], ow["pi.mlp.0.weight"]) and not ow[CRITIC_INPUT][:, base:].any()

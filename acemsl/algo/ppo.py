@@ -20,6 +20,9 @@
 * Extension (``aux_target > 0``, not in the paper): the block also keeps the environment's
   privileged target labels (:meth:`~acemsl.env.cts.CTSVecEnv.target_label`) and the loss gains
   ``aux_target`` times the masked mean squared error of the network's auxiliary head.
+* Extension (``NetConfig.critic_extra > 0``, not in the paper): an asymmetric critic. The same
+  labels go into the critic (and only the critic) at every step, including the value of a
+  truncated episode's final state (``info["final_label"]``) and the bootstrap value.
 """
 
 from __future__ import annotations
@@ -54,7 +57,7 @@ class Block:
     advantage: np.ndarray | None = None
     returns: np.ndarray | None = None
     episodes: list = field(default_factory=list)
-    aux: torch.Tensor | None = None  # [T, B, 4] privileged target labels (PPOConfig.aux_target)
+    aux: torch.Tensor | None = None  # [T, B, 4] privileged target labels (PPOConfig.aux_target, NetConfig.critic_extra)
 
     @property
     def steps(self) -> int:
@@ -157,7 +160,9 @@ class PPO:
         net = self.net
         net.eval()
         imgs, vecs, acts, logps, vals, mems, auxs = [], [], [], [], [], [], []
-        with_aux = self.cfg.aux_target > 0.0
+        critic_labels = net.cfg.critic_extra > 0  # an asymmetric critic reads the labels too
+        with_aux = self.cfg.aux_target > 0.0 or critic_labels
+        label = None
         rew = np.zeros((T, B))
         valid = np.zeros((T, B), bool)
         term = np.zeros((T, B), bool)
@@ -167,7 +172,9 @@ class PPO:
         obs, mem = self.obs, self.mem
         for t in range(T):
             img, vec = self._tensors(obs, B)
-            mu, log_std, v, new_mem = net(img, vec, mem)
+            if with_aux:  # the labels of the state this observation shows
+                label = torch.from_numpy(env.target_label().reshape(B, -1)).to(self.device)
+            mu, log_std, v, new_mem = net(img, vec, mem, privileged=label[None] if critic_labels else None)
             noise = torch.randn(mu.shape, generator=self.gen).to(self.device)
             sample = mu + log_std.exp() * noise
             imgs.append(img[0])
@@ -176,8 +183,8 @@ class PPO:
             logps.append(gaussian_log_prob(sample, mu, log_std)[0])
             vals.append(v[0])
             mems.append(torch.stack(mem, 1))
-            if with_aux:  # the labels of the state this observation shows
-                auxs.append(torch.from_numpy(env.target_label().reshape(B, -1)).to(self.device))
+            if with_aux:
+                auxs.append(label)
             a_env = squash_action(sample[0]).cpu().numpy().reshape(E, N, -1)
             obs, r, te, tr, info = env.step(a_env)
             rew[t] = r.reshape(B)
@@ -188,7 +195,11 @@ class PPO:
                 idx = np.flatnonzero(trunc[t])
                 f_img, f_vec = self._tensors(info["final_obs"], B)
                 sel = torch.from_numpy(idx).to(self.device)
-                fv, _ = net.value(f_img[:, sel], None if f_vec is None else f_vec[:, sel], tuple(m[sel] for m in new_mem))
+                f_lab = None
+                if critic_labels:  # the labels of the final states, before the reset
+                    f_lab = torch.from_numpy(info["final_label"].reshape(B, -1)).to(self.device)[None, sel]
+                fv, _ = net.value(f_img[:, sel], None if f_vec is None else f_vec[:, sel], tuple(m[sel] for m in new_mem),
+                                  privileged=f_lab)
                 tval[t, idx] = fv[0].cpu().numpy()
             episodes += info["episodes"]
             reset = (te | tr).reshape(B) | np.repeat(info["episode_done"], N)
@@ -197,7 +208,8 @@ class PPO:
                 new_mem = tuple(m * keep for m in new_mem)
             mem = new_mem
         img, vec = self._tensors(obs, B)
-        last, _ = net.value(img, vec, mem)
+        last_label = torch.from_numpy(env.target_label().reshape(1, B, -1)).to(self.device) if critic_labels else None
+        last, _ = net.value(img, vec, mem, privileged=last_label)
         self.obs, self.mem = obs, mem
         block = Block(
             image=torch.stack(imgs),
@@ -248,9 +260,12 @@ class PPO:
         v_old = cat([b.value for b in blocks])
         memory = cat([b.memory for b in blocks])
         with_aux = cfg.aux_target > 0.0
-        if with_aux:
-            if any(b.aux is None for b in blocks) or net.aux_head is None:
-                raise ValueError("ppo.aux_target > 0 needs blocks with target labels and a network with an auxiliary head")
+        critic_labels = net.cfg.critic_extra > 0
+        if with_aux and net.aux_head is None:
+            raise ValueError("ppo.aux_target > 0 needs a network with an auxiliary head")
+        if with_aux or critic_labels:
+            if any(b.aux is None for b in blocks):
+                raise ValueError("ppo.aux_target > 0 and an asymmetric critic (net.critic_target) need blocks with target labels")
             aux = cat([b.aux for b in blocks])
         adv = np.concatenate([b.advantage.reshape(-1) for b in blocks])
         ret = np.concatenate([b.returns.reshape(-1) for b in blocks])
@@ -290,10 +305,12 @@ class PPO:
                 vec = vector[flat].reshape(*shape, -1) if vector is not None else None
                 mem0 = memory[idx[0]]  # [S_mb, 4, h]
                 state = tuple(mem0[:, i] for i in range(4))
+                label = aux[flat].reshape(*shape, -1) if (with_aux or critic_labels) else None
+                priv = label if critic_labels else None
                 if with_aux:
-                    mu, log_std, v, _, pred = net.forward_aux(img, vec, state)
+                    mu, log_std, v, _, pred = net.forward_aux(img, vec, state, privileged=priv)
                 else:
-                    mu, log_std, v, _ = net(img, vec, state)
+                    mu, log_std, v, _ = net(img, vec, state, privileged=priv)
                 a = action[flat].reshape(*shape, -1)
                 logp = gaussian_log_prob(a, mu, log_std)
                 ratio = torch.exp(logp - logp_old[flat].reshape(shape))
@@ -308,7 +325,6 @@ class PPO:
                 entropy = (0.5 + 0.5 * np.log(2 * np.pi) + log_std).sum()
                 loss = policy_loss + 0.5 * value_loss - beta * entropy
                 if with_aux:
-                    label = aux[flat].reshape(*shape, -1)
                     aux_loss = (((pred - label) ** 2).sum(-1) * m).sum() / denom
                     loss = loss + cfg.aux_target * aux_loss
                     stats["aux_loss"] += aux_loss.item()

@@ -39,7 +39,8 @@ Autoreset (``EnvConfig.autoreset``, default on) follows Gymnasium's *same-step* 
 (``AutoresetMode.SAME_STEP``): when an environment's episode ends, ``step`` returns the first
 observation of its next episode; the last observation is in ``info["final_obs"]`` (a dict of
 arrays over all environments, valid where ``info["_final_obs"]`` is True) and a summary of the
-finished episode in ``info["episodes"]``. Callbacks in ``episode_end_callbacks`` run with
+finished episode in ``info["episodes"]``; ``info["final_label"]`` holds :meth:`CTSVecEnv.target_label` of
+those last states (privileged, for training only). Callbacks in ``episode_end_callbacks`` run with
 (env_ids, successes) before the new episodes start, so a curriculum can set ``epsilon`` for
 them (paper: the TDL is updated at the beginning of each episode).
 """
@@ -327,6 +328,7 @@ class CTSVecEnv:
             info["episodes"] = [self._summary(int(e), reached[e], "success" if success[e] else ("all_crashed" if all_crashed[e] else "timeout")) for e in ids]
             info["final_obs"] = {k: v.copy() for k, v in obs.items()}
             info["_final_obs"] = done.copy()
+            info["final_label"] = self.target_label()  # privileged, for an asymmetric critic's final values
             self.done[ids] = True
             for cb in self.episode_end_callbacks:
                 cb(ids, success[ids])
