@@ -116,6 +116,13 @@ class SimConfig(_Strict):
     start_near: float = Field(0.0, **_range(0.0, 1.0))
     start_near_distance: tuple[float, float] = (0.8, 2.0)
     start_near_height: tuple[float, float] = (-0.2, 0.8)
+    # Extension, not in the paper (0 = off): the share of the episodes (any target) whose drones
+    # start low, each at a height drawn uniformly from ``start_low_height`` m instead of the start
+    # area's 1 m, at the same place and heading. Most hiding spots can be seen only from low down
+    # (scripts/hidden_visibility.py), where the trained drones do not go: a curriculum over the
+    # height the search starts from. The evaluation always starts at the start area's height.
+    start_low: float = Field(0.0, **_range(0.0, 1.0))
+    start_low_height: tuple[float, float] = (0.3, 0.6)
     n_envs: int = Field(1, **_range(1, 512))
     n_drones: int = Field(1, **_range(1, 8))
     image_size: int = Field(224, **_range(16, 512))
@@ -148,6 +155,7 @@ class SimConfig(_Strict):
     _INTERVALS: ClassVar[dict[str, tuple[float, float]]] = {
         "light_intensity": (0.0, 2.0), "target_scale": (0.05, 0.5), "target_yaw_deg": (-360.0, 720.0),
         "near_spot_gap": (0.0, 2.0), "start_near_distance": (0.3, 5.0), "start_near_height": (-2.0, 2.0),
+        "start_low_height": (0.2, 2.5),
     }
 
     @field_validator(*_INTERVALS)

@@ -76,3 +76,13 @@ def test_start_near_is_published_by_the_workers():
         np.testing.assert_allclose(w.start_pos[2], w.drone_pos[2])
     finally:
         w.close()
+
+
+def test_start_low_is_published_by_the_workers():
+    w = ShardedWorld(SimConfig(n_envs=3, n_drones=2, image_size=16, render_workers=2, start_low=1.0), seed=2)
+    try:
+        w.reset()
+        assert w.start_low.tolist() == [True, True, True]
+        assert (w.drone_pos[..., 2] <= 0.6 + 1e-9).all()
+    finally:
+        w.close()

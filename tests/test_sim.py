@@ -244,6 +244,36 @@ def test_start_near_draws_after_the_papers_numbers():
     np.testing.assert_array_equal(a.start_pos[~on.start_near], on.start_pos[~on.start_near])
 
 
+def test_start_low_lowers_the_start_only_and_draws_after_the_papers_numbers():
+    base = dict(n_envs=8, n_drones=2, image_size=16)
+    a = World(SimConfig(**base), seed=4)
+    off = World(SimConfig(**base, start_low=0.0, start_low_height=(0.25, 0.3)), seed=4)
+    on = World(SimConfig(**base, start_low=1.0, start_low_height=(0.3, 0.5)), seed=4)
+    half = World(SimConfig(**base, start_low=0.5), seed=4)
+    hidden = [True, False] * 4
+    for w in (a, off, on, half):
+        w.reset(hidden=hidden)
+    np.testing.assert_array_equal(a.start_pos, off.start_pos)
+    np.testing.assert_array_equal(a.target_pos, on.target_pos)  # the same targets and places, lower
+    np.testing.assert_array_equal(a.start_pos[..., :2], on.start_pos[..., :2])
+    np.testing.assert_array_equal(a.start_yaw, on.start_yaw)
+    assert on.start_low.all() and not a.start_low.any()
+    assert ((on.start_pos[..., 2] >= 0.3) & (on.start_pos[..., 2] <= 0.5)).all()
+    np.testing.assert_allclose(on.drone_pos, on.start_pos)  # the drones are where the start says
+    assert (a.start_pos[..., 2] > 0.75).all()
+    assert 0 < half.start_low.sum() < 8
+    np.testing.assert_array_equal(half.start_pos[~half.start_low], a.start_pos[~half.start_low])
+    rep = on.step(np.zeros((8, 2, 4)))  # hovering at the low start touches nothing
+    assert not rep.collided.any()
+    twin = World(SimConfig(**base, start_low=0.5), seed=0)
+    twin.set_state(half.get_state())
+    np.testing.assert_array_equal(twin.start_low, half.start_low)
+    with pytest.raises(Exception, match="start_low_height"):
+        SimConfig(start_low_height=(0.1, 0.5))
+    with pytest.raises(Exception, match="start_low"):
+        SimConfig(start_low=1.2)
+
+
 @pytest.mark.parametrize("sim, words", [({"start_near": 1.5}, "start_near"),
                                         ({"start_near_distance": (2.0, 1.0)}, "start_near_distance must be an interval"),
                                         ({"start_near": 0.5, "start_near_distance": (0.4, 1.0)}, "beyond reach_distance")])

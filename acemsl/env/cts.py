@@ -355,6 +355,7 @@ class CTSVecEnv:
             "hidden": bool(self.hidden[e]),
             "spot": int(np.asarray(self.world.target_spot)[e]),
             "start_near": bool(np.asarray(self.world.start_near)[e]),
+            "start_low": bool(np.asarray(self.world.start_low)[e]),
             "coverage": int(self._visited[e].sum()),
             "returns": self.returns[e].tolist(),
         }

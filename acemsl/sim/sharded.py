@@ -39,7 +39,8 @@ from acemsl.sim.scene import make_layout
 __all__ = ["ShardedWorld", "make_world", "array_specs"]
 
 _STATE = ("active", "drone_pos", "drone_quat", "drone_vel", "drone_yaw", "camera_forward", "start_pos", "start_yaw",
-          "target_pos", "target_yaw", "target_edge", "target_spot", "start_near", "light", "time")
+          "target_pos", "target_yaw", "target_edge", "target_spot", "start_near", "start_low", "light",
+          "time")
 _REPORT = ("collided", "contact_pos", "contact_category", "contact_geom", "substep")
 
 
@@ -51,7 +52,7 @@ def array_specs(E: int, N: int, size: int) -> dict[str, tuple[tuple[int, ...], s
         "active": ((E, N), b), "drone_pos": ((E, N, 3), f), "drone_quat": ((E, N, 4), f), "drone_vel": ((E, N, 3), f),
         "drone_yaw": ((E, N), f), "camera_forward": ((E, N, 3), f), "start_pos": ((E, N, 3), f), "start_yaw": ((E, N), f),
         "target_pos": ((E, 3), f), "target_yaw": ((E,), f), "target_edge": ((E,), f), "target_spot": ((E,), i),
-        "start_near": ((E,), b), "light": ((E,), f), "time": ((E,), f),
+        "start_near": ((E,), b), "start_low": ((E,), b), "light": ((E,), f), "time": ((E,), f),
         "collided": ((E, N), b), "contact_pos": ((E, N, 3), f), "contact_category": ((E, N), i),
         "contact_geom": ((E, N), i), "substep": ((E, N), i),
         "rgb": ((E, N, size, size, 3), "uint8"),

@@ -137,6 +137,7 @@ class World:
         # 0: in B, k >= 1: hidden spot k of C, -k: beside hidden spot k, in the open (SimConfig.near_spot)
         self.target_spot = np.zeros(self.E, dtype=np.int64)
         self.start_near = np.zeros(self.E, dtype=bool)  # the drones started near the hidden target (SimConfig.start_near)
+        self.start_low = np.zeros(self.E, dtype=bool)  # the drones started low (SimConfig.start_low)
         self.time = np.zeros(self.E)  # seconds since the environment's reset
         self._spot_pieces = None  # (spot, piece) pairs of C, for SimConfig.near_spot
         self._renderer = None
@@ -239,6 +240,14 @@ class World:
                     full_pos[e], full_yaw[e] = start
                     self.start_pos[e], self.start_yaw[e] = start
                     self.start_near[e] = True
+        self.start_low[ids] = False
+        if self.cfg.start_low > 0:  # drawn last: the streams above are the same with start_low = 0
+            low = ids[(self.rng.random(k) < self.cfg.start_low) & ~self.start_near[ids]]
+            if low.size:
+                z = self.rng.uniform(*self.cfg.start_low_height, size=(low.size, self.N))
+                full_pos[low, :, 2] = z
+                self.start_pos[low, :, 2] = z
+                self.start_low[low] = True
         self.dynamics.reset(full_pos, full_yaw, mask)  # once, where the drones finally start
         self._sync(ids)
 
@@ -481,6 +490,7 @@ class World:
             "target_edge": self.target_edge.copy(),
             "target_spot": self.target_spot.copy(),
             "start_near": self.start_near.copy(),
+            "start_low": self.start_low.copy(),
             "time": self.time.copy(),
             "rng": self.rng.bit_generator.state,
         }
@@ -491,6 +501,7 @@ class World:
         self.start_pos[...] = state["start_pos"]
         self.start_yaw[...] = state["start_yaw"]
         self.start_near[...] = state.get("start_near", False)  # absent from snapshots before the extension
+        self.start_low[...] = state.get("start_low", False)
         self.light[...] = state["light"]
         self.time[...] = state["time"]
         self.rng.bit_generator.state = state["rng"]
