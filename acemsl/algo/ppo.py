@@ -161,7 +161,7 @@ class PPO:
         net.eval()
         imgs, vecs, acts, logps, vals, mems, auxs = [], [], [], [], [], [], []
         critic_labels = net.cfg.critic_extra > 0  # an asymmetric critic reads the labels too
-        with_aux = self.cfg.aux_target > 0.0 or critic_labels
+        with_labels = self.cfg.aux_target > 0.0 or critic_labels
         label = None
         rew = np.zeros((T, B))
         valid = np.zeros((T, B), bool)
@@ -172,7 +172,7 @@ class PPO:
         obs, mem = self.obs, self.mem
         for t in range(T):
             img, vec = self._tensors(obs, B)
-            if with_aux:  # the labels of the state this observation shows
+            if with_labels:  # the labels of the state this observation shows
                 label = torch.from_numpy(env.target_label().reshape(B, -1)).to(self.device)
             mu, log_std, v, new_mem = net(img, vec, mem, privileged=label[None] if critic_labels else None)
             noise = torch.randn(mu.shape, generator=self.gen).to(self.device)
@@ -183,7 +183,7 @@ class PPO:
             logps.append(gaussian_log_prob(sample, mu, log_std)[0])
             vals.append(v[0])
             mems.append(torch.stack(mem, 1))
-            if with_aux:
+            if with_labels:
                 auxs.append(label)
             a_env = squash_action(sample[0]).cpu().numpy().reshape(E, N, -1)
             obs, r, te, tr, info = env.step(a_env)
@@ -225,7 +225,7 @@ class PPO:
             trunc_value=tval,
             last_value=last[0].cpu().numpy(),
             episodes=episodes,
-            aux=torch.stack(auxs) if with_aux else None,
+            aux=torch.stack(auxs) if with_labels else None,
         )
         block.advantage, block.returns = compute_gae(
             rew, block.value.cpu().numpy(), valid, term, trunc, tval, block.last_value, self.cfg.gamma, self.cfg.lambd
