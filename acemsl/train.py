@@ -522,6 +522,7 @@ class Trainer:
         if ckpt is not None:
             self.restore(load_checkpoint(ckpt, self.device))
             self._csv_truncate()
+            self._log(f"resumed from {ckpt.name} at {self.ppo.steps} steps")
         else:
             if not resume and (self.dir / "metrics.csv").exists():
                 (self.dir / "metrics.csv").unlink()
@@ -613,6 +614,7 @@ class Trainer:
                 "format": CKPT_FORMAT, "method": self.cfg.method, "stage": self.stage.name,
                 "config": self.cfg.model_dump_json(), "net": self.net.state_dict(),
                 "steps": self.ppo.steps, "episodes": self.episodes})
+            self._log(f"finished at {self.ppo.steps} steps: {self.dir / 'final.pt'}")
         if self.tb is not None:
             self.tb.close()
         self.close()

@@ -124,6 +124,9 @@ def test_until_pauses_a_stage_at_a_step_budget_and_resume_finishes_it_exactly(tm
     for k, v in _weights(ref, "stage2").items():
         assert torch.equal(v, _weights(run, "stage2")[k]), k
     assert _rows(ref, "stage1") == _rows(run, "stage1") and _rows(ref, "stage2") == _rows(run, "stage2")
+    log = (run / "stage1" / "events.log").read_text()  # the log tells the pause, the resumes and the end apart
+    assert f"resumed from {last.name} at {steps[-1]} steps" in log
+    assert log.index("paused at") < log.rindex("resumed from") < log.index("finished at")
 
 
 def test_a_stage_can_start_from_another_runs_checkpoint(tmp_path):
