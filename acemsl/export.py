@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from acemsl.nn import ActorCritic
+from acemsl.nn import ActorCritic, copy_leading_columns
 
 __all__ = ["PolicyExport", "export_onnx", "OnnxPolicy", "load_policy_net", "import_onnx_policy"]
 
@@ -356,8 +356,7 @@ def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -
                 if name.startswith(dst) and src + name[len(dst):] in new:
                     s = tensors[src + name[len(dst):]]
                     if s.shape != t.shape:  # an asymmetric critic's first layer: privileged columns start at 0
-                        t.zero_()
-                        t[:, :s.shape[1]].copy_(s)
+                        copy_leading_columns(t, s)
                     else:
                         t.copy_(s)
                     copied.add(name)

@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-__all__ = ["NetConfig", "NatureCNN", "Normalizer", "Trunk", "ActorCritic", "squash_action", "gaussian_log_prob"]
+__all__ = ["NetConfig", "NatureCNN", "Normalizer", "Trunk", "ActorCritic", "squash_action", "gaussian_log_prob",
+           "copy_leading_columns"]
 
 LOG_2PI = math.log(2 * math.pi)
 
@@ -216,6 +217,18 @@ class ActorCritic(nn.Module):
         e = enc(image.reshape(T * B, *image.shape[2:])).reshape(T, B, -1)
         f, st = self.v(e, self._critic_vec(vec, privileged), state[2:])
         return self.value_head(f).squeeze(-1), st
+
+
+@torch.no_grad()
+def copy_leading_columns(dst: torch.Tensor, src) -> torch.Tensor:
+    """``dst[:, :n] = src[:, :n]`` for the ``n`` input columns both weights have, the rest of ``dst``
+    zero: a layer whose input gained (or lost) trailing inputs, e.g. an asymmetric critic's first
+    layer (``NetConfig.critic_extra``) started from a critic without them. Returns ``dst``."""
+    src = torch.as_tensor(src)
+    n = min(dst.shape[1], src.shape[1])
+    dst.zero_()
+    dst[:, :n] = src[:, :n]
+    return dst
 
 
 def gaussian_log_prob(x: torch.Tensor, mu: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:

@@ -356,16 +356,16 @@ def fit_extensions(net, weights: dict) -> dict:
       start at zero (so the critic starts as the one it came from), and those it lacks are dropped.
 
     Any other mismatch is left to ``load_state_dict``."""
+    from acemsl.nn import copy_leading_columns
+
     own = net.state_dict()
     out = {k: v for k, v in weights.items() if not k.startswith("aux_head.") or k in own}
     out.update({k: v for k, v in own.items() if k.startswith("aux_head.") and k not in out})
     w, mine = out.get(CRITIC_INPUT), own.get(CRITIC_INPUT)
     if w is not None and mine is not None and w.shape != mine.shape and w.shape[0] == mine.shape[0]:
         base = net.cfg.hidden_units + net.cfg.vector_size  # the columns of the CNN features and the vector
-        if min(w.shape[1], mine.shape[1]) >= base:
-            fitted = torch.zeros_like(mine)
-            fitted[:, :base] = torch.as_tensor(w)[:, :base]
-            out[CRITIC_INPUT] = fitted
+        if min(w.shape[1], mine.shape[1]) >= base:  # only the privileged columns differ
+            out[CRITIC_INPUT] = copy_leading_columns(torch.zeros_like(mine), w[:, :base])
     return out
 
 
