@@ -52,28 +52,28 @@ def _static_collision_geoms(model: mujoco.MjModel) -> np.ndarray:
     return np.flatnonzero((model.geom_bodyid == 0) & collides)
 
 
-def _near_grid(model: mujoco.MjModel, size, reach: float) -> tuple[np.ndarray, np.ndarray]:
-    """Voxel grid over the room's interior: True where some point of the voxel may be closer than
-    ``reach`` to a static collision geom (boxes exactly, other shapes by their bounding sphere; the
-    voxel's half diagonal is added, so a drone anywhere in an unmarked voxel is farther than
-    ``reach`` from everything static)."""
+def _near_grid(model: mujoco.MjModel, size, reach: float, voxel: float = BROAD_VOXEL) -> tuple[np.ndarray, np.ndarray]:
+    """Voxel grid (cubes of ``voxel`` m) over the room's interior: True where some point of the voxel
+    may be closer than ``reach`` to a static collision geom (boxes exactly, other shapes by their
+    bounding sphere; the voxel's half diagonal is added, so a drone anywhere in an unmarked voxel is
+    farther than ``reach`` from everything static)."""
     d = mujoco.MjData(model)
     mujoco.mj_kinematics(model, d)
     lo = np.array([-size[0] / 2, -size[1] / 2, 0.0])
-    shape = np.ceil(np.asarray(size, float) / BROAD_VOXEL).astype(int)
+    shape = np.ceil(np.asarray(size, float) / voxel).astype(int)
     grid = np.zeros(shape, dtype=bool)
-    thr = reach + BROAD_VOXEL * math.sqrt(3.0) / 2
+    thr = reach + voxel * math.sqrt(3.0) / 2
     for g in _static_collision_geoms(model):
         c, rot = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
         box = model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
         half = model.geom_size[g] if box else np.zeros(3)
         pad = thr + (0.0 if box else model.geom_rbound[g])
         ext = np.abs(rot) @ half + pad  # world AABB half extents, inflated
-        i0 = np.clip(np.floor((c - ext - lo) / BROAD_VOXEL).astype(int), 0, shape)
-        i1 = np.clip(np.ceil((c + ext - lo) / BROAD_VOXEL).astype(int), 0, shape)
+        i0 = np.clip(np.floor((c - ext - lo) / voxel).astype(int), 0, shape)
+        i1 = np.clip(np.ceil((c + ext - lo) / voxel).astype(int), 0, shape)
         if np.any(i1 <= i0):
             continue
-        axes = [lo[k] + (np.arange(i0[k], i1[k]) + 0.5) * BROAD_VOXEL for k in range(3)]
+        axes = [lo[k] + (np.arange(i0[k], i1[k]) + 0.5) * voxel for k in range(3)]
         pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1)  # voxel centres
         local = (pts - c) @ rot  # world -> geom frame
         gap = np.maximum(np.abs(local) - half, 0.0)

@@ -1,0 +1,320 @@
+"""A privileged scripted searcher: the teacher for imitation warm starts (an extension, not in the paper).
+
+The paper's drones learn the search by PPO alone. Ours, on a CPU budget, never learned to look
+low around the furniture (docs/REPRODUCTION.md: the hidden targets are found on the two high
+spots only). :class:`SearchTeacher` flies the search a policy could learn: it knows the room's
+map (the furniture, from the MuJoCo model) and where the hiding places of set C are, but not
+which one holds the target, unless the target is in a drone's view.
+
+Each drone follows a fixed route: first through the sphere B in front of the start (where the
+targets in plain view are), then to a *reach point* beside every hiding spot, a free point within
+``reach_distance`` of where a target on the spot would have its centre, so that a target there
+ends the episode with success on arrival. The spots are split between the drones by side of the
+room (the drone that starts on the left takes the left spots first), and each drone goes on with
+its teammate's spots after its own, in case the teammate has crashed. When the target is in a
+drone's camera view (within the field of view, nearer than ``view_distance``, and no furniture
+on the line of sight: the privileged part, standing in for what the camera shows), that drone
+leaves its route for the target. The drone looks at the spot it is flying to, so a target there
+comes into its view.
+
+Paths go around the furniture on a voxel grid of the free space (``voxel`` m cubes, every point
+farther than the drone's collision radius + ``margin`` from anything static): a distance field to
+every goal, computed once per layout, and each drone steers at a point ``lookahead`` voxels
+ahead on its path. Everything is batched over environments and drones.
+
+Used by ``scripts/teacher_rollout.py`` (how well the teacher searches) and by behaviour cloning
+(:mod:`acemsl.imitate`), whose student sees only its own observation.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from acemsl.sim.camera import TELLO_FOVY_DEG
+from acemsl.sim.scene import boxes_to_arrays
+from acemsl.sim.world import _near_grid
+
+__all__ = ["SearchTeacher", "distance_field", "segments_hit_boxes"]
+
+_OFFSETS = np.array([o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)], dtype=np.int64)
+_COSTS = np.linalg.norm(_OFFSETS, axis=1)
+
+
+def _shift_slices(o: int):
+    """(destination, source) slices that move an array by ``o`` in {-1, 0, 1} along one axis."""
+    if o == 0:
+        return slice(None), slice(None)
+    return (slice(1, None), slice(None, -1)) if o > 0 else (slice(None, -1), slice(1, None))
+
+
+def distance_field(free: np.ndarray, goal: tuple[int, int, int]) -> np.ndarray:
+    """Path length (in voxels, 26-neighbour moves) from every free voxel to ``goal``; inf where
+    no free path leads there. Relaxes all 26 moves over the whole grid until nothing changes."""
+    if not free[goal]:
+        raise ValueError(f"distance_field: the goal voxel {goal} is not free")
+    dist = np.full(free.shape, np.inf)
+    dist[goal] = 0.0
+    while True:
+        prev = dist.copy()
+        for (ox, oy, oz), c in zip(_OFFSETS, _COSTS):
+            (dx, sx), (dy, sy), (dz, sz) = _shift_slices(ox), _shift_slices(oy), _shift_slices(oz)
+            # the neighbour at +o reaches the goal in dist[+o]; this voxel through it in dist[+o] + c
+            np.minimum(dist[sx, sy, sz], dist[dx, dy, dz] + c, out=dist[sx, sy, sz], where=free[sx, sy, sz])
+        if np.array_equal(dist, prev):
+            return dist
+
+
+def segments_hit_boxes(p0: np.ndarray, p1: np.ndarray, centers, halves, yaws) -> np.ndarray:
+    """``[M]`` bool: does the segment p0 -> p1 (``[M, 3]`` each) pass through any of the yaw-rotated
+    boxes (``[K, 3]`` centres and half extents, ``[K]`` yaws)? Slab test in each box's frame."""
+    c, s = np.cos(yaws), np.sin(yaws)
+    def local(p):
+        d = p[:, None, :] - centers[None]  # [M, K, 3]
+        return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], d[..., 2]], -1)
+    a, b = local(p0), local(p1)
+    v = b - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / v
+        t0 = (-halves[None] - a) * inv
+        t1 = (halves[None] - a) * inv
+    lo = np.where(np.isnan(t0), -np.inf, np.minimum(t0, t1))
+    hi = np.where(np.isnan(t1), np.inf, np.maximum(t0, t1))
+    # a coordinate that does not move (v = 0) must lie inside the slab for the whole segment
+    still = v == 0
+    inside = np.abs(a) <= halves[None]
+    lo = np.where(still, np.where(inside, -np.inf, np.inf), lo)
+    hi = np.where(still, np.where(inside, np.inf, -np.inf), hi)
+    enter = np.maximum(lo.max(-1), 0.0)
+    leave = np.minimum(hi.min(-1), 1.0)
+    return (enter <= leave).any(-1)
+
+
+class SearchTeacher:
+    """Scripted privileged search for a :class:`~acemsl.env.CTSVecEnv` (see the module docstring).
+
+    ``act()`` returns normalised actions ``[E, N, 4]`` for the env's current state; call
+    ``reset_envs(ids)`` whenever episodes restart (``observe_step`` does it from a step's flags).
+    """
+
+    def __init__(self, env, speed: float = 0.6, margin: float = 0.02, voxel: float = 0.05, lookahead: int = 6,
+                 view_distance: float = 3.0, arrive: float = 0.15, fov_margin_deg: float = 8.0):
+        self.env = env
+        w = self.world = env.world
+        lay = w.layout
+        self.E, self.N = env.E, env.N
+        self.speed, self.voxel, self.lookahead, self.arrive = speed, voxel, lookahead, arrive
+        self.view_distance = view_distance
+        self.half_fov = math.radians(TELLO_FOVY_DEG / 2 - fov_margin_deg)
+        near, self.lo = _near_grid(w.model, lay.size, w.cfg.collision_radius + margin, voxel)
+        self.shape = np.array(near.shape)
+        self.boxes = boxes_to_arrays(lay.furniture_boxes())
+        self.spot_centres = np.array([[x, y, z + 0.125] for x, y, z in (s.position for s in lay.hidden)]).reshape(-1, 3)
+        self.free = ~near
+        # goals: the pass through B of each drone, then the reach point of every hiding spot
+        ct = np.asarray(lay.sphere_center, dtype=np.float64)
+        starts = w.nominal_start
+        spread = min(0.3, lay.sphere_radius * 0.6)
+        side = np.sign(starts[:, 1] - starts[:, 1].mean())
+        passes = ct[None] + np.stack([np.zeros(self.N), side * spread * (self.N > 1), np.zeros(self.N)], -1)
+        self.spot_numbers = np.array([s.number for s in lay.hidden], dtype=np.int64)
+        reach = env.cfg.reach_distance
+        goals = [self._nearest_free(p) for p in passes]
+        from_start = distance_field(self.free, tuple(self._nearest_free(starts.mean(0))))
+        ijk = np.argwhere(self.free & np.isfinite(from_start))
+        centres = self._centre(ijk)
+        self.skipped: list[int] = []  # hiding spots with no free voxel within reach (too coarse a grid)
+        keep = []
+        for k, p in enumerate(self.spot_centres):
+            # the reach point: of the free voxels well within reach of the target's centre, the one
+            # with the shortest way from the start
+            d = np.linalg.norm(centres - p, axis=1)
+            near_ones = np.flatnonzero(d <= reach - 0.08)
+            if near_ones.size == 0:
+                self.skipped.append(int(self.spot_numbers[k]))
+                continue
+            keep.append(k)
+            goals.append(ijk[near_ones[np.argmin(from_start[tuple(ijk[near_ones].T)])]])
+        self.spot_centres, self.spot_numbers = self.spot_centres[keep], self.spot_numbers[keep]
+        self.goal_points = np.array([self._centre(g) for g in goals])
+        fields = np.stack([distance_field(self.free, tuple(g)) for g in goals])  # [G, X, Y, Z]
+        self.next = self._pointers(fields)  # [G, V] flat index of the next voxel toward goal g
+        G = len(goals)
+        # routes: own pass through B, own side's spots, then the rest, each in the shortest order
+        K = len(self.spot_centres)
+        flat_goals = np.array([np.ravel_multi_index(tuple(g), self.free.shape) for g in goals])
+        cost = fields.reshape(G, -1)[:, flat_goals]  # cost[i, j]: from goal j to goal i
+        routes = []
+        for n in range(self.N):
+            mine = [k for k in range(K) if self.N == 1 or np.sign(self.spot_centres[k, 1] - starts[:, 1].mean()) == side[n]
+                    or (side[n] == 0)]
+            rest = [k for k in range(K) if k not in mine]
+            order = self._order(cost, self.N + np.array(mine, dtype=np.int64), n)
+            last = order[-1] if order else n
+            order += self._order(cost, self.N + np.array(rest, dtype=np.int64), last)
+            routes.append([n] + order + [n])  # and back to its pass through B, clear of the teammate
+        self.routes = np.array(routes, dtype=np.int64)  # [N, 1 + K] goal ids
+        self.step_i = np.zeros((self.E, self.N), dtype=np.int64)
+        self.diverted = np.zeros((self.E, self.N), dtype=bool)
+
+    # -- grid helpers
+    def _centre(self, ijk) -> np.ndarray:
+        return self.lo + (np.asarray(ijk, dtype=np.float64) + 0.5) * self.voxel
+
+    def _index(self, pos: np.ndarray) -> np.ndarray:
+        ijk = np.floor((pos - self.lo) / self.voxel).astype(np.int64)
+        return np.clip(ijk, 0, self.shape - 1)
+
+    def _line_free(self, a: np.ndarray, b: np.ndarray, samples: int = 12) -> np.ndarray:
+        """``[...]`` bool: every sample of the segment a -> b lies in a free voxel."""
+        t = np.linspace(0.0, 1.0, samples)[:, None]
+        pts = a[..., None, :] + (b - a)[..., None, :] * t  # [..., S, 3]
+        return self.free[tuple(np.moveaxis(self._index(pts), -1, 0))].all(-1)
+
+    def _nearest_free(self, p) -> np.ndarray:
+        ijk = np.argwhere(self.free)
+        d = np.linalg.norm(self._centre(ijk) - np.asarray(p, dtype=np.float64), axis=1)
+        return ijk[int(np.argmin(d))]
+
+    def _pointers(self, fields: np.ndarray) -> np.ndarray:
+        """For every goal and voxel, the flat index of the neighbour with the shortest way on (the
+        voxel itself at the goal or where no way leads on)."""
+        G = fields.shape[0]
+        X, Y, Z = self.free.shape
+        best = np.full(fields.shape, np.inf)
+        nxt = np.broadcast_to(np.arange(X * Y * Z).reshape(X, Y, Z), fields.shape).copy()
+        pad = np.pad(fields, ((0, 0), (1, 1), (1, 1), (1, 1)), constant_values=np.inf)
+        ii, jj, kk = np.meshgrid(np.arange(X), np.arange(Y), np.arange(Z), indexing="ij")
+        for (ox, oy, oz), c in zip(_OFFSETS, _COSTS):
+            cand = pad[:, 1 + ox:1 + ox + X, 1 + oy:1 + oy + Y, 1 + oz:1 + oz + Z] + c
+            better = cand < best - 1e-9
+            ni = np.clip(ii + ox, 0, X - 1), np.clip(jj + oy, 0, Y - 1), np.clip(kk + oz, 0, Z - 1)
+            flat = np.ravel_multi_index(ni, (X, Y, Z))
+            best = np.where(better, cand, best)
+            nxt = np.where(better, flat[None], nxt)
+        ident = np.broadcast_to(np.arange(X * Y * Z).reshape(X, Y, Z), fields.shape)
+        nxt = np.where(fields == 0, ident, nxt)  # the goal voxel stays
+        return nxt.reshape(G, -1)
+
+    def _order(self, cost: np.ndarray, goals: np.ndarray, start: int) -> list[int]:
+        """The visiting order of ``goals`` from goal ``start`` with the shortest total path (exact
+        over all orders up to 7 goals, nearest neighbour beyond)."""
+        goals = [int(g) for g in goals]
+        if not goals:
+            return []
+        if len(goals) <= 7:
+            best, best_c = None, np.inf
+            for perm in itertools.permutations(goals):
+                c, at = 0.0, start
+                for g in perm:
+                    c += cost[g, at]
+                    at = g
+                if c < best_c:
+                    best, best_c = list(perm), c
+            return best
+        out, at, left = [], start, list(goals)
+        while left:
+            g = min(left, key=lambda j: cost[j, at])
+            out.append(g)
+            left.remove(g)
+            at = g
+        return out
+
+    # -- episodes
+    def reset_envs(self, env_ids) -> None:
+        ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
+        self.step_i[ids] = 0
+        self.diverted[ids] = False
+
+    def observe_step(self, terminated, truncated, info) -> None:
+        """Restart the routes of the environments whose episode ended in this step."""
+        ended = np.asarray(info["episode_done"]) if "episode_done" in info else (terminated | truncated).any(1)
+        if ended.any():
+            self.reset_envs(np.flatnonzero(ended))
+
+    def target_in_view(self) -> np.ndarray:
+        """``[E, N]`` bool: the target's centre is within the camera's field of view (less a margin),
+        nearer than ``view_distance`` and not behind furniture. Privileged."""
+        w = self.world
+        pos = np.asarray(w.drone_pos)
+        tgt = np.asarray(w.target_pos)[:, None].repeat(self.N, 1)
+        rel = tgt - pos
+        dist = np.linalg.norm(rel, axis=-1)
+        fwd = np.asarray(w.camera_forward)
+        cosang = np.einsum("enk,enk->en", rel, fwd) / np.maximum(dist, 1e-9)
+        # the square image's half angle holds horizontally and vertically: check both planes
+        yaw = np.asarray(w.drone_yaw)
+        c, s = np.cos(yaw), np.sin(yaw)
+        bx = c * rel[..., 0] + s * rel[..., 1]
+        by = -s * rel[..., 0] + c * rel[..., 1]
+        ahead = (bx > 0) & (cosang > 0)
+        in_fov = ahead & (np.abs(np.arctan2(by, bx)) < self.half_fov) & (np.abs(np.arctan2(rel[..., 2], np.hypot(bx, by))) < self.half_fov)
+        cand = in_fov & (dist < self.view_distance) & np.asarray(w.active)
+        out = np.zeros((self.E, self.N), dtype=bool)
+        if cand.any():
+            p0, p1 = pos[cand], tgt[cand]
+            out[cand] = ~segments_hit_boxes(p0, p1, *self.boxes)
+        return out
+
+    def act(self) -> np.ndarray:
+        """Normalised actions ``[E, N, 4]`` (body-frame velocity / v_max, yaw rate / limit)."""
+        w = self.world
+        E, N = self.E, self.N
+        pos = np.asarray(w.drone_pos)
+        yaw = np.asarray(w.drone_yaw)
+        rows = np.arange(E)[:, None]
+        # route progress: a drone at its current goal moves on to the next (it stays at the last)
+        last = self.routes.shape[1] - 1
+        for _ in range(2):
+            goal = self.routes[np.arange(N)[None], np.minimum(self.step_i, last)]
+            at = np.linalg.norm(pos - self.goal_points[goal], axis=-1) < self.arrive
+            self.step_i = np.where(at & ~self.diverted, np.minimum(self.step_i + 1, last + 1), self.step_i)
+        # a target in view takes the drone off its route: to the reach point of its spot, or
+        # straight at it in the open
+        self.diverted |= self.target_in_view()
+        # one drone of a team goes for the target, the nearest of those that have seen it; the
+        # others keep to their routes (two drones flying at one target collide)
+        tdist = np.linalg.norm(np.asarray(w.target_pos)[:, None] - pos, axis=-1)
+        cand = np.where(self.diverted & np.asarray(w.active), tdist, np.inf)
+        self.diverted &= np.arange(N)[None] == np.argmin(cand, axis=1)[:, None]
+        spot = np.asarray(w.target_spot)
+        hidden_goal = np.full(E, -1, dtype=np.int64)  # the reach point of the target's spot (-1: none)
+        if len(self.spot_numbers):
+            k = np.clip(np.searchsorted(self.spot_numbers, spot), 0, len(self.spot_numbers) - 1)
+            hidden_goal = np.where((spot > 0) & (self.spot_numbers[k] == spot), N + k, -1)
+        goal = self.routes[np.arange(N)[None], np.minimum(self.step_i, last)]
+        done_route = self.step_i > last
+        goal = np.where(self.diverted & (hidden_goal[:, None] >= 0), hidden_goal[:, None], goal)
+        straight = self.diverted & (hidden_goal[:, None] < 0)
+        # steer at a point `lookahead` voxels ahead on the path to the goal
+        flat = np.ravel_multi_index(tuple(np.moveaxis(self._index(pos), -1, 0)), self.free.shape)
+        flat = self.next[goal, flat]
+        aim = self._centre(np.stack(np.unravel_index(flat, self.free.shape), -1))
+        for _ in range(self.lookahead - 1):  # farther along the path while the straight line stays free
+            flat2 = self.next[goal, flat]
+            aim2 = self._centre(np.stack(np.unravel_index(flat2, self.free.shape), -1))
+            ok = self._line_free(pos, aim2)
+            flat = np.where(ok, flat2, flat)
+            aim = np.where(ok[..., None], aim2, aim)
+        at_goal_voxel = flat == np.ravel_multi_index(tuple(np.moveaxis(self._index(self.goal_points[goal]), -1, 0)), self.free.shape)
+        aim = np.where(at_goal_voxel[..., None], self.goal_points[goal], aim)
+        aim = np.where(straight[..., None], np.asarray(w.target_pos)[:, None], aim)
+        d = aim - pos
+        dist = np.linalg.norm(d, axis=-1, keepdims=True)
+        v = d / np.maximum(dist, 1e-6) * np.minimum(self.speed, 2.0 * dist)
+        v = np.where(done_route[..., None] & ~self.diverted[..., None], 0.0, v)
+        # look at the spot of the current goal (or the target once diverted)
+        look = np.where((goal >= N)[..., None], self.spot_centres[np.clip(goal - N, 0, None)], aim)
+        look = np.where(self.diverted[..., None], np.asarray(w.target_pos)[:, None], look)
+        rel = look - pos
+        want = np.arctan2(rel[..., 1], rel[..., 0])
+        err = (want - yaw + np.pi) % (2 * np.pi) - np.pi
+        c, s = np.cos(yaw), np.sin(yaw)
+        body = np.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1], v[..., 2]], -1)
+        dyn = w.dynamics.params
+        turn = np.clip(1.5 * err / dyn.yaw_rate_max, -1.0, 1.0)
+        out = np.concatenate([body / dyn.v_max, turn[..., None]], -1)
+        del rows
+        return np.clip(out, -1.0, 1.0).astype(np.float32)

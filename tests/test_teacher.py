@@ -1,0 +1,83 @@
+"""The scripted search teacher: its planner's pieces by hand, and that it finds targets in the room."""
+
+import numpy as np
+import pytest
+
+import acemsl
+from acemsl.teacher import SearchTeacher, distance_field, segments_hit_boxes
+
+
+def test_distance_field_goes_around_a_wall():
+    free = np.ones((7, 7, 1), dtype=bool)
+    free[3, 0:6, 0] = False  # a wall with a gap at y = 6
+    d = distance_field(free, (0, 0, 0))
+    assert d[0, 0, 0] == 0.0
+    assert d[2, 0, 0] == pytest.approx(2.0)
+    assert np.isinf(d[3, 0, 0])
+    # (6, 0) lies behind the wall: through the gap at (3, 6), each leg 3 diagonal and 3 straight moves
+    leg = 3 * np.sqrt(2) + 3
+    assert d[3, 6, 0] == pytest.approx(leg)
+    assert d[6, 0, 0] == pytest.approx(2 * leg)
+    closed = free.copy()
+    closed[3, 6, 0] = False
+    assert np.isinf(distance_field(closed, (0, 0, 0))[6, 0, 0])
+    with pytest.raises(ValueError, match="goal voxel"):
+        distance_field(closed, (3, 6, 0))
+
+
+def test_segments_hit_boxes():
+    centers = np.array([[0.0, 0.0, 0.5]])
+    halves = np.array([[0.5, 0.1, 0.5]])
+    p0 = np.array([[0.0, -1.0, 0.5], [0.0, -1.0, 0.5], [2.0, -1.0, 0.5], [0.0, -1.0, 0.5]])
+    p1 = np.array([[0.0, 1.0, 0.5], [0.0, -0.2, 0.5], [2.0, 1.0, 0.5], [0.0, 1.0, 1.2]])
+    hit = segments_hit_boxes(p0, p1, centers, halves, np.zeros(1))
+    assert hit.tolist() == [True, False, False, True]
+    # turned by 90 degrees the box is 0.2 m wide in x and 1 m long in y: the segment at x = 0.3 misses it
+    hit = segments_hit_boxes(np.array([[0.3, -1.0, 0.5]]), np.array([[0.3, 1.0, 0.5]]), centers, halves, np.array([np.pi / 2]))
+    assert hit.tolist() == [False]
+
+
+@pytest.fixture(scope="module")
+def teacher_env():
+    env = acemsl.make_env({"sim": {"n_envs": 6, "n_drones": 2, "image_size": 16}, "t_max": 400, "epsilon": 0.0}, seed=4)
+    env.reset(seed=4)
+    teacher = SearchTeacher(env, voxel=0.1, margin=0.03)  # a coarse grid: seconds, not half a minute
+    yield env, teacher
+    env.close()
+
+
+def _fly(env, teacher, episodes):
+    out = []
+    while len(out) < episodes:
+        obs, r, te, tr, info = env.step(teacher.act())
+        teacher.observe_step(te, tr, info)
+        out += info["episodes"]
+    return out[:episodes]
+
+
+def test_teacher_routes_and_plain_targets(teacher_env):
+    env, teacher = teacher_env
+    # every drone's route passes through B first, visits every reachable spot once, and comes back
+    K = len(teacher.spot_numbers)
+    assert K + len(teacher.skipped) == len(env.world.layout.hidden)
+    for n, route in enumerate(teacher.routes):
+        assert route[0] == n and route[-1] == n
+        assert sorted(route[1:-1]) == list(range(env.N, env.N + K))
+    assert np.all(np.linalg.norm(teacher.goal_points[env.N:] - teacher.spot_centres, axis=1) < env.cfg.reach_distance - 0.05)
+    env.set_epsilon(0.0)
+    env.reset(seed=5)
+    teacher.reset_envs(np.arange(env.E))
+    eps = _fly(env, teacher, 12)
+    assert sum(e["success"] for e in eps) >= 11
+    assert np.mean([e["ttr_steps"] for e in eps if e["success"]]) < 80
+
+
+def test_teacher_finds_hidden_targets(teacher_env):
+    env, teacher = teacher_env
+    env.set_epsilon(1.0)
+    env.reset(seed=6)
+    teacher.reset_envs(np.arange(env.E))
+    eps = _fly(env, teacher, 12)
+    reachable = [e for e in eps if e["spot"] in set(teacher.spot_numbers.tolist())]
+    assert len(reachable) >= 6
+    assert sum(e["success"] for e in reachable) >= len(reachable) - 2
