@@ -296,6 +296,16 @@ def onnx_init_weights(cfg: TrainConfig, stage: StageConfig, path: str | Path, fi
     return net.state_dict()
 
 
+def load_init_weights(cfg: TrainConfig, stage: StageConfig, src: str | Path, field: str = "init_from") -> dict:
+    """The network weights a stage starts from: an exported policy (``*.onnx``, see
+    :func:`onnx_init_weights`), a ``final.pt`` or a ``ckpt_*.pt``."""
+    src = Path(src)
+    if src.suffix == ".onnx":
+        return onnx_init_weights(cfg, stage, src, field)
+    data = load_checkpoint(src)
+    return data["net"] if "net" in data else data["ppo"]["net"]
+
+
 #: where a stage started from an ONNX file records that file's lineage (and hash) when it starts
 ONNX_LINEAGE = "init_lineage.json"
 
@@ -667,15 +677,12 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
                 src = Path(stage.init_from) if is_weights_file(stage.init_from) else run_dir / stage.init_from / "final.pt"
                 if not src.is_file():
                     raise ConfigError(f"stages[{i}].init_from: checkpoint {src} does not exist")
+                init = load_init_weights(cfg, stage, src, f"stages[{i}].init_from")
                 if src.suffix == ".onnx":
-                    init = onnx_init_weights(cfg, stage, src, f"stages[{i}].init_from")
                     rec = run_dir / stage.name / ONNX_LINEAGE
                     if not rec.exists():  # a resumed run keeps what it recorded when it started
                         text = json.dumps(onnx_lineage(src), indent=1).encode()
                         atomic_write(rec, lambda f: f.write(text))
-                else:
-                    data = load_checkpoint(src)
-                    init = data["net"] if "net" in data else data["ppo"]["net"]  # final.pt or ckpt_*.pt
             if resume and final.exists():
                 data = load_checkpoint(final)
                 weights[stage.name] = data["net"]

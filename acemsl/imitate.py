@@ -1,0 +1,242 @@
+"""Behaviour cloning with DAgger from the scripted search teacher (an extension, not in the paper).
+
+``clone(run_dir, init_from)`` starts a policy from a checkpoint or exported ONNX file (e.g. the
+shipped 2-drone model), keeps its image encoder frozen, and fits its policy trunk (dense layers,
+LSTM) and action head to the actions of :class:`acemsl.teacher.SearchTeacher`:
+
+* round 0: the teacher flies every environment; later rounds: the student flies a growing share
+  of the episodes (``1 - beta0 * beta_decay ** r``, drawn per episode) while the teacher labels
+  every state it visits (DAgger, Ross et al. 2011), so that the student learns to recover from
+  its own mistakes;
+* after each round: ``epochs`` passes over all rounds' data in chunks of ``seq_len`` decision
+  steps, starting from the LSTM state the student had there, resetting it where an episode
+  starts; loss: mean squared error between the policy's mean and the teacher's action before
+  ML-Agents' clip (``3 * a``, so that ``clip(mean) / 3`` is the teacher's action);
+* the Gaussian's ``log_std`` is set to the log of the residuals' RMS (the maximum-likelihood
+  value for the fitted mean), clipped to ``[log_std_min, 0]``.
+
+The student sees only its own observation (camera, pose, last action, teammate); the teacher's
+privileged map and view test only make the labels. The encoder's features are stored (float16),
+not the images. Writes ``RUN/stage2/final.pt`` in the training format (so ``acemsl eval RUN`` and
+``acemsl train --init-from RUN/stage2/final.pt`` take it), ``RUN/imitate/round_R.pt`` (the data
+and weights after round R; an interrupted run resumes from the last one) and
+``RUN/imitate/rounds.jsonl`` (per round: who flew, SR, loss).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from acemsl.config import ConfigError
+
+__all__ = ["CloneConfig", "clone"]
+
+
+@dataclass(frozen=True)
+class CloneConfig:
+    rounds: int = 4
+    round_steps: int = 1024  # decision steps per environment and round (a multiple of seq_len)
+    epochs: int = 4
+    seq_len: int = 64
+    batch_seqs: int = 32
+    learning_rate: float = 3e-4
+    tdl: float = 0.6  # TDL of the episodes (fixed: the curriculum is PPO's)
+    beta0: float = 1.0  # share of teacher-flown episodes in round 0
+    beta_decay: float = 0.5
+    log_std_min: float = -2.0
+    voxel: float = 0.05
+    margin: float = 0.02
+
+    def __post_init__(self):
+        checks = {"rounds": (1, 100), "round_steps": (16, 100000), "epochs": (1, 100), "seq_len": (2, 1024),
+                  "batch_seqs": (1, 4096), "learning_rate": (1e-6, 1.0), "tdl": (0.0, 1.0), "beta0": (0.0, 1.0),
+                  "beta_decay": (0.0, 1.0), "log_std_min": (-10.0, 0.0), "voxel": (0.02, 0.5), "margin": (0.0, 0.3)}
+        for name, (lo, hi) in checks.items():
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise ConfigError(f"imitate.{name}: {v} is outside [{lo}, {hi}]")
+        if self.round_steps % self.seq_len:
+            raise ConfigError(f"imitate.round_steps: {self.round_steps} must be a multiple of seq_len ({self.seq_len})")
+
+
+def _collect(env, net, teacher, cc: CloneConfig, beta: float, rng: np.random.Generator, log_std: torch.Tensor,
+             gen: torch.Generator) -> tuple[dict, list[dict]]:
+    """One round: ``round_steps`` decision steps in every environment; returns the data and the
+    finished episodes (each with ``"student": bool``)."""
+    from acemsl.nn import squash_action
+
+    T, E, N = cc.round_steps, env.E, env.N
+    B = E * N
+    L = cc.seq_len
+    H = net.cfg.lstm_hidden
+    feat = torch.zeros(T, B, net.cfg.hidden_units, dtype=torch.float16)
+    vec = torch.zeros(T, B, env.vector_size)
+    target = torch.zeros(T, B, 4)
+    valid = torch.zeros(T, B, dtype=torch.bool)
+    first = torch.zeros(T, B, dtype=torch.bool)
+    h0 = torch.zeros(T // L, 2, B, H)
+    obs, _ = env.reset(seed=int(rng.integers(2**31)))
+    teacher.reset_envs(np.arange(E))
+    student = rng.random(E) >= beta
+    mem = net.initial_state(B)
+    starting = torch.ones(B, dtype=torch.bool)
+    episodes = []
+    with torch.no_grad():
+        for t in range(T):
+            img = torch.from_numpy(np.ascontiguousarray(obs["image"])).reshape(1, B, *obs["image"].shape[2:])
+            v = torch.from_numpy(np.ascontiguousarray(obs["vector"])).reshape(1, B, -1)
+            if t % L == 0:
+                h0[t // L] = torch.stack(mem[:2])
+            enc = net._encode_pi(img)
+            mu, _, _, new_mem = net(img, v, mem, with_value=False)
+            a_teacher = teacher.act()
+            feat[t], vec[t] = enc[0].half(), v[0]
+            target[t] = torch.from_numpy(a_teacher.reshape(B, 4))
+            first[t] = starting
+            sample = mu[0] + log_std.exp() * torch.randn(mu[0].shape, generator=gen)
+            a_student = squash_action(sample).numpy().reshape(E, N, 4)
+            act = np.where(student[:, None, None], a_student, a_teacher)
+            obs, _, te, tr, info = env.step(act)
+            valid[t] = torch.from_numpy(info["alive"].reshape(B))
+            teacher.observe_step(te, tr, info)
+            for ep in info["episodes"]:
+                episodes.append({**ep, "student": bool(student[ep["env"]])})
+            done = np.asarray(info["episode_done"])
+            if done.any():
+                student[done] = rng.random(int(done.sum())) >= beta
+            reset = torch.from_numpy((te | tr).reshape(B) | np.repeat(done, N))
+            keep = (~reset).float()[:, None]
+            mem = tuple(m * keep for m in new_mem)
+            starting = reset
+    return {"feat": feat, "vec": vec, "target": target, "valid": valid, "first": first, "h0": h0}, episodes
+
+
+def _fit(net, data: list[dict], cc: CloneConfig, opt, gen: torch.Generator) -> tuple[float, torch.Tensor]:
+    """``epochs`` passes over all chunks; returns the last epoch's mean loss and the RMS residual per
+    action dimension (before the clip)."""
+    L = cc.seq_len
+    chunks = [(r, j, b) for r, d in enumerate(data) for j in range(d["h0"].shape[0]) for b in range(d["h0"].shape[2])]
+    params = [p for p in net.parameters() if p.requires_grad]
+    net.train()
+    loss_sum, count, sq = 0.0, 0.0, torch.zeros(4)
+    for epoch in range(cc.epochs):
+        order = torch.randperm(len(chunks), generator=gen).tolist()
+        loss_sum, count, sq = 0.0, 0.0, torch.zeros(4)
+        for i in range(0, len(order), cc.batch_seqs):
+            sel = [chunks[k] for k in order[i:i + cc.batch_seqs]]
+            def g(key):
+                return torch.stack([data[r][key][j * L:(j + 1) * L, b] for r, j, b in sel], 1)
+            feat, vec, tgt, valid, first = g("feat").float(), g("vec"), g("target"), g("valid"), g("first")
+            h = torch.stack([data[r]["h0"][j, 0, b] for r, j, b in sel])
+            c = torch.stack([data[r]["h0"][j, 1, b] for r, j, b in sel])
+            x = net.pi.mlp(torch.cat([feat, net._vec(vec)], -1))
+            ys = []
+            for t in range(L):
+                keep = (~first[t]).float()[:, None]
+                h, c = h * keep, c * keep
+                y, (h1, c1) = net.pi.lstm(x[t:t + 1], (h[None], c[None]))
+                h, c = h1[0], c1[0]
+                ys.append(y[0])
+            mu = net.mu(torch.stack(ys))
+            err = (mu - 3.0 * tgt) ** 2 * valid[..., None]
+            n = valid.sum().clamp(min=1)
+            loss = err.sum() / (n * 4)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, 0.5)
+            opt.step()
+            loss_sum += float(loss.detach()) * float(n)
+            count += float(n)
+            sq += err.detach().sum((0, 1))
+    net.eval()
+    return loss_sum / max(count, 1.0), (sq / max(count, 1.0)).sqrt()
+
+
+def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acemsl", preset: str = "cpu", seed: int = 0,
+          overrides: list[str] | None = None, cc: CloneConfig | None = None, log=print) -> Path:
+    """Fit the policy of ``init_from`` to the search teacher (see the module docstring); returns the
+    path of ``RUN/stage2/final.pt``. A run directory with rounds already done resumes after them."""
+    from acemsl.env.cts import CTSVecEnv
+    from acemsl.teacher import SearchTeacher
+    from acemsl.train import (CKPT_FORMAT, build_net, fit_extensions, load_init_weights, resolve_config,
+                              save_checkpoint, stage_env_config)
+
+    cc = cc or CloneConfig()
+    run_dir = Path(run_dir)
+    if init_from is None:  # a fresh network (tests): the whole method's config
+        cfg = resolve_config(method, preset, seed, overrides=["net.freeze_encoder=true", *(overrides or [])])
+    else:
+        cfg = resolve_config(method, preset, seed, overrides=["net.freeze_encoder=true", *(overrides or [])],
+                             stages=["stage2"], init_from=str(init_from))
+    stage = next((s for s in cfg.stages if s.name == "stage2"), None)
+    if stage is None or stage.algo != "ppo" or not cfg.net.use_lstm:
+        raise ConfigError(f"method: {method!r} has no recurrent PPO stage 2 to clone into")
+    env_cfg = stage_env_config(cfg, stage).model_copy(update={"epsilon": cc.tdl})
+    net = build_net(cfg, stage, env_cfg)
+    if init_from is not None:
+        net.load_state_dict(fit_extensions(net, load_init_weights(cfg, stage, init_from)))
+    for cnn in net.encoders():
+        cnn.requires_grad_(False)
+    net.eval()
+    out = run_dir / "imitate"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "clone_config.json").write_text(json.dumps({**asdict(cc), "init_from": None if init_from is None else str(init_from), "method": method,
+                                                        "preset": preset, "seed": seed, "overrides": overrides or []}, indent=1))
+    env = CTSVecEnv(env_cfg, seed=seed)
+    t0 = time.time()
+    teacher = SearchTeacher(env, voxel=cc.voxel, margin=cc.margin)
+    log(f"teacher ready in {time.time() - t0:.0f} s (spots without a reach point: {teacher.skipped or 'none'})")
+    params = [p for p in net.parameters() if p.requires_grad]
+    opt = torch.optim.Adam(params, lr=cc.learning_rate)
+    gen = torch.Generator().manual_seed(seed)
+    data: list[dict] = []
+    done = sorted(out.glob("round_*.pt"))
+    if done:  # resume: every round's data, the weights and optimiser after the last one
+        for f in done:
+            d = torch.load(f, map_location="cpu", weights_only=True)
+            data.append(d["data"])
+        net.load_state_dict(d["net"])
+        opt.load_state_dict(d["opt"])
+        gen.set_state(d["gen"])
+        log(f"resumed after round {len(done) - 1}")
+    agent_steps = sum(int(d["valid"].sum()) for d in data)
+    with open(out / "rounds.jsonl", "a") as rec:
+        for r in range(len(data), cc.rounds):
+            beta = cc.beta0 * cc.beta_decay ** r
+            t1 = time.time()
+            rng = np.random.default_rng(np.random.SeedSequence([seed, r]))  # the same with or without a resume
+            d, eps = _collect(env, net, teacher, cc, beta, rng, net.log_std.detach().clone(), gen)
+            data.append(d)
+            agent_steps += int(d["valid"].sum())
+            t2 = time.time()
+            loss, rms = _fit(net, data, cc, opt, gen)
+            with torch.no_grad():
+                net.log_std.copy_(rms.clamp(min=1e-6).log().clamp(cc.log_std_min, 0.0))
+            by = {k: [e for e in eps if e["student"] == k] for k in (False, True)}
+            row = {"round": r, "beta": beta, "collect_s": round(t2 - t1, 1), "fit_s": round(time.time() - t2, 1),
+                   "agent_steps": agent_steps, "loss": loss, "rms": rms.tolist(), "log_std": net.log_std.tolist()}
+            for k, name in ((False, "teacher"), (True, "student")):
+                e = by[k]
+                row[f"{name}_episodes"] = len(e)
+                row[f"{name}_sr"] = float(np.mean([x["success"] for x in e])) if e else None
+                h = [x for x in e if x["hidden"]]
+                row[f"{name}_hidden_sr"] = float(np.mean([x["success"] for x in h])) if h else None
+            rec.write(json.dumps(row) + "\n")
+            rec.flush()
+            log(json.dumps(row))
+            save_checkpoint(out / f"round_{r:02d}.pt", {"data": d, "net": net.state_dict(),
+                                                      "opt": opt.state_dict(), "gen": gen.get_state()})
+    env.close()
+    final = run_dir / stage.name / "final.pt"
+    final.parent.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(final, {"format": CKPT_FORMAT, "method": cfg.method, "stage": stage.name,
+                            "config": cfg.model_dump_json(), "net": net.state_dict(), "steps": agent_steps,
+                            "episodes": 0})
+    log(f"wrote {final}")
+    return final

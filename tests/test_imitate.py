@@ -1,0 +1,63 @@
+"""Behaviour cloning from the search teacher: it fits the teacher's actions, resumes, validates."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from acemsl.config import ConfigError  # noqa: E402
+from acemsl.export import load_policy_net  # noqa: E402
+from acemsl.imitate import CloneConfig, clone  # noqa: E402
+
+TINY = dict(round_steps=64, epochs=3, seq_len=16, batch_seqs=8, voxel=0.1, margin=0.03, tdl=0.5, learning_rate=3e-3)
+
+
+def test_clone_config_names_the_field():
+    with pytest.raises(ConfigError, match=r"imitate\.tdl: 2\.0 is outside \[0\.0, 1\.0\]"):
+        CloneConfig(tdl=2.0)
+    with pytest.raises(ConfigError, match="imitate.round_steps: 100 must be a multiple of seq_len"):
+        CloneConfig(round_steps=100, seq_len=64)
+
+
+def _fit_error(net, d):
+    """MSE of the policy mean against 3 x the teacher's action over a round's chunks (as in training)."""
+    from acemsl.imitate import _fit
+
+    cc = CloneConfig(**{**TINY, "epochs": 1, "learning_rate": 1e-6})
+    opt = torch.optim.SGD([p for p in net.parameters() if p.requires_grad], lr=0.0)  # measures, does not move
+    loss, _ = _fit(net, [d], cc, opt, torch.Generator().manual_seed(0))
+    return loss
+
+
+def test_clone_fits_the_teacher_and_resumes(tmp_path):
+    run = tmp_path / "bc"
+    final = clone(run, None, preset="smoke", overrides=["env.t_max=200"], cc=CloneConfig(rounds=1, **TINY))
+    rows = [json.loads(line) for line in (run / "imitate" / "rounds.jsonl").read_text().splitlines()]
+    assert [r["round"] for r in rows] == [0]
+    assert rows[0]["teacher_episodes"] > 0 and rows[0]["student_episodes"] == 0  # round 0: the teacher flies
+    net = load_policy_net(final)
+    d = torch.load(run / "imitate" / "round_00.pt", weights_only=True)
+    fitted = _fit_error(net, d["data"])
+    fresh = load_policy_net(final)
+    torch.manual_seed(0)
+    for m in (fresh.pi.mlp, fresh.pi.lstm, fresh.mu):  # the same architecture, untrained
+        for p in m.parameters():
+            torch.nn.init.normal_(p, std=0.05)
+    assert fitted < 0.8 * _fit_error(fresh, d["data"])
+    # the encoder is frozen: its weights are those of the start (the seeded fresh network here)
+    enc_before = {k: v.clone() for k, v in d["net"].items() if k.startswith("pi_encoder.")}
+    # a second call with more rounds resumes after round 0: round 0's file stays, round 1 is added
+    before = (run / "imitate" / "round_00.pt").read_bytes()
+    clone(run, None, preset="smoke", overrides=["env.t_max=200"], cc=CloneConfig(rounds=2, **TINY))
+    rows = [json.loads(line) for line in (run / "imitate" / "rounds.jsonl").read_text().splitlines()]
+    assert [r["round"] for r in rows] == [0, 1]
+    assert rows[1]["beta"] == 0.5
+    assert (run / "imitate" / "round_00.pt").read_bytes() == before
+    after = torch.load(run / "imitate" / "round_01.pt", weights_only=True)["net"]
+    for k, v in enc_before.items():
+        assert torch.equal(after[k], v), k
+    assert not np.allclose(after["mu.weight"].numpy(), d["net"]["mu.weight"].numpy())
