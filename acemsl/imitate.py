@@ -50,13 +50,21 @@ class CloneConfig:
     beta0: float = 1.0  # share of teacher-flown episodes in round 0
     beta_decay: float = 0.5
     log_std_min: float = -2.0
+    # Gaussian noise (env units) on the teacher's executed actions, not on its labels (DART, Laskey
+    # et al. 2017): with the last action in the observation, clean teacher data teach the student
+    # to repeat its last action; the noise breaks that correlation and shows it the way back
+    action_noise: float = 0.15
     voxel: float = 0.05
-    margin: float = 0.02
+    margin: float = 0.02  # the teacher's clearance near the hiding spots (m, beyond the collision radius)
+    transit_margin: float = 0.0  # and elsewhere
+    teacher_arrive: float = 0.15  # m: a goal of the teacher's route counts as reached where the teacher flies
+    student_arrive: float = 0.35  # and where the student flies (a student passing a goal a little off goes on)
 
     def __post_init__(self):
         checks = {"rounds": (1, 100), "round_steps": (16, 100000), "epochs": (1, 100), "seq_len": (2, 1024),
                   "batch_seqs": (1, 4096), "learning_rate": (1e-6, 1.0), "tdl": (0.0, 1.0), "beta0": (0.0, 1.0),
-                  "beta_decay": (0.0, 1.0), "log_std_min": (-10.0, 0.0), "voxel": (0.02, 0.5), "margin": (0.0, 0.3)}
+                  "beta_decay": (0.0, 1.0), "action_noise": (0.0, 1.0), "log_std_min": (-10.0, 0.0), "voxel": (0.02, 0.5), "margin": (0.0, 0.3),
+                  "transit_margin": (0.0, 0.5), "teacher_arrive": (0.05, 1.0), "student_arrive": (0.05, 1.0)}
         for name, (lo, hi) in checks.items():
             v = getattr(self, name)
             if not lo <= v <= hi:
@@ -84,6 +92,7 @@ def _collect(env, net, teacher, cc: CloneConfig, beta: float, rng: np.random.Gen
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
     teacher.reset_envs(np.arange(E))
     student = rng.random(E) >= beta
+    teacher.arrive = np.where(student, cc.student_arrive, cc.teacher_arrive)
     mem = net.initial_state(B)
     starting = torch.ones(B, dtype=torch.bool)
     episodes = []
@@ -101,15 +110,17 @@ def _collect(env, net, teacher, cc: CloneConfig, beta: float, rng: np.random.Gen
             first[t] = starting
             sample = mu[0] + log_std.exp() * torch.randn(mu[0].shape, generator=gen)
             a_student = squash_action(sample).numpy().reshape(E, N, 4)
-            act = np.where(student[:, None, None], a_student, a_teacher)
+            noisy = np.clip(a_teacher + cc.action_noise * rng.standard_normal(a_teacher.shape), -1.0, 1.0)
+            act = np.where(student[:, None, None], a_student, noisy).astype(np.float32)
             obs, _, te, tr, info = env.step(act)
             valid[t] = torch.from_numpy(info["alive"].reshape(B))
+            for ep in info["episodes"]:  # how far along its route the team's farthest drone got
+                episodes.append({**ep, "student": bool(student[ep["env"]]), "progress": int(teacher.step_i[ep["env"]].max())})
             teacher.observe_step(te, tr, info)
-            for ep in info["episodes"]:
-                episodes.append({**ep, "student": bool(student[ep["env"]])})
             done = np.asarray(info["episode_done"])
             if done.any():
                 student[done] = rng.random(int(done.sum())) >= beta
+                teacher.arrive = np.where(student, cc.student_arrive, cc.teacher_arrive)
             reset = torch.from_numpy((te | tr).reshape(B) | np.repeat(done, N))
             keep = (~reset).float()[:, None]
             mem = tuple(m * keep for m in new_mem)
@@ -190,7 +201,7 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
                                                         "preset": preset, "seed": seed, "overrides": overrides or []}, indent=1))
     env = CTSVecEnv(env_cfg, seed=seed)
     t0 = time.time()
-    teacher = SearchTeacher(env, voxel=cc.voxel, margin=cc.margin)
+    teacher = SearchTeacher(env, voxel=cc.voxel, margin=cc.margin, transit_margin=cc.transit_margin)
     log(f"teacher ready in {time.time() - t0:.0f} s (spots without a reach point: {teacher.skipped or 'none'})")
     params = [p for p in net.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cc.learning_rate)
@@ -227,6 +238,8 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
                 row[f"{name}_sr"] = float(np.mean([x["success"] for x in e])) if e else None
                 h = [x for x in e if x["hidden"]]
                 row[f"{name}_hidden_sr"] = float(np.mean([x["success"] for x in h])) if h else None
+                row[f"{name}_hidden_progress"] = float(np.mean([x["progress"] for x in h])) if h else None
+                row[f"{name}_crashes"] = float(np.mean([x["crashes"] for x in e])) if e else None
             rec.write(json.dumps(row) + "\n")
             rec.flush()
             log(json.dumps(row))

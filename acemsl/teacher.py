@@ -97,10 +97,14 @@ class SearchTeacher:
 
     ``act()`` returns normalised actions ``[E, N, 4]`` for the env's current state; call
     ``reset_envs(ids)`` whenever episodes restart (``observe_step`` does it from a step's flags).
+    A drone within ``arrive`` m of its current goal moves on to the next; ``arrive`` may be set
+    per environment (an array ``[E]``), e.g. wider where a student flies and the teacher only
+    labels, so that a student passing a goal a little off is not sent back to it.
     """
 
     def __init__(self, env, speed: float = 0.6, margin: float = 0.02, voxel: float = 0.05, lookahead: int = 6,
-                 view_distance: float = 3.0, arrive: float = 0.15, fov_margin_deg: float = 8.0):
+                 view_distance: float = 3.0, arrive: float = 0.15, fov_margin_deg: float = 8.0,
+                 transit_margin: float = 0.0, spot_zone: float = 0.8):
         self.env = env
         w = self.world = env.world
         lay = w.layout
@@ -113,6 +117,14 @@ class SearchTeacher:
         self.boxes = boxes_to_arrays(lay.furniture_boxes())
         self.spot_centres = np.array([[x, y, z + 0.125] for x, y, z in (s.position for s in lay.hidden)]).reshape(-1, 3)
         self.free = ~near
+        if transit_margin > margin:  # keep farther from everything away from the hiding spots
+            far, _ = _near_grid(w.model, lay.size, w.cfg.collision_radius + transit_margin, voxel)
+            idx = np.stack(np.meshgrid(*[np.arange(n) for n in self.shape], indexing="ij"), -1)
+            centres = self.lo + (idx + 0.5) * voxel
+            zone = np.zeros(near.shape, dtype=bool)
+            for p in self.spot_centres:
+                zone |= np.linalg.norm(centres - p, axis=-1) < spot_zone
+            self.free &= zone | ~far
         # goals: the pass through B of each drone, then the reach point of every hiding spot
         ct = np.asarray(lay.sphere_center, dtype=np.float64)
         starts = w.nominal_start
@@ -267,9 +279,10 @@ class SearchTeacher:
         rows = np.arange(E)[:, None]
         # route progress: a drone at its current goal moves on to the next (it stays at the last)
         last = self.routes.shape[1] - 1
+        arrive = np.broadcast_to(np.asarray(self.arrive, dtype=np.float64), (E,))[:, None]
         for _ in range(2):
             goal = self.routes[np.arange(N)[None], np.minimum(self.step_i, last)]
-            at = np.linalg.norm(pos - self.goal_points[goal], axis=-1) < self.arrive
+            at = np.linalg.norm(pos - self.goal_points[goal], axis=-1) < arrive
             self.step_i = np.where(at & ~self.diverted, np.minimum(self.step_i + 1, last + 1), self.step_i)
         # a target in view takes the drone off its route: to the reach point of its spot, or
         # straight at it in the open

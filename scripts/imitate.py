@@ -28,7 +28,8 @@ def main() -> None:
     d = CloneConfig()
     for name in ("rounds", "round_steps", "epochs", "seq_len", "batch_seqs"):
         ap.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(d, name))
-    for name in ("learning_rate", "tdl", "beta0", "beta_decay", "voxel", "margin"):
+    for name in ("learning_rate", "tdl", "beta0", "beta_decay", "action_noise", "voxel", "margin", "transit_margin",
+                 "teacher_arrive", "student_arrive"):
         ap.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
     a = ap.parse_args()
     cc = CloneConfig(**{k: getattr(a, k) for k in d.__dataclass_fields__ if hasattr(a, k)})

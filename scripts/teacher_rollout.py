@@ -35,18 +35,24 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--voxel", type=float, default=0.05)
     ap.add_argument("--margin", type=float, default=0.02)
+    ap.add_argument("--transit-margin", type=float, default=0.0)
+    ap.add_argument("--noise", type=float, default=0.0, help="Gaussian noise (env units) on the executed actions")
     args = ap.parse_args()
     E = max(1, min(args.envs, args.episodes))
     env = acemsl.make_env({"sim": {"n_envs": E, "n_drones": args.drones, "image_size": 16},
                            "t_max": args.t_max, "epsilon": args.tdl}, seed=args.seed)
     env.reset(seed=args.seed)
     t0 = time.time()
-    teacher = SearchTeacher(env, voxel=args.voxel, margin=args.margin)
+    teacher = SearchTeacher(env, voxel=args.voxel, margin=args.margin, transit_margin=args.transit_margin)
     print(f"# teacher: {args.voxel} m grid, margin {args.margin} m, built in {time.time() - t0:.1f} s; "
           f"spots without a reach point: {teacher.skipped or 'none'}")
     episodes: list[dict] = []
+    rng = np.random.default_rng(args.seed)
     while len(episodes) < args.episodes:
-        obs, r, te, tr, info = env.step(teacher.act())
+        act = teacher.act()
+        if args.noise:
+            act = np.clip(act + args.noise * rng.standard_normal(act.shape), -1.0, 1.0).astype(np.float32)
+        obs, r, te, tr, info = env.step(act)
         teacher.observe_step(te, tr, info)
         episodes += info["episodes"]
     episodes = episodes[: args.episodes]

@@ -13,7 +13,7 @@ from acemsl.config import ConfigError  # noqa: E402
 from acemsl.export import load_policy_net  # noqa: E402
 from acemsl.imitate import CloneConfig, clone  # noqa: E402
 
-TINY = dict(round_steps=64, epochs=3, seq_len=16, batch_seqs=8, voxel=0.1, margin=0.03, tdl=0.5, learning_rate=3e-3)
+TINY = dict(round_steps=64, epochs=20, seq_len=16, batch_seqs=8, voxel=0.1, margin=0.03, tdl=0.5, learning_rate=3e-3)
 
 
 def test_clone_config_names_the_field():
@@ -47,7 +47,7 @@ def test_clone_fits_the_teacher_and_resumes(tmp_path):
     for m in (fresh.pi.mlp, fresh.pi.lstm, fresh.mu):  # the same architecture, untrained
         for p in m.parameters():
             torch.nn.init.normal_(p, std=0.05)
-    assert fitted < 0.8 * _fit_error(fresh, d["data"])
+    assert fitted < 0.5 * _fit_error(fresh, d["data"])
     # the encoder is frozen: its weights are those of the start (the seeded fresh network here)
     enc_before = {k: v.clone() for k, v in d["net"].items() if k.startswith("pi_encoder.")}
     # a second call with more rounds resumes after round 0: round 0's file stays, round 1 is added
