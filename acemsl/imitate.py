@@ -7,7 +7,9 @@ LSTM) and action head to the actions of :class:`acemsl.teacher.SearchTeacher`:
 * round 0: the teacher flies every environment; later rounds: the student flies a growing share
   of the episodes (``1 - beta0 * beta_decay ** r``, drawn per episode) while the teacher labels
   every state it visits (DAgger, Ross et al. 2011), so that the student learns to recover from
-  its own mistakes;
+  its own mistakes; where the student flies, the teacher counts a goal of its route as reached
+  from farther away (``student_arrive``), so that a student passing it a little off is not sent
+  back to it; the teacher's executed actions carry Gaussian noise, its labels do not (DART);
 * after each round: ``epochs`` passes over all rounds' data in chunks of ``seq_len`` decision
   steps, starting from the LSTM state the student had there, resetting it where an episode
   starts; loss: mean squared error between the policy's mean and the teacher's action before
@@ -55,8 +57,7 @@ class CloneConfig:
     # to repeat its last action; the noise breaks that correlation and shows it the way back
     action_noise: float = 0.15
     voxel: float = 0.05
-    margin: float = 0.02  # the teacher's clearance near the hiding spots (m, beyond the collision radius)
-    transit_margin: float = 0.0  # and elsewhere
+    margin: float = 0.02  # the teacher's clearance (m, beyond the drone's collision radius)
     teacher_arrive: float = 0.15  # m: a goal of the teacher's route counts as reached where the teacher flies
     student_arrive: float = 0.35  # and where the student flies (a student passing a goal a little off goes on)
 
@@ -64,13 +65,25 @@ class CloneConfig:
         checks = {"rounds": (1, 100), "round_steps": (16, 100000), "epochs": (1, 100), "seq_len": (2, 1024),
                   "batch_seqs": (1, 4096), "learning_rate": (1e-6, 1.0), "tdl": (0.0, 1.0), "beta0": (0.0, 1.0),
                   "beta_decay": (0.0, 1.0), "action_noise": (0.0, 1.0), "log_std_min": (-10.0, 0.0), "voxel": (0.02, 0.5), "margin": (0.0, 0.3),
-                  "transit_margin": (0.0, 0.5), "teacher_arrive": (0.05, 1.0), "student_arrive": (0.05, 1.0)}
+                  "teacher_arrive": (0.05, 1.0), "student_arrive": (0.05, 1.0)}
         for name, (lo, hi) in checks.items():
             v = getattr(self, name)
             if not lo <= v <= hi:
                 raise ConfigError(f"imitate.{name}: {v} is outside [{lo}, {hi}]")
         if self.round_steps % self.seq_len:
             raise ConfigError(f"imitate.round_steps: {self.round_steps} must be a multiple of seq_len ({self.seq_len})")
+
+
+def clone_record(cc: CloneConfig, init_from, method: str, preset: str, seed: int, overrides) -> dict:
+    """What a cloning run was (stored in its ``final.pt`` as ``"imitate"``, read by ``train.lineage``),
+    with the command that repeats it."""
+    d = CloneConfig()
+    args = [f"--{k.replace('_', '-')} {v}" for k, v in asdict(cc).items() if v != getattr(d, k)]
+    sets = [f"--set {o}" for o in overrides or []]
+    cmd = " ".join(["scripts/imitate.py RUN", f"--init-from {init_from}", f"--method {method}", f"--preset {preset}",
+                    f"--seed {seed}", *sets, *args])
+    return {**asdict(cc), "init_from": None if init_from is None else str(init_from), "method": method,
+            "preset": preset, "seed": seed, "overrides": list(overrides or []), "command": cmd}
 
 
 def _collect(env, net, teacher, cc: CloneConfig, beta: float, rng: np.random.Generator, log_std: torch.Tensor,
@@ -197,11 +210,17 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     net.eval()
     out = run_dir / "imitate"
     out.mkdir(parents=True, exist_ok=True)
-    (out / "clone_config.json").write_text(json.dumps({**asdict(cc), "init_from": None if init_from is None else str(init_from), "method": method,
-                                                        "preset": preset, "seed": seed, "overrides": overrides or []}, indent=1))
+    (out / "clone_config.json").write_text(json.dumps(clone_record(cc, init_from, method, preset, seed, overrides), indent=1))
+    if init_from is not None and str(init_from).endswith(".onnx"):  # the start's lineage, as training records it
+        from acemsl.train import ONNX_LINEAGE, atomic_write, onnx_lineage
+
+        rec = run_dir / stage.name / ONNX_LINEAGE
+        if not rec.exists():
+            text = json.dumps(onnx_lineage(init_from), indent=1).encode()
+            atomic_write(rec, lambda f: f.write(text))
     env = CTSVecEnv(env_cfg, seed=seed)
     t0 = time.time()
-    teacher = SearchTeacher(env, voxel=cc.voxel, margin=cc.margin, transit_margin=cc.transit_margin)
+    teacher = SearchTeacher(env, voxel=cc.voxel, margin=cc.margin)
     log(f"teacher ready in {time.time() - t0:.0f} s (spots without a reach point: {teacher.skipped or 'none'})")
     params = [p for p in net.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cc.learning_rate)
@@ -250,6 +269,6 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     final.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(final, {"format": CKPT_FORMAT, "method": cfg.method, "stage": stage.name,
                             "config": cfg.model_dump_json(), "net": net.state_dict(), "steps": agent_steps,
-                            "episodes": 0})
+                            "episodes": 0, "imitate": clone_record(cc, init_from, method, preset, seed, overrides)})
     log(f"wrote {final}")
     return final

@@ -103,8 +103,7 @@ class SearchTeacher:
     """
 
     def __init__(self, env, speed: float = 0.6, margin: float = 0.02, voxel: float = 0.05, lookahead: int = 6,
-                 view_distance: float = 3.0, arrive: float = 0.15, fov_margin_deg: float = 8.0,
-                 transit_margin: float = 0.0, spot_zone: float = 0.8):
+                 view_distance: float = 3.0, arrive: float = 0.15, fov_margin_deg: float = 8.0):
         self.env = env
         w = self.world = env.world
         lay = w.layout
@@ -117,14 +116,6 @@ class SearchTeacher:
         self.boxes = boxes_to_arrays(lay.furniture_boxes())
         self.spot_centres = np.array([[x, y, z + 0.125] for x, y, z in (s.position for s in lay.hidden)]).reshape(-1, 3)
         self.free = ~near
-        if transit_margin > margin:  # keep farther from everything away from the hiding spots
-            far, _ = _near_grid(w.model, lay.size, w.cfg.collision_radius + transit_margin, voxel)
-            idx = np.stack(np.meshgrid(*[np.arange(n) for n in self.shape], indexing="ij"), -1)
-            centres = self.lo + (idx + 0.5) * voxel
-            zone = np.zeros(near.shape, dtype=bool)
-            for p in self.spot_centres:
-                zone |= np.linalg.norm(centres - p, axis=-1) < spot_zone
-            self.free &= zone | ~far
         # goals: the pass through B of each drone, then the reach point of every hiding spot
         ct = np.asarray(lay.sphere_center, dtype=np.float64)
         starts = w.nominal_start
@@ -167,7 +158,7 @@ class SearchTeacher:
             last = order[-1] if order else n
             order += self._order(cost, self.N + np.array(rest, dtype=np.int64), last)
             routes.append([n] + order + [n])  # and back to its pass through B, clear of the teammate
-        self.routes = np.array(routes, dtype=np.int64)  # [N, 1 + K] goal ids
+        self.routes = np.array(routes, dtype=np.int64)  # [N, K + 2] goal ids
         self.step_i = np.zeros((self.E, self.N), dtype=np.int64)
         self.diverted = np.zeros((self.E, self.N), dtype=bool)
 
@@ -276,7 +267,6 @@ class SearchTeacher:
         E, N = self.E, self.N
         pos = np.asarray(w.drone_pos)
         yaw = np.asarray(w.drone_yaw)
-        rows = np.arange(E)[:, None]
         # route progress: a drone at its current goal moves on to the next (it stays at the last)
         last = self.routes.shape[1] - 1
         arrive = np.broadcast_to(np.asarray(self.arrive, dtype=np.float64), (E,))[:, None]
@@ -329,5 +319,4 @@ class SearchTeacher:
         dyn = w.dynamics.params
         turn = np.clip(1.5 * err / dyn.yaw_rate_max, -1.0, 1.0)
         out = np.concatenate([body / dyn.v_max, turn[..., None]], -1)
-        del rows
         return np.clip(out, -1.0, 1.0).astype(np.float32)

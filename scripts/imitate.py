@@ -28,7 +28,7 @@ def main() -> None:
     d = CloneConfig()
     for name in ("rounds", "round_steps", "epochs", "seq_len", "batch_seqs"):
         ap.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(d, name))
-    for name in ("learning_rate", "tdl", "beta0", "beta_decay", "action_noise", "voxel", "margin", "transit_margin",
+    for name in ("learning_rate", "tdl", "beta0", "beta_decay", "action_noise", "voxel", "margin",
                  "teacher_arrive", "student_arrive"):
         ap.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
     a = ap.parse_args()

@@ -36,6 +36,10 @@ def _phase_lines(phases: list[dict]) -> str:
             lines.append(f"  {i}. policy read back from the exported `{p['checkpoint']}` (`--init-from`; the critic "
                          "started fresh)")
             continue
+        if p.get("imitate"):
+            lines.append(f"  {i}. behaviour cloning + DAgger from the scripted search teacher (an extension), "
+                         f"{p['rounds']} rounds, {p['steps']} agent steps of data: `{p['command']}`")
+            continue
         cur = p["curriculum"]
         kind = f"`{cur['kind']}`" + (f" (window {cur['window']})" if cur["kind"] == "aec-sw" else "")
         lines.append(f"  {i}. {p['stage']}, {p['drones']} drone(s), curriculum {kind}, {p['steps']} agent steps: "

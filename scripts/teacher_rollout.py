@@ -1,7 +1,7 @@
 """How well does the scripted search teacher (acemsl.teacher.SearchTeacher) find the targets?
 
 Usage: .venv/bin/python scripts/teacher_rollout.py [--tdl 1.0] [--drones 2] [--episodes 128]
-       [--envs 16] [--t-max 1000] [--seed 3] [--voxel 0.05] [--margin 0.02]
+       [--envs 16] [--t-max 1000] [--seed 3] [--voxel 0.05] [--margin 0.02] [--noise 0.0]
 
 Flies the privileged teacher (it knows the room's map and the hiding spots, and sees the target
 only when it is in a camera's view) in the default room and prints how the episodes end, what
@@ -35,7 +35,6 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--voxel", type=float, default=0.05)
     ap.add_argument("--margin", type=float, default=0.02)
-    ap.add_argument("--transit-margin", type=float, default=0.0)
     ap.add_argument("--noise", type=float, default=0.0, help="Gaussian noise (env units) on the executed actions")
     args = ap.parse_args()
     E = max(1, min(args.envs, args.episodes))
@@ -43,7 +42,7 @@ def main() -> None:
                            "t_max": args.t_max, "epsilon": args.tdl}, seed=args.seed)
     env.reset(seed=args.seed)
     t0 = time.time()
-    teacher = SearchTeacher(env, voxel=args.voxel, margin=args.margin, transit_margin=args.transit_margin)
+    teacher = SearchTeacher(env, voxel=args.voxel, margin=args.margin)
     print(f"# teacher: {args.voxel} m grid, margin {args.margin} m, built in {time.time() - t0:.1f} s; "
           f"spots without a reach point: {teacher.skipped or 'none'}")
     episodes: list[dict] = []

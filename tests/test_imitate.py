@@ -40,6 +40,12 @@ def test_clone_fits_the_teacher_and_resumes(tmp_path):
     assert [r["round"] for r in rows] == [0]
     assert rows[0]["teacher_episodes"] > 0 and rows[0]["student_episodes"] == 0  # round 0: the teacher flies
     net = load_policy_net(final)
+    from acemsl.train import lineage
+
+    phase = lineage(final)[-1]  # the model card names the phase as cloning, with its command
+    assert phase["imitate"] is True and phase["rounds"] == 1
+    assert phase["command"].startswith("scripts/imitate.py RUN --init-from None --method acemsl --preset smoke")
+    assert "--epochs 20" in phase["command"] and "--set env.t_max=200" in phase["command"]
     d = torch.load(run / "imitate" / "round_00.pt", weights_only=True)
     fitted = _fit_error(net, d["data"])
     fresh = load_policy_net(final)
