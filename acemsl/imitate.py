@@ -259,7 +259,7 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
                 row[f"{name}_hidden_sr"] = float(np.mean([x["success"] for x in h])) if h else None
                 row[f"{name}_hidden_progress"] = float(np.mean([x["progress"] for x in h])) if h else None
                 row[f"{name}_crashes"] = float(np.mean([x["crashes"] for x in e])) if e else None
-            # the round's file first: a run stopped between the two redoes the round without a second row
+            # the round's file first: a row never names a round whose data and weights are lost
             save_checkpoint(out / f"round_{r:02d}.pt", {"data": d, "net": net.state_dict(),
                                                       "opt": opt.state_dict(), "gen": gen.get_state()})
             rec.write(json.dumps(row) + "\n")
