@@ -115,8 +115,9 @@ def _collect(env, net, teacher, cc: CloneConfig, beta: float, rng: np.random.Gen
             v = torch.from_numpy(np.ascontiguousarray(obs["vector"])).reshape(1, B, -1)
             if t % L == 0:
                 h0[t // L] = torch.stack(mem[:2])
-            enc = net._encode_pi(img)
-            mu, _, _, new_mem = net(img, v, mem, with_value=False)
+            enc = net._encode_pi(img)  # once: stored, and the policy trunk reads it
+            f_pi, (ph, pc) = net.pi(enc, net._vec(v), mem[:2])
+            mu, new_mem = net.mu(f_pi), (ph, pc, mem[2], mem[3])
             a_teacher = teacher.act()
             feat[t], vec[t] = enc[0].half(), v[0]
             target[t] = torch.from_numpy(a_teacher.reshape(B, 4))
