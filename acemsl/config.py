@@ -345,6 +345,15 @@ class PPOConfig(_Strict):
     # 2017 "UNREAL"; Lample & Chaplot 2017, who predict game features such as "an enemy is in view")
     # give a dense learning signal to the image encoder and the memory where the reward is sparse.
     aux_target: float = Field(0.0, **_range(0.0, 100.0))
+    # An extension, not in the paper (0 = off): weight of a behaviour-cloning loss kept during PPO
+    # (as in DAPG, Rajeswaran et al. 2018): the squared error between the policy's mean and the
+    # action the scripted search teacher (acemsl.teacher.SearchTeacher, privileged, training only)
+    # would take in each collected state. With ``teacher_bc_schedule = "linear"`` the weight falls
+    # to 0 over ``max_steps``. Local collection only (not with --ray).
+    teacher_bc: float = Field(0.0, **_range(0.0, 100.0))
+    teacher_bc_schedule: Literal["constant", "linear"] = "constant"
+    teacher_arrive: float = Field(0.35, **_range(0.05, 1.0))  # m: a goal of the teacher's route counts as reached
+    teacher_voxel: float = Field(0.05, **_range(0.02, 0.5))  # m: the teacher's map grid (coarser: faster to build)
 
     @model_validator(mode="after")
     def _sizes(self) -> "PPOConfig":

@@ -231,6 +231,16 @@ class SearchTeacher:
         self.step_i[ids] = 0
         self.diverted[ids] = False
 
+    def state_dict(self) -> dict:
+        """Route progress per drone (for a training checkpoint); the map is rebuilt from the env."""
+        return {"step_i": self.step_i.copy(), "diverted": self.diverted.copy()}
+
+    def load_state_dict(self, d: dict) -> None:
+        step_i, diverted = np.asarray(d["step_i"], dtype=np.int64), np.asarray(d["diverted"], dtype=bool)
+        if step_i.shape != self.step_i.shape or diverted.shape != self.diverted.shape:
+            raise ValueError(f"teacher state: shape {step_i.shape} does not match the env's {self.step_i.shape}")
+        self.step_i, self.diverted = step_i.copy(), diverted.copy()
+
     def observe_step(self, terminated, truncated, info) -> None:
         """Restart the routes of the environments whose episode ended in this step."""
         ended = np.asarray(info["episode_done"]) if "episode_done" in info else (terminated | truncated).any(1)

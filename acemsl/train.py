@@ -46,7 +46,7 @@ METRIC_FIELDS = [
     "stage", "steps", "total_steps", "updates", "episodes", "wall_s", "steps_per_s",
     "reward", "episode_length", "success", "tdl_mean", "tdl_std", "cum_sr_mean", "cum_sr_std", "moving_sr",
     "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate",
-    "hidden_sr", "coverage", "start_near_sr", "aux_loss",
+    "hidden_sr", "coverage", "start_near_sr", "aux_loss", "bc_loss",
 ]
 
 
@@ -395,6 +395,10 @@ class Trainer:
         for field in ("encoder_init", "freeze_encoder", "critic_target"):
             if stage.algo == "sac" and getattr(cfg.net, field):
                 raise ConfigError(f"net.{field}: stage {stage.name!r} trains SAC; it is for PPO stages only")
+        if cfg.ppo.teacher_bc > 0.0 and stage.algo == "sac":
+            raise ConfigError(f"ppo.teacher_bc: stage {stage.name!r} trains SAC; the teacher's loss is for PPO stages only")
+        if cfg.ppo.teacher_bc > 0.0 and ray is not None:
+            raise ConfigError("ppo.teacher_bc: the scripted teacher runs beside local collection only; train without --ray")
         self.dir = Path(run_dir) / stage.name
         self.ckpt_dir = self.dir / "checkpoints"
         self.device = "cuda" if cfg.device == "auto" and torch.cuda.is_available() else ("cpu" if cfg.device == "auto" else cfg.device)
@@ -431,6 +435,13 @@ class Trainer:
             ppo_cfg = cfg.ppo if stage.max_steps is None else cfg.ppo.model_copy(update={"max_steps": stage.max_steps})
             self.ppo = PPO(self.net, ppo_cfg, self.device, seed=seed)
             self.max_steps = ppo_cfg.max_steps
+            if ppo_cfg.teacher_bc > 0.0:
+                from acemsl.teacher import SearchTeacher
+
+                t0 = time.time()
+                self.ppo.teacher = SearchTeacher(self.env, arrive=ppo_cfg.teacher_arrive, voxel=ppo_cfg.teacher_voxel)
+                self._log(f"search teacher ready in {time.time() - t0:.0f} s (ppo.teacher_bc = {ppo_cfg.teacher_bc:g}, "
+                          f"spots without a reach point: {self.ppo.teacher.skipped or 'none'})")
             self.report_every = cfg.ppo.buffer_size
         self.episodes = 0
         self.recent: list[bool] = []
@@ -450,6 +461,8 @@ class Trainer:
         else:
             where = {"ppo_memory": [m.cpu() for m in self.ppo.mem], "env": _to_torch(self.env.get_state()),
                      "curriculum": self.curriculum.state_dict()}
+            if getattr(self.ppo, "teacher", None) is not None:
+                where["teacher"] = _to_torch(self.ppo.teacher.state_dict())
         return {
             "format": CKPT_FORMAT,
             "method": self.cfg.method,
@@ -476,6 +489,11 @@ class Trainer:
             self.curriculum.load_state_dict(data["curriculum"])
             self.ppo.obs = obs
             self.ppo.mem = tuple(m.to(self.device) for m in data["ppo_memory"])
+            if getattr(self.ppo, "teacher", None) is not None:
+                if "teacher" in data:
+                    self.ppo.teacher.load_state_dict(_from_torch(data["teacher"]))
+                else:  # a checkpoint from a run without the teacher: its routes start over
+                    self.ppo.teacher.reset_envs(np.arange(self.env.E))
         self.episodes = int(data["episodes"])
         self.recent = [bool(x) for x in data["recent"]]
         self.wall = float(data["wall"])
@@ -547,6 +565,8 @@ class Trainer:
             if self.ray is None:
                 obs, _ = self.env.reset(seed=int(np.random.SeedSequence([self.cfg.seed, 7]).generate_state(1)[0]))
                 self.ppo.start(self.env, obs)
+                if getattr(self.ppo, "teacher", None) is not None:
+                    self.ppo.teacher.reset_envs(np.arange(self.env.E))
         try:
             from torch.utils.tensorboard import SummaryWriter
 
@@ -607,6 +627,7 @@ class Trainer:
                 "moving_sr": float(np.mean(self.recent)) if self.recent else float("nan"),
                 **{k: stats[k] for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate")},
                 "aux_loss": stats.get("aux_loss", float("nan")),
+                "bc_loss": stats.get("bc_loss", float("nan")),
                 "hidden_sr": _mean([h for h in ep_hidden if h is not None]),
                 "coverage": _mean(ep_cover),
                 "start_near_sr": _mean([h for h in ep_near if h is not None]),

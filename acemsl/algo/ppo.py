@@ -23,6 +23,12 @@
 * Extension (``NetConfig.critic_extra > 0``, not in the paper): an asymmetric critic. The same
   labels go into the critic (and only the critic) at every step, including the value of a
   truncated episode's final state (``info["final_label"]``) and the bootstrap value.
+* Extension (``teacher_bc > 0``, not in the paper): with a scripted teacher attached
+  (``PPO.teacher``, an :class:`acemsl.teacher.SearchTeacher` on the same environment), the block
+  keeps the teacher's action for every collected state and the loss gains ``teacher_bc`` (falling
+  linearly to 0 with ``teacher_bc_schedule = "linear"``) times the masked mean squared error
+  between the policy's mean and ``3 x`` that action (ML-Agents' clip maps ``3 a`` back to ``a``),
+  a behaviour-cloning term kept during reinforcement learning (DAPG, Rajeswaran et al. 2018).
 """
 
 from __future__ import annotations
@@ -58,6 +64,7 @@ class Block:
     returns: np.ndarray | None = None
     episodes: list = field(default_factory=list)
     aux: torch.Tensor | None = None  # [T, B, 4] privileged target labels (PPOConfig.aux_target, NetConfig.critic_extra)
+    teacher: torch.Tensor | None = None  # [T, B, A] the scripted teacher's actions (PPOConfig.teacher_bc)
 
     @property
     def steps(self) -> int:
@@ -65,7 +72,7 @@ class Block:
 
     def to(self, device) -> "Block":
         """The same block with its tensors on ``device`` (blocks from Ray workers arrive on the CPU)."""
-        for k in ("image", "vector", "action", "logp", "value", "memory", "aux"):
+        for k in ("image", "vector", "action", "logp", "value", "memory", "aux", "teacher"):
             v = getattr(self, k)
             if v is not None:
                 setattr(self, k, v.to(device))
@@ -122,6 +129,7 @@ class PPO:
         self.updates = 0
         self.obs = None
         self.mem = None
+        self.teacher = None  # a SearchTeacher on the collection env (PPOConfig.teacher_bc)
 
     # ------------------------------------------------------------------ schedules
     def progress(self) -> float:
@@ -138,6 +146,11 @@ class PPO:
             return start if start <= end else start + (end - start) * p
 
         return lin(c.learning_rate, 1e-10), lin(c.epsilon, 0.1), lin(c.beta, 1e-5)
+
+    def teacher_weight(self) -> float:
+        """The behaviour-cloning weight at the current step (``teacher_bc``, its schedule)."""
+        c = self.cfg
+        return c.teacher_bc * (1.0 - self.progress()) if c.teacher_bc_schedule == "linear" else c.teacher_bc
 
     # ------------------------------------------------------------------ acting
     def _tensors(self, obs, B):
@@ -159,7 +172,10 @@ class PPO:
         B = E * N
         net = self.net
         net.eval()
-        imgs, vecs, acts, logps, vals, mems, auxs = [], [], [], [], [], [], []
+        imgs, vecs, acts, logps, vals, mems, auxs, teach = [], [], [], [], [], [], [], []
+        if self.cfg.teacher_bc > 0.0 and self.teacher is None:
+            raise ValueError("ppo.teacher_bc > 0 needs a teacher attached to the collector (PPO.teacher)")
+        teacher = self.teacher if self.cfg.teacher_bc > 0.0 else None
         critic_labels = net.cfg.critic_extra > 0  # an asymmetric critic reads the labels too
         with_labels = self.cfg.aux_target > 0.0 or critic_labels
         label = None
@@ -185,8 +201,12 @@ class PPO:
             mems.append(torch.stack(mem, 1))
             if with_labels:
                 auxs.append(label)
+            if teacher is not None:  # what the teacher would do in this state (labels only)
+                teach.append(torch.from_numpy(teacher.act().reshape(B, -1)).to(self.device))
             a_env = squash_action(sample[0]).cpu().numpy().reshape(E, N, -1)
             obs, r, te, tr, info = env.step(a_env)
+            if teacher is not None:
+                teacher.observe_step(te, tr, info)
             rew[t] = r.reshape(B)
             valid[t] = info["alive"].reshape(B)
             term[t] = te.reshape(B)
@@ -226,6 +246,7 @@ class PPO:
             last_value=last[0].cpu().numpy(),
             episodes=episodes,
             aux=torch.stack(auxs) if with_labels else None,
+            teacher=torch.stack(teach) if teacher is not None else None,
         )
         block.advantage, block.returns = compute_gae(
             rew, block.value.cpu().numpy(), valid, term, trunc, tval, block.last_value, self.cfg.gamma, self.cfg.lambd
@@ -267,6 +288,12 @@ class PPO:
             if any(b.aux is None for b in blocks):
                 raise ValueError("ppo.aux_target > 0 and an asymmetric critic (net.critic_target) need blocks with target labels")
             aux = cat([b.aux for b in blocks])
+        bc_w = self.teacher_weight()
+        with_bc = self.cfg.teacher_bc > 0.0
+        if with_bc:
+            if any(b.teacher is None for b in blocks):
+                raise ValueError("ppo.teacher_bc > 0 needs blocks with the teacher's actions")
+            teacher_act = cat([b.teacher for b in blocks])
         adv = np.concatenate([b.advantage.reshape(-1) for b in blocks])
         ret = np.concatenate([b.returns.reshape(-1) for b in blocks])
         valid = np.concatenate([b.valid.reshape(-1) for b in blocks])
@@ -291,6 +318,8 @@ class PPO:
         stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_fraction": 0.0}
         if with_aux:
             stats["aux_loss"] = 0.0
+        if with_bc:
+            stats["bc_loss"] = 0.0
         count = 0
         net.train()
         for _ in range(cfg.num_epoch):
@@ -328,6 +357,11 @@ class PPO:
                     aux_loss = (((pred - label) ** 2).sum(-1) * m).sum() / denom
                     loss = loss + cfg.aux_target * aux_loss
                     stats["aux_loss"] += aux_loss.item()
+                if with_bc:
+                    tgt = teacher_act[flat].reshape(*shape, -1)
+                    bc_loss = (((mu - 3.0 * tgt) ** 2).mean(-1) * m).sum() / denom
+                    loss = loss + bc_w * bc_loss
+                    stats["bc_loss"] += bc_loss.item()
                 self.opt.zero_grad(set_to_none=True)
                 loss.backward()
                 self.opt.step()
@@ -342,8 +376,10 @@ class PPO:
                 stats["clip_fraction"] += float(cf)
                 count += 1
         self.updates += 1
-        out = {"aux_loss": float("nan")} | {k: v / max(count, 1) for k, v in stats.items()}
+        out = {"aux_loss": float("nan"), "bc_loss": float("nan")} | {k: v / max(count, 1) for k, v in stats.items()}
         out.update(learning_rate=lr, epsilon=eps, beta=beta, sequences=S, minibatches=count)
+        if with_bc:
+            out["bc_weight"] = bc_w
         return out
 
     # ------------------------------------------------------------------ checkpoint state

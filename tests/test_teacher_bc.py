@@ -1,0 +1,100 @@
+"""ppo.teacher_bc (an extension): a behaviour-cloning loss toward the scripted search teacher kept
+during PPO. The loss pulls the policy to the teacher's labels, its weight follows its schedule, a
+paused run resumes the teacher's routes exactly, and misuse is refused by name."""
+
+from __future__ import annotations
+
+import csv
+import os
+
+import numpy as np
+import pytest
+import torch
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import acemsl  # noqa: E402
+from acemsl.algo.ppo import PPO  # noqa: E402
+from acemsl.config import ConfigError, PPOConfig  # noqa: E402
+from acemsl.nn import ActorCritic, NetConfig  # noqa: E402
+from acemsl.teacher import SearchTeacher  # noqa: E402
+from acemsl.train import Trainer, load_checkpoint, resolve_config, train  # noqa: E402
+
+
+def test_bc_loss_pulls_the_policy_to_the_teachers_actions():
+    torch.manual_seed(0)
+    env = acemsl.make_env({"sim": {"n_envs": 3, "n_drones": 2, "image_size": 36}, "t_max": 60, "epsilon": 0.5}, seed=1)
+    net = ActorCritic(NetConfig(image_size=36, vector_size=env.vector_size, hidden_units=64, memory_size=64))
+    cfg = PPOConfig(batch_size=64, buffer_size=128, learning_rate=1e-3, time_horizon=32, sequence_length=16, teacher_bc=5.0)
+    ppo = PPO(net, cfg, seed=0)
+    obs, _ = env.reset(seed=1)
+    ppo.start(env, obs)
+    with pytest.raises(ValueError, match="needs a teacher attached"):
+        ppo.collect(env)
+    ppo.teacher = SearchTeacher(env, voxel=0.1, margin=0.03)
+    ppo.teacher.reset_envs(np.arange(env.E))
+    # the labels are the teacher's actions in the states the student visits: replay them by hand
+    probe = SearchTeacher(env, voxel=0.1, margin=0.03)
+    first = probe.act()  # reads the state, moves nothing
+    block = ppo.collect(env)
+    assert block.teacher.shape == (32, 6, 4)
+    assert torch.allclose(block.teacher[0], torch.from_numpy(first.reshape(6, 4)))
+    assert float(block.teacher.abs().max()) <= 1.0 and float(block.teacher.abs().sum()) > 0
+    losses = [ppo.update([block])["bc_loss"] for _ in range(15)]
+    assert losses[-1] < 0.5 * losses[0], losses
+    # the schedule: constant, or falling linearly to 0 over max_steps
+    assert ppo.teacher_weight() == 5.0
+    lin = PPO(net, cfg.model_copy(update={"teacher_bc_schedule": "linear", "max_steps": 1000}), seed=0)
+    lin.steps = 250
+    assert lin.teacher_weight() == pytest.approx(3.75)
+    lin.steps = 2000
+    assert lin.teacher_weight() == 0.0
+    env.close()
+
+
+SMOKE = ["ppo.max_steps=512", "ppo.buffer_size=128", "env.t_max=30", "ppo.teacher_bc=1.0", "ppo.teacher_voxel=0.1"]
+
+
+def _rows(path):
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k not in ("wall_s", "steps_per_s")} for r in csv.DictReader(f)]
+
+
+def test_a_run_with_the_teacher_logs_its_loss_and_resumes_exactly(tmp_path):
+    cfg = resolve_config("direct", "smoke", seed=5, overrides=SMOKE)  # one stage, two drones
+    ref = train(cfg, tmp_path / "ref", quiet=True)
+    run = tmp_path / "paused"
+    train(cfg, run, quiet=True, until=200)
+    stage = cfg.stages[0].name
+    last = sorted((run / stage / "checkpoints").glob("ckpt_*.pt"))[-1]
+    saved = load_checkpoint(last)["teacher"]
+    assert tuple(saved["step_i"]["__ndarray__"].shape) == (cfg.env.sim.n_envs, 2)
+    # a restore gives the teacher back its routes' progress (an untrained student seldom gets far
+    # along them in the test's few steps: the state is set by hand here)
+    data = load_checkpoint(last)
+    step_i = np.arange(2 * cfg.env.sim.n_envs).reshape(-1, 2) % 4
+    diverted = step_i == 1
+    data["teacher"] = {"step_i": {"__ndarray__": torch.from_numpy(step_i)}, "diverted": {"__ndarray__": torch.from_numpy(diverted)}}
+    trainer = Trainer(cfg, cfg.stages[0], run, 0, quiet=True)
+    try:
+        trainer.restore(data)
+        assert np.array_equal(trainer.ppo.teacher.step_i, step_i) and np.array_equal(trainer.ppo.teacher.diverted, diverted)
+    finally:
+        trainer.close()
+    train(cfg, run, resume=True, quiet=True)
+    a, b = load_checkpoint(ref / stage / "final.pt")["net"], load_checkpoint(run / stage / "final.pt")["net"]
+    for k, v in a.items():
+        assert torch.equal(v, b[k]), k
+    rows = _rows(ref / stage / "metrics.csv")
+    assert rows == _rows(run / stage / "metrics.csv")
+    assert all(np.isfinite(float(r["bc_loss"])) and float(r["bc_loss"]) > 0 for r in rows)
+    assert "search teacher ready" in (ref / stage / "events.log").read_text()
+
+
+def test_teacher_bc_is_refused_where_it_cannot_run(tmp_path):
+    with pytest.raises(ConfigError, match=r"ppo.teacher_bc.*SAC"):
+        train(resolve_config("sac-aec", "smoke", overrides=["ppo.teacher_bc=1.0"]), tmp_path / "sac", quiet=True)
+    with pytest.raises(ConfigError, match=r"ppo.teacher_bc.*\[0.0, 100.0\]"):
+        resolve_config("direct", "smoke", overrides=["ppo.teacher_bc=-1"])
+    with pytest.raises(ConfigError, match="ppo.teacher_bc_schedule"):
+        resolve_config("direct", "smoke", overrides=["ppo.teacher_bc_schedule=cosine"])
