@@ -179,6 +179,8 @@ def lineage(path: str | Path) -> list[dict]:
     stage = cfg.stages[idx]
     entry = {"checkpoint": str(path), "stage": name, "steps": steps, "drones": stage.n_drones,
              "curriculum": stage.curriculum.model_dump(), "command": config_command(cfg)}
+    if stage.algo == "ppo" and cfg.ppo.teacher_bc > 0.0:  # PPO with the search teacher's BC loss (an extension)
+        entry["teacher_bc"] = {"weight": cfg.ppo.teacher_bc, "schedule": cfg.ppo.teacher_bc_schedule}
     if "imitate" in data:  # behaviour cloning (acemsl.imitate), not PPO
         entry.update(imitate=True, command=data["imitate"]["command"], rounds=data["imitate"]["rounds"])
     src = stage.init_from

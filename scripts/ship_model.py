@@ -42,7 +42,10 @@ def _phase_lines(phases: list[dict]) -> str:
             continue
         cur = p["curriculum"]
         kind = f"`{cur['kind']}`" + (f" (window {cur['window']})" if cur["kind"] == "aec-sw" else "")
-        lines.append(f"  {i}. {p['stage']}, {p['drones']} drone(s), curriculum {kind}, {p['steps']} agent steps: "
+        bc = p.get("teacher_bc")
+        extra = (f", with the search teacher's behaviour-cloning loss kept on (weight {bc['weight']:g}, "
+                 f"{bc['schedule']}; an extension)") if bc else ""
+        lines.append(f"  {i}. {p['stage']}, {p['drones']} drone(s), curriculum {kind}{extra}, {p['steps']} agent steps: "
                      f"`{p['command']}`")
     return "\n".join(lines)
 
