@@ -299,18 +299,18 @@ def test_start_near_episodes_are_logged_apart_and_an_older_metrics_file_keeps_it
     assert "start_near_sr" in rows[0]
     near = [float(r["start_near_sr"]) for r in rows if r["start_near_sr"] not in ("", "nan")]
     assert near and all(0.0 <= v <= 1.0 for v in near)  # every target hidden, (nearly) every team started near it
-    # a run begun before the columns start_near_sr and aux_loss existed: on resume its file takes the
-    # new columns, empty in the old rows
+    # a run begun before the columns start_near_sr, aux_loss and bc_loss existed: on resume its file
+    # takes the new columns, empty in the old rows
     with open(path) as f:
-        old = [",".join(line.split(",")[:-2]) for line in f.read().splitlines()]
+        old = [",".join(line.split(",")[:-3]) for line in f.read().splitlines()]
     path.write_text("\n".join(old) + "\n")
     train(cfg, run, resume=True, quiet=True)
     with open(path) as f:
         table = list(csv.reader(f))
-    assert table[0][-2:] == ["start_near_sr", "aux_loss"] and len(table) > len(old)
+    assert table[0][-3:] == ["start_near_sr", "aux_loss", "bc_loss"] and len(table) > len(old)
     assert {len(r) for r in table} == {len(table[0])}
-    assert [r[-2:] for r in table[1:len(old)]] == [["", ""]] * (len(old) - 1)
-    assert any(r[-2] not in ("", "nan") for r in table[len(old):])
+    assert [r[-3:] for r in table[1:len(old)]] == [["", "", ""]] * (len(old) - 1)
+    assert any(r[-3] not in ("", "nan") for r in table[len(old):])
 
 
 def test_aux_target_head_learns_the_labels_and_stays_out_of_the_export(tmp_path):
