@@ -36,6 +36,7 @@ import numpy as np
 import torch
 
 from acemsl.config import ConfigError
+from acemsl.nn import cloning_error, squash_action
 
 __all__ = ["CloneConfig", "clone"]
 
@@ -90,8 +91,6 @@ def _collect(env, net, teacher, cc: CloneConfig, beta: float, rng: np.random.Gen
              gen: torch.Generator) -> tuple[dict, list[dict]]:
     """One round: ``round_steps`` decision steps in every environment; returns the data and the
     finished episodes (each with ``"student": bool``)."""
-    from acemsl.nn import squash_action
-
     T, E, N = cc.round_steps, env.E, env.N
     B = E * N
     L = cc.seq_len
@@ -169,7 +168,7 @@ def _fit(net, data: list[dict], cc: CloneConfig, opt, gen: torch.Generator) -> t
                 h, c = h1[0], c1[0]
                 ys.append(y[0])
             mu = net.mu(torch.stack(ys))
-            err = (mu - 3.0 * tgt) ** 2 * valid[..., None]
+            err = cloning_error(mu, tgt) * valid[..., None]
             n = valid.sum().clamp(min=1)
             loss = err.sum() / (n * 4)
             opt.zero_grad()

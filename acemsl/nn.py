@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-__all__ = ["NetConfig", "NatureCNN", "Normalizer", "Trunk", "ActorCritic", "squash_action", "gaussian_log_prob",
+__all__ = ["NetConfig", "NatureCNN", "Normalizer", "Trunk", "ActorCritic", "squash_action", "cloning_error", "gaussian_log_prob",
            "copy_leading_columns"]
 
 LOG_2PI = math.log(2 * math.pi)
@@ -239,3 +239,10 @@ def gaussian_log_prob(x: torch.Tensor, mu: torch.Tensor, log_std: torch.Tensor) 
 def squash_action(sample: torch.Tensor) -> torch.Tensor:
     """ML-Agents' clip of sampled continuous actions: clamp to [-3, 3], divide by 3."""
     return torch.clamp(sample, -3.0, 3.0) / 3.0
+
+
+def cloning_error(mu: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """Squared error per action dimension between a policy's mean and an expert's action in env
+    units (``[-1, 1]``), compared before the clip: ``squash_action`` maps ``3 a`` back to ``a``.
+    The loss of behaviour cloning (``acemsl.imitate``) and of ``ppo.teacher_bc``."""
+    return (mu - 3.0 * action) ** 2

@@ -394,6 +394,7 @@ class Trainer:
         from acemsl.env.cts import CTSVecEnv
 
         self.cfg, self.stage, self.quiet = cfg, stage, quiet
+        self.teacher = None  # the scripted search teacher of ppo.teacher_bc
         for field in ("encoder_init", "freeze_encoder", "critic_target"):
             if stage.algo == "sac" and getattr(cfg.net, field):
                 raise ConfigError(f"net.{field}: stage {stage.name!r} trains SAC; it is for PPO stages only")
@@ -437,13 +438,14 @@ class Trainer:
             ppo_cfg = cfg.ppo if stage.max_steps is None else cfg.ppo.model_copy(update={"max_steps": stage.max_steps})
             self.ppo = PPO(self.net, ppo_cfg, self.device, seed=seed)
             self.max_steps = ppo_cfg.max_steps
-            if ppo_cfg.teacher_bc > 0.0:
+            if ppo_cfg.teacher_bc > 0.0:  # built fresh with every trainer: its routes start where episodes start
                 from acemsl.teacher import SearchTeacher
 
                 t0 = time.time()
-                self.ppo.teacher = SearchTeacher(self.env, arrive=ppo_cfg.teacher_arrive, voxel=ppo_cfg.teacher_voxel)
+                self.teacher = self.ppo.teacher = SearchTeacher(self.env, arrive=ppo_cfg.teacher_arrive,
+                                                                voxel=ppo_cfg.teacher_voxel)
                 self._log(f"search teacher ready in {time.time() - t0:.0f} s (ppo.teacher_bc = {ppo_cfg.teacher_bc:g}, "
-                          f"spots without a reach point: {self.ppo.teacher.skipped or 'none'})")
+                          f"spots without a reach point: {self.teacher.skipped or 'none'})")
             self.report_every = cfg.ppo.buffer_size
         self.episodes = 0
         self.recent: list[bool] = []
@@ -463,8 +465,8 @@ class Trainer:
         else:
             where = {"ppo_memory": [m.cpu() for m in self.ppo.mem], "env": _to_torch(self.env.get_state()),
                      "curriculum": self.curriculum.state_dict()}
-            if getattr(self.ppo, "teacher", None) is not None:
-                where["teacher"] = _to_torch(self.ppo.teacher.state_dict())
+            if self.teacher is not None:
+                where["teacher"] = _to_torch(self.teacher.state_dict())
         return {
             "format": CKPT_FORMAT,
             "method": self.cfg.method,
@@ -491,11 +493,8 @@ class Trainer:
             self.curriculum.load_state_dict(data["curriculum"])
             self.ppo.obs = obs
             self.ppo.mem = tuple(m.to(self.device) for m in data["ppo_memory"])
-            if getattr(self.ppo, "teacher", None) is not None:
-                if "teacher" in data:
-                    self.ppo.teacher.load_state_dict(_from_torch(data["teacher"]))
-                else:  # a checkpoint from a run without the teacher: its routes start over
-                    self.ppo.teacher.reset_envs(np.arange(self.env.E))
+            if self.teacher is not None and "teacher" in data:  # else (a run without it): routes from the start
+                self.teacher.load_state_dict(_from_torch(data["teacher"]))
         self.episodes = int(data["episodes"])
         self.recent = [bool(x) for x in data["recent"]]
         self.wall = float(data["wall"])
@@ -567,8 +566,6 @@ class Trainer:
             if self.ray is None:
                 obs, _ = self.env.reset(seed=int(np.random.SeedSequence([self.cfg.seed, 7]).generate_state(1)[0]))
                 self.ppo.start(self.env, obs)
-                if getattr(self.ppo, "teacher", None) is not None:
-                    self.ppo.teacher.reset_envs(np.arange(self.env.E))
         try:
             from torch.utils.tensorboard import SummaryWriter
 

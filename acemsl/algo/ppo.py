@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from acemsl.config import PPOConfig
-from acemsl.nn import ActorCritic, gaussian_log_prob, squash_action
+from acemsl.nn import ActorCritic, cloning_error, gaussian_log_prob, squash_action
 
 __all__ = ["PPO", "Block", "compute_gae", "make_sequences"]
 
@@ -359,7 +359,7 @@ class PPO:
                     stats["aux_loss"] += aux_loss.item()
                 if with_bc:
                     tgt = teacher_act[flat].reshape(*shape, -1)
-                    bc_loss = (((mu - 3.0 * tgt) ** 2).mean(-1) * m).sum() / denom
+                    bc_loss = (cloning_error(mu, tgt).mean(-1) * m).sum() / denom
                     loss = loss + bc_w * bc_loss
                     stats["bc_loss"] += bc_loss.item()
                 self.opt.zero_grad(set_to_none=True)
