@@ -354,6 +354,10 @@ class PPOConfig(_Strict):
     teacher_bc_schedule: Literal["constant", "linear"] = "constant"
     teacher_arrive: float = Field(0.35, **_range(0.05, 1.0))  # m: a goal of the teacher's route counts as reached
     teacher_voxel: float = Field(0.05, **_range(0.02, 0.5))  # m: the teacher's map grid (coarser: faster to build)
+    teacher_speed: float = Field(0.6, **_range(0.1, 2.0))  # m/s: the teacher's top speed
+    teacher_lookahead: int = Field(6, **_range(1, 40))  # voxels ahead on its path that the teacher steers at
+    # m: the teacher steers away from a teammate nearer than this (0 = off); a faster teacher needs it
+    teacher_clearance: float = Field(0.0, **_range(0.0, 2.0))
 
     @model_validator(mode="after")
     def _sizes(self) -> "PPOConfig":

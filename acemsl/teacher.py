@@ -103,13 +103,15 @@ class SearchTeacher:
     """
 
     def __init__(self, env, speed: float = 0.6, margin: float = 0.02, voxel: float = 0.05, lookahead: int = 6,
-                 view_distance: float = 3.0, arrive: float = 0.15, fov_margin_deg: float = 8.0):
+                 view_distance: float = 3.0, arrive: float = 0.15, fov_margin_deg: float = 8.0,
+                 teammate_clearance: float = 0.0):
         self.env = env
         w = self.world = env.world
         lay = w.layout
         self.E, self.N = env.E, env.N
         self.speed, self.voxel, self.lookahead, self.arrive = speed, voxel, lookahead, arrive
         self.view_distance = view_distance
+        self.teammate_clearance = teammate_clearance
         self.half_fov = math.radians(TELLO_FOVY_DEG / 2 - fov_margin_deg)
         near, self.lo = _near_grid(w.model, lay.size, w.cfg.collision_radius + margin, voxel)
         self.shape = np.array(near.shape)
@@ -271,6 +273,22 @@ class SearchTeacher:
             out[cand] = ~segments_hit_boxes(p0, p1, *self.boxes)
         return out
 
+    def _away_from_teammates(self, pos: np.ndarray) -> np.ndarray:
+        """``[E, N, 3]`` velocity away from the nearest active teammate, growing linearly from 0 at
+        ``teammate_clearance`` m to ``speed`` at contact (nothing when the clearance is 0 or N = 1)."""
+        if self.teammate_clearance <= 0 or self.N < 2:
+            return np.zeros_like(pos)
+        active = np.asarray(self.world.active)
+        diff = pos[:, :, None] - pos[:, None]  # [E, N, N, 3]: from drone m to drone n
+        sep = np.linalg.norm(diff, axis=-1)
+        ok = active[:, :, None] & active[:, None, :] & ~np.eye(self.N, dtype=bool)[None]
+        sep = np.where(ok, sep, np.inf)
+        m = np.argmin(sep, axis=2)  # [E, N] nearest teammate
+        d = np.take_along_axis(sep, m[..., None], 2)[..., 0]
+        u = np.take_along_axis(diff, m[..., None, None], 2)[:, :, 0] / np.maximum(d, 1e-6)[..., None]
+        push = np.clip(1.0 - d / self.teammate_clearance, 0.0, 1.0) * self.speed
+        return np.where(np.isfinite(d)[..., None], u * push[..., None], 0.0)
+
     def act(self) -> np.ndarray:
         """Normalised actions ``[E, N, 4]`` (body-frame velocity / v_max, yaw rate / limit)."""
         w = self.world
@@ -318,6 +336,7 @@ class SearchTeacher:
         dist = np.linalg.norm(d, axis=-1, keepdims=True)
         v = d / np.maximum(dist, 1e-6) * np.minimum(self.speed, 2.0 * dist)
         v = np.where(done_route[..., None] & ~self.diverted[..., None], 0.0, v)
+        v = v + self._away_from_teammates(pos)
         # look at the spot of the current goal (or the target once diverted)
         look = np.where((goal >= N)[..., None], self.spot_centres[np.clip(goal - N, 0, None)], aim)
         look = np.where(self.diverted[..., None], np.asarray(w.target_pos)[:, None], look)

@@ -180,7 +180,8 @@ def lineage(path: str | Path) -> list[dict]:
     entry = {"checkpoint": str(path), "stage": name, "steps": steps, "drones": stage.n_drones,
              "curriculum": stage.curriculum.model_dump(), "command": config_command(cfg)}
     if stage.algo == "ppo" and cfg.ppo.teacher_bc > 0.0:  # PPO with the search teacher's BC loss (an extension)
-        entry["teacher_bc"] = {"weight": cfg.ppo.teacher_bc, "schedule": cfg.ppo.teacher_bc_schedule}
+        entry["teacher_bc"] = {"weight": cfg.ppo.teacher_bc, "schedule": cfg.ppo.teacher_bc_schedule,
+                               "speed": cfg.ppo.teacher_speed}
     if "imitate" in data:  # behaviour cloning (acemsl.imitate), not PPO
         entry.update(imitate=True, command=data["imitate"]["command"], rounds=data["imitate"]["rounds"])
     src = stage.init_from
@@ -442,8 +443,9 @@ class Trainer:
                 from acemsl.teacher import SearchTeacher
 
                 t0 = time.time()
-                self.teacher = self.ppo.teacher = SearchTeacher(self.env, arrive=ppo_cfg.teacher_arrive,
-                                                                voxel=ppo_cfg.teacher_voxel)
+                self.teacher = self.ppo.teacher = SearchTeacher(
+                    self.env, arrive=ppo_cfg.teacher_arrive, voxel=ppo_cfg.teacher_voxel, speed=ppo_cfg.teacher_speed,
+                    lookahead=ppo_cfg.teacher_lookahead, teammate_clearance=ppo_cfg.teacher_clearance)
                 self._log(f"search teacher ready in {time.time() - t0:.0f} s (ppo.teacher_bc = {ppo_cfg.teacher_bc:g}, "
                           f"spots without a reach point: {self.teacher.skipped or 'none'})")
             self.report_every = cfg.ppo.buffer_size

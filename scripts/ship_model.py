@@ -44,7 +44,7 @@ def _phase_lines(phases: list[dict]) -> str:
         kind = f"`{cur['kind']}`" + (f" (window {cur['window']})" if cur["kind"] == "aec-sw" else "")
         bc = p.get("teacher_bc")
         extra = (f", with the search teacher's behaviour-cloning loss kept on (weight {bc['weight']:g}, "
-                 f"{bc['schedule']}; an extension)") if bc else ""
+                 f"{bc['schedule']}, teacher at {bc.get('speed', 0.6):g} m/s; an extension)") if bc else ""
         lines.append(f"  {i}. {p['stage']}, {p['drones']} drone(s), curriculum {kind}{extra}, {p['steps']} agent steps: "
                      f"`{p['command']}`")
     return "\n".join(lines)

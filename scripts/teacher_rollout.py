@@ -2,6 +2,7 @@
 
 Usage: .venv/bin/python scripts/teacher_rollout.py [--tdl 1.0] [--drones 2] [--episodes 128]
        [--envs 16] [--t-max 1000] [--seed 3] [--voxel 0.05] [--margin 0.02] [--noise 0.0]
+       [--speed 0.6] [--lookahead 6] [--teammate-clearance 0.0]
 
 Flies the privileged teacher (it knows the room's map and the hiding spots, and sees the target
 only when it is in a camera's view) in the default room and prints how the episodes end, what
@@ -36,14 +37,20 @@ def main() -> None:
     ap.add_argument("--voxel", type=float, default=0.05)
     ap.add_argument("--margin", type=float, default=0.02)
     ap.add_argument("--noise", type=float, default=0.0, help="Gaussian noise (env units) on the executed actions")
+    ap.add_argument("--speed", type=float, default=0.6, help="the teacher's top speed, m/s")
+    ap.add_argument("--lookahead", type=int, default=6, help="voxels ahead on the path the teacher steers at")
+    ap.add_argument("--teammate-clearance", type=float, default=0.0,
+                    help="m: steer away from a teammate nearer than this (0: off)")
     args = ap.parse_args()
     E = max(1, min(args.envs, args.episodes))
     env = acemsl.make_env({"sim": {"n_envs": E, "n_drones": args.drones, "image_size": 16},
                            "t_max": args.t_max, "epsilon": args.tdl}, seed=args.seed)
     env.reset(seed=args.seed)
     t0 = time.time()
-    teacher = SearchTeacher(env, voxel=args.voxel, margin=args.margin)
-    print(f"# teacher: {args.voxel} m grid, margin {args.margin} m, built in {time.time() - t0:.1f} s; "
+    teacher = SearchTeacher(env, voxel=args.voxel, margin=args.margin, speed=args.speed, lookahead=args.lookahead,
+                            teammate_clearance=args.teammate_clearance)
+    print(f"# teacher: {args.voxel} m grid, margin {args.margin} m, {args.speed} m/s, lookahead {args.lookahead}, "
+          f"teammate clearance {args.teammate_clearance} m, built in {time.time() - t0:.1f} s; "
           f"spots without a reach point: {teacher.skipped or 'none'}")
     episodes: list[dict] = []
     rng = np.random.default_rng(args.seed)

@@ -81,3 +81,36 @@ def test_teacher_finds_hidden_targets(teacher_env):
     reachable = [e for e in eps if e["spot"] in set(teacher.spot_numbers.tolist())]
     assert len(reachable) >= 6
     assert sum(e["success"] for e in reachable) >= len(reachable) - 2
+
+
+def test_teammate_clearance_pushes_close_drones_apart(teacher_env):
+    env, teacher = teacher_env
+    env.reset(seed=7)
+    pos = np.zeros((env.E, 2, 3))
+    pos[:, :, 2] = 1.0
+    pos[:, 1, 0] = np.linspace(0.1, 0.9, env.E)  # drone 1 at 0.1 ... 0.9 m ahead of drone 0 in x
+    try:
+        assert not teacher._away_from_teammates(pos).any()  # clearance 0: off
+        teacher.teammate_clearance = 0.6
+        push = teacher._away_from_teammates(pos)
+    finally:
+        teacher.teammate_clearance = 0.0
+    want = np.clip(1.0 - pos[:, 1, 0] / 0.6, 0.0, None) * teacher.speed
+    np.testing.assert_allclose(push[:, 1, 0], want)
+    np.testing.assert_allclose(push[:, 0, 0], -want)
+    assert not push[..., 1:].any()
+
+
+def test_a_faster_teacher_reaches_plain_targets_sooner(teacher_env):
+    env, teacher = teacher_env
+    env.set_epsilon(0.0)
+    ttr = {}
+    for speed, lookahead, clearance in ((0.6, 6, 0.0), (1.0, 12, 0.6)):
+        teacher.speed, teacher.lookahead, teacher.teammate_clearance = speed, lookahead, clearance
+        env.reset(seed=8)
+        teacher.reset_envs(np.arange(env.E))
+        eps = _fly(env, teacher, 12)
+        assert sum(e["success"] for e in eps) >= 11, speed
+        ttr[speed] = np.mean([e["ttr_steps"] for e in eps if e["success"]])
+    teacher.speed, teacher.lookahead, teacher.teammate_clearance = 0.6, 6, 0.0
+    assert ttr[1.0] < 0.8 * ttr[0.6], ttr

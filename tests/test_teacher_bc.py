@@ -91,7 +91,7 @@ def test_a_run_with_the_teacher_logs_its_loss_and_resumes_exactly(tmp_path):
     assert "search teacher ready" in (ref / stage / "events.log").read_text()
     from acemsl.train import lineage
 
-    assert lineage(ref / stage / "final.pt")[-1]["teacher_bc"] == {"weight": 1.0, "schedule": "constant"}
+    assert lineage(ref / stage / "final.pt")[-1]["teacher_bc"] == {"weight": 1.0, "schedule": "constant", "speed": 0.6}
 
 
 def test_teacher_bc_is_refused_where_it_cannot_run(tmp_path):
