@@ -61,12 +61,16 @@ class CloneConfig:
     margin: float = 0.02  # the teacher's clearance (m, beyond the drone's collision radius)
     teacher_arrive: float = 0.15  # m: a goal of the teacher's route counts as reached where the teacher flies
     student_arrive: float = 0.35  # and where the student flies (a student passing a goal a little off goes on)
+    speed: float = 0.6  # m/s: the teacher's top speed
+    lookahead: int = 6  # voxels ahead on its path that the teacher steers at
+    teammate_clearance: float = 0.0  # m: the teacher steers away from a nearer teammate (0 = off)
 
     def __post_init__(self):
         checks = {"rounds": (1, 100), "round_steps": (16, 100000), "epochs": (1, 100), "seq_len": (2, 1024),
                   "batch_seqs": (1, 4096), "learning_rate": (1e-6, 1.0), "tdl": (0.0, 1.0), "beta0": (0.0, 1.0),
                   "beta_decay": (0.0, 1.0), "action_noise": (0.0, 1.0), "log_std_min": (-10.0, 0.0), "voxel": (0.02, 0.5), "margin": (0.0, 0.3),
-                  "teacher_arrive": (0.05, 1.0), "student_arrive": (0.05, 1.0)}
+                  "teacher_arrive": (0.05, 1.0), "student_arrive": (0.05, 1.0), "speed": (0.1, 2.0),
+                  "lookahead": (1, 40), "teammate_clearance": (0.0, 2.0)}
         for name, (lo, hi) in checks.items():
             v = getattr(self, name)
             if not lo <= v <= hi:
@@ -220,7 +224,8 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
             atomic_write(rec, lambda f: f.write(text))
     env = CTSVecEnv(env_cfg, seed=seed)
     t0 = time.time()
-    teacher = SearchTeacher(env, voxel=cc.voxel, margin=cc.margin)
+    teacher = SearchTeacher(env, voxel=cc.voxel, margin=cc.margin, speed=cc.speed, lookahead=cc.lookahead,
+                            teammate_clearance=cc.teammate_clearance)
     log(f"teacher ready in {time.time() - t0:.0f} s (spots without a reach point: {teacher.skipped or 'none'})")
     params = [p for p in net.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cc.learning_rate)

@@ -26,10 +26,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--set", action="append", default=[], dest="overrides")
     d = CloneConfig()
-    for name in ("rounds", "round_steps", "epochs", "seq_len", "batch_seqs"):
+    for name in ("rounds", "round_steps", "epochs", "seq_len", "batch_seqs", "lookahead"):
         ap.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(d, name))
     for name in ("learning_rate", "tdl", "beta0", "beta_decay", "action_noise", "voxel", "margin",
-                 "teacher_arrive", "student_arrive"):
+                 "teacher_arrive", "student_arrive", "speed", "teammate_clearance"):
         ap.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
     a = ap.parse_args()
     cc = CloneConfig(**{k: getattr(a, k) for k in d.__dataclass_fields__ if hasattr(a, k)})
