@@ -189,10 +189,11 @@ def cmd_fly(args: argparse.Namespace) -> int:
         for d in links:
             d.client.takeoff()
         flight = Flight(policy, links, poses, target=args.target, safety=Safety(bounds=parse_room(args.room)),
-                        reach_distance=args.reach)
+                        reach_distance=args.reach, brake_time=args.brake_time)
         res = flight.run(timeout=args.timeout)
+        rest = [f"{d:.2f}" if d is not None else "-" for d in res.get("rest_distance", [])]
         print(f"fly: {'reached the target' if res['reached'] else 'did not reach the target'} in {res['seconds']:.1f} s; "
-              f"distances {['%.2f' % d for d in res.get('distance', [])]}")
+              f"distances {['%.2f' % d for d in res.get('distance', [])]}" + (f", at rest (horizontal) {rest}" if rest else ""))
         return 0 if res["reached"] else 1
     finally:
         for d in links:
@@ -332,6 +333,8 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--target", default="target", help="rigid-body name of the target in the pose stream")
     fl.add_argument("--room", type=_room, default="5x5x3", help="room size for the geofence")
     fl.add_argument("--reach", type=float, default=0.5)
+    fl.add_argument("--brake-time", type=float, default=0.3,
+                    help="s: stop when the drone's position this far ahead, at its current velocity, is within reach")
     fl.add_argument("--timeout", type=float, default=120.0)
     fl.add_argument("--seed", type=int, default=0)
     fl.set_defaults(func=cmd_fly)

@@ -77,7 +77,7 @@ def test_shipped_model_flies_an_emulated_tello_to_a_visible_target_and_lands():
                         safety=Safety(bounds=(5, 5, 3)), log=lambda *_: None)
         res = flight.run(timeout=45)
         assert res["reached"], res
-        assert min(res["distance"]) <= 0.5
+        assert min(res["rest_distance"]) <= 0.6, res  # came to rest near the reach distance (0.5 m)
         deadline = time.monotonic() + 10
         while emu.mode(0) != "landed" and time.monotonic() < deadline:
             time.sleep(0.1)
@@ -116,7 +116,7 @@ def test_shipped_swarm_model_flies_two_emulated_tellos_from_one_computer():
                         EmulatorPoses(emu), target=target, safety=Safety(bounds=(5, 5, 3)), log=lambda *_: None)
         res = flight.run(timeout=60)
         assert res["reached"], res
-        assert min(res["distance"]) <= 0.5
+        assert min(res["rest_distance"]) <= 0.6, res
         deadline = time.monotonic() + 10
         while any(emu.mode(i) != "landed" for i in range(2)) and time.monotonic() < deadline:
             time.sleep(0.1)
@@ -251,6 +251,51 @@ def test_faults_end_in_a_hover_then_a_safe_landing(fault):
         while emu.mode(0) not in ("landed", "down") and time.monotonic() < deadline:
             time.sleep(0.1)
         assert emu.mode(0) == "landed", emu.status(0)  # landed, not crashed
+    finally:
+        client.close()
+        emu.close()
+
+
+def test_a_slow_loop_stops_short_of_the_target_instead_of_coasting_into_it():
+    """The loop stops when the drone's predicted resting point is within reach. Without that, a drone
+    flying at 1 m/s into a loop slowed to ~4 Hz (a loaded computer) coasts into the target box after
+    its stop (measured: 'down', crash: target)."""
+    from acemsl.deploy.emulator import TelloEmulator
+    from acemsl.deploy.tello import TelloClient
+
+    class Straight:  # full speed ahead, in a slow loop
+        vector_size, image_size = 17, 16
+
+        def initial_memory(self, n):
+            return np.zeros((n, 1, 8), np.float32)
+
+        def __call__(self, img, vec, mem):
+            time.sleep(0.15)
+            return np.tile(np.array([1.0, 0, 0, 0], np.float32), (len(img), 1)), mem
+
+    emu = TelloEmulator(1, first_host="127.0.0.75", fps=15, seed=3)
+    emu.start()
+    client = TelloClient("127.0.0.75", bind_ip="127.0.0.175", timeout=2.0)
+    try:
+        client.connect()
+        client.streamon()
+        client.takeoff()
+        deadline = time.monotonic() + 10
+        while client.frame()[0] is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        p = emu.poses()[emu.names[0]][0]
+        target = (p[0] + 2.0, p[1], p[2])  # 2 m straight ahead, at the drone's height
+        emu.set_target(target, yaw=0.0, edge=0.25)
+        flight = Flight(Straight(), [DroneLink(client, emu.names[0])], EmulatorPoses(emu), target=target,
+                        safety=Safety(bounds=(5, 5, 3)), log=lambda *_: None)
+        res = flight.run(timeout=10)
+        deadline = time.monotonic() + 10
+        while emu.mode(0) not in ("landed", "down") and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert res["reached"], res
+        assert emu.mode(0) == "landed", emu.status(0)
+        # it came to rest near the reach distance, clear of the box (half edge + collision radius)
+        assert 0.125 + 0.1 < res["rest_distance"][0] < 0.7, res
     finally:
         client.close()
         emu.close()

@@ -6,8 +6,12 @@ motion-capture pose (position, quaternion, forward direction), the last action a
 teammate's relative position (the same layout as in training); run the model; map the four
 actions (v_x, v_y, v_z, omega_z in [-1, 1] x v_max / yaw-rate limit) to ``rc a b c d`` with
 :func:`~acemsl.deploy.tello.velocity_to_rc` (100 = 1 m/s, 100 deg/s; a = right, b = forward,
-c = up, d = clockwise). Success when any drone is within ``reach_distance`` of the target: every
-drone stops and lands.
+c = up, d = clockwise). Success when any drone is within ``reach_distance`` of the target, or
+will be once it has stopped: the loop estimates each drone's velocity from its last two poses and
+stops when the point ``brake_time`` seconds ahead (default 0.3 s: a Tello's velocity lag, about
+0.25 s, and half a loop period) is within reach, so that the drone comes to rest there instead of coasting into
+the target. Every drone then stops and lands. ``run()`` reports the distance at the stop and, once
+landed, where the drone came to rest (``rest_distance``).
 
 Frames: poses are used in the world frame of the simulator (x forward, y left, z up). A y-up
 source (OptiTrack Motive's default) is converted at the edge by :func:`y_up_to_z_up`.
@@ -159,12 +163,17 @@ class Flight:
 
     def __init__(self, policy, drones: list[DroneLink], poses: PoseSource, target: np.ndarray | str,
                  safety: Safety | None = None, reach_distance: float = 0.5, rate: float = 10.0,
-                 v_max: float = 1.0, yaw_rate: float = math.radians(100), log=print):
+                 v_max: float = 1.0, yaw_rate: float = math.radians(100), log=print, brake_time: float = 0.3):
         self.policy, self.drones, self.source = policy, drones, poses
         self.target = target
         self.safety = safety or Safety()
         self.reach, self.period = reach_distance, 1.0 / rate
         self.v_max, self.yaw_rate = v_max, yaw_rate
+        if not 0.0 <= brake_time <= 2.0:
+            raise ValueError(f"brake_time: {brake_time} s is outside [0, 2]")
+        self.brake_time = brake_time
+        self._prev = [None] * len(drones)  # per drone: (position, pose time) of the last fresh pose
+        self._vel = np.zeros((len(drones), 3))
         self.memory = policy.initial_memory(len(drones))
         self.log = log
         self._last_cmd = 0.0
@@ -212,12 +221,18 @@ class Flight:
             p = poses.get(d.name)
             if p is not None:
                 pos[i], quat[i] = p[0], p[1]
+                prev = self._prev[i]
+                if prev is not None and p[2] > prev[1]:
+                    self._vel[i] = (pos[i] - prev[0]) / (p[2] - prev[1])
+                if prev is None or p[2] > prev[1]:
+                    self._prev[i] = (pos[i].copy(), p[2])
             if frame is not None:
                 img[i] = square_crop_resize(frame, S)
             ages[i] = max(now - ft if frame is not None else 1e9, now - p[2] if p is not None else 1e9)
         target = self._target_pos(poses)
         dist = np.linalg.norm(pos - target, axis=-1)
-        if np.any(active & (dist <= self.reach)):
+        ahead = np.linalg.norm(pos + self._vel * self.brake_time - target, axis=-1)  # where it comes to rest
+        if np.any(active & (np.minimum(dist, ahead) <= self.reach)):
             self.land_all()
             return {"reached": True, "distance": dist.tolist()}
         last = np.stack([d.last_action for d in self.drones])
@@ -271,4 +286,9 @@ class Flight:
         finally:
             self.land_all()
         res["seconds"] = time.monotonic() - t0
+        if res["reached"]:  # where the drones came to rest (the loop has landed them)
+            poses = self.source.poses()
+            target = self._target_pos(poses)
+            res["rest_distance"] = [float(np.linalg.norm(poses[d.name][0][:2] - target[:2])) if d.name in poses else None
+                                    for d in self.drones]
         return res
