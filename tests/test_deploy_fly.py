@@ -1,5 +1,6 @@
 """The flight loop end to end: emulated Tello (UDP, H.264), decode, ONNX, rc, mocap poses."""
 
+import contextlib
 import math
 import time
 
@@ -53,38 +54,51 @@ def test_wrong_model_is_refused_before_takeoff(tmp_path):
         Flight(Policy(), [], MockPoses({}), target=(0, 0, 1))
 
 
-def test_shipped_model_flies_an_emulated_tello_to_a_visible_target_and_lands():
-    from acemsl.demo import shipped_models
+@contextlib.contextmanager
+def _airborne(host: str, seed: int):
+    """One emulated Tello on ``host``, connected, streaming and hovering after its takeoff, its first
+    video frame decoded: yields ``(emulator, client)``."""
     from acemsl.deploy.emulator import TelloEmulator
     from acemsl.deploy.tello import TelloClient
-    from acemsl.export import OnnxPolicy
 
-    model = shipped_models()[1]
-    policy = OnnxPolicy(model, seed=0)
-    emu = TelloEmulator(1, first_host="127.0.0.61", fps=15, seed=3)
+    emu = TelloEmulator(1, first_host=host, fps=15, seed=seed)
     emu.start()
-    client = TelloClient("127.0.0.61", bind_ip="127.0.0.161", timeout=2.0)
+    client = TelloClient(host, bind_ip=host.replace("127.0.0.", "127.0.0.1"), timeout=2.0)
     try:
         client.connect()
         client.streamon()
         client.takeoff()
-        emu.set_target((0.3, 0.0, 1.1), yaw=0.4, edge=0.25)
         deadline = time.monotonic() + 10
         while client.frame()[0] is None and time.monotonic() < deadline:
             time.sleep(0.05)
         assert client.frame()[0] is not None, "no video decoded"
+        yield emu, client
+    finally:
+        client.close()
+        emu.close()
+
+
+def _settled_mode(emu, i: int = 0, timeout: float = 10.0) -> str:
+    """Drone ``i``'s mode once it has landed or gone down (or the timeout has passed)."""
+    deadline = time.monotonic() + timeout
+    while emu.mode(i) not in ("landed", "down") and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return emu.mode(i)
+
+
+def test_shipped_model_flies_an_emulated_tello_to_a_visible_target_and_lands():
+    from acemsl.demo import shipped_models
+    from acemsl.export import OnnxPolicy
+
+    policy = OnnxPolicy(shipped_models()[1], seed=0)
+    with _airborne("127.0.0.61", seed=3) as (emu, client):
+        emu.set_target((0.3, 0.0, 1.1), yaw=0.4, edge=0.25)
         flight = Flight(policy, [DroneLink(client, emu.names[0])], EmulatorPoses(emu), target=(0.3, 0.0, 1.1),
                         safety=Safety(bounds=(5, 5, 3)), log=lambda *_: None)
         res = flight.run(timeout=45)
         assert res["reached"], res
         assert min(res["rest_distance"]) <= 0.6, res  # came to rest near the reach distance (0.5 m)
-        deadline = time.monotonic() + 10
-        while emu.mode(0) != "landed" and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert emu.mode(0) == "landed"
-    finally:
-        client.close()
-        emu.close()
+        assert _settled_mode(emu) == "landed", emu.status(0)
 
 
 def test_shipped_swarm_model_flies_two_emulated_tellos_from_one_computer():
@@ -260,8 +274,6 @@ def test_a_slow_loop_stops_short_of_the_target_instead_of_coasting_into_it():
     """The loop stops when the drone's predicted resting point is within reach. Without that, a drone
     flying at 1 m/s into a loop slowed to ~4 Hz (a loaded computer) coasts into the target box after
     its stop (measured: 'down', crash: target)."""
-    from acemsl.deploy.emulator import TelloEmulator
-    from acemsl.deploy.tello import TelloClient
 
     class Straight:  # full speed ahead, in a slow loop
         vector_size, image_size = 17, 16
@@ -273,29 +285,14 @@ def test_a_slow_loop_stops_short_of_the_target_instead_of_coasting_into_it():
             time.sleep(0.15)
             return np.tile(np.array([1.0, 0, 0, 0], np.float32), (len(img), 1)), mem
 
-    emu = TelloEmulator(1, first_host="127.0.0.75", fps=15, seed=3)
-    emu.start()
-    client = TelloClient("127.0.0.75", bind_ip="127.0.0.175", timeout=2.0)
-    try:
-        client.connect()
-        client.streamon()
-        client.takeoff()
-        deadline = time.monotonic() + 10
-        while client.frame()[0] is None and time.monotonic() < deadline:
-            time.sleep(0.05)
+    with _airborne("127.0.0.75", seed=3) as (emu, client):
         p = emu.poses()[emu.names[0]][0]
         target = (p[0] + 2.0, p[1], p[2])  # 2 m straight ahead, at the drone's height
         emu.set_target(target, yaw=0.0, edge=0.25)
         flight = Flight(Straight(), [DroneLink(client, emu.names[0])], EmulatorPoses(emu), target=target,
                         safety=Safety(bounds=(5, 5, 3)), log=lambda *_: None)
         res = flight.run(timeout=10)
-        deadline = time.monotonic() + 10
-        while emu.mode(0) not in ("landed", "down") and time.monotonic() < deadline:
-            time.sleep(0.1)
         assert res["reached"], res
-        assert emu.mode(0) == "landed", emu.status(0)
+        assert _settled_mode(emu) == "landed", emu.status(0)
         # it came to rest near the reach distance, clear of the box (half edge + collision radius)
         assert 0.125 + 0.1 < res["rest_distance"][0] < 0.7, res
-    finally:
-        client.close()
-        emu.close()
