@@ -77,6 +77,9 @@ def main() -> None:
         ok = [e["ttr_steps"] for e in per[k] if e["success"]]
         ttr = f"{np.mean(ok):.0f} +- {np.std(ok):.0f}" if ok else "-"
         print(f"{k:>4} {len(per[k]):>8} {len(ok):>7} {ttr:>12}")
+    ok = [e["ttr_steps"] for e in episodes if e["success"]]
+    ttr = f"{np.mean(ok):.0f} +- {np.std(ok):.0f}" if ok else "-"
+    print(f"{'all':>4} {n:>8} {len(ok):>7} {ttr:>12}")
 
 
 if __name__ == "__main__":
