@@ -73,13 +73,10 @@ def main() -> None:
     for e in episodes:
         per[e["spot"]].append(e)
     print(f"{'spot':>4} {'episodes':>8} {'reached':>7} {'TTR steps':>12}")
-    for k in sorted(per):
-        ok = [e["ttr_steps"] for e in per[k] if e["success"]]
+    for k, eps in [*((k, per[k]) for k in sorted(per)), ("all", episodes)]:
+        ok = [e["ttr_steps"] for e in eps if e["success"]]
         ttr = f"{np.mean(ok):.0f} +- {np.std(ok):.0f}" if ok else "-"
-        print(f"{k:>4} {len(per[k]):>8} {len(ok):>7} {ttr:>12}")
-    ok = [e["ttr_steps"] for e in episodes if e["success"]]
-    ttr = f"{np.mean(ok):.0f} +- {np.std(ok):.0f}" if ok else "-"
-    print(f"{'all':>4} {n:>8} {len(ok):>7} {ttr:>12}")
+        print(f"{k:>4} {len(eps):>8} {len(ok):>7} {ttr:>12}")
 
 
 if __name__ == "__main__":

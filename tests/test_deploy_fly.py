@@ -55,15 +55,15 @@ def test_wrong_model_is_refused_before_takeoff(tmp_path):
 
 
 @contextlib.contextmanager
-def _airborne(host: str, seed: int):
-    """One emulated Tello on ``host``, connected, streaming and hovering after its takeoff, its first
-    video frame decoded: yields ``(emulator, client)``."""
+def _airborne(host: str, bind: str, seed: int):
+    """One emulated Tello on ``host`` (the client bound to ``bind``), connected, streaming and
+    hovering after its takeoff, its first video frame decoded: yields ``(emulator, client)``."""
     from acemsl.deploy.emulator import TelloEmulator
     from acemsl.deploy.tello import TelloClient
 
     emu = TelloEmulator(1, first_host=host, fps=15, seed=seed)
     emu.start()
-    client = TelloClient(host, bind_ip=host.replace("127.0.0.", "127.0.0.1"), timeout=2.0)
+    client = TelloClient(host, bind_ip=bind, timeout=2.0)
     try:
         client.connect()
         client.streamon()
@@ -91,7 +91,7 @@ def test_shipped_model_flies_an_emulated_tello_to_a_visible_target_and_lands():
     from acemsl.export import OnnxPolicy
 
     policy = OnnxPolicy(shipped_models()[1], seed=0)
-    with _airborne("127.0.0.61", seed=3) as (emu, client):
+    with _airborne("127.0.0.61", "127.0.0.161", seed=3) as (emu, client):
         emu.set_target((0.3, 0.0, 1.1), yaw=0.4, edge=0.25)
         flight = Flight(policy, [DroneLink(client, emu.names[0])], EmulatorPoses(emu), target=(0.3, 0.0, 1.1),
                         safety=Safety(bounds=(5, 5, 3)), log=lambda *_: None)
@@ -285,7 +285,7 @@ def test_a_slow_loop_stops_short_of_the_target_instead_of_coasting_into_it():
             time.sleep(0.15)
             return np.tile(np.array([1.0, 0, 0, 0], np.float32), (len(img), 1)), mem
 
-    with _airborne("127.0.0.75", seed=3) as (emu, client):
+    with _airborne("127.0.0.75", "127.0.0.175", seed=3) as (emu, client):
         p = emu.poses()[emu.names[0]][0]
         target = (p[0] + 2.0, p[1], p[2])  # 2 m straight ahead, at the drone's height
         emu.set_target(target, yaw=0.0, edge=0.25)

@@ -105,12 +105,14 @@ def test_a_faster_teacher_reaches_plain_targets_sooner(teacher_env):
     env, teacher = teacher_env
     env.set_epsilon(0.0)
     ttr = {}
-    for speed, lookahead, clearance in ((0.6, 6, 0.0), (1.0, 12, 0.6)):
-        teacher.speed, teacher.lookahead, teacher.teammate_clearance = speed, lookahead, clearance
-        env.reset(seed=8)
-        teacher.reset_envs(np.arange(env.E))
-        eps = _fly(env, teacher, 12)
-        assert sum(e["success"] for e in eps) >= 11, speed
-        ttr[speed] = np.mean([e["ttr_steps"] for e in eps if e["success"]])
-    teacher.speed, teacher.lookahead, teacher.teammate_clearance = 0.6, 6, 0.0
+    try:
+        for speed, lookahead, clearance in ((0.6, 6, 0.0), (1.0, 12, 0.6)):
+            teacher.speed, teacher.lookahead, teacher.teammate_clearance = speed, lookahead, clearance
+            env.reset(seed=8)
+            teacher.reset_envs(np.arange(env.E))
+            eps = _fly(env, teacher, 12)
+            assert sum(e["success"] for e in eps) >= 11, speed
+            ttr[speed] = np.mean([e["ttr_steps"] for e in eps if e["success"]])
+    finally:  # the module's teacher goes back to its defaults for the other tests
+        teacher.speed, teacher.lookahead, teacher.teammate_clearance = 0.6, 6, 0.0
     assert ttr[1.0] < 0.8 * ttr[0.6], ttr

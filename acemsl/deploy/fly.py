@@ -222,9 +222,9 @@ class Flight:
             if p is not None:
                 pos[i], quat[i] = p[0], p[1]
                 prev = self._prev[i]
-                if prev is not None and p[2] > prev[1]:
-                    self._vel[i] = (pos[i] - prev[0]) / (p[2] - prev[1])
-                if prev is None or p[2] > prev[1]:
+                if prev is None or p[2] > prev[1]:  # a fresh pose: update the velocity estimate
+                    if prev is not None:
+                        self._vel[i] = (pos[i] - prev[0]) / (p[2] - prev[1])
                     self._prev[i] = (pos[i].copy(), p[2])
             if frame is not None:
                 img[i] = square_crop_resize(frame, S)
