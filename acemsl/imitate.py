@@ -19,8 +19,9 @@ LSTM) and action head to the actions of :class:`acemsl.teacher.SearchTeacher`:
 
 The student sees only its own observation (camera, pose, last action, teammate); the teacher's
 privileged map and view test only make the labels. The encoder's features are stored (float16),
-not the images. Writes ``RUN/stage2/final.pt`` in the training format (so ``acemsl eval RUN`` and
-``acemsl train --init-from RUN/stage2/final.pt`` take it), ``RUN/imitate/round_R.pt`` (the data
+not the images. Clones into the method's last stage (``stage``: another of its stages, e.g.
+``ppo-aec``'s ``stage1`` for one drone; its drone count is the stage's). Writes ``RUN/STAGE/final.pt``
+in the training format (so ``acemsl eval RUN`` and ``acemsl train --init-from RUN/STAGE/final.pt`` take it), ``RUN/imitate/round_R.pt`` (the data
 and weights after round R; an interrupted run resumes from the last one) and
 ``RUN/imitate/rounds.jsonl`` (per round: who flew, SR, loss).
 """
@@ -79,16 +80,17 @@ class CloneConfig:
             raise ConfigError(f"imitate.round_steps: {self.round_steps} must be a multiple of seq_len ({self.seq_len})")
 
 
-def clone_record(cc: CloneConfig, init_from, method: str, preset: str, seed: int, overrides) -> dict:
+def clone_record(cc: CloneConfig, init_from, method: str, preset: str, seed: int, overrides,
+                 stage: str | None = None) -> dict:
     """What a cloning run was (stored in its ``final.pt`` as ``"imitate"``, read by ``train.lineage``),
-    with the command that repeats it."""
+    with the command that repeats it (``stage``: named when it is not the method's last)."""
     d = CloneConfig()
     args = [f"--{k.replace('_', '-')} {v}" for k, v in asdict(cc).items() if v != getattr(d, k)]
     sets = [f"--set {o}" for o in overrides or []]
     cmd = " ".join(["scripts/imitate.py RUN", f"--init-from {init_from}", f"--method {method}", f"--preset {preset}",
-                    f"--seed {seed}", *sets, *args])
+                    f"--seed {seed}", *([f"--stage {stage}"] if stage else []), *sets, *args])
     return {**asdict(cc), "init_from": None if init_from is None else str(init_from), "method": method,
-            "preset": preset, "seed": seed, "overrides": list(overrides or []), "command": cmd}
+            "preset": preset, "seed": seed, "overrides": list(overrides or []), "stage": stage, "command": cmd}
 
 
 def _collect(env, net, teacher, cc: CloneConfig, beta: float, rng: np.random.Generator, log_std: torch.Tensor,
@@ -187,9 +189,11 @@ def _fit(net, data: list[dict], cc: CloneConfig, opt, gen: torch.Generator) -> t
 
 
 def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acemsl", preset: str = "cpu", seed: int = 0,
-          overrides: list[str] | None = None, cc: CloneConfig | None = None, log=print) -> Path:
-    """Fit the policy of ``init_from`` to the search teacher (see the module docstring); returns the
-    path of ``RUN/stage2/final.pt``. A run directory with rounds already done resumes after them."""
+          overrides: list[str] | None = None, cc: CloneConfig | None = None, log=print,
+          stage: str | None = None) -> Path:
+    """Fit the policy of ``init_from`` to the search teacher (see the module docstring) in the
+    method's stage ``stage`` (default: its last); returns the path of ``RUN/STAGE/final.pt``. A run
+    directory with rounds already done resumes after them."""
     from acemsl.env.cts import CTSVecEnv
     from acemsl.teacher import SearchTeacher
     from acemsl.train import (CKPT_FORMAT, build_net, fit_extensions, load_init_weights, resolve_config,
@@ -197,14 +201,19 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
 
     cc = cc or CloneConfig()
     run_dir = Path(run_dir)
-    if init_from is None:  # a fresh network (tests): the whole method's config
-        cfg = resolve_config(method, preset, seed, overrides=["net.freeze_encoder=true", *(overrides or [])])
-    else:
-        cfg = resolve_config(method, preset, seed, overrides=["net.freeze_encoder=true", *(overrides or [])],
-                             stages=["stage2"], init_from=str(init_from))
-    stage = next((s for s in cfg.stages if s.name == "stage2"), None)
-    if stage is None or stage.algo != "ppo" or not cfg.net.use_lstm:
-        raise ConfigError(f"method: {method!r} has no recurrent PPO stage 2 to clone into")
+    over = ["net.freeze_encoder=true", *(overrides or [])]
+    cfg = resolve_config(method, preset, seed, overrides=over)  # a fresh network (tests): the whole method's config
+    names = [s.name for s in cfg.stages]
+    if stage is None:
+        stage = names[-1]
+    elif stage not in names:
+        raise ConfigError(f"stage: unknown {stage!r} for method {method!r} (allowed: {names})")
+    if init_from is not None:
+        cfg = resolve_config(method, preset, seed, overrides=over, stages=[stage], init_from=str(init_from))
+    named = stage if stage != names[-1] else None  # in the recorded command
+    name, stage = stage, next(s for s in cfg.stages if s.name == stage)
+    if stage.algo != "ppo" or not cfg.net.use_lstm:
+        raise ConfigError(f"stage: {name!r} of method {method!r} is not a recurrent PPO stage to clone into")
     env_cfg = stage_env_config(cfg, stage).model_copy(update={"epsilon": cc.tdl})
     net = build_net(cfg, stage, env_cfg)
     if init_from is not None:
@@ -214,7 +223,7 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     net.eval()
     out = run_dir / "imitate"
     out.mkdir(parents=True, exist_ok=True)
-    (out / "clone_config.json").write_text(json.dumps(clone_record(cc, init_from, method, preset, seed, overrides), indent=1))
+    (out / "clone_config.json").write_text(json.dumps(clone_record(cc, init_from, method, preset, seed, overrides, named), indent=1))
     if init_from is not None and str(init_from).endswith(".onnx"):  # the start's lineage, as training records it
         from acemsl.train import ONNX_LINEAGE, atomic_write, onnx_lineage
 
@@ -275,6 +284,6 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     final.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(final, {"format": CKPT_FORMAT, "method": cfg.method, "stage": stage.name,
                             "config": cfg.model_dump_json(), "net": net.state_dict(), "steps": agent_steps,
-                            "episodes": 0, "imitate": clone_record(cc, init_from, method, preset, seed, overrides)})
+                            "episodes": 0, "imitate": clone_record(cc, init_from, method, preset, seed, overrides, named)})
     log(f"wrote {final}")
     return final

@@ -3,8 +3,9 @@
 Usage: .venv/bin/python scripts/imitate.py RUN --init-from MODEL [--method acemsl] [--preset cpu]
        [--seed 0] [--set key.path=value ...] [--rounds 4] [--round-steps 1024] [--epochs 4] [--tdl 0.6]
 
-Writes RUN/stage2/final.pt (evaluate with ``acemsl eval RUN``, fine-tune with ``acemsl train
---init-from RUN/stage2/final.pt``) and RUN/imitate/rounds.jsonl; run it again to resume.
+Clones into the method's last stage (``--stage`` another: ``--method ppo-aec --stage stage1`` for
+one drone). Writes RUN/STAGE/final.pt (evaluate with ``acemsl eval RUN``, fine-tune with ``acemsl
+train --init-from RUN/STAGE/final.pt``) and RUN/imitate/rounds.jsonl; run it again to resume.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ def main() -> None:
     ap.add_argument("--method", default="acemsl")
     ap.add_argument("--preset", default="cpu")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--stage", default=None, help="the method's stage to clone into (default: its last)")
     ap.add_argument("--set", action="append", default=[], dest="overrides")
     d = CloneConfig()
     for name in ("rounds", "round_steps", "epochs", "seq_len", "batch_seqs", "lookahead"):
@@ -33,7 +35,7 @@ def main() -> None:
         ap.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
     a = ap.parse_args()
     cc = CloneConfig(**{k: getattr(a, k) for k in d.__dataclass_fields__ if hasattr(a, k)})
-    clone(a.run_dir, a.init_from, a.method, a.preset, a.seed, a.overrides, cc)
+    clone(a.run_dir, a.init_from, a.method, a.preset, a.seed, a.overrides, cc, stage=a.stage)
 
 
 if __name__ == "__main__":

@@ -67,3 +67,22 @@ def test_clone_fits_the_teacher_and_resumes(tmp_path):
     for k, v in enc_before.items():
         assert torch.equal(after[k], v), k
     assert not np.allclose(after["mu.weight"].numpy(), d["net"]["mu.weight"].numpy())
+
+
+def test_clone_into_a_one_drone_stage(tmp_path):
+    """``stage`` picks another of the method's stages: ACEMSL's stage 1 clones one drone, writes
+    RUN/stage1/final.pt and names the stage in the recorded command; an unknown stage names the
+    allowed ones."""
+    with pytest.raises(ConfigError, match=r"stage: unknown 'stage3' for method 'acemsl' \(allowed: \['stage1', 'stage2'\]\)"):
+        clone(tmp_path / "x", None, preset="smoke", cc=CloneConfig(rounds=1, **TINY), stage="stage3")
+    run = tmp_path / "bc1"
+    cc = CloneConfig(**{**TINY, "rounds": 1, "epochs": 1})
+    final = clone(run, None, preset="smoke", overrides=["env.t_max=200"], cc=cc, stage="stage1")
+    assert final == run / "stage1" / "final.pt"
+    d = torch.load(run / "imitate" / "round_00.pt", weights_only=True)["data"]
+    assert d["target"].shape[1] == 2  # [T, B, 4]: B = 2 environments x 1 drone
+    from acemsl.train import lineage
+
+    phase = lineage(final)[-1]
+    assert phase["drones"] == 1 and phase["stage"] == "stage1"
+    assert "--stage stage1" in phase["command"]
