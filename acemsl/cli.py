@@ -121,6 +121,20 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    import time
+
+    from acemsl.compare import compare_models, markdown_compare, write_compare
+
+    t0 = time.perf_counter()
+    rows = compare_models(args.model_a, args.model_b, args.drones, args.tdl, args.room, args.episodes, args.seed,
+                          args.deterministic, args.envs, args.t_max, quiet=args.quiet)
+    paths = write_compare(rows, args.out)
+    print(markdown_compare(rows))
+    print(f"wrote {', '.join(str(p) for p in paths.values())} in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     from acemsl.demo import model_flight
 
@@ -304,6 +318,21 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", default="out/eval")
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=cmd_eval)
+    cp = sub.add_parser("compare", help="two models on the same (paired) episodes: SR, and TTR where both reach the target")
+    cp.add_argument("model_a")
+    cp.add_argument("model_b")
+    cp.add_argument("--drones", nargs=2, type=_positive_int, default=[2, 1], metavar=("N_A", "N_B"),
+                    help="swarm sizes of A and B (default: 2 1)")
+    cp.add_argument("--tdl", nargs="+", type=float, default=[0.3])
+    cp.add_argument("--episodes", type=_positive_int, default=300)
+    cp.add_argument("--room", type=_room, default="5x5x3")
+    cp.add_argument("--seed", type=int, default=0)
+    cp.add_argument("--deterministic", action="store_true", help="mean actions (default: sampled)")
+    cp.add_argument("--envs", type=_positive_int, default=16, help="environments run in parallel")
+    cp.add_argument("--t-max", type=int, default=None, help="episode limit (default: each model's training value)")
+    cp.add_argument("--out", default="out/compare")
+    cp.add_argument("--quiet", action="store_true")
+    cp.set_defaults(func=cmd_compare)
     rp = sub.add_parser("replay", help="fly any model (run directory, checkpoint or ONNX) and write MP4 + PNG")
     rp.add_argument("model")
     rp.add_argument("--episodes", type=int, default=8)

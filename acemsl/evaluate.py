@@ -26,6 +26,7 @@ import torch
 from acemsl.config import EnvConfig, validate
 
 __all__ = ["wilson_interval", "r_squared", "ridge_fit", "ridge_predict", "CellResult", "TorchPolicy", "load_eval_policy", "evaluate_cell", "evaluate_grid",
+           "paired_targets",
            "write_tables"]
 
 
@@ -160,10 +161,43 @@ def _env_config(policy, drones: int, room: str, tdl: float, n_envs: int, t_max: 
     })
 
 
+#: a tag in the seeds of paired episodes, so that their draws never repeat an environment's own stream
+PAIRED_STREAM = 0x70616972
+
+
+def paired_targets(env, env_ids, episode_index, seed: int, tdl: float) -> dict[str, np.ndarray]:
+    """Give each starting episode the target of its own generator, seeded by ``(seed, environment,
+    episode_index)`` alone: in plain view or hidden by the paper's rule (r_seed <= tdl), the
+    spot or point, the cube's edge and yaw as the world draws them. Two evaluations with the same
+    seed, environments and quota then face the same targets episode by episode, whatever the
+    policy, its number of drones, or the order in which episodes end (which reorder the world's
+    shared stream). Returns the batch's observation."""
+    from acemsl.env.spawn import draw_hidden
+    from acemsl.sim.randomize import DomainRandomizer
+    from acemsl.sim.world import draw_target
+
+    rnd, w = DomainRandomizer(env.cfg.sim), env.world
+    ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
+    pos, yaws, edges, spots = np.zeros((len(ids), 3)), np.zeros(len(ids)), np.zeros(len(ids)), np.zeros(len(ids), np.int64)
+    for j, (e, k) in enumerate(zip(ids, np.broadcast_to(episode_index, ids.shape))):
+        rng = np.random.default_rng(np.random.SeedSequence([PAIRED_STREAM, seed, int(e), int(k)]))
+        hidden = bool(draw_hidden(rng, tdl)[0])
+        edges[j], yaws[j] = rnd.target_edge(rng, 1)[0], rnd.target_yaw(rng, 1)[0]
+        pos[j], spots[j] = draw_target(w.layout, rng, hidden, edges[j], yaws[j], w.target_overlaps)
+    return env.place_target(ids, pos, yaw=yaws, edge=edges, spot=spots)
+
+
 def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", episodes: int = 100, seed: int = 0,
                   n_envs: int = 16, t_max: int = 1000, mode: str | None = None, progress=None,
-                  start=None, on_step=None, sim: dict | None = None) -> CellResult:
+                  start=None, on_step=None, sim: dict | None = None, paired: bool = False,
+                  record: list | None = None) -> CellResult:
     """Run exactly ``episodes`` episodes (an equal quota per environment, the remainder to the first ones).
+
+    ``paired``: every episode's target comes from :func:`paired_targets` (common random numbers:
+    two models, or one model with different swarm sizes, meet the same targets, so that their
+    outcomes can be compared episode by episode; the light and the drones' start noise still come
+    from the world's stream). ``record``, when given, receives every episode's summary with its
+    ``"episode"`` key ``(environment, index in it)`` and its ``"target"`` centre.
 
     ``start(env, env_ids) -> obs``, when given, is called whenever episodes begin in ``env_ids``
     and may change them (e.g. ``env.place_target``, for probes); it returns the batch's observation.
@@ -182,6 +216,8 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
     done_count = np.zeros(E, dtype=np.int64)
     results = []
     obs, _ = env.reset(seed=seed)
+    if paired:
+        obs = paired_targets(env, np.arange(E), 0, seed, tdl)
     if start is not None:
         obs = start(env, np.arange(E))
     B = E * drones
@@ -200,12 +236,17 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
                 e = ep["env"]
                 if done_count[e] < quota[e]:
                     results.append(ep)
+                    if record is not None:
+                        record.append({**ep, "episode": (int(e), int(done_count[e])),
+                                       "target": np.asarray(env.world.target_pos)[e].tolist()})
                     done_count[e] += 1
                     if progress is not None:
                         progress()
             again = ids[done_count[ids] < quota[ids]]
             if len(again):
                 obs = env.reset_envs(again)
+                if paired:
+                    obs = paired_targets(env, again, done_count[again], seed, tdl)
                 if start is not None:
                     obs = start(env, again)
                 mask = np.zeros((E, drones), bool)

@@ -123,3 +123,81 @@ def test_eval_cli(tiny_run, tmp_path, capsys):
                  "--out", str(tmp_path), "--quiet", "--deterministic"]) == 0
     out = capsys.readouterr().out
     assert "Mode: deterministic" in out and (tmp_path / "tables.md").exists()
+
+
+def test_paired_episodes_meet_the_same_targets_whatever_the_swarm(tiny_run):
+    """With ``paired=True`` episode (environment, k) has the same target for 1 and 2 drones, though
+    the episodes end at different steps; without it the world's shared stream differs."""
+    kw = dict(tdl=0.5, room="5x5x3", episodes=12, seed=4, n_envs=3, t_max=15)
+    recs = {}
+    for n, paired in ((1, True), (2, True), (2, False)):
+        rec = []
+        evaluate_cell(load_eval_policy(tiny_run, seed=4), drones=n, paired=paired, record=rec, **kw)
+        recs[n, paired] = {tuple(r["episode"]): r for r in rec}
+    one, two, free = recs[1, True], recs[2, True], recs[2, False]
+    assert set(one) == set(two) == {(e, k) for e in range(3) for k in range(4)}
+    for key, r in one.items():
+        assert np.allclose(r["target"], two[key]["target"]) and (r["spot"], r["hidden"]) == (two[key]["spot"], two[key]["hidden"])
+        assert r["hidden"] == (r["spot"] > 0)  # the env reports a paired hidden target as hidden
+    assert {r["hidden"] for r in one.values()} == {False, True}
+    assert any(not np.allclose(r["target"], free[k]["target"]) for k, r in one.items())
+
+
+def test_paired_targets_do_not_depend_on_the_order_episodes_start_in():
+    from acemsl.config import EnvConfig
+    from acemsl.env.cts import CTSVecEnv
+    from acemsl.evaluate import paired_targets
+
+    got = []
+    for order in ([[0, 1, 2]], [[2], [1, 0]]):
+        env = CTSVecEnv(EnvConfig(sim={"n_envs": 3, "image_size": 36}), seed=7)
+        env.reset(seed=7)
+        for ids in order:
+            env.reset_envs(ids)  # draws from the shared stream in this order
+            paired_targets(env, ids, [3] * len(ids), seed=11, tdl=0.5)
+        got.append((np.asarray(env.world.target_pos).copy(), np.asarray(env.world.target_spot).copy()))
+        env.close()
+    assert np.allclose(got[0][0], got[1][0]) and np.array_equal(got[0][1], got[1][1])
+
+
+def test_paired_stats_against_a_hand_computation():
+    from acemsl.compare import mcnemar_p, paired_stats, t_quantile
+
+    # 11 episodes both reach, A faster by 2 +- (0, 1, -1, ...) steps; A alone reaches 2 more, B alone 1
+    d = np.array([2, 3, 1, 2, 4, 0, 2, 3, 1, 2, 2], float)
+    ttr_b = np.arange(20, 31, dtype=float)
+    a = [dict(episode=(0, k), target=[k, 0, 1], hidden=k >= 11, success=True, ttr_steps=float(ttr_b[k] - d[k]) if k < 11 else 50.0)
+         for k in range(13)] + [dict(episode=(1, 0), target=[9, 9, 1], hidden=True, success=False, ttr_steps=None)]
+    b = [dict(episode=(0, k), target=[k, 0, 1], hidden=k >= 11, success=k < 11, ttr_steps=float(ttr_b[k]) if k < 11 else None)
+         for k in range(13)] + [dict(episode=(1, 0), target=[9, 9, 1], hidden=True, success=True, ttr_steps=80.0)]
+    s = paired_stats(a, b)
+    al = s["all"]
+    assert (al["episodes"], al["both"], al["a_only"], al["b_only"]) == (14, 11, 2, 1)
+    assert al["ttr_diff"] == pytest.approx(-2.0)
+    half = 2.228139 * d.std(ddof=1) / np.sqrt(11)  # t(0.975, 10 dof) from a table
+    assert al["ttr_diff_low"] == pytest.approx(-2.0 - half, abs=1e-3) and al["ttr_diff_high"] == pytest.approx(-2.0 + half, abs=1e-3)
+    assert al["a_ttr_own"] == pytest.approx((ttr_b.sum() - d.sum() + 100) / 13) and al["b_ttr_own"] == pytest.approx((ttr_b.sum() + 80) / 12)
+    assert al["mcnemar_p"] == pytest.approx(1.0)  # 2 against 1 discordant: no evidence
+    assert mcnemar_p(10, 2) == pytest.approx(2 * (1 + 12 + 66) / 4096)
+    assert (s["visible"]["episodes"], s["hidden"]["both"], s["hidden"]["ttr_diff"]) == (11, 0, None)
+    for dof, ref in ((5, 2.570582), (10, 2.228139), (30, 2.042272)):
+        assert t_quantile(0.975, dof) == pytest.approx(ref, abs=3e-3)
+    b[0] = {**b[0], "target": [0.5, 0, 1]}
+    with pytest.raises(ValueError, match=r"episode \(0, 0\) has different targets"):
+        paired_stats(a, b)
+    with pytest.raises(ValueError, match="do not hold the same episodes"):
+        paired_stats(a, b[:-1])
+
+
+def test_compare_cli(tiny_run, tmp_path, capsys):
+    from acemsl.cli import main
+
+    assert main(["compare", str(tiny_run), str(tiny_run), "--drones", "2", "1", "--tdl", "0.5", "--episodes", "6",
+                 "--envs", "3", "--t-max", "10", "--seed", "2", "--out", str(tmp_path), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "| targets | episodes | SR A % | SR B % |" in out and "6 paired episodes" in out
+    (row,) = json.loads((tmp_path / "compare.json").read_text())
+    assert (row["a"]["drones"], row["b"]["drones"], row["a"]["episodes"], row["paired"]["all"]["episodes"]) == (2, 1, 6, 6)
+    assert row["paired"]["all"]["a_successes"] == row["a"]["successes"]
+    with pytest.raises(SystemExit):
+        main(["compare", str(tiny_run), str(tiny_run), "--drones", "0", "1"])

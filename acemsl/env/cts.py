@@ -146,22 +146,24 @@ class CTSVecEnv:
             self._images[ids] = fresh[ids]
         return self._observe()
 
-    def place_target(self, env_ids, positions, yaw=None, edge=None) -> dict[str, np.ndarray]:
+    def place_target(self, env_ids, positions, yaw=None, edge=None, spot=None) -> dict[str, np.ndarray]:
         """Move the target of ``env_ids`` to ``positions [k, 3]`` (scripted scenes, probes of what a
-        policy learned), keeping its drawn yaw and edge unless given; it counts as in plain view
-        (not hidden). Call it at the start of those episodes; returns the whole batch's observation.
-        Raises ``ValueError`` where the target would overlap furniture, walls, floor or ceiling."""
+        policy learned, paired evaluation), keeping its drawn yaw and edge unless given; it counts as
+        in plain view (not hidden) unless ``spot [k]`` names the hidden spot (> 0) it lies on. Call it
+        at the start of those episodes; returns the whole batch's observation. Raises ``ValueError``
+        where the target would overlap furniture, walls, floor or ceiling."""
         ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
         pos = np.asarray(positions, dtype=np.float64).reshape(len(ids), 3)
+        spots = np.zeros(len(ids), np.int64) if spot is None else np.broadcast_to(np.asarray(spot, np.int64), ids.shape)
         w = self.world
         yaws = np.asarray(w.target_yaw)[ids] if yaw is None else np.broadcast_to(np.asarray(yaw, np.float64), ids.shape)
         edges = np.asarray(w.target_edge)[ids] if edge is None else np.broadcast_to(np.asarray(edge, np.float64), ids.shape)
         for e, p, y, a in zip(ids, pos, yaws, edges):
             if w.target_overlaps(p, float(y), float(a)):
                 raise ValueError(f"positions: a target of edge {a:.3f} m at {np.round(p, 3).tolist()} overlaps the room or furniture")
-        for e, p, y, a in zip(ids, pos, yaws, edges):
-            w.set_target(int(e), p, float(y), float(a), 0)
-        self.hidden[ids] = False
+        for e, p, y, a, k in zip(ids, pos, yaws, edges, spots):
+            w.set_target(int(e), p, float(y), float(a), int(k))
+        self.hidden[ids] = spots > 0
         self._target_dist[ids] = self._distances()[ids]
         fresh = w.render(depth=False, segmentation=False, env_ids=ids, channels_first=True)["rgb"]
         self._images[ids] = fresh[ids]

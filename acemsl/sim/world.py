@@ -38,12 +38,32 @@ from acemsl.sim.model import CATEGORY_NAMES, build_model
 from acemsl.sim.randomize import DomainRandomizer, uniform_in_ball
 from acemsl.sim.scene import Layout, make_layout
 
-__all__ = ["World", "StepReport", "CATEGORY_NAMES"]
+__all__ = ["World", "StepReport", "CATEGORY_NAMES", "draw_target"]
 
 _PARK_Z = -100.0
 BROAD_MARGIN = 0.02  # m: a drone closer than its radius + this to any collision geom gets MuJoCo's check
 BROAD_VOXEL = 0.05  # m: cell of the broad phase's grid of the room
 _NEAR_GRIDS: dict = {}  # (room size, reach, digest of the static geoms) -> (grid, lower corner), per process
+
+
+def draw_target(layout: Layout, rng: np.random.Generator, hidden: bool, edge: float, yaw: float, overlaps,
+                max_tries: int = 1000) -> tuple[np.ndarray, int]:
+    """A target centre uniform in the sphere set B(ct, rd), or (``hidden``) on a uniform spot of the
+    hidden set C, redrawn until ``overlaps(pos, yaw, edge)`` is False (the world's own draw, and the
+    paired evaluation's, which gives it a generator of its own). Returns (position, spot number: 0
+    for B, k for spot k of C). Raises RuntimeError if nothing fits."""
+    if hidden and not layout.hidden:
+        raise RuntimeError(f"layout {layout.name} has no hidden locations")
+    for _ in range(max_tries):
+        if hidden:
+            spot = layout.hidden[int(rng.integers(len(layout.hidden)))]
+            x, y, z = spot.position
+            p, number = np.array([x, y, z + edge / 2 + 0.005]), spot.number
+        else:
+            p, number = np.asarray(layout.sphere_center) + uniform_in_ball(rng, (), layout.sphere_radius), 0
+        if not overlaps(p, yaw, edge):
+            return p, number
+    raise RuntimeError(f"no valid target position after {max_tries} draws (hidden={hidden}, edge={edge:.3f})")
 
 
 def _static_collision_geoms(model: mujoco.MjModel) -> np.ndarray:
@@ -306,25 +326,12 @@ class World:
         Returns (position, spot number: 0 for B, k for spot k of C, -k beside it). Raises
         RuntimeError if nothing fits.
         """
-        lay = self.layout
         near_spot = self._near_spot_choice() if near and not hidden else None
+        if near_spot is None:
+            return draw_target(self.layout, self.rng, hidden, edge, yaw, self.target_overlaps, max_tries)
         for _ in range(max_tries):
-            if near_spot is not None:
-                p, number = self._near_spot_draw(near_spot, edge)
-                if self._clear_of_walls(p, edge) and not self.target_overlaps(p, yaw, edge):
-                    return p, number
-                continue
-            if hidden:
-                if not lay.hidden:
-                    raise RuntimeError(f"layout {lay.name} has no hidden locations")
-                spot = lay.hidden[int(self.rng.integers(len(lay.hidden)))]
-                x, y, z = spot.position
-                p = np.array([x, y, z + edge / 2 + 0.005])
-                number = spot.number
-            else:
-                p = np.asarray(lay.sphere_center) + uniform_in_ball(self.rng, (), lay.sphere_radius)
-                number = 0
-            if not self.target_overlaps(p, yaw, edge):
+            p, number = self._near_spot_draw(near_spot, edge)
+            if self._clear_of_walls(p, edge) and not self.target_overlaps(p, yaw, edge):
                 return p, number
         raise RuntimeError(f"no valid target position after {max_tries} draws (hidden={hidden}, edge={edge:.3f})")
 
