@@ -27,6 +27,16 @@ def _room(v: str) -> str:
     return v
 
 
+def _eval_options(p: argparse.ArgumentParser, out: str) -> None:
+    """The options ``eval`` and ``compare`` share."""
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--deterministic", action="store_true", help="mean actions (default: sampled, as the authors' ONNX)")
+    p.add_argument("--envs", type=_positive_int, default=16, help="environments run in parallel")
+    p.add_argument("--t-max", type=_positive_int, default=None, help="episode limit (default: the model's training value)")
+    p.add_argument("--out", default=out)
+    p.add_argument("--quiet", action="store_true")
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from acemsl.demo import render_room
 
@@ -311,12 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=500)
     ev.add_argument("--drones", nargs="+", type=int, default=[1])
     ev.add_argument("--room", nargs="+", type=_room, default=["5x5x3"])
-    ev.add_argument("--seed", type=int, default=0)
-    ev.add_argument("--deterministic", action="store_true", help="mean actions (default: sampled, as the authors' ONNX)")
-    ev.add_argument("--envs", type=int, default=16, help="environments run in parallel")
-    ev.add_argument("--t-max", type=int, default=None, help="episode limit (default: the model's training value)")
-    ev.add_argument("--out", default="out/eval")
-    ev.add_argument("--quiet", action="store_true")
+    _eval_options(ev, "out/eval")
     ev.set_defaults(func=cmd_eval)
     cp = sub.add_parser("compare", help="two models on the same (paired) episodes: SR, and TTR where both reach the target")
     cp.add_argument("model_a")
@@ -326,12 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--tdl", nargs="+", type=float, default=[0.3])
     cp.add_argument("--episodes", type=_positive_int, default=300)
     cp.add_argument("--room", type=_room, default="5x5x3")
-    cp.add_argument("--seed", type=int, default=0)
-    cp.add_argument("--deterministic", action="store_true", help="mean actions (default: sampled)")
-    cp.add_argument("--envs", type=_positive_int, default=16, help="environments run in parallel")
-    cp.add_argument("--t-max", type=int, default=None, help="episode limit (default: each model's training value)")
-    cp.add_argument("--out", default="out/compare")
-    cp.add_argument("--quiet", action="store_true")
+    _eval_options(cp, "out/compare")
     cp.set_defaults(func=cmd_compare)
     rp = sub.add_parser("replay", help="fly any model (run directory, checkpoint or ONNX) and write MP4 + PNG")
     rp.add_argument("model")
