@@ -19,10 +19,11 @@ LSTM) and action head to the actions of :class:`acemsl.teacher.SearchTeacher`:
 
 The student sees only its own observation (camera, pose, last action, teammate); the teacher's
 privileged map and view test only make the labels. The encoder's features are stored (float16),
-not the images. Clones into the method's last stage (``stage``: another of its stages, e.g.
-``ppo-aec``'s ``stage1`` for one drone; its drone count is the stage's). Writes ``RUN/STAGE/final.pt``
-in the training format (so ``acemsl eval RUN`` and ``acemsl train --init-from RUN/STAGE/final.pt`` take it), ``RUN/imitate/round_R.pt`` (the data
-and weights after round R; an interrupted run resumes from the last one) and
+not the images. Clones into the method's last stage (``stage``: another of its stages; the
+drone count is the stage's, e.g. one for ``ppo-aec``). Writes ``RUN/STAGE/final.pt`` in the
+training format (so ``acemsl eval RUN`` and ``acemsl train --init-from RUN/STAGE/final.pt`` take
+it), ``RUN/imitate/round_R.pt`` (the data and weights after round R; an interrupted run resumes
+from the last one) and
 ``RUN/imitate/rounds.jsonl`` (per round: who flew, SR, loss).
 """
 
@@ -202,7 +203,7 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     cc = cc or CloneConfig()
     run_dir = Path(run_dir)
     over = ["net.freeze_encoder=true", *(overrides or [])]
-    cfg = resolve_config(method, preset, seed, overrides=over)  # a fresh network (tests): the whole method's config
+    cfg = resolve_config(method, preset, seed, overrides=over)  # the whole method (kept for a fresh network, in tests)
     names = [s.name for s in cfg.stages]
     if stage is None:
         stage = names[-1]
