@@ -255,9 +255,9 @@ def test_faults_end_in_a_hover_then_a_safe_landing(fault):
 
         flight.step = step
         # under packet loss the drone flies on (no hover), so the flight is kept short: the shipped
-        # policy crosses B in about 3 s and meets the furniture beyond it by 5-6 s, a crash that is
-        # not the fault under test
-        res = flight.run(timeout=12 if fault != "loss" else 3)
+        # policy (1 m/s) crosses B in about 2-3 s and meets the furniture beyond it soon after, a
+        # crash that is not the fault under test
+        res = flight.run(timeout=12 if fault != "loss" else 2)
         assert not res["reached"]
         if fault in ("video", "poses"):
             assert seen[:5] == ["ok"] * 5 and "hover" in seen and seen[-1] == "land", seen
@@ -296,3 +296,38 @@ def test_a_slow_loop_stops_short_of_the_target_instead_of_coasting_into_it():
         assert _settled_mode(emu) == "landed", emu.status(0)
         # it came to rest near the reach distance, clear of the box (half edge + collision radius)
         assert 0.125 + 0.1 < res["rest_distance"][0] < 0.7, res
+
+
+def test_landing_waits_for_a_confirmed_stop_when_packets_are_lost():
+    """A lost ``rc 0 0 0 0`` is never resent and a lost ``land`` only after 20 s: the flight halts
+    each drone with a confirmed ``stop`` first, so it does not fly on while landing."""
+
+    class Lossy:  # every rc is lost; stop and land are answered
+        def __init__(self):
+            self.moving, self.calls, self.landed_moving = True, [], None
+
+        def rc(self, *a):
+            self.calls.append("rc")
+
+        def stop(self):
+            self.calls.append("stop")
+            self.moving = False
+            return "ok"
+
+        def land(self):
+            self.calls.append("land")
+            self.landed_moving = self.moving
+            return "ok"
+
+    class Policy:
+        vector_size, image_size = 17, 16
+
+        def initial_memory(self, n):
+            return np.zeros((n, 1, 8), np.float32)
+
+    drones = [DroneLink(Lossy(), "d0"), DroneLink(Lossy(), "d1")]
+    flight = Flight(Policy(), drones, poses=None, target=(0.0, 0.0, 1.0), log=lambda *_: None)
+    flight.land_all()
+    for d in drones:
+        assert d.client.landed_moving is False and d.landed, d.client.calls
+        assert d.client.calls.index("stop") < d.client.calls.index("land")

@@ -206,7 +206,12 @@ def test_state_packets(emu):
         time.sleep(1.0)
         assert 6 <= c._state.count - n0 <= 14  # ~10 Hz
         assert c.send("mon") == "ok"
+        # a packet built just before "mon" can still arrive after its "ok" (a loaded machine):
+        # the next ones, within a second, carry the pad fields
+        deadline = time.monotonic() + 1.0
         s, _ = c.wait_state(1.0, newer_than=time.monotonic())
+        while s is not None and "mid" not in s and time.monotonic() < deadline:
+            s, _ = c.wait_state(1.0, newer_than=time.monotonic())
         assert s["mid"] == -1 and s["mpry"] == (0, 0, 0)
         emu.set_faults(0, drop_state=True)
         time.sleep(0.2)

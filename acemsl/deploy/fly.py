@@ -187,15 +187,23 @@ class Flight:
             return poses[self.target][0]
         return np.asarray(self.target, float)
 
+    def _halt(self, d: DroneLink) -> None:
+        """Stop ``d`` before it lands: ``rc 0 0 0 0``, then a confirmed ``stop``. A Tello keeps flying
+        its last ``rc``; a lost ``rc`` is never resent, and a lost ``land`` only after the motion
+        timeout (20 s), so under packet loss the drone would fly on that long."""
+        try:
+            d.client.rc(0, 0, 0, 0)
+            if hasattr(d.client, "stop"):
+                d.client.stop()
+        except Exception as err:  # land anyway
+            self.log(f"{d.name}: stop failed: {err}")
+
     def land_all(self) -> None:
-        """Stop every drone first (a Tello keeps flying its last ``rc``, and ``land`` blocks until
-        that drone is down), then land them one by one while the others hover."""
+        """Stop every drone first (``_halt``; ``land`` blocks until that drone is down), then land
+        them one by one while the others hover."""
         for d in self.drones:
             if not d.landed:
-                try:
-                    d.client.rc(0, 0, 0, 0)
-                except Exception as err:
-                    self.log(f"{d.name}: stop failed: {err}")
+                self._halt(d)
         for d in self.drones:
             if not d.landed:
                 try:
@@ -251,7 +259,7 @@ class Flight:
             verdict = self.safety.check(pos[i], 0.0, ages[i], battery, act[i])
             d.status = verdict
             if verdict == "land":
-                d.client.rc(0, 0, 0, 0)
+                self._halt(d)
                 d.client.land()
                 d.landed = True
                 continue

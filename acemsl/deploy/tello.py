@@ -560,6 +560,11 @@ class TelloClient:
     def land(self, timeout: float | None = None) -> str:
         return self.send("land", timeout=self.motion_timeout if timeout is None else timeout)
 
+    def stop(self, timeout: float | None = None) -> str:
+        """Hover where it is (``stop``). Answered at once, so unlike the fire-and-forget ``rc 0 0 0 0``
+        it is confirmed, and resent when lost."""
+        return self.send("stop", timeout=timeout)
+
     def streamon(self) -> str:
         """Start the video receiver first (so the first key frame is not missed), then ``streamon``."""
         if self.video_port is not None:
