@@ -20,6 +20,7 @@ import json
 import math
 from dataclasses import asdict
 from pathlib import Path
+from statistics import NormalDist
 
 import numpy as np
 
@@ -31,22 +32,10 @@ def t_quantile(p: float, dof: int) -> float:
     at p = 0.975 off by 0.02 at 3 degrees of freedom, under 3e-3 from 5 on, under 2e-4 from 10."""
     if not 0.5 <= p < 1.0 or dof < 1:
         raise ValueError(f"t_quantile: p must be in [0.5, 1) and dof >= 1, got p={p}, dof={dof}")
-    z = _normal_quantile(p)
+    z = NormalDist().inv_cdf(p)
     n = float(dof)
     return (z + (z**3 + z) / (4 * n) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * n**2)
             + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * n**3))
-
-
-def _normal_quantile(p: float) -> float:
-    """The standard normal quantile (bisection on ``erf``, to 1e-12)."""
-    lo, hi = -10.0, 10.0
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        if 0.5 * (1.0 + math.erf(mid / math.sqrt(2.0))) < p:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
 
 
 def mcnemar_p(a_only: int, b_only: int) -> float:
@@ -112,16 +101,12 @@ def compare_models(model_a, model_b, drones=(2, 1), tdls=(0.3,), room: str = "5x
     """Run A with ``drones[0]`` and B with ``drones[1]`` drones on the same paired episodes of each
     TDL (cell seed ``seed + i`` as in ``acemsl eval``); one dict per TDL with both cells and
     :func:`paired_stats`."""
-    import torch
-
-    from acemsl.evaluate import _training_t_max, evaluate_cell, load_eval_policy
+    from acemsl.evaluate import _training_t_max, evaluate_cell, load_eval_policy, one_torch_thread
 
     if len(drones) != 2 or min(drones) < 1:
         raise ValueError(f"drones: two swarm sizes >= 1 (A's, B's), got {list(drones)}")
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
     out = []
-    try:
+    with one_torch_thread():
         for i, tdl in enumerate(tdls):
             row = {"tdl": float(tdl), "seed": seed + i, "room": room}
             recs = []
@@ -136,8 +121,6 @@ def compare_models(model_a, model_b, drones=(2, 1), tdls=(0.3,), room: str = "5x
                     print(f"  {tag.upper()} {Path(str(model)).name} ({n} drone(s)), TDL {tdl:g}: SR {cell.sr:.1f} %")
             row["paired"] = paired_stats(*recs)
             out.append(row)
-    finally:
-        torch.set_num_threads(threads)
     return out
 
 

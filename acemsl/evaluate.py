@@ -15,6 +15,7 @@ model samples) or the mean with ``deterministic``; fixed seeds make two runs agr
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from dataclasses import asdict, dataclass
@@ -277,14 +278,22 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
     )
 
 
-def evaluate_grid(model, tdls=(0.3, 0.5, 0.7, 0.9), drones=(1,), rooms=("5x5x3",), episodes: int = 500, seed: int = 0,
-                  deterministic: bool = False, n_envs: int = 16, t_max: int | None = None, quiet: bool = False) -> list[CellResult]:
+@contextlib.contextmanager
+def one_torch_thread():
+    """Evaluation runs small batches: OpenMP threads only fight Mesa's render threads. Restores the
+    process's setting afterwards."""
     threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # small batches: OpenMP threads only fight Mesa's render threads
+    torch.set_num_threads(1)
     try:
-        return _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet)
+        yield
     finally:
         torch.set_num_threads(threads)
+
+
+def evaluate_grid(model, tdls=(0.3, 0.5, 0.7, 0.9), drones=(1,), rooms=("5x5x3",), episodes: int = 500, seed: int = 0,
+                  deterministic: bool = False, n_envs: int = 16, t_max: int | None = None, quiet: bool = False) -> list[CellResult]:
+    with one_torch_thread():
+        return _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet)
 
 
 def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet):
