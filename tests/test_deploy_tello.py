@@ -143,7 +143,7 @@ def test_command_and_read_replies(emu):
     with _client(0) as c:
         assert c.connect() == "ok"
         assert c.battery() == 100
-        assert c.query("sdk") == "20" and c.query("speed?") == "100" and c.query("height?") == "0"
+        assert c.query("sdk") == "20" and c.query("speed?") == "100" and c.query("height?") == "0dm"
         assert c.query("time?") == "0" and int(c.query("wifi?")) > 0 and c.query("sn?").startswith("0TQZ")
         assert parse_state(c.query("attitude?")) == {"pitch": 0, "roll": 0, "yaw": 0}
         with pytest.raises(TelloError, match="unknown command"):
@@ -159,7 +159,7 @@ def test_rc_no_reply_moves_and_lands(emu):
         assert c.takeoff() == "ok"
         assert emu.mode(0) == "flying"
         s, _ = c.wait_state(1.0, newer_than=time.monotonic())
-        assert 90 <= s["h"] <= 110 and 90 <= s["tof"] <= 110 and int(c.query("height?")) >= 90
+        assert 90 <= s["h"] <= 110 and 90 <= s["tof"] <= 110 and 90 <= c.height() <= 110
         yaw = emu.status(0)["yaw"]
         fwd, left = np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])
         # rc never answers: a later read gets its own reply, and the raw socket sees nothing

@@ -11,21 +11,29 @@ Protocol, as the SDK 2.0 guide (``shared/notes/tello-facts.md``):
 * Commands before ``command`` are ignored. ``command`` answers ``ok`` and records the sender's
   IP: state datagrams (``state_port``, default 8890) and video (``video_port``, 11111) go to that
   IP. Replies go to the sender's address and port.
-* Read commands answer integers (``battery?``, ``speed?`` cm/s, ``time?`` s of flight,
-  ``wifi?``, ``sdk?`` = 20, ``height?`` cm, ``tof?`` cm, ``temp?`` deg C), strings (``sn?``) or
-  the SDK's text (``attitude?``, ``acceleration?``, ``baro?`` m).
+* Read commands answer as the drone does: the SDK 2.0 reads integers (``battery?`` %,
+  ``speed?`` cm/s, ``time?`` s of flight, ``wifi?``, ``sdk?`` = 20) or a string (``sn?``); the
+  older reads carry their unit or are decimals: ``tof?`` in mm (``801mm``), ``height?`` in dm
+  (``10dm``), ``temp?`` the range in deg C (``55~57C``), ``baro?`` m with two decimals
+  (``0.98``), ``attitude?`` (``pitch:0;roll:0;yaw:0;``) and ``acceleration?``
+  (``agx:0.00;agy:0.00;agz:-1000.00;``). Any other read answers ``unknown command: ...``.
 * ``rc a b c d`` never answers. The latest ``rc`` holds until the next one (the real drone keeps
   flying its last stick values), while flying and no ``forward``-style move is running.
 * ``takeoff`` / ``land`` / ``forward x`` ... / ``cw x`` answer ``ok`` when the manoeuvre ends
   (the client waits accordingly); ``stop`` hovers (a running move answers ``error stopped``);
   ``emergency`` stops the motors at once and, like the EDU usually, does not answer; ``streamon``/``streamoff``,
   ``speed x``, ``mon``/``moff`` (mission-pad prefix ``mid:-1;x:-100;y:-100;z:-100;mpry:0,0,0;``
-  in the state), ``mdirection``, ``downvision``, ``setfps``/``setbitrate``/``setresolution``,
-  ``wifi``/``ap`` answer ``ok`` (no other effect). ``go``, ``curve``, ``jump``, ``flip``:
-  ``error not supported by the emulator``; anything else ``unknown command: ...``.
+  in the state), ``mdirection``, ``wifi``/``ap`` answer ``ok`` (no other effect). ``go``,
+  ``curve``, ``jump``, ``flip``: ``error not supported by the emulator``. Anything else, the
+  SDK 3.0 additions included (``port``, ``keepalive``, ``setfps``/``setbitrate``/``setresolution``,
+  ``downvision``, ``motoron``/``motoroff``, ``throwfly``, ``reboot``, ``EXT ...``), answers
+  ``unknown command: <the text>``, as an SDK 2.0 Tello does.
 * Auto-land after ``autoland_timeout`` (15 s) without any datagram (``rc`` counts) while
   flying; the timer (re)starts when a takeoff reaches its hover. A move running at that moment
   answers ``error landing``.
+* Events (a client entering SDK mode, hover after takeoff, landed, auto-land, low-battery
+  landing, crash, emergency, fault changes, power cycles) are logged at INFO on this module's
+  logger, one line each (``acemsl emulate`` prints them).
 
 Flight model and design decisions:
 
@@ -51,7 +59,10 @@ Flight model and design decisions:
   State datagrams go out at ``state_rate`` (10 Hz) from the same thread.
 * **State values** (SDK format exactly, :func:`~acemsl.deploy.tello.format_state`): ``pitch``/``roll``
   /``yaw`` in degrees in the Tello's convention (nose up, right side down, clockwise positive; yaw
-  relative to the heading at power-on, i.e. the pad's); ``vgx/vgy/vgz`` cm/s in that power-on
+  relative to the heading at power-on, i.e. the pad's), from the body attitude of the World's
+  dynamics: always level (pitch = roll = 0) with ``SimConfig.dynamics = "velocity"``, tilting
+  while accelerating with ``"quadrotor"`` (nose down when speeding up forward, right side down
+  when speeding up to the right); ``vgx/vgy/vgz`` cm/s in that power-on
   heading frame with x forward, y right, z down; ``agx/agy/agz`` the accelerometer (specific
   force) in the body frame x forward, y right, z down, in 0.001 g (about -1000 on agz at rest);
   ``tof`` cm to the floor (>= 10), ``h`` cm (0 when landed), ``bat`` %, ``baro`` m (z),
@@ -332,6 +343,12 @@ class _DelayLine:
         self._thread.join(timeout=2.0)
 
 
+def _describe_faults(f: Faults) -> str:
+    """``"packet_loss=0.1, latency=0.05"`` (the settings that differ from none), or ``"none"``."""
+    on = [f"{x.name}={getattr(f, x.name)}" for x in fields(Faults) if getattr(f, x.name) != x.default]
+    return ", ".join(on) or "none"
+
+
 def _sendto(sock: socket.socket, data: bytes, addr) -> None:
     try:
         sock.sendto(data, addr)
@@ -502,6 +519,9 @@ class TelloEmulator:
             self._threads.append(t)
         self._running = True
         log.info("TelloEmulator: %d drones on %s port %d", self.n, ", ".join(self.hosts), self.cmd_port)
+        for d in self._drones:
+            if d.faults != Faults():
+                log.info("TelloEmulator %s: faults %s", d.name, _describe_faults(d.faults))
         return self
 
     def stop(self) -> None:
@@ -545,6 +565,8 @@ class TelloEmulator:
                 d.down_reason, d.down_pos, d.acc = "", None, np.zeros(3)
                 d.yaw0 = self.pad_yaw
                 d.last_cmd = time.monotonic()
+                if self._running:
+                    log.info("TelloEmulator %s: power cycled, landed on its pad", d.name)
 
     def set_faults(self, drone: int | None = None, **faults: Any) -> None:
         """Change fault injection at run time for one drone (index) or all (None):
@@ -560,6 +582,7 @@ class TelloEmulator:
                 values = {k: getattr(d.faults, k) for k in known} if faults else {}
                 values.update(faults)
                 d.faults = Faults(**values)
+                log.info("TelloEmulator %s: faults %s", d.name, _describe_faults(d.faults))
 
     def faults(self, drone: int) -> Faults:
         return self._drones[drone].faults
@@ -695,6 +718,8 @@ class TelloEmulator:
             return [(d, f"error {msg}", addr)]
 
         if word == "command":
+            if not d.sdk or d.client_ip != addr[0]:
+                log.info("TelloEmulator %s: SDK mode, client %s:%d", d.name, addr[0], addr[1])
             d.sdk, d.client_ip = True, addr[0]
             return ok
         if not d.sdk:
@@ -710,7 +735,10 @@ class TelloEmulator:
         if word.endswith("?"):
             return [(d, self._read(d, word), addr)]
         if word == "emergency":  # no reply, as the EDU usually does (pending moves get an error)
-            return self._motors_off(d, "emergency") if d.mode != DOWN else []
+            if d.mode == DOWN:
+                return []
+            log.info("TelloEmulator %s: emergency, motors off (%s)", d.name, d.mode)
+            return self._motors_off(d, "emergency")
         if word == "streamon":
             d.stream = True
             return ok
@@ -720,7 +748,7 @@ class TelloEmulator:
         if word in ("mon", "moff"):
             d.mission_pad = word == "mon"
             return ok
-        if word in ("mdirection", "downvision", "setfps", "setbitrate", "setresolution", "wifi", "ap", "port"):
+        if word in ("mdirection", "wifi", "ap"):  # SDK 2.0 settings without an effect here
             return ok
         if word == "speed":
             try:
@@ -795,6 +823,7 @@ class TelloEmulator:
         return [(d, f"unknown command: {text}", addr)]
 
     def _read(self, d: _Drone, word: str) -> str:
+        """The answer to the read command ``word`` (``battery?`` ...), in the drone's formats."""
         v = self._state_values(d)
         if word == "battery?":
             return str(int(v["bat"]))
@@ -808,12 +837,12 @@ class TelloEmulator:
             return "20"
         if word == "sn?":
             return d.sn
-        if word == "height?":
-            return str(int(v["h"]))
-        if word == "tof?":
-            return str(int(v["tof"]))
-        if word == "temp?":
-            return str(int(round((v["templ"] + v["temph"]) / 2)))
+        if word == "height?":  # dm, with the unit: "10dm"
+            return f"{int(round(v['h'] / 10.0))}dm"
+        if word == "tof?":  # mm, with the unit: "801mm"
+            return f"{int(round(v['tof'] * 10.0))}mm"
+        if word == "temp?":  # the range low~high in deg C: "55~57C"
+            return f"{int(v['templ'])}~{int(v['temph'])}C"
         if word == "baro?":
             return f"{v['baro']:.2f}"
         if word == "attitude?":
@@ -909,6 +938,7 @@ class TelloEmulator:
                 replies += [(d, "error landing", a) for a in d.pending]
                 d.pending, d.mode, d.rc, d.goal = [], LANDING, (0, 0, 0, 0), None
             if d.mode == FLYING and d.battery <= self.low_battery:
+                log.info("TelloEmulator %s: battery %.0f %%, landing", d.name, d.battery)
                 replies += [(d, "error low battery", a) for a in d.pending]
                 d.pending, d.mode, d.rc, d.goal = [], LANDING, (0, 0, 0, 0), None
             if d.mode == TAKEOFF:
@@ -948,6 +978,7 @@ class TelloEmulator:
                 replies += self._motors_off(d, f"crash: {what}")
                 continue
             if d.mode == TAKEOFF and abs(pos[i, 2] - self.takeoff_height) < 0.03 and abs(vel[i, 2]) < 0.1:
+                log.info("TelloEmulator %s: took off, hovering at %.2f m", d.name, pos[i, 2])
                 d.mode = FLYING
                 d.last_cmd = max(d.last_cmd, now)  # the auto-land timer starts at the hover
                 replies += [(d, "ok", a) for a in d.pending]
@@ -956,6 +987,7 @@ class TelloEmulator:
                 p = pos[i].copy()
                 p[2] = self.landed_height
                 self._place(i, p, float(yaw[i]))
+                log.info("TelloEmulator %s: landed at (%.2f, %.2f)", d.name, p[0], p[1])
                 d.mode = LANDED
                 replies += [(d, "ok", a) for a in d.pending]
                 d.pending = []

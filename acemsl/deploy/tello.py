@@ -10,7 +10,9 @@ Protocol (SDK 2.0 user guide, ``shared/notes/tello-facts.md``):
 
 * Commands are UTF-8 text datagrams to ``host:8889``; the reply goes back to the sender's
   address. ``command`` enters SDK mode. Control commands answer ``ok`` / ``error ...``, read
-  commands (``battery?`` ...) answer the value; ``rc a b c d`` never answers.
+  commands (``battery?`` ...) answer the value; ``rc a b c d`` never answers. ``tof?`` and
+  ``height?`` answer with a unit (``801mm``, ``10dm``): :meth:`TelloClient.tof` and
+  :meth:`TelloClient.height` convert to cm (:func:`parse_distance`).
 * State: text datagrams at ~10 Hz to the client's port 8890,
   ``pitch:%d;roll:%d;yaw:%d;vgx:%d;...;agz:%.2f;\\r\\n`` (:func:`parse_state`).
 * Video after ``streamon``: raw H.264 Annex-B to port 11111 in 1460-byte datagrams; a shorter
@@ -65,6 +67,7 @@ __all__ = [
     "StateReceiver",
     "VideoReceiver",
     "parse_state",
+    "parse_distance",
     "format_state",
     "STATE_FIELDS",
     "rc_to_velocity",
@@ -130,6 +133,19 @@ def parse_state(text: str | bytes) -> dict[str, Any]:
         else:
             out[key] = _number(value)
     return out
+
+
+_CM_PER_UNIT = {"mm": 0.1, "cm": 1.0, "dm": 10.0, "m": 100.0}
+
+
+def parse_distance(text: str) -> float:
+    """A distance reading in cm: ``"801mm"`` (``tof?``) -> 80.1, ``"10dm"`` (``height?``) -> 100.0,
+    ``"35cm"`` -> 35.0; a bare number is taken as cm. Raises ``ValueError`` on anything else."""
+    t = text.strip().lower()
+    for unit in ("mm", "cm", "dm", "m"):
+        if t.endswith(unit):
+            return float(t[:-len(unit)]) * _CM_PER_UNIT[unit]
+    return float(t)
 
 
 def format_state(values: dict[str, float], mission_pad: dict[str, Any] | None = None) -> str:
@@ -589,6 +605,15 @@ class TelloClient:
 
     def battery(self) -> int:
         return int(float(self.query("battery?")))
+
+    def height(self) -> float:
+        """``height?``: height above the take-off point in cm (the drone answers in dm, ``10dm``)."""
+        return parse_distance(self.query("height?"))
+
+    def tof(self) -> float:
+        """``tof?``: distance to the floor under the drone (time-of-flight sensor) in cm (the drone
+        answers in mm, ``801mm``)."""
+        return parse_distance(self.query("tof?"))
 
     # -- state and video -------------------------------------------------------------------
     def state(self) -> tuple[dict[str, Any] | None, float]:
