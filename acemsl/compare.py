@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict
 from pathlib import Path
 from statistics import NormalDist
 
@@ -101,7 +100,7 @@ def compare_models(model_a, model_b, drones=(2, 1), tdls=(0.3,), room: str = "5x
     """Run A with ``drones[0]`` and B with ``drones[1]`` drones on the same paired episodes of each
     TDL (cell seed ``seed + i`` as in ``acemsl eval``); one dict per TDL with both cells and
     :func:`paired_stats`."""
-    from acemsl.evaluate import _training_t_max, evaluate_cell, load_eval_policy, one_torch_thread
+    from acemsl.evaluate import _training_t_max, cell_dict, evaluate_cell, load_eval_policy, one_torch_thread
 
     if len(drones) != 2 or min(drones) < 1:
         raise ValueError(f"drones: two swarm sizes >= 1 (A's, B's), got {list(drones)}")
@@ -115,7 +114,7 @@ def compare_models(model_a, model_b, drones=(2, 1), tdls=(0.3,), room: str = "5x
                 rec: list[dict] = []
                 tm = _training_t_max(model) if t_max is None else t_max
                 cell = evaluate_cell(policy, tdl, n, room, episodes, seed + i, n_envs, tm, paired=True, record=rec)
-                row[tag] = {"model": str(model), **asdict(cell)}
+                row[tag] = {"model": str(model), **cell_dict(cell)}
                 recs.append(rec)
                 if not quiet:
                     print(f"  {tag.upper()} {Path(str(model)).name} ({n} drone(s)), TDL {tdl:g}: SR {cell.sr:.1f} %")

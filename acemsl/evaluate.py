@@ -4,8 +4,14 @@ For every cell (task difficulty level epsilon, swarm size N, room) a batch of en
 exactly ``episodes`` episodes of the policy with a fixed epsilon (no curriculum). Each
 environment gets a fixed quota of episodes, so short (successful) episodes are not
 over-represented. Reported per cell: success rate (%) with its 95 % Wilson score interval, and
-time to reach (mean +- std, decision steps and seconds) over the successful episodes, plus crash
-counts.
+time to reach (mean +- std) over the successful episodes, plus crash counts.
+
+Time base: one decision is ``decision_period`` physics steps of 0.02 s (default 5: 10 Hz). The
+paper's T_max = 5000 and its TTR "steps" count Unity's 50 Hz physics steps (ML-Agents' MaxStep
+counts simulation steps, with a decision every 5 of them; the paper's plain-view TTRs of ~107
+steps are ~21 decisions). So episodes last at most 1000 decisions, and TTR is reported in
+decisions, in the paper's unit (``ttr_paper_steps_mean`` = decisions x decision_period) and in
+seconds.
 
 Policies: a checkpoint / run directory (PyTorch) or an exported ONNX file (onnxruntime); both go
 through ML-Agents' interface (``obs_0``, ``obs_1``, ``recurrent_in``), so they give the same
@@ -27,7 +33,7 @@ import torch
 from acemsl.config import EnvConfig, validate
 
 __all__ = ["wilson_interval", "r_squared", "ridge_fit", "ridge_predict", "CellResult", "TorchPolicy", "load_eval_policy", "evaluate_cell", "evaluate_grid",
-           "paired_targets",
+           "paired_targets", "cell_dict",
            "write_tables"]
 
 
@@ -84,6 +90,13 @@ class CellResult:
     # how much of the room the team searched: cubes (RewardConfig.coverage_cell) entered per episode
     coverage_mean: float | None = None
     hidden_coverage_mean: float | None = None
+    # physics steps per decision: TTR in the paper's unit (Unity's 50 Hz steps) is decisions x this
+    decision_period: int = 5
+
+    @property
+    def ttr_paper_steps_mean(self) -> float | None:
+        """Mean TTR in the paper's unit: decision steps x ``decision_period`` physics steps."""
+        return None if self.ttr_steps_mean is None else self.ttr_steps_mean * self.decision_period
 
 
 class TorchPolicy:
@@ -275,6 +288,7 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
         ttr_steps_mean=stat(steps, np.mean), ttr_steps_std=stat(steps, np.std),
         ttr_seconds_mean=stat(secs, np.mean), ttr_seconds_std=stat(secs, np.std),
         crashes_per_episode=float(np.mean([r["crashes"] for r in results])) if results else 0.0, mode=mode,
+        decision_period=int(env.cfg.sim.decision_period),
     )
 
 
@@ -333,7 +347,9 @@ def _training_t_max(model) -> int:
 def _fmt_ttr(c: CellResult) -> str:
     if c.ttr_steps_mean is None:
         return "-"
-    return f"{c.ttr_steps_mean:.0f} +- {c.ttr_steps_std:.0f} ({c.ttr_seconds_mean:.1f} s)"
+    k = c.decision_period
+    return (f"{c.ttr_steps_mean:.0f} +- {c.ttr_steps_std:.0f} = {c.ttr_steps_mean * k:.0f} +- {c.ttr_steps_std * k:.0f}"
+            f" ({c.ttr_seconds_mean:.1f} s)")
 
 
 def _fmt_cover(c: CellResult) -> str:
@@ -351,7 +367,8 @@ def _fmt_split(c: CellResult, key: str) -> str:
 def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
     """The paper's layouts: SR/TTR by TDL (Table performance), SR/TTR by room and swarm size (Table tests)."""
     lines = [f"Mode: {cells[0].mode if cells else '-'} actions; SR in % with 95 % Wilson interval; "
-             "TTR in decision steps (seconds) over successful episodes.", ""]
+             "TTR over successful episodes in decisions = the paper's steps (decisions x "
+             f"{cells[0].decision_period if cells else 5} physics steps of 0.02 s) (seconds).", ""]
     tdls = sorted({c.tdl for c in cells})
     for room in sorted({c.room for c in cells}):
         for n in sorted({c.drones for c in cells}):
@@ -384,17 +401,22 @@ def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
     return "\n".join(lines)
 
 
+def cell_dict(c: CellResult) -> dict:
+    """A cell's fields as a mapping, with its TTR in the paper's unit."""
+    return {**asdict(c), "ttr_paper_steps_mean": c.ttr_paper_steps_mean}
+
+
 def write_tables(cells: list[CellResult], out_dir: str | Path, name: str = "model") -> dict[str, Path]:
     import csv
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "results.json", "csv": out / "results.csv", "md": out / "tables.md"}
-    paths["json"].write_text(json.dumps([asdict(c) for c in cells], indent=2))
+    paths["json"].write_text(json.dumps([cell_dict(c) for c in cells], indent=2))
     with open(paths["csv"], "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(asdict(cells[0]).keys()))
+        w = csv.DictWriter(f, fieldnames=list(cell_dict(cells[0]).keys()))
         w.writeheader()
         for c in cells:
-            w.writerow(asdict(c))
+            w.writerow(cell_dict(c))
     paths["md"].write_text(markdown_tables(cells, name) + "\n")
     return paths

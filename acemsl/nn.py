@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 __all__ = ["NetConfig", "NatureCNN", "Normalizer", "Trunk", "ActorCritic", "squash_action", "cloning_error", "gaussian_log_prob",
-           "copy_leading_columns"]
+           "gaussian_log_prob_per_dim", "gaussian_entropy", "copy_leading_columns"]
 
 LOG_2PI = math.log(2 * math.pi)
 
@@ -168,23 +168,38 @@ class ActorCritic(nn.Module):
         e_v = e_pi if self.v_encoder is None else self.v_encoder(flat).reshape(T, B, -1)
         return e_pi, e_v
 
-    def forward(self, image, vector, state, with_value: bool = True, privileged=None):
+    def forward(self, image, vector, state, with_value: bool = True, privileged=None, encoded=None):
         """-> (mu [T,B,A], log_std [A], value [T,B] or None, new state). ``privileged`` feeds the
-        critic only (``NetConfig.critic_extra``)."""
-        return self.forward_features(image, vector, state, with_value, privileged)[:4]
+        critic only (``NetConfig.critic_extra``). ``encoded`` (the output of :meth:`encode`)
+        replaces the image encoders: ``image`` is then ignored (PPO's fast path with a frozen encoder)."""
+        return self.forward_features(image, vector, state, with_value, privileged, encoded)[:4]
 
-    def forward_aux(self, image, vector, state, privileged=None):
+    def forward_aux(self, image, vector, state, privileged=None, encoded=None):
         """:meth:`forward` with the value, plus the auxiliary head's prediction ``[T, B, aux_dim]``."""
         if self.aux_head is None:
             raise ValueError("forward_aux: this network has no auxiliary head (NetConfig.aux_dim = 0)")
-        mu, log_std, v, st, f_pi = self.forward_features(image, vector, state, True, privileged)
+        mu, log_std, v, st, f_pi = self.forward_features(image, vector, state, True, privileged, encoded)
         return mu, log_std, v, st, self.aux_head(f_pi)
 
-    def forward_features(self, image, vector, state, with_value: bool = True, privileged=None):
+    def encode(self, image) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The image encoders' outputs ``(policy [T, B, H], critic [T, B, H] or None when the critic
+        shares the policy's encoder)``, for :meth:`forward`'s ``encoded``."""
+        e_pi, e_v = self._encode(image)
+        return e_pi, (None if self.v_encoder is None else e_v)
+
+    def encoders_frozen(self) -> bool:
+        """Whether no image encoder trains (``NetworkConfig.freeze_encoder``): PPO then stores
+        encoded frames instead of images and never runs the CNN in its update."""
+        return not any(p.requires_grad for e in self.encoders() for p in e.parameters())
+
+    def forward_features(self, image, vector, state, with_value: bool = True, privileged=None, encoded=None):
         """:meth:`forward` plus the policy trunk's output ``[T, B, F]``, the features the action head
         (and the auxiliary head) read."""
         vec = self._vec(vector)
-        e_pi, e_v = self._encode(image) if with_value else (self._encode_pi(image), None)
+        if encoded is not None:
+            e_pi, e_v = encoded[0], (encoded[0] if encoded[1] is None else encoded[1])
+        else:
+            e_pi, e_v = self._encode(image) if with_value else (self._encode_pi(image), None)
         f_pi, (ph, pc) = self.pi(e_pi, vec, state[:2])
         mu = self.mu(f_pi)
         if not with_value:
@@ -231,9 +246,21 @@ def copy_leading_columns(dst: torch.Tensor, src) -> torch.Tensor:
     return dst
 
 
+def gaussian_log_prob_per_dim(x: torch.Tensor, mu: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """log N(x_i; mu_i, exp(log_std_i)^2) per action dimension, ``[..., A]`` (what ML-Agents' PPO
+    stores and takes its probability ratios of)."""
+    return -0.5 * ((x - mu) / log_std.exp()) ** 2 - log_std - 0.5 * LOG_2PI
+
+
 def gaussian_log_prob(x: torch.Tensor, mu: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
     """Sum over action dimensions of log N(x; mu, exp(log_std)^2)."""
-    return (-0.5 * ((x - mu) / log_std.exp()) ** 2 - log_std - 0.5 * LOG_2PI).sum(-1)
+    return gaussian_log_prob_per_dim(x, mu, log_std).sum(-1)
+
+
+def gaussian_entropy(log_std: torch.Tensor) -> torch.Tensor:
+    """The Gaussian policy's entropy as ML-Agents' PPO takes it: the mean over action dimensions of
+    0.5 log(2 pi e) + log sigma_i (a scalar: log sigma does not depend on the state)."""
+    return (0.5 + 0.5 * LOG_2PI + log_std).mean()
 
 
 def squash_action(sample: torch.Tensor) -> torch.Tensor:

@@ -12,9 +12,16 @@
 * LSTM: trajectories are split into non-overlapping chunks of ``sequence_length`` (the last one
   zero-padded and masked); the memory stored at the first step of each chunk seeds it. Memory is
   zeroed when an episode ends.
-* Loss: clipped surrogate + 0.5 * clipped value loss - beta * entropy; Adam, no gradient
-  clipping; learning rate, clip epsilon and beta decay linearly over ``max_steps`` to 1e-10,
+* Loss: clipped surrogate + 0.5 * clipped value loss - beta * entropy, as ML-Agents 0.27's
+  ``trust_region_policy_loss`` takes it (:func:`policy_loss`): the probability ratio and its clip
+  per action dimension (the buffer keeps per-dimension log-probabilities; the advantage is
+  broadcast over the 4 dimensions), the mean over steps and dimensions; the Gaussian entropy a
+  mean over action dimensions (:func:`acemsl.nn.gaussian_entropy`). Adam, no gradient clipping; learning rate, clip epsilon and beta decay linearly over ``max_steps`` to 1e-10,
   0.1 and 1e-5.
+* Fast path: with frozen image encoders (``NetworkConfig.freeze_encoder``) every frame is encoded
+  once, at collection; the block keeps the encodings (``feat_pi``, ``feat_v``) instead of the
+  images, and the update's epochs train the dense layers, LSTM and heads on them without running
+  the CNN again. The gradients are the same as with the images (the encoder is constant).
 * Actions sent to the environment are ``clamp(sample, -3, 3) / 3``; the buffer keeps the
   unclipped sample for the log-probabilities.
 * Extension (``aux_target > 0``, not in the paper): the block also keeps the environment's
@@ -39,19 +46,19 @@ import numpy as np
 import torch
 
 from acemsl.config import PPOConfig
-from acemsl.nn import ActorCritic, cloning_error, gaussian_log_prob, squash_action
+from acemsl.nn import ActorCritic, cloning_error, gaussian_entropy, gaussian_log_prob_per_dim, squash_action
 
-__all__ = ["PPO", "Block", "compute_gae", "make_sequences"]
+__all__ = ["PPO", "Block", "compute_gae", "make_sequences", "policy_loss"]
 
 
 @dataclass
 class Block:
     """One rollout block, arrays ``[T, B, ...]`` (T decision steps, B = E x N agents)."""
 
-    image: torch.Tensor  # uint8 [T, B, 3, H, W]
+    image: torch.Tensor | None  # uint8 [T, B, 3, H, W]; None when the encoders are frozen (see ``feat_pi``)
     vector: torch.Tensor | None  # float32 [T, B, V] (raw, unnormalised)
     action: torch.Tensor  # [T, B, A] unclipped samples
-    logp: torch.Tensor  # [T, B]
+    logp: torch.Tensor  # [T, B, A] log-probability of each action dimension
     value: torch.Tensor  # [T, B]
     memory: torch.Tensor  # [T, B, 4, h] recurrent state before each step
     reward: np.ndarray  # [T, B]
@@ -65,6 +72,9 @@ class Block:
     episodes: list = field(default_factory=list)
     aux: torch.Tensor | None = None  # [T, B, 4] privileged target labels (PPOConfig.aux_target, NetConfig.critic_extra)
     teacher: torch.Tensor | None = None  # [T, B, A] the scripted teacher's actions (PPOConfig.teacher_bc)
+    # frozen encoders (NetworkConfig.freeze_encoder): each frame encoded once, at collection, in place of the image
+    feat_pi: torch.Tensor | None = None  # float32 [T, B, H] the policy encoder's output
+    feat_v: torch.Tensor | None = None  # float32 [T, B, H] the critic's (None when it shares the policy's)
 
     @property
     def steps(self) -> int:
@@ -72,7 +82,7 @@ class Block:
 
     def to(self, device) -> "Block":
         """The same block with its tensors on ``device`` (blocks from Ray workers arrive on the CPU)."""
-        for k in ("image", "vector", "action", "logp", "value", "memory", "aux", "teacher"):
+        for k in ("image", "vector", "action", "logp", "value", "memory", "aux", "teacher", "feat_pi", "feat_v"):
             v = getattr(self, k)
             if v is not None:
                 setattr(self, k, v.to(device))
@@ -115,6 +125,20 @@ def make_sequences(valid: np.ndarray, ended: np.ndarray, length: int) -> list[tu
             for t0 in range(s, stop, length):
                 out.append((int(t0), b, int(min(length, stop - t0))))
     return out
+
+
+def policy_loss(logp: torch.Tensor, logp_old: torch.Tensor, advantage: torch.Tensor, mask: torch.Tensor,
+                epsilon: float) -> torch.Tensor:
+    """ML-Agents 0.27's clipped surrogate (``ModelUtils.trust_region_policy_loss``): per action
+    dimension ``r_i = exp(logp_i - logp_old_i)``, the advantage broadcast over the dimensions,
+    ``-mean(min(r_i A, clip(r_i, 1 - eps, 1 + eps) A))`` over the masked steps and the dimensions.
+
+    ``logp``, ``logp_old``: ``[..., A]``; ``advantage``, ``mask``: ``[...]``."""
+    ratio = torch.exp(logp - logp_old)
+    A = advantage[..., None]
+    surr = torch.min(ratio * A, torch.clamp(ratio, 1.0 - epsilon, 1.0 + epsilon) * A)
+    m = mask[..., None].expand_as(surr)
+    return -(surr * m).sum() / m.sum().clamp_min(1.0)
 
 
 class PPO:
@@ -172,7 +196,8 @@ class PPO:
         B = E * N
         net = self.net
         net.eval()
-        imgs, vecs, acts, logps, vals, mems, auxs, teach = [], [], [], [], [], [], [], []
+        imgs, vecs, acts, logps, vals, mems, auxs, teach, f_pis, f_vs = [], [], [], [], [], [], [], [], [], []
+        frozen = net.encoders_frozen()  # the fast path: keep each frame's encoding, not the frame
         if self.cfg.teacher_bc > 0.0 and self.teacher is None:
             raise ValueError("ppo.teacher_bc > 0 needs a teacher attached to the collector (PPO.teacher)")
         teacher = self.teacher if self.cfg.teacher_bc > 0.0 else None
@@ -190,13 +215,19 @@ class PPO:
             img, vec = self._tensors(obs, B)
             if with_labels:  # the labels of the state this observation shows
                 label = torch.from_numpy(env.target_label().reshape(B, -1)).to(self.device)
-            mu, log_std, v, new_mem = net(img, vec, mem, privileged=label[None] if critic_labels else None)
+            enc = net.encode(img) if frozen else None
+            mu, log_std, v, new_mem = net(img, vec, mem, privileged=label[None] if critic_labels else None, encoded=enc)
             noise = torch.randn(mu.shape, generator=self.gen).to(self.device)
             sample = mu + log_std.exp() * noise
-            imgs.append(img[0])
+            if frozen:
+                f_pis.append(enc[0][0])
+                if enc[1] is not None:
+                    f_vs.append(enc[1][0])
+            else:
+                imgs.append(img[0])
             vecs.append(vec[0] if vec is not None else None)
             acts.append(sample[0])
-            logps.append(gaussian_log_prob(sample, mu, log_std)[0])
+            logps.append(gaussian_log_prob_per_dim(sample, mu, log_std)[0])
             vals.append(v[0])
             mems.append(torch.stack(mem, 1))
             if with_labels:
@@ -232,7 +263,9 @@ class PPO:
         last, _ = net.value(img, vec, mem, privileged=last_label)
         self.obs, self.mem = obs, mem
         block = Block(
-            image=torch.stack(imgs),
+            image=torch.stack(imgs) if imgs else None,
+            feat_pi=torch.stack(f_pis) if f_pis else None,
+            feat_v=torch.stack(f_vs) if f_vs else None,
             vector=torch.stack(vecs) if vecs[0] is not None else None,
             action=torch.stack(acts),
             logp=torch.stack(logps),
@@ -274,7 +307,14 @@ class PPO:
                 seqs.append((offset + t0 * B + b, n, B))
             offset += T * B
         cat = lambda xs: torch.cat([x.reshape(-1, *x.shape[2:]) for x in xs])  # noqa: E731
-        image = cat([b.image for b in blocks])
+        fast = blocks[0].feat_pi is not None
+        if any((b.feat_pi is not None) != fast for b in blocks):
+            raise ValueError("PPO.update: blocks mix stored images and stored encodings")
+        if fast and not net.encoders_frozen():
+            raise ValueError("PPO.update: blocks of encoded frames need frozen encoders (net.freeze_encoder)")
+        image = None if fast else cat([b.image for b in blocks])
+        f_pi = cat([b.feat_pi for b in blocks]) if fast else None
+        f_v = cat([b.feat_v for b in blocks]) if fast and blocks[0].feat_v is not None else None
         vector = cat([b.vector for b in blocks]) if blocks[0].vector is not None else None
         action = cat([b.action for b in blocks])
         logp_old = cat([b.logp for b in blocks])
@@ -330,29 +370,31 @@ class PPO:
                 m = mask_t[:, cols]
                 flat = idx.reshape(-1)
                 shape = idx.shape
-                img = image[flat].reshape(*shape, *image.shape[1:])
+                img = None if fast else image[flat].reshape(*shape, *image.shape[1:])
+                enc = None
+                if fast:
+                    enc = (f_pi[flat].reshape(*shape, -1), None if f_v is None else f_v[flat].reshape(*shape, -1))
                 vec = vector[flat].reshape(*shape, -1) if vector is not None else None
                 mem0 = memory[idx[0]]  # [S_mb, 4, h]
                 state = tuple(mem0[:, i] for i in range(4))
                 label = aux[flat].reshape(*shape, -1) if (with_aux or critic_labels) else None
                 priv = label if critic_labels else None
                 if with_aux:
-                    mu, log_std, v, _, pred = net.forward_aux(img, vec, state, privileged=priv)
+                    mu, log_std, v, _, pred = net.forward_aux(img, vec, state, privileged=priv, encoded=enc)
                 else:
-                    mu, log_std, v, _ = net(img, vec, state, privileged=priv)
+                    mu, log_std, v, _ = net(img, vec, state, privileged=priv, encoded=enc)
                 a = action[flat].reshape(*shape, -1)
-                logp = gaussian_log_prob(a, mu, log_std)
-                ratio = torch.exp(logp - logp_old[flat].reshape(shape))
+                logp = gaussian_log_prob_per_dim(a, mu, log_std)  # [L, S, A]
+                lp_old = logp_old[flat].reshape(*shape, -1)
                 A = adv_t[flat].reshape(shape)
-                surr = torch.min(ratio * A, torch.clamp(ratio, 1 - eps, 1 + eps) * A)
+                pol_loss = policy_loss(logp, lp_old, A, m, eps)
                 denom = m.sum().clamp_min(1.0)
-                policy_loss = -(surr * m).sum() / denom
                 R = ret_t[flat].reshape(shape)
                 vo = v_old[flat].reshape(shape)
                 v_clip = vo + torch.clamp(v - vo, -eps, eps)
                 value_loss = (torch.max((R - v) ** 2, (R - v_clip) ** 2) * m).sum() / denom
-                entropy = (0.5 + 0.5 * np.log(2 * np.pi) + log_std).sum()
-                loss = policy_loss + 0.5 * value_loss - beta * entropy
+                entropy = gaussian_entropy(log_std)
+                loss = pol_loss + 0.5 * value_loss - beta * entropy
                 if with_aux:
                     aux_loss = (((pred - label) ** 2).sum(-1) * m).sum() / denom
                     loss = loss + cfg.aux_target * aux_loss
@@ -366,10 +408,11 @@ class PPO:
                 loss.backward()
                 self.opt.step()
                 with torch.no_grad():
-                    log_ratio = logp - logp_old[flat].reshape(shape)
+                    log_ratio = (logp - lp_old).sum(-1)  # of the joint action
+                    ratio = log_ratio.exp()
                     kl = (((ratio - 1) - log_ratio) * m).sum() / denom
-                    cf = (((ratio - 1).abs() > eps).float() * m).sum() / denom
-                stats["policy_loss"] += policy_loss.item()
+                    cf = ((((logp - lp_old).exp() - 1).abs() > eps).float().mean(-1) * m).sum() / denom
+                stats["policy_loss"] += pol_loss.item()
                 stats["value_loss"] += value_loss.item()
                 stats["entropy"] += entropy.item()
                 stats["approx_kl"] += float(kl)
