@@ -130,18 +130,35 @@ def shipped_models() -> dict[int, Path]:
     return out
 
 
+def _outcome(ep: dict) -> str:
+    """``success, TTR 26 steps (2.6 s)`` or ``failure (crashed) after 67 steps`` for an episode summary."""
+    if ep["success"]:
+        return f"success, TTR {ep['ttr_steps']} steps ({ep['ttr_seconds']:.1f} s)"
+    why = {"all_crashed": "crashed", "timeout": "time limit"}.get(ep["end"], ep["end"])
+    return f"failure ({why}) after {ep['length']} steps"
+
+
 def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, epsilon: float = 0.3, seed: int = 0,
-                 room: str = "5x5x3", t_max: int = 1000, video: bool = True, tag: str | None = None) -> dict:
+                 room: str = "5x5x3", t_max: int = 1000, video: bool = True, tag: str | None = None,
+                 min_hidden: int = 1, hold: int = 15, quiet: bool = False) -> dict:
     """Fly ``episodes`` episodes (one per environment, batched) of an ONNX or checkpoint policy.
 
-    Writes ``{tag}_flight.mp4`` (every drone's camera beside a bird's-eye view with trajectories, for
-    the first episode) and ``{tag}_trajectories.png`` (trajectories of up to six successful
-    episodes, each with its target), and returns SR/TTR figures.
+    The targets are drawn at task difficulty ``epsilon``; where fewer than ``min_hidden`` of them are
+    hidden, the last episodes with a target in plain view are drawn again with the target hidden
+    (``redrawn_hidden``, and said in what it prints). Writes ``{tag}_flight.mp4`` (every episode, one
+    after another: every drone's camera beside a bird's-eye view with trajectories, captioned with the
+    episode number, whether the target is in plain view or hidden, the decision step and, on the last
+    frame, held ``hold`` frames, the outcome) and ``{tag}_trajectories.png`` (trajectories of up to six
+    successful episodes, each with its target); prints one line per episode unless ``quiet``, and
+    returns SR/TTR figures and ``episode_list`` (one entry per episode, in order).
     """
+    import mujoco
+
     from acemsl.config import EnvConfig, validate
     from acemsl.env.cts import CTSVecEnv
     from acemsl.evaluate import load_eval_policy, wilson_interval
     from acemsl.sim.topview import TopView
+    from acemsl.video import with_caption
 
     out = Path(out)
     tag = tag or f"{n_drones}drone"
@@ -153,17 +170,29 @@ def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, e
     env = CTSVecEnv(cfg, seed=seed)
     obs, _ = env.reset(seed=seed)
     E, N = episodes, n_drones
+    drawn_hidden = int(env.hidden.sum())
+    plain, need = np.flatnonzero(~env.hidden), min(min_hidden, E) - drawn_hidden
+    redrawn = plain[len(plain) - need:].tolist() if need > 0 else []
+    if redrawn:  # r_seed <= 1 always: at epsilon 1 the target goes to the hidden set C
+        env.set_epsilon(1.0, redrawn)
+        obs = env.reset_envs(redrawn)
+        env.set_epsilon(epsilon, redrawn)
+    hidden = env.hidden.copy()
     memory = policy.initial_memory(E * N)
-    traj = [[[env.world.drone_pos[e, n].copy()] for n in range(N)] for e in range(E)]
-    targets = env.world.target_pos.copy()
+    world = env.world
+    traj = [[[world.drone_pos[e, n].copy()] for n in range(N)] for e in range(E)]
+    targets = world.target_pos.copy()
     results: dict[int, dict] = {}
-    top = TopView(env.world, pixels_per_metre=60 if max(env.world.layout.size) <= 6 else 40)
-    writer = None
-    if video:
-        from acemsl.video import Mp4Writer
+    # per episode and decision step: cameras, MuJoCo positions and trajectory lengths, to draw the video from
+    shots: list[list[tuple]] = [[] for _ in range(E)]
 
-        writer = Mp4Writer(out / f"{tag}_flight.mp4", fps=10)
+    def shoot(e: int, images: np.ndarray) -> None:
+        shots[e].append((images.copy(), world.datas[e].qpos.copy(), [len(t) for t in traj[e]]))
+
     t0 = time.perf_counter()
+    if video:
+        for e in range(E):
+            shoot(e, obs["image"][e])
     while len(results) < E:
         image = obs["image"].reshape(E * N, *obs["image"].shape[2:])
         vector = obs["vector"].reshape(E * N, -1) if "vector" in obs else None
@@ -172,24 +201,17 @@ def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, e
         for e in range(E):
             if e not in results:
                 for n in range(N):
-                    if env.world.active[e, n]:
-                        traj[e][n].append(env.world.drone_pos[e, n].copy())
-        for ep in info["episodes"]:
-            results.setdefault(ep["env"], ep)
-        first_running = 0 not in results or info["episode_done"][0]  # the video follows episode 0 to its end
-        if writer is not None and first_running:
-            src = info["final_obs"]["image"][0] if info["episode_done"][0] else obs["image"][0]
-            cams = [cv2.resize(np.ascontiguousarray(im.transpose(1, 2, 0)), (240, 240), interpolation=cv2.INTER_NEAREST) for im in src]
-            view = top.render(0, trajectories=[np.asarray(t) for t in traj[0]], annotate=False)
-            h = view.shape[0]
-            cam_col = np.concatenate(cams, 0) if len(cams) > 1 else cams[0]
-            canvas = np.zeros((max(h, cam_col.shape[0]), cam_col.shape[1] + view.shape[1], 3), np.uint8)
-            canvas[: cam_col.shape[0], : cam_col.shape[1]] = cam_col
-            canvas[: h, cam_col.shape[1]:] = view
-            writer.write(canvas)
-    wall = time.perf_counter() - t0
-    if writer is not None:
-        writer.close()
+                    if world.active[e, n]:
+                        traj[e][n].append(world.drone_pos[e, n].copy())
+        ended = {ep["env"]: ep for ep in info["episodes"] if ep["env"] not in results}
+        if video:
+            for e in range(E):
+                if e in ended:
+                    shoot(e, info["final_obs"]["image"][e])
+                elif e not in results:
+                    shoot(e, obs["image"][e])
+        results.update(ended)
+    top = TopView(world, pixels_per_metre=60 if max(world.layout.size) <= 6 else 40)
     succ = [e for e in range(E) if results[e]["success"]]
     # trajectories of up to six successful episodes on one bird's-eye view (targets marked)
     img = top.render(0, trajectories=None, annotate=True, show_drones=False)
@@ -202,8 +224,49 @@ def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, e
         tp = top.to_pixels(targets[e, :2]).round().astype(int)
         cv2.rectangle(img, (int(tp[0]) - 6, int(tp[1]) - 6), (int(tp[0]) + 6, int(tp[1]) + 6), col, -1)
     _save(out / f"{tag}_trajectories.png", img)
+    frames = [0] * E
+    swarm = f"{N} drone{'s' if N > 1 else ''}"
+    if video:
+        # every episode, one after another: the world's MuJoCo data is set back to each recorded step
+        from acemsl.video import Mp4Writer
+
+        with Mp4Writer(out / f"{tag}_flight.mp4", fps=10) as writer:
+            for e in range(E):
+                head = f"{swarm}, episode {e + 1}/{E}: target {'hidden' if hidden[e] else 'in plain view'}"
+                d, paths = world.datas[e], [np.asarray(t) for t in traj[e]]
+                for step, (images, qpos, lengths) in enumerate(shots[e]):
+                    d.qpos[:] = qpos
+                    mujoco.mj_kinematics(world.models[e], d)
+                    cams = [cv2.resize(np.ascontiguousarray(im.transpose(1, 2, 0)), (240, 240), interpolation=cv2.INTER_NEAREST) for im in images]
+                    view = top.render(e, trajectories=[p[:k] for p, k in zip(paths, lengths)], annotate=False)
+                    h = view.shape[0]
+                    cam_col = np.concatenate(cams, 0) if len(cams) > 1 else cams[0]
+                    canvas = np.zeros((max(h, cam_col.shape[0]), cam_col.shape[1] + view.shape[1], 3), np.uint8)
+                    canvas[: cam_col.shape[0], : cam_col.shape[1]] = cam_col
+                    canvas[: h, cam_col.shape[1]:] = view
+                    last = step == len(shots[e]) - 1
+                    if not last:
+                        canvas = with_caption(canvas, [head, f"step {step}"])
+                    else:  # the outcome, held for a moment
+                        colour = (90, 230, 90) if results[e]["success"] else (250, 90, 90)
+                        canvas = with_caption(canvas, [head, _outcome(results[e])], [(255, 255, 255), colour])
+                    for _ in range(1 + hold * last):
+                        writer.write(canvas)
+                        frames[e] += 1
+    wall = time.perf_counter() - t0
     top.close()
     env.close()
+    episode_list = [{"episode": e + 1, "hidden": bool(hidden[e]), "redrawn_hidden": e in redrawn,
+                     "success": bool(results[e]["success"]), "end": results[e]["end"], "length": results[e]["length"],
+                     "ttr_steps": results[e]["ttr_steps"], "outcome": _outcome(results[e]), "video_frames": frames[e]}
+                    for e in range(E)]
+    if not quiet:
+        rule = f", at least {min(min_hidden, E)} of {E} hidden (the last ones drawn again hidden where fewer are)" if min_hidden > 0 else ""
+        again = f"; episode(s) {', '.join(str(e + 1) for e in redrawn)} drawn again hidden" if redrawn else ""
+        print(f"  {swarm}: targets drawn at epsilon {epsilon}{rule}: {drawn_hidden} of {E} drawn hidden{again}")
+        for row in episode_list:
+            where = ("hidden (drawn again)" if row["redrawn_hidden"] else "hidden") if row["hidden"] else "in plain view"
+            print(f"    episode {row['episode']}/{E}, target {where}: {row['outcome']}")
     ttr = [results[e]["ttr_steps"] for e in succ]
     lo, hi = wilson_interval(len(succ), E)
     return {
@@ -212,4 +275,6 @@ def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, e
         "ttr_seconds": (float(np.mean(ttr)) * cfg.sim.decision_dt, float(np.std(ttr)) * cfg.sim.decision_dt) if ttr else None,
         "wall_s": wall, "video": str(out / f"{tag}_flight.mp4") if video else None,
         "png": str(out / f"{tag}_trajectories.png"),
+        "episode_list": episode_list, "redrawn_hidden": [e + 1 for e in redrawn],
+        "video_frames": sum(frames),
     }

@@ -1,4 +1,4 @@
-"""MP4 (H.264) writing and reading with PyAV, for demos and replays."""
+"""MP4 (H.264) writing and reading with PyAV, for demos and replays, and captions burned into frames."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Mp4Writer", "count_frames"]
+__all__ = ["Mp4Writer", "count_frames", "with_caption"]
 
 
 class Mp4Writer:
@@ -64,3 +64,20 @@ def count_frames(path: str | Path) -> tuple[int, tuple[int, int]]:
             n += 1
             size = (frame.width, frame.height)
     return n, size
+
+
+def with_caption(rgb: np.ndarray, lines, colours=None, line_height: int = 24, scale: float = 0.55) -> np.ndarray:
+    """``rgb`` under a black strip with one line of text per entry of ``lines`` (white unless ``colours``
+    gives an RGB triple per line); the width is kept, the height grows by ``len(lines) * line_height + 8``."""
+    import cv2
+
+    lines = list(lines)
+    colours = list(colours) if colours is not None else [(255, 255, 255)] * len(lines)
+    h, w = rgb.shape[:2]
+    top = len(lines) * line_height + 8
+    out = np.zeros((h + top, w, 3), np.uint8)
+    out[top:] = rgb
+    for i, (text, col) in enumerate(zip(lines, colours)):
+        cv2.putText(out, text, (8, (i + 1) * line_height), cv2.FONT_HERSHEY_SIMPLEX, scale,
+                    tuple(int(c) for c in col), 1, cv2.LINE_AA)
+    return out
