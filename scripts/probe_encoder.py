@@ -42,107 +42,14 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from torch import nn  # noqa: E402
 
-from acemsl.config import EnvConfig, SimConfig  # noqa: E402
-from acemsl.env.cts import CTSVecEnv  # noqa: E402
-from acemsl.evaluate import r_squared, ridge_fit, ridge_predict  # noqa: E402
+from acemsl.encoder import LABELS, balanced_accuracy, r_squared, render_dataset, train_encoder  # noqa: E402
+from acemsl.evaluate import ridge_fit, ridge_predict  # noqa: E402
 from acemsl.export import load_policy_net  # noqa: E402
 from acemsl.nn import NatureCNN  # noqa: E402
 
-LABELS = ("left", "up", "distance")
-FACE_HALF_ANGLE = np.deg2rad(40.0)
 BIG_PIXELS = 20  # a target of at least this many pixels: a clear view, scored apart
-
-
-def free_poses(world, rng: np.random.Generator, k: int) -> np.ndarray:
-    """``k`` positions ``[k, 3]`` uniform in the free space of the room (0.3-2.6 m up)."""
-    sx, sy, sz = world.layout.size
-    out = np.zeros((0, 3))
-    while len(out) < k:
-        cand = rng.uniform([-sx / 2, -sy / 2, 0.3], [sx / 2, sy / 2, min(2.6, sz - 0.3)], size=(8 * k, 3))
-        out = np.concatenate([out, cand[~world.near_static(cand)]])
-    return out[:k]
-
-
-def near_poses(world, rng: np.random.Generator, free: np.ndarray, tries: int = 64) -> np.ndarray:
-    """For each environment, a free position 0.5-2 m (horizontally) from its target, from 0.2 m below
-    to 0.8 m above it (0.3-2.6 m up); ``free [E, 3]`` where no such draw is free."""
-    t = np.asarray(world.target_pos)
-    d = rng.uniform(0.5, 2.0, (len(t), tries))
-    a = rng.uniform(-np.pi, np.pi, (len(t), tries))
-    z = np.clip(t[:, None, 2] + rng.uniform(-0.2, 0.8, (len(t), tries)), 0.3, min(2.6, world.layout.size[2] - 0.3))
-    cand = np.stack([t[:, None, 0] + d * np.cos(a), t[:, None, 1] + d * np.sin(a), z], -1)
-    ok = ~world.near_static(cand)
-    first = ok.argmax(1)
-    return np.where(ok.any(1)[:, None], cand[np.arange(len(t)), first], free)
-
-
-def render_dataset(frames: int, size: int, epsilon: float, seed: int, envs: int = 16, face: float = 0.5,
-                   near: float = 0.0):
-    """-> images [M, 3, S, S] uint8, the target's pixels in the segmentation [M], their centroid
-    [M, 2] (column, row in [-1, 1]; 0 where none), labels [M, 4] (the camera-frame unit direction:
-    forward, left, up; distance / 5 m), scene [M] (frames of one scene share the targets), hidden
-    [M] (the target is on a spot of C). A share ``near`` of the poses is 0.5-2 m from the target
-    (:func:`near_poses`), the others anywhere free; ``face`` of all of them turn toward it."""
-    cfg = EnvConfig(epsilon=epsilon, sim=SimConfig(n_envs=envs, n_drones=1, image_size=size))
-    env = CTSVecEnv(cfg, seed=seed)
-    env.reset(seed=seed)
-    w, rng = env.world, np.random.default_rng(seed)
-    tg = w.index.target_geom
-    images, pixels, centroid, labels, scene, hidden = [], [], [], [], [], []
-    axis = (np.arange(size) - (size - 1) / 2) / (size / 2)
-    batches = -(-frames // envs)
-    for b in range(batches):
-        if b % 4 == 0:  # a new target per environment every 4 batches of poses
-            env.reset_envs(np.arange(envs))
-        pos = free_poses(w, rng, envs)
-        pos = np.where((rng.random(envs) < near)[:, None], near_poses(w, rng, pos), pos)
-        to_target = np.asarray(w.target_pos) - pos
-        toward = np.arctan2(to_target[:, 1], to_target[:, 0]) + rng.uniform(-FACE_HALF_ANGLE, FACE_HALF_ANGLE, envs)
-        yaw = np.where(rng.random(envs) < face, toward, rng.uniform(-np.pi, np.pi, envs))
-        w.place_drones(pos[:, None], yaw[:, None])
-        views = w.render(segmentation=True, channels_first=True)
-        images.append(views["rgb"][:, 0])
-        mask = views["segmentation"][:, 0] == tg
-        n = mask.sum((1, 2))
-        pixels.append(n)
-        centroid.append(np.stack([(mask.sum(1) * axis).sum(1), (mask.sum(2) * axis).sum(1)], 1) / np.maximum(n, 1)[:, None])
-        labels.append(env.target_label()[:, 0])
-        scene.append(np.full(envs, b // 4))
-        hidden.append(np.asarray(w.target_spot) > 0)
-    env.close()
-    cat = np.concatenate
-    return tuple(cat(x)[:frames] for x in (images, pixels, centroid, labels, scene, hidden))
-
-
-def balanced_accuracy(pred: np.ndarray, truth: np.ndarray) -> float:
-    return 0.5 * (float((pred[truth]).mean()) + float((~pred[~truth]).mean()))
-
-
-def train_fresh(images, seen, labels, fit, size: int, epochs: int, seed: int, batch: int = 128):
-    """A new NatureCNN + linear head (in view logit, 3 labels), trained on the ``fit`` frames. Half
-    of every batch is mirrored left-right, with the label "left" negated (twice the data)."""
-    torch.manual_seed(seed)
-    enc = NatureCNN(size)
-    head = nn.Linear(512, 1 + labels.shape[1])
-    opt = torch.optim.Adam([*enc.parameters(), *head.parameters()], lr=3e-4)
-    x, s, y = torch.from_numpy(images[fit]), torch.from_numpy(seen[fit]).float(), torch.from_numpy(labels[fit])
-    gen = torch.Generator().manual_seed(seed)
-    for _ in range(epochs):
-        for idx in torch.randperm(len(x), generator=gen).split(batch):
-            img, lab = x[idx].clone(), y[idx].clone()
-            flip = torch.rand(len(idx), generator=gen) < 0.5
-            img[flip] = img[flip].flip(-1)
-            lab[flip, 0] = -lab[flip, 0]
-            out = head(enc(img))
-            m = s[idx]
-            loss = nn.functional.binary_cross_entropy_with_logits(out[:, 0], m)
-            loss = loss + (((out[:, 1:] - lab) ** 2).sum(1) * m).sum() / m.sum().clamp(min=1.0)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-    return enc.eval(), head.eval()
+train_fresh = train_encoder
 
 
 @torch.no_grad()

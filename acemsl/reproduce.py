@@ -1,0 +1,288 @@
+"""Experiment grids: ``acemsl reproduce CONFIG`` trains every arm of a YAML file to its budget,
+resumably, then evaluates the finished arms and writes the results.
+
+CONFIG (e.g. ``configs/experiments/paper.yaml``)::
+
+    name: paper                     # run directories go to runs/NAME/ARM (--runs to change)
+    defaults: {preset: cpu, overrides: [net.freeze_encoder=true, ...]}
+    evaluation: {episodes: 500, tdls: [0.3, 0.5, 0.7, 0.9], ...}
+    arms:
+      - {name: ppo-aec-s0, method: ppo-aec, seed: 0}
+      - {name: cm3-s0, method: cm3, seed: 0, share: {stage1: acemsl-s0}}
+      - {name: ppo-aec-e2e-s0, method: ppo-aec, seed: 0, overrides: [], replace_overrides: true}
+
+* An arm's budget per stage is its method file's ``max_steps`` (the paper's), unless the arm gives
+  ``budget: {STAGE: STEPS}``.
+* ``share: {STAGE: ARM}`` takes that stage's final weights from another arm instead of training it
+  again (the paper trains CM3's stage 1 as ACEMSL's and starts both stage 2 runs from the same
+  policy); the arm waits until the other arm's stage is done.
+* Arms train one at a time, in the file's order (one heavy job on a small machine). Stopped at
+  any point (Ctrl-C, SIGTERM, a lost machine) and started again with the same command, every arm
+  goes on from its last checkpoint (written after every PPO update, atomically); finished stages
+  are skipped, nothing is trained twice. A run directory keeps its resolved configuration: a
+  resumed arm trains with the configuration it started with, whatever the code's defaults are now.
+* Evaluation (``evaluation``): for every finished arm, Table performance (``tdls`` x the arm's
+  last-stage swarm size, 5x5x3) and, for arms with ``tests: true``, Table tests (``tests_drones`` x
+  ``tests_rooms`` at ``tests_tdl``); ``episodes`` per cell. Results of an arm are written once, to
+  ``RUN/eval/*.json``; ``--plan`` shows what is done.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import time
+from pathlib import Path
+import yaml
+from pydantic import Field
+
+from acemsl.config import ConfigError, TrainConfig, _Strict, load_config, validate
+
+__all__ = ["ExperimentConfig", "ArmConfig", "load_experiment", "arm_status", "plan", "run", "arm_config"]
+
+
+class ArmDefaults(_Strict):
+    preset: str = "cpu"
+    overrides: list[str] = []
+
+
+class ArmConfig(_Strict):
+    """One arm: a method trained with one seed under a preset."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    method: str
+    seed: int = Field(0, ge=0)
+    preset: str | None = None  # default: the experiment's
+    overrides: list[str] = []  # after the experiment's defaults (or instead of them: replace_overrides)
+    replace_overrides: bool = False
+    budget: dict[str, int] = {}  # stage -> agent steps (default: the method file's max_steps)
+    share: dict[str, str] = {}  # stage -> the arm whose final weights of that stage this arm starts from
+    tests: bool = False  # also evaluate Table tests (swarm size x room)
+    train: bool = True  # False: not trained by this grid (an arm kept for its shared stage only)
+
+
+class EvaluationConfig(_Strict):
+    episodes: int = Field(500, ge=1)
+    tdls: list[float] = [0.3, 0.5, 0.7, 0.9]
+    tests_tdl: float = 0.3
+    tests_drones: list[int] = [1, 2, 3]
+    tests_rooms: list[str] = ["5x5x3", "8x8x3", "10x10x3"]
+    n_envs: int = Field(16, ge=1)
+    seed: int = 0
+
+
+class ExperimentConfig(_Strict):
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    defaults: ArmDefaults = ArmDefaults()
+    evaluation: EvaluationConfig = EvaluationConfig()
+    arms: list[ArmConfig]
+
+    def arm(self, name: str) -> ArmConfig:
+        for a in self.arms:
+            if a.name == name:
+                return a
+        raise ConfigError(f"arm {name!r} is not in the experiment (arms: {', '.join(a.name for a in self.arms)})")
+
+
+def load_experiment(path: str | Path) -> ExperimentConfig:
+    """Load and check an experiment file: unique arm names, known methods and presets, shared
+    stages that name an earlier arm's stage of the same method's stage list."""
+    from acemsl.train import METHODS, PRESETS
+
+    exp = load_config(path, ExperimentConfig)
+    names = [a.name for a in exp.arms]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{path}: arms: names must be unique, got {names}")
+    for i, a in enumerate(exp.arms):
+        where = f"{path}: arms[{i}] ({a.name})"
+        if a.method not in METHODS:
+            raise ConfigError(f"{where}.method: unknown {a.method!r} (allowed: {', '.join(METHODS)})")
+        preset = a.preset or exp.defaults.preset
+        if preset not in PRESETS:
+            raise ConfigError(f"{where}.preset: unknown {preset!r} (allowed: {', '.join(PRESETS)})")
+        for stage, other in a.share.items():
+            if other not in names[:i]:
+                raise ConfigError(f"{where}.share.{stage}: {other!r} is not an earlier arm")
+    return exp
+
+
+def _stage_names(method: str, preset: str) -> list[str]:
+    from acemsl.train import resolve_config
+
+    return [s.name for s in resolve_config(method, preset).stages]
+
+
+def arm_config(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> TrainConfig:
+    """The arm's resolved configuration: the one its run directory keeps when it has started (so a
+    resumed arm trains as it began), else resolved anew from its method, preset and overrides."""
+    from acemsl.train import resolve_config
+
+    saved = root / arm.name / "config.yaml"
+    if saved.exists():
+        try:
+            return validate(TrainConfig, yaml.safe_load(saved.read_text()))
+        except ConfigError as err:
+            raise ConfigError(f"{saved}: {err}") from None
+    preset = arm.preset or exp.defaults.preset
+    overrides = list(arm.overrides) if arm.replace_overrides else [*exp.defaults.overrides, *arm.overrides]
+    stages = _stage_names(arm.method, preset)
+    kept = [s for s in stages if s not in arm.share]
+    extra = [f"stages.{kept.index(s)}.max_steps={n}" for s, n in arm.budget.items() if s in kept]
+    unknown = [s for s in [*arm.budget, *arm.share] if s not in stages]
+    if unknown:
+        raise ConfigError(f"arm {arm.name}: unknown stages {unknown} of method {arm.method} (stages: {stages})")
+    init_from = None
+    if arm.share:
+        shared = [s for s in stages if s in arm.share]
+        if stages[: len(shared)] != shared:
+            raise ConfigError(f"arm {arm.name}: share: only leading stages can be shared, got {shared} of {stages}")
+        last = shared[-1]
+        init_from = str(root / arm.share[last] / last / "final.pt")
+        if not Path(init_from).is_file():
+            raise ConfigError(f"arm {arm.name}: its {last} comes from arm {arm.share[last]}, which has not finished it")
+    return resolve_config(arm.method, preset, arm.seed, overrides + extra, stages=kept if arm.share else None,
+                          init_from=init_from)
+
+
+def _stage_steps(stage_dir: Path) -> tuple[int, float]:
+    """(agent steps, wall seconds) of a stage so far, from its last metrics row."""
+    import csv
+
+    path = stage_dir / "metrics.csv"
+    if not path.exists():
+        return 0, 0.0
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return 0, 0.0
+    return int(float(rows[-1]["steps"] or 0)), float(rows[-1]["wall_s"] or 0.0)
+
+
+def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> dict:
+    """What an arm has done: per stage its budget, steps, wall seconds and whether it is finished
+    (``final.pt``); ``state`` is ``done``, ``training``, ``waiting`` (on a shared stage) or ``new``."""
+    preset = arm.preset or exp.defaults.preset
+    stages = _stage_names(arm.method, preset)
+    run = root / arm.name
+    try:
+        cfg = arm_config(exp, arm, root)
+    except ConfigError:
+        cfg = None
+    out = {"name": arm.name, "method": arm.method, "seed": arm.seed, "preset": preset, "stages": {}}
+    if cfg is not None:
+        budgets = {s.name: s.max_steps or (cfg.sac if s.algo == "sac" else cfg.ppo).max_steps for s in cfg.stages}
+    else:  # waiting on a shared stage: the method file's budgets
+        from acemsl.train import resolve_config
+
+        ref = resolve_config(arm.method, preset)
+        budgets = {s.name: s.max_steps or ref.ppo.max_steps for s in ref.stages} | dict(arm.budget)
+    for s in stages:
+        if s in arm.share:
+            src = root / arm.share[s] / s
+            steps, wall = _stage_steps(src)
+            out["stages"][s] = {"shared_with": arm.share[s], "steps": steps, "wall_s": wall,
+                                "done": (src / "final.pt").exists(), "budget": None}
+            continue
+        steps, wall = _stage_steps(run / s)
+        budget = budgets.get(s, arm.budget.get(s))
+        out["stages"][s] = {"steps": steps, "wall_s": wall, "done": (run / s / "final.pt").exists(), "budget": budget}
+    own = [v for v in out["stages"].values() if "shared_with" not in v]
+    if all(v["done"] for v in out["stages"].values()):
+        out["state"] = "done"
+    elif cfg is None:
+        out["state"] = "waiting"
+    elif any(v["steps"] for v in own):
+        out["state"] = "training"
+    else:
+        out["state"] = "new"
+    out["evaluated"] = sorted(p.stem for p in (run / "eval").glob("*.json")) if (run / "eval").exists() else []
+    return out
+
+
+def plan(exp: ExperimentConfig, root: Path) -> str:
+    """One line per arm and stage: budget, steps so far, wall time, state."""
+    lines = [f"experiment {exp.name}: {len(exp.arms)} arms in {root}"]
+    for arm in exp.arms:
+        st = arm_status(exp, arm, root)
+        lines.append(f"{arm.name}: {arm.method}, seed {arm.seed}, preset {st['preset']}: {st['state']}"
+                     + (f"; evaluated {', '.join(st['evaluated'])}" if st["evaluated"] else "")
+                     + ("" if arm.train else " (not trained by this grid)"))
+        for s, v in st["stages"].items():
+            if "shared_with" in v:
+                lines.append(f"  {s}: shared with {v['shared_with']} ({'done' if v['done'] else 'not done'})")
+            else:
+                b = f" of {v['budget']:,}" if v["budget"] else ""
+                lines.append(f"  {s}: {v['steps']:,}{b} steps, {v['wall_s'] / 3600:.1f} h" + (", done" if v["done"] else ""))
+    return "\n".join(lines)
+
+
+def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainConfig, log) -> None:
+    from acemsl.evaluate import cell_dict, evaluate_grid
+
+    run = root / arm.name
+    ev = exp.evaluation
+    model = run / cfg.stages[-1].name / "final.pt"
+    tables = {"performance": dict(tdls=ev.tdls, drones=(cfg.stages[-1].n_drones,), rooms=("5x5x3",))}
+    if arm.tests:
+        tables["tests"] = dict(tdls=(ev.tests_tdl,), drones=tuple(ev.tests_drones), rooms=tuple(ev.tests_rooms))
+    for table, grid in tables.items():
+        path = run / "eval" / f"{table}.json"
+        if path.exists():
+            continue
+        t0 = time.time()
+        log(f"{arm.name}: evaluating Table {table} ({ev.episodes} episodes per cell)")
+        cells = evaluate_grid(model, episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs, quiet=True, **grid)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        text = json.dumps({"model": str(model), "wall_s": time.time() - t0, "cells": [cell_dict(c) for c in cells]},
+                          indent=1)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
+        log(f"{arm.name}: Table {table} written ({time.time() - t0:.0f} s)")
+
+
+def run(exp: ExperimentConfig, root: Path, evaluate: bool = True, only: list[str] | None = None, log=print) -> int:
+    """Train every unfinished arm (in order), evaluate the finished ones; returns the number of arms
+    left unfinished (waiting on a shared stage that another invocation has not finished)."""
+    from acemsl.train import train
+
+    root.mkdir(parents=True, exist_ok=True)
+    lock = open(root / ".lock", "w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        raise ConfigError(f"{root}: another acemsl reproduce is running on this experiment") from None
+    try:
+        return _run_locked(exp, root, evaluate, only, log)
+    finally:
+        lock.close()
+
+
+def _run_locked(exp: ExperimentConfig, root: Path, evaluate: bool, only: list[str] | None, log) -> int:
+    from acemsl.train import train
+
+    arms = [a for a in exp.arms if only is None or a.name in only]
+    left = 0
+    for arm in arms:
+        st = arm_status(exp, arm, root)
+        if st["state"] != "done":
+            if not arm.train:
+                continue
+            if st["state"] == "waiting":
+                log(f"{arm.name}: waits for a shared stage")
+                left += 1
+                continue
+            cfg = arm_config(exp, arm, root)
+            log(f"{arm.name}: training {arm.method} seed {arm.seed} "
+                + ", ".join(f"{k} {v['steps']:,}/{(v['budget'] or 0):,}" for k, v in st["stages"].items() if "budget" in v
+                            and "shared_with" not in v))
+            train(cfg, root / arm.name, resume=True, quiet=True)
+            log(f"{arm.name}: done")
+        if evaluate:
+            _evaluate_arm(exp, arm, root, arm_config(exp, arm, root), log)
+    return left
+
+
+def status_json(exp: ExperimentConfig, root: Path) -> list[dict]:
+    return [arm_status(exp, a, root) for a in exp.arms]
+

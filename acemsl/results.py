@@ -1,0 +1,251 @@
+"""The results page of an experiment grid: ``acemsl reproduce CONFIG --results`` regenerates
+``docs/results.md`` and ``docs/results/results.json`` from the run directories.
+
+* results.json: per arm its ``method``, ``seed``, ``state`` (``done`` or still ``training``, with
+  ``steps`` so far per stage), ``wall_s``; per evaluated cell ``tdl``, ``drones``, ``room``,
+  ``episodes``, ``successes``, ``sr``, ``sr_ci`` (95 % Wilson), ``ttr_decisions``,
+  ``ttr_paper_steps`` (decisions x decision_period: the paper's unit) and the plain-view / hidden split.
+* results.md: Table performance and Table tests beside the paper's figures, the runtime table
+  (seconds per million agent steps) beside the paper's Table runtime, and a verdict for each of
+  the paper's claims: *holds*, *does not hold* or *cannot tell*, decided by the 95 % interval of
+  the difference of success rates (Newcombe's hybrid score interval from the two Wilson
+  intervals, episodes pooled over the seeds and TDLs that both arms have): above 0 holds, below 0
+  does not hold, containing 0 cannot tell; a claim whose arms have not finished cannot be told.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from acemsl.evaluate import wilson_interval
+
+__all__ = ["PAPER_PERFORMANCE", "PAPER_TESTS", "PAPER_RUNTIME", "CLAIMS", "collect", "write_results", "sr_difference"]
+
+#: the paper's Table performance: method -> {TDL: (SR %, TTR in its steps)}, 500 episodes per cell
+PAPER_PERFORMANCE = {
+    "td-a3c": {0.3: (5.4, 2052), 0.5: (3.8, 1434), 0.7: (0.6, 1800), 0.9: (0.0, None)},
+    "ppo-no-aec": {0.3: (57.1, 129), 0.5: (43.9, 142), 0.7: (39.3, 468), 0.9: (25.1, 829)},
+    "sac-aec": {0.3: (0.4, 255), 0.5: (0.4, 77), 0.7: (0.4, 154), 0.9: (0.0, None)},
+    "ppo-aec": {0.3: (70.5, 180), 0.5: (52.9, 240), 0.7: (48.7, 295), 0.9: (31.7, 322)},
+    "ppo-aec-sw": {0.3: (74.7, 158), 0.5: (63.7, 192), 0.7: (47.1, 208), 0.9: (32.7, 312)},
+    "cm3": {0.3: (74.7, 154), 0.5: (64.3, 216), 0.7: (50.1, 232), 0.9: (37.3, 384)},
+    "direct": {0.3: (69.1, 244), 0.5: (52.1, 333), 0.7: (35.3, 357), 0.9: (22.6, 522)},
+    "acemsl": {0.3: (79.3, 107), 0.5: (66.5, 150), 0.7: (51.5, 182), 0.9: (38.5, 297)},
+}
+#: the paper's Table tests (ACEMSL, eps 0.3): drones -> {room: (SR %, TTR in its steps)}
+PAPER_TESTS = {
+    1: {"5x5x3": (75.4, 162), "8x8x3": (52.8, 301), "10x10x3": (16.0, 325)},
+    2: {"5x5x3": (79.3, 107), "8x8x3": (61.1, 236), "10x10x3": (35.9, 256)},
+    3: {"5x5x3": (63.8, 104), "8x8x3": (62.0, 178), "10x10x3": (41.9, 254)},
+}
+#: the paper's Table runtime: method -> (million steps, s per million steps, its std); Ryzen 9 5900X + RTX 3090
+PAPER_RUNTIME = {
+    "td-a3c": (12, 5085, 43), "ppo-no-aec": (12, 5548, 144), "sac-aec": (3, 305261, 23614),
+    "ppo-aec": (12, 5807, 80), "ppo-aec-sw": (12, 5599, 30), "cm3": (15, 6715, 172), "direct": (12, 5991, 110),
+    "acemsl": (15, 5732, 87),
+}
+ORDER = ["td-a3c", "ppo-no-aec", "sac-aec", "ppo-aec", "ppo-aec-sw", "cm3", "direct", "acemsl"]
+LABEL = {"td-a3c": "TD-A3C", "ppo-no-aec": "PPO w/o AEC", "sac-aec": "SAC-AEC", "ppo-aec": "PPO-AEC",
+         "ppo-aec-sw": "PPO-AEC-SW", "cm3": "CM3", "direct": "Direct", "acemsl": "ACEMSL"}
+#: the paper's claims decided by Table performance: (claim, better method, worse method)
+CLAIMS = [
+    ("AEC beats a fixed task difficulty (PPO-AEC over PPO w/o AEC)", "ppo-aec", "ppo-no-aec"),
+    ("AEC-SW improves on AEC (PPO-AEC-SW over PPO-AEC)", "ppo-aec-sw", "ppo-aec"),
+    ("ACEMSL beats CM3 (AEC in stage 2 over a fixed TDL)", "acemsl", "cm3"),
+    ("Multistage learning beats training the swarm directly (CM3 over Direct)", "cm3", "direct"),
+    ("ACEMSL beats Direct", "acemsl", "direct"),
+    ("PPO beats SAC under AEC (PPO-AEC over SAC-AEC)", "ppo-aec", "sac-aec"),
+    ("The pose input matters: PPO-AEC over the visual-only TD-A3C", "ppo-aec", "td-a3c"),
+    ("Two searching drones beat one (ACEMSL over PPO-AEC-SW)", "acemsl", "ppo-aec-sw"),
+]
+
+
+def sr_difference(s1: int, n1: int, s2: int, n2: int) -> tuple[float, float, float]:
+    """Difference of two success rates p1 - p2 with Newcombe's 95 % hybrid score interval (as
+    fractions): from the Wilson intervals (l1, u1), (l2, u2), ``d - sqrt((p1-l1)^2 + (u2-p2)^2)``
+    to ``d + sqrt((u1-p1)^2 + (p2-l2)^2)``."""
+    p1, p2 = s1 / max(n1, 1), s2 / max(n2, 1)
+    l1, u1 = wilson_interval(s1, n1)
+    l2, u2 = wilson_interval(s2, n2)
+    d = p1 - p2
+    return d, d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2), d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2)
+
+
+def _cell(c: dict) -> dict:
+    return {
+        "tdl": c["tdl"], "drones": c["drones"], "room": c["room"], "episodes": c["episodes"],
+        "successes": c["successes"], "sr": c["sr"], "sr_ci": [c["sr_low"], c["sr_high"]],
+        "ttr_decisions": c["ttr_steps_mean"], "ttr_paper_steps": c.get("ttr_paper_steps_mean"),
+        "plain_view": {"episodes": c["visible_episodes"], "sr": c["visible_sr"], "ttr_decisions": c["visible_ttr_steps_mean"]},
+        "hidden": {"episodes": c["hidden_episodes"], "sr": c["hidden_sr"], "ttr_decisions": c["hidden_ttr_steps_mean"]},
+    }
+
+
+def collect(exp, root: Path) -> dict:
+    """Everything results.json holds, read from the run directories of ``exp``."""
+    from acemsl.reproduce import arm_status
+
+    arms = []
+    for arm in exp.arms:
+        st = arm_status(exp, arm, root)
+        entry = {"name": arm.name, "method": arm.method, "seed": arm.seed, "preset": st["preset"], "state": st["state"],
+                 "steps": {s: v["steps"] for s, v in st["stages"].items()},
+                 "budget": {s: v["budget"] for s, v in st["stages"].items()},
+                 "shared": {s: v["shared_with"] for s, v in st["stages"].items() if "shared_with" in v},
+                 "wall_s": sum(v["wall_s"] for v in st["stages"].values()), "tables": {}}
+        for table in st["evaluated"]:
+            data = json.loads((root / arm.name / "eval" / f"{table}.json").read_text())
+            entry["tables"][table] = [_cell(c) for c in data["cells"]]
+        arms.append(entry)
+    return {"experiment": exp.name, "episodes_per_cell": exp.evaluation.episodes, "arms": arms}
+
+
+def _pooled(arms: list[dict], method: str, table: str = "performance", tdls=None) -> dict[float, tuple[int, int]]:
+    """TDL -> (successes, episodes) pooled over the finished, evaluated arms of ``method``."""
+    out: dict[float, tuple[int, int]] = {}
+    for a in arms:
+        if a["method"] != method or a["state"] != "done" or table not in a["tables"]:
+            continue
+        for c in a["tables"][table]:
+            if tdls is None or c["tdl"] in tdls:
+                s, n = out.get(c["tdl"], (0, 0))
+                out[c["tdl"]] = (s + c["successes"], n + c["episodes"])
+    return out
+
+
+def _fmt(v, spec=".1f", none="-"):
+    return none if v is None else format(v, spec)
+
+
+def _performance_rows(arms: list[dict], tdls: list[float]) -> list[str]:
+    head = "| method | seeds | " + " | ".join(f"eps {t:g}: ours | paper" for t in tdls) + " |"
+    lines = [head, "|---|---|" + "---|---|" * len(tdls)]
+    for m in ORDER:
+        done = [a for a in arms if a["method"] == m and a["state"] == "done" and "performance" in a["tables"]]
+        running = [a for a in arms if a["method"] == m and a["state"] != "done"]
+        cells = []
+        for t in tdls:
+            ours = [c for a in done for c in a["tables"]["performance"] if c["tdl"] == t]
+            p = PAPER_PERFORMANCE.get(m, {}).get(t)
+            paper = "-" if p is None else f"{p[0]:.1f} / {_fmt(p[1], '.0f', 'N.A.')}"
+            if ours:
+                s, n = sum(c["successes"] for c in ours), sum(c["episodes"] for c in ours)
+                lo, hi = wilson_interval(s, n)
+                ttrs = [c["ttr_paper_steps"] for c in ours if c["ttr_paper_steps"] is not None]
+                hid = [c["hidden"]["sr"] for c in ours if c["hidden"]["sr"] is not None]
+                spread = ""
+                if len(ours) > 1:
+                    srs = [c["sr"] for c in ours]
+                    mean = sum(srs) / len(srs)
+                    spread = f", seeds {mean:.1f} +- {math.sqrt(sum((x - mean) ** 2 for x in srs) / (len(srs) - 1)):.1f}"
+                cells.append(f"{100 * s / n:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]{spread} / "
+                             f"{_fmt(sum(ttrs) / len(ttrs) if ttrs else None, '.0f')}"
+                             f" (hidden {_fmt(sum(hid) / len(hid) if hid else None, '.0f')} %)")
+            else:
+                steps = sum(sum(a["steps"].values()) for a in running if a["state"] == "training")
+                cells.append(f"training ({steps:,} steps)" if steps else ("not started" if running else "-"))
+            cells.append(paper)
+        seeds = ", ".join(str(a["seed"]) for a in done) or "-"
+        lines.append(f"| {LABEL[m]} | {seeds} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _verdicts(arms: list[dict], tdls: list[float]) -> list[str]:
+    lines = ["| claim | verdict | SR difference, 95 % interval (points) | episodes |", "|---|---|---|---|"]
+    for claim, better, worse in CLAIMS:
+        a, b = _pooled(arms, better), _pooled(arms, worse)
+        common = sorted(set(a) & set(b))
+        if not common:
+            lines.append(f"| {claim} | cannot tell (not yet trained and evaluated) | - | - |")
+            continue
+        s1, n1 = sum(a[t][0] for t in common), sum(a[t][1] for t in common)
+        s2, n2 = sum(b[t][0] for t in common), sum(b[t][1] for t in common)
+        d, lo, hi = sr_difference(s1, n1, s2, n2)
+        verdict = "holds" if lo > 0 else ("does not hold" if hi < 0 else "cannot tell")
+        if verdict == "does not hold" or (verdict == "cannot tell" and d <= 0):
+            verdict += f" ({LABEL[worse]} is {'better' if hi < 0 else 'not worse'} here)"
+        lines.append(f"| {claim} | {verdict} | {100 * d:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over eps "
+                     f"{', '.join(f'{t:g}' for t in common)} | {n1} vs {n2} |")
+    return lines
+
+
+def _tests_rows(arms: list[dict]) -> list[str]:
+    done = [a for a in arms if a["method"] == "acemsl" and a["state"] == "done" and "tests" in a["tables"]]
+    if not done:
+        return ["Not yet evaluated (ACEMSL has not finished)."]
+    rooms = ["5x5x3", "8x8x3", "10x10x3"]
+    lines = ["| drones | " + " | ".join(f"{r}: ours | paper" for r in rooms) + " |", "|---|" + "---|---|" * len(rooms)]
+    for n in (1, 2, 3):
+        row = []
+        for r in rooms:
+            cs = [c for a in done for c in a["tables"]["tests"] if c["drones"] == n and c["room"] == r]
+            if cs:
+                s, e = sum(c["successes"] for c in cs), sum(c["episodes"] for c in cs)
+                lo, hi = wilson_interval(s, e)
+                ttrs = [c["ttr_paper_steps"] for c in cs if c["ttr_paper_steps"] is not None]
+                row.append(f"{100 * s / e:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] / {_fmt(sum(ttrs) / len(ttrs) if ttrs else None, '.0f')}")
+            else:
+                row.append("-")
+            p = PAPER_TESTS[n][r]
+            row.append(f"{p[0]:.1f} / {p[1]}")
+        lines.append(f"| {n} | " + " | ".join(row) + " |")
+    return lines
+
+
+def _runtime_rows(arms: list[dict]) -> list[str]:
+    lines = ["| method | arm | state | agent steps | wall (h) | s per million steps | paper: s per million steps |",
+             "|---|---|---|---|---|---|---|"]
+    for m in ORDER:
+        for a in [x for x in arms if x["method"] == m]:
+            own = {s: n for s, n in a["steps"].items() if s not in a["shared"]}
+            steps = sum(own.values())
+            rate = f"{a['wall_s'] / steps * 1e6:.0f}" if steps else "-"
+            p = PAPER_RUNTIME.get(m)
+            state = a["state"] + ("" if not a["shared"] else f" (shares {', '.join(a['shared'])} with {', '.join(a['shared'].values())})")
+            lines.append(f"| {LABEL[m]} | {a['name']} | {state} | {steps:,} | {a['wall_s'] / 3600:.1f} | {rate} | "
+                         f"{'-' if p is None else f'{p[1]:,} +- {p[2]:,}'} |")
+    return lines
+
+
+def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: str) -> dict:
+    """Write results.json and results.md (see the module docstring); returns the collected data."""
+    data = collect(exp, root)
+    out_json.parent.mkdir(parents=True, exist_ok=True)
+    out_json.write_text(json.dumps(data, indent=1) + "\n")
+    tdls = list(exp.evaluation.tdls)
+    arms = data["arms"]
+    done = sum(a["state"] == "done" for a in arms)
+    md = [
+        "# Results",
+        "",
+        f"Generated by `acemsl reproduce {config_path} --results` from the run directories of the "
+        f"experiment `{exp.name}` ({done} of {len(arms)} arms finished); machine-readable: "
+        f"[results/results.json]({out_json.name if out_json.parent == out_md.parent else 'results/' + out_json.name}).",
+        "",
+        "Our cells: SR in % over the evaluated episodes with its 95 % Wilson interval (pooled over seeds; "
+        "with several seeds also their mean +- std), then TTR in the paper's steps (decisions x 5 physics steps "
+        "of 0.02 s) over successful episodes, and the SR on hidden targets. The paper's: SR / TTR as printed.",
+        "",
+        f"## Table performance (5x5x3, {exp.evaluation.episodes} episodes per cell and seed)",
+        "",
+        *_performance_rows(arms, tdls),
+        "",
+        "## The paper's claims",
+        "",
+        *_verdicts(arms, tdls),
+        "",
+        "## Table tests (ACEMSL, eps 0.3: swarm size by room)",
+        "",
+        *_tests_rows(arms),
+        "",
+        "## Runtime",
+        "",
+        "Ours: this machine's wall time of training (evaluation excluded); the paper's: a Ryzen 9 5900X with an RTX 3090.",
+        "",
+        *_runtime_rows(arms),
+        "",
+    ]
+    out_md.write_text("\n".join(md))
+    return data

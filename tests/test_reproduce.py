@@ -1,0 +1,107 @@
+"""acemsl reproduce: an experiment grid trains each arm once, shares stages, resumes, evaluates."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from acemsl.config import ConfigError
+from acemsl.reproduce import arm_status, load_experiment, plan, run
+
+GRID = """
+name: tiny
+defaults: {preset: smoke, overrides: [env.t_max=20, ppo.buffer_size=128]}
+evaluation: {episodes: 2, tdls: [0.3], tests_tdl: 0.3, tests_drones: [1, 2], tests_rooms: [5x5x3], n_envs: 2}
+arms:
+  - {name: a, method: acemsl, seed: 0, budget: {stage1: 128, stage2: 128}, tests: true}
+  - {name: c, method: cm3, seed: 0, share: {stage1: a}, budget: {stage2: 128}}
+"""
+
+
+@pytest.mark.slow
+def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
+    (tmp_path / "grid.yaml").write_text(GRID)
+    exp = load_experiment(tmp_path / "grid.yaml")
+    root = tmp_path / "runs"
+    assert "c: cm3, seed 0, preset smoke: waiting" in plan(exp, root)
+    assert run(exp, root, log=lambda m: None) == 0
+    st = {a.name: arm_status(exp, a, root) for a in exp.arms}
+    assert st["a"]["state"] == "done" and st["c"]["state"] == "done"
+    assert st["a"]["stages"]["stage1"]["steps"] >= 128 and st["a"]["stages"]["stage2"]["done"]
+    assert st["c"]["stages"]["stage1"]["shared_with"] == "a"
+    assert not (root / "c" / "stage1").exists()  # the shared stage is not trained again
+    assert st["a"]["evaluated"] == ["performance", "tests"] and st["c"]["evaluated"] == ["performance"]
+    perf = json.loads((root / "a" / "eval" / "performance.json").read_text())
+    assert [c["drones"] for c in perf["cells"]] == [2] and perf["cells"][0]["episodes"] == 2
+    tests = json.loads((root / "a" / "eval" / "tests.json").read_text())
+    assert sorted(c["drones"] for c in tests["cells"]) == [1, 2]
+    from acemsl.results import write_results
+
+    data = write_results(exp, root, tmp_path / "docs" / "results.md", tmp_path / "docs" / "results" / "results.json", "grid.yaml")
+    saved = json.loads((tmp_path / "docs" / "results" / "results.json").read_text())
+    assert saved == json.loads(json.dumps(data))
+    arm_a = next(a for a in saved["arms"] if a["name"] == "a")
+    assert arm_a["state"] == "done" and arm_a["steps"]["stage2"] >= 128 and arm_a["wall_s"] > 0
+    cell = arm_a["tables"]["performance"][0]
+    assert set(cell) >= {"tdl", "drones", "room", "episodes", "successes", "sr", "sr_ci", "ttr_decisions",
+                         "ttr_paper_steps", "plain_view", "hidden"}
+    assert cell["plain_view"]["episodes"] + cell["hidden"]["episodes"] == cell["episodes"] == 2
+    if cell["ttr_decisions"] is not None:
+        assert cell["ttr_paper_steps"] == pytest.approx(5 * cell["ttr_decisions"])
+    md = (tmp_path / "docs" / "results.md").read_text()
+    assert "| ACEMSL beats CM3 (AEC in stage 2 over a fixed TDL) |" in md
+    assert "79.3 / 107" in md  # the paper's figure beside ours
+    stamps = {p: p.stat().st_mtime_ns for p in root.rglob("final.pt")}
+    messages = []
+    run(exp, root, log=messages.append)  # again: nothing is trained or evaluated twice
+    assert {p: p.stat().st_mtime_ns for p in root.rglob("final.pt")} == stamps
+    assert not any("training" in m or "evaluating" in m for m in messages)
+
+
+@pytest.mark.slow
+def test_an_interrupted_arm_resumes_from_its_checkpoint(tmp_path):
+    (tmp_path / "grid.yaml").write_text(GRID.replace("stage1: 128, stage2: 128", "stage1: 384, stage2: 128"))
+    exp = load_experiment(tmp_path / "grid.yaml")
+    root = tmp_path / "runs"
+    from acemsl.reproduce import arm_config
+    from acemsl.train import train
+
+    train(arm_config(exp, exp.arms[0], root), root / "a", until=128, quiet=True)  # stopped part-way
+    st = arm_status(exp, exp.arms[0], root)
+    assert st["state"] == "training" and 128 <= st["stages"]["stage1"]["steps"] < 384
+    messages = []
+    run(exp, root, evaluate=False, only=["a"], log=messages.append)
+    assert any("stage1 128/384" in m or "stage1 2" in m for m in messages), messages
+    assert arm_status(exp, exp.arms[0], root)["state"] == "done"
+    assert "resumed from" in (root / "a" / "stage1" / "events.log").read_text()
+
+
+def test_bad_experiment_files_name_the_field(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\narms:\n  - {name: a, method: nope}\n")
+    with pytest.raises(ConfigError, match=r"arms\[0\] \(a\)\.method: unknown 'nope'"):
+        load_experiment(bad)
+    bad.write_text("name: x\narms:\n  - {name: c, method: cm3, share: {stage1: later}}\n  - {name: later, method: acemsl}\n")
+    with pytest.raises(ConfigError, match=r"share\.stage1: 'later' is not an earlier arm"):
+        load_experiment(bad)
+    bad.write_text("name: x\narms:\n  - {name: a, method: acemsl, budgets: {}}\n")
+    with pytest.raises(ConfigError, match="budgets"):
+        load_experiment(bad)
+
+
+def test_the_papers_grid_loads():
+    exp = load_experiment("configs/experiments/paper.yaml")
+    names = [a.name for a in exp.arms]
+    assert names[:8] == ["acemsl-s0", "ppo-aec-s0", "ppo-no-aec-s0", "ppo-aec-sw-s0", "cm3-s0", "direct-s0",
+                         "td-a3c-s0", "sac-aec-s0"]
+    assert exp.evaluation.episodes == 500 and names[-1] == "ppo-aec-e2e-s0"
+
+
+def test_sr_difference_is_newcombes_interval():
+    from acemsl.results import sr_difference
+
+    # Newcombe (1998), Stat. Med. 17:873, method 10, example (a): 56/70 - 48/80 = 0.2000, 95 % CI 0.0524 to 0.3339
+    d, lo, hi = sr_difference(56, 70, 48, 80)
+    assert d == pytest.approx(0.2, abs=1e-12)
+    assert (lo, hi) == (pytest.approx(0.0524, abs=1e-4), pytest.approx(0.3339, abs=1e-4))
