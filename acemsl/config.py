@@ -21,6 +21,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationIn
 __all__ = [
     "ConfigError",
     "SimConfig",
+    "CameraRandomiseConfig",
+    "RandomiseConfig",
     "RewardConfig",
     "EnvConfig",
     "CurriculumConfig",
@@ -92,6 +94,69 @@ class QuadrotorConfig(_Strict):
     substep: float = Field(0.002, **_range(0.0005, 0.01))
 
 
+class CameraRandomiseConfig(_Strict):
+    """Camera randomisation, an extension (not in the paper): what a real camera does to the frames.
+
+    Applied to every rendered frame by :mod:`acemsl.sim.camera_effects` where the environment
+    produces its observations, so training and evaluation both see it. Every effect is off by
+    default (the frames are then the renderer's, byte for byte). Per episode and per camera (each
+    drone's own), a draw from each range; per frame, fresh noise, the exposure flicker and the
+    motion blur of the drone's own motion.
+
+    A ``*_stops`` range ``(lo, hi)`` is a band of magnitudes in stops (log2 units) with a random
+    sign: the factor is ``2 ** (s * m)``, ``m ~ U(lo, hi)``, ``s = +-1`` with equal probability; so
+    ``(0, 0.26)`` gives factors in [0.83, 1.2] and ``(0.26, 0.5)`` factors beyond that band only,
+    which is how held-out sets are built. ``brightness`` is the same kind of band, in 8-bit levels.
+    Pixel lengths (defocus) are in pixels of the policy's image.
+    """
+
+    exposure_stops: tuple[float, float] = (0.0, 0.0)  # global gain (exposure, ISO), per episode
+    exposure_jitter_stops: float = Field(0.0, **_range(0.0, 1.0))  # per-frame std of the gain (auto-exposure flicker)
+    white_balance_stops: tuple[float, float] = (0.0, 0.0)  # one gain per channel R, G, B, per episode
+    gamma_stops: tuple[float, float] = (0.0, 0.0)  # tone curve out = in ** gamma (on [0, 1]), per episode
+    brightness: tuple[float, float] = (0.0, 0.0)  # additive offset (black level) in 8-bit levels, per episode
+    noise_sigma: tuple[float, float] = (0.0, 0.0)  # Gaussian sensor noise std in 8-bit levels, per episode; fresh per frame
+    # motion blur: the exposure time (s) over which the drone's own image-plane motion of the step smears the frame
+    exposure_time: tuple[float, float] = (0.0, 0.0)
+    blur_depth: float = Field(2.0, **_range(0.3, 20.0))  # m: scene distance assumed for the blur of translations
+    defocus_sigma: tuple[float, float] = (0.0, 0.0)  # px: Gaussian blur of the lens, per episode
+    jpeg_quality: tuple[int, int] | None = None  # IJG quality range [1, 100] of a JPEG round trip; None: no codec
+    # the deployment's pipeline: render at render_scale x image_size (the square centre crop of the
+    # 4:3 sensor), apply the effects at that resolution and resize bilinearly to image_size as
+    # acemsl/deploy/fly.py does; 1: render at image_size
+    render_scale: int = Field(1, **_range(1, 16))
+
+    _INTERVALS: ClassVar[dict[str, tuple[float, float]]] = {
+        "exposure_stops": (0.0, 3.0), "white_balance_stops": (0.0, 2.0), "gamma_stops": (0.0, 2.0),
+        "brightness": (0.0, 128.0), "noise_sigma": (0.0, 64.0), "exposure_time": (0.0, 0.2),
+        "defocus_sigma": (0.0, 4.0), "jpeg_quality": (1, 100),
+    }
+
+    @field_validator(*_INTERVALS)
+    @classmethod
+    def _interval(cls, v, info: ValidationInfo):
+        if v is None:
+            return v
+        a, b = _check_interval(info.field_name, v, *cls._INTERVALS[info.field_name])
+        return (int(a), int(b)) if info.field_name == "jpeg_quality" else (a, b)
+
+    @property
+    def enabled(self) -> bool:
+        """True when any effect changes the frames."""
+        return (any(self._nonzero(getattr(self, k)) for k in self._INTERVALS if k != "jpeg_quality")
+                or self.exposure_jitter_stops > 0 or self.jpeg_quality is not None or self.render_scale > 1)
+
+    @staticmethod
+    def _nonzero(v) -> bool:
+        return v is not None and max(v) > 0
+
+
+class RandomiseConfig(_Strict):
+    """Randomisation beyond the paper's Table domainR (which ``SimConfig`` keeps): the camera."""
+
+    camera: CameraRandomiseConfig = CameraRandomiseConfig()
+
+
 class SimConfig(_Strict):
     """The simulated world: room, swarm, camera, dynamics and domain randomisation (Table domainR)."""
 
@@ -144,6 +209,13 @@ class SimConfig(_Strict):
     render_depth: bool = False
     render_segmentation: bool = False
     render_workers: int = Field(1, **_range(1, 16))
+    # "mujoco": the CPU path (MuJoCo and its OpenGL renderer, one model per environment);
+    # "warp": MuJoCo Warp, every environment in one batched model on a Warp device (CUDA when
+    # present, else the CPU), images as torch tensors on that device (acemsl.sim.warp;
+    # pip install -e ".[gpu]"). render_workers applies to "mujoco" only.
+    backend: Literal["mujoco", "warp"] = "mujoco"
+    # extensions, off by default: the camera's effects on the frames (acemsl.sim.camera_effects)
+    randomise: RandomiseConfig = RandomiseConfig()
 
     @field_validator("room")
     @classmethod
@@ -240,7 +312,8 @@ class EnvConfig(_Strict):
 
     sim: SimConfig = SimConfig()
     reward: RewardConfig = RewardConfig()
-    t_max: int = Field(5000, **_range(1, 100000))
+    # decisions; the paper's T_max = 5000 counts Unity's 50 Hz steps with a decision every 5
+    t_max: int = Field(1000, **_range(1, 100000))
     reach_distance: float = Field(0.5, **_range(0.05, 2.0))
     epsilon: float = Field(0.1, **_range(0.0, 1.0))
     observation: Literal["full", "visual"] = "full"
@@ -369,7 +442,20 @@ class PPOConfig(_Strict):
 
 
 class SACTrainConfig(_Strict):
-    """SAC baseline (SAC-AEC), the paper's SAC column of Table ppo-param where it gives values."""
+    """SAC baseline (SAC-AEC), the paper's SAC column of Table ppo-param where it gives values.
+
+    Its departures from the table's shared rows, in one place, with the reason for each:
+
+    * batch size 128, not 2048: the shared 2048 is PPO's minibatch of on-policy sequences; a SAC
+      gradient step samples its batch from the replay (ML-Agents' SAC default, 128);
+    * learning-rate schedule constant, not linear: ML-Agents' SAC default; a linear decay over the
+      budget would stop an off-policy learner that keeps sampling old data;
+    * number of epochs: none (SAC takes one gradient step per ``steps_per_update`` = 10 agent
+      steps, the table's "Update steps");
+    * network: feed-forward with 256 hidden units per layer and no LSTM (ML-Agents' SAC default
+      width), its own CNNs trained end to end (the replay stores images, so PPO's frozen-encoder
+      fast path does not apply); 3 million steps (the table's SAC budget).
+    """
 
     learning_rate: float = Field(3e-4, gt=0.0, le=1.0, json_schema_extra={"allowed": "(0, 1]"})
     gamma: float = Field(0.99, **_range(0.0, 1.0))

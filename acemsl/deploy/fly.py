@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from acemsl.deploy.tello import velocity_to_rc
+from acemsl.env.observation import observation_vector
 
 __all__ = ["PoseSource", "MockPoses", "EmulatorPoses", "y_up_to_z_up", "square_crop_resize", "build_vector",
            "Safety", "Flight", "DroneLink"]
@@ -96,27 +97,11 @@ def square_crop_resize(frame: np.ndarray, size: int) -> np.ndarray:
     return out
 
 
-def _forward(quat: np.ndarray) -> np.ndarray:
-    w, x, y, z = quat
-    return np.array([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
-
-
 def build_vector(pos: np.ndarray, quat: np.ndarray, last_action: np.ndarray, active: np.ndarray, size: int) -> np.ndarray:
-    """obs_1 for N drones ``[N, size]`` (size 17, or 14 without the nearest teammate), as in training."""
-    N = len(pos)
-    fwd = np.stack([_forward(q) for q in quat])
-    fwd /= np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-9)
-    parts = [pos, quat, fwd, last_action]
-    if size == 17:
-        rel = np.zeros((N, 3))
-        for n in range(N):
-            d = [(np.linalg.norm(pos[j] - pos[n]), j) for j in range(N) if j != n and active[j]]
-            if d:
-                rel[n] = pos[min(d)[1]] - pos[n]
-        parts.append(rel)
-    vec = np.concatenate(parts, -1).astype(np.float32)
-    vec[~active] = 0.0
-    return vec
+    """obs_1 for N drones ``[N, size]`` (size 17, or 14 without the nearest teammate): the
+    environment's own function (:func:`acemsl.env.observation.observation_vector`) on one team."""
+    return observation_vector(np.asarray(pos)[None], np.asarray(quat)[None], np.asarray(last_action)[None],
+                              np.asarray(active, dtype=bool)[None], teammate=size == 17)[0]
 
 
 @dataclass

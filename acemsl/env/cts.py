@@ -5,7 +5,8 @@ spawning eq. spawnpdf) for a swarm of N drones sharing one policy.
 
 Observation of drone n (``obs["image"][e, n]``, ``obs["vector"][e, n]``):
 
-* image: its forward RGB camera, uint8 ``[3, H, W]`` (black once the drone has crashed);
+* image: its forward RGB camera, uint8 ``[3, H, W]`` (black once the drone has crashed); with
+  ``SimConfig.backend = "warp"`` the batch is a torch tensor on the simulator's device;
 * vector (17 floats): position (3), quaternion w x y z (4), normalised forward direction (3),
   last action (4), relative position ``p_j - p_n`` of the nearest *active* teammate j (3; zeros
   when it has none). ``teammate_obs=False`` drops the last three (14 floats, the authors'
@@ -56,6 +57,7 @@ from acemsl.env.reward import crash_penalty, existential_penalty
 from acemsl.env.spawn import draw_hidden
 from acemsl.sim.dynamics import quat_to_rotmat
 from acemsl.sim.model import CATEGORY_NAMES
+from acemsl.env.observation import nearest_teammate, observation_vector
 from acemsl.sim.sharded import make_world
 
 __all__ = ["CTSVecEnv", "make_env", "TARGET_LABEL_SIZE"]
@@ -92,7 +94,7 @@ class CTSVecEnv:
         self.crash_category = np.zeros((E, N), dtype=np.int64)
         self.done = np.zeros(E, dtype=bool)  # finished and waiting for a reset (autoreset off)
         self.episode_end_callbacks: list[Callable[[np.ndarray, np.ndarray], None]] = []
-        self._images = np.zeros((E, N, 3, self.size, self.size), dtype=np.uint8)
+        self._images = self._as_images(np.zeros((E, N, 3, self.size, self.size), dtype=np.uint8))
         # cubes of the room visited by each team in its episode (episode summaries' "coverage", and
         # the optional coverage bonus RewardConfig.coverage)
         room = np.asarray(self.world.layout.size, dtype=np.float64)
@@ -102,6 +104,12 @@ class CTSVecEnv:
         self._visited = np.zeros((E, int(np.prod(self._cell_dims))), dtype=bool)
         self._target_dist = np.zeros((E, N))  # each drone's distance to the target's centre (m)
         self._started = False
+
+    def _as_images(self, images: np.ndarray):
+        """Images in the world's own form: numpy, or torch tensors on the device of a world whose
+        renderer keeps them there (``WarpWorld.image_tensor``)."""
+        to_device = getattr(self.world, "image_tensor", None)
+        return images if to_device is None else to_device(images)
 
     # ------------------------------------------------------------------ spaces
     def single_observation_shapes(self) -> dict[str, tuple[int, ...]]:
@@ -228,28 +236,10 @@ class CTSVecEnv:
     # ------------------------------------------------------------------ observation
     def _vector(self) -> np.ndarray:
         w = self.world
-        active = np.asarray(w.active)
-        pos = np.asarray(w.drone_pos)
-        parts = [pos, np.asarray(w.drone_quat), np.asarray(w.camera_forward), self.last_action]
-        if self.cfg.teammate_obs:
-            parts.append(self._nearest_teammate(pos, active))
-        vec = np.concatenate(parts, -1).astype(np.float32)
-        vec[~active] = 0.0
-        return vec
+        return observation_vector(w.drone_pos, w.drone_quat, self.last_action, w.active,
+                                  teammate=self.cfg.teammate_obs, forward=w.camera_forward)
 
-    @staticmethod
-    def _nearest_teammate(pos: np.ndarray, active: np.ndarray) -> np.ndarray:
-        """``p_j* - p_n`` for the nearest active teammate j* of every drone n; zeros when none."""
-        E, N = active.shape
-        if N == 1:
-            return np.zeros((E, N, 3))
-        diff = pos[:, None, :, :] - pos[:, :, None, :]  # [E, n, j, 3] = p_j - p_n
-        dist = np.linalg.norm(diff, axis=-1)
-        valid = active[:, None, :] & ~np.eye(N, dtype=bool)[None]
-        dist = np.where(valid, dist, np.inf)
-        j = dist.argmin(-1)  # [E, n]
-        rel = np.take_along_axis(diff, j[..., None, None].repeat(3, -1), axis=2)[:, :, 0]
-        return np.where(valid.any(-1)[..., None], rel, 0.0)
+    _nearest_teammate = staticmethod(nearest_teammate)
 
     def _observe(self) -> dict[str, np.ndarray]:
         obs = {"image": self._images}
@@ -328,7 +318,7 @@ class CTSVecEnv:
         if done.any():
             ids = np.flatnonzero(done)
             info["episodes"] = [self._summary(int(e), reached[e], "success" if success[e] else ("all_crashed" if all_crashed[e] else "timeout")) for e in ids]
-            info["final_obs"] = {k: v.copy() for k, v in obs.items()}
+            info["final_obs"] = {k: v.clone() if hasattr(v, "clone") else v.copy() for k, v in obs.items()}
             info["_final_obs"] = done.copy()
             info["final_label"] = self.target_label()  # privileged, for an asymmetric critic's final values
             self.done[ids] = True
@@ -368,7 +358,7 @@ class CTSVecEnv:
 
     def get_state(self) -> dict:
         """The environment's full state (world included) for an exact resume."""
-        st = {k: np.array(getattr(self, k)) for k in self._STATE}
+        st = {k: _host(getattr(self, k)) for k in self._STATE}
         st.update(rng=self.rng.bit_generator.state, world=self.world.get_state(), started=self._started)
         return st
 
@@ -378,6 +368,7 @@ class CTSVecEnv:
             if k in ("_visited", "_target_dist") and k not in state:  # checkpoints written before these
                 continue
             setattr(self, k, np.array(state[k]))
+        self._images = self._as_images(self._images)
         self.rng.bit_generator.state = state["rng"]
         self.world.set_state(state["world"])
         if "_visited" not in state:
@@ -389,6 +380,11 @@ class CTSVecEnv:
 
     def close(self) -> None:
         self.world.close()
+
+
+def _host(v) -> np.ndarray:
+    """A numpy copy of an array or of a (device) torch tensor."""
+    return v.detach().cpu().numpy().copy() if hasattr(v, "detach") else np.array(v)
 
 
 def make_env(config: EnvConfig | dict | None = None, seed: int | None = None, **overrides) -> CTSVecEnv:
