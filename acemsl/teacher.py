@@ -1,8 +1,8 @@
 """A privileged scripted searcher: the teacher for imitation warm starts (an extension, not in the paper).
 
-The paper's drones learn the search by PPO alone. Ours, on a CPU budget, never learned to look
-low around the furniture (docs/REPRODUCTION.md: the hidden targets are found on the two high
-spots only). :class:`SearchTeacher` flies the search a policy could learn: it knows the room's
+The paper's drones learn the search by PPO alone. On a CPU budget, PPO here does not learn to
+look low around the furniture (docs/extensions.md: the hidden targets it finds are on the two
+high spots only). :class:`SearchTeacher` flies the search a policy could learn: it knows the room's
 map (the furniture, from the MuJoCo model) and where the hiding places of set C are, but not
 which one holds the target, unless the target is in a drone's view.
 

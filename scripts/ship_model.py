@@ -105,7 +105,7 @@ Evaluation of this ONNX file in the 5x5x3 room, stochastic actions, seed {args.s
 Target in plain view (set B) / hidden (set C), SR %: {"; ".join(f"eps {e['tdl']:g}: {_pct(e['visible_sr'])} / {_pct(e['hidden_sr'])}" for e in ev)}.
 
 Limits: trained on CPU with the `cpu` preset (64x64 images, shared CNN encoder) for far fewer steps than the
-paper's 12 million; see docs/REPRODUCTION.md.
+paper's 12 million; see docs/shipped-models.md.
 """)
     print(json.dumps(card, indent=2))
 

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The paper's methods at equal budgets, seed 0, cpu preset, then every method evaluated at its budget
-# (scripts/compare.py: 100 episodes per cell, eps 0.3 0.5 0.7 0.9, the same episode seeds for all).
+# (experiments/methods-at-equal-budget/tables.py: 100 episodes per cell, eps 0.3 0.5 0.7 0.9, the same episode seeds for all).
 # train-1/ and train-2/ hold two trainings of these same commands (train-1 in 10-minute resumed turns
-# of scripts/reproduce.sh, train-2 in one go): their difference is the run-to-run spread.
+# of experiments/methods-at-equal-budget/train_round_robin.sh, train-2 in one go): their difference is the run-to-run spread.
 set -e
 A=.venv/bin/acemsl
 P="--preset cpu --seed 0 --set ppo.max_steps=2000000"
@@ -22,7 +22,7 @@ for m in acemsl cm3; do   # stage 2 of both from the same stage-1 checkpoint, as
       --run-dir runs/$m-cpu-s0-stage2 --until 476940
 done
 $A train --method direct $P --run-dir runs/direct-cpu-s0 --until 476940
-.venv/bin/python scripts/compare.py --checkpoint PPO-AEC=runs/ppo-aec-cpu-s0-633600.pt --out "$OUT"
+.venv/bin/python experiments/methods-at-equal-budget/tables.py --checkpoint PPO-AEC=runs/ppo-aec-cpu-s0-633600.pt --out "$OUT"
 # learning curves (docs/img)
 $A plot runs/acemsl-cpu-s0 runs/ppo-aec-sw-cpu-s0 runs/ppo-no-aec-cpu-s0 runs/td-a3c-cpu-s0 --stage stage1 \
     --labels PPO-AEC PPO-AEC-SW "PPO w/o AEC" TD-A3C --max-steps 633600 --out docs/img/single_drone_methods_634k.png

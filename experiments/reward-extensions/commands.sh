@@ -6,9 +6,9 @@ git show de4e698:acemsl/models/acemsl-2drones.onnx > runs/2drones-v1.onnx
 git show 09f8566:acemsl/models/acemsl-stage1-1drone.onnx > runs/1drone-v2.onnx
 export INIT=runs/2drones-v1.onnx OUT=experiments/reward-extensions
 ARMS="nocov: cov:env.reward.coverage=0.05 approach:env.reward.approach=1.0 approach-team:env.reward.approach=1.0,env.reward.approach_by=team" \
-  bash scripts/reward_ab.sh
-ARMS="wideB:env.sim.sphere_radius=1.2" bash scripts/reward_ab.sh
-ARMS="sep:env.reward.separation=0.02" bash scripts/reward_ab.sh
+  bash experiments/reward-extensions/train.sh
+ARMS="wideB:env.sim.sphere_radius=1.2" bash experiments/reward-extensions/train.sh
+ARMS="sep:env.reward.separation=0.02" bash experiments/reward-extensions/train.sh
 # approach-team-1m: 500k more steps of the approach-team arm
 A=.venv/bin/acemsl
 $A train --method acemsl --preset cpu --stages stage2 --init-from runs/reward-ab-approach-team-s0/stage2/final.pt --seed 0 \

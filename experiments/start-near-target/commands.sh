@@ -4,7 +4,7 @@ A=.venv/bin/acemsl
 git show de4e698:acemsl/models/acemsl-2drones.onnx > runs/2drones-v1.onnx
 INIT=runs/2drones-v1.onnx STEPS=1000000 OUT=experiments/start-near-target \
 ARMS="startnear:env.sim.start_near=0.5 startnearappr:env.sim.start_near=0.5,env.reward.approach=1.0,env.reward.approach_by=team" \
-  bash scripts/reward_ab.sh
+  bash experiments/reward-extensions/train.sh
 for m in runs/reward-ab-startnear-s0/stage2/final.pt runs/reward-ab-startnearappr-s0/stage2/final.pt; do
   for f in --start-near "" --near; do .venv/bin/python scripts/probe_hidden.py $m $f --episodes 48; done   # probes 6, 3, 4
 done

@@ -1,9 +1,9 @@
 """Evaluate every method of the reproduction at its equal step budget: the paper's Table performance.
 
-Usage: .venv/bin/python scripts/compare.py [--seed 0] [--single 633600] [--swarm 476940]
+Usage: .venv/bin/python experiments/methods-at-equal-budget/tables.py [--seed 0] [--single 633600] [--swarm 476940]
        [--tdl 0.3 0.5 0.7 0.9] [--episodes 100] [--checkpoint LABEL=PATH ...] [--out DIR]
 
-For each method it takes the checkpoint at the budget that ``scripts/reproduce.sh`` trained it to
+For each method it takes the checkpoint at the budget that ``train_round_robin.sh`` (beside it) trained it to
 (the first checkpoint at or after the budget: ``train --until`` pauses exactly there), or the file
 given with ``--checkpoint`` (e.g. a snapshot kept after the run went on), and evaluates it in the
 default 5x5x3 room with the same seeds for every method: single-drone methods with one drone,
@@ -91,7 +91,7 @@ def main() -> None:
     ap.add_argument("--eval-seed", type=int, default=0)
     ap.add_argument("--checkpoint", action="append", default=[], metavar="LABEL=PATH")
     ap.add_argument("--only", nargs="+", default=None, metavar="LABEL", help="evaluate only these methods")
-    ap.add_argument("--out", default=None, help="default docs/comparison-cpu-sSEED")
+    ap.add_argument("--out", default=None, help="default experiments/methods-at-equal-budget/tables-sSEED")
     args = ap.parse_args()
     import torch
 
@@ -102,7 +102,7 @@ def main() -> None:
         if not sep or label not in {m[0] for m in METHODS}:
             ap.error(f"--checkpoint {item!r}: expected LABEL=PATH with LABEL one of {[m[0] for m in METHODS]}")
         over[label] = Path(path)
-    out = Path(args.out or f"docs/comparison-cpu-s{args.seed}")
+    out = Path(args.out or f"experiments/methods-at-equal-budget/tables-s{args.seed}")
     out.mkdir(parents=True, exist_ok=True)
     res_path = out / "results.json"
     results = json.loads(res_path.read_text()) if res_path.is_file() else {}

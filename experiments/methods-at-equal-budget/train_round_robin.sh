@@ -2,8 +2,8 @@
 # Train every method of the reproduction on this machine to an equal step budget, round-robin,
 # resumable.
 #
-#   nohup bash scripts/reproduce.sh >> runs/reproduce.log 2>&1 &      # start or continue
-#   SLICE=900 SEED=1 bash scripts/reproduce.sh                          # options (see below)
+#   nohup bash experiments/methods-at-equal-budget/train_round_robin.sh >> runs/reproduce.log 2>&1 &      # start or continue
+#   SLICE=900 SEED=1 bash experiments/methods-at-equal-budget/train_round_robin.sh                          # options (see below)
 #
 # One heavy job at a time (2 cores): each unfinished run trains for SLICE seconds, is stopped
 # (SIGTERM; checkpoints are atomic and written after every update) and the next one takes its
@@ -23,7 +23,7 @@
 #   PPO-AEC (seed s) = stage 1 of ACEMSL (seed s): same config, same seeds (runs/acemsl-cpu-sS/stage1);
 #   CM3 stage 1      = ACEMSL stage 1 (the paper starts both stage 2 runs from the same policy).
 set -u
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 SLICE="${SLICE:-600}"
 SEED="${SEED:-0}"
 SINGLE="${SINGLE:-633600}"
@@ -33,7 +33,7 @@ ACEMSL=".venv/bin/acemsl"
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 mkdir -p runs
 exec 9>runs/.reproduce.lock
-flock -n 9 || { echo "scripts/reproduce.sh is already running"; exit 1; }
+flock -n 9 || { echo "experiments/methods-at-equal-budget/train_round_robin.sh is already running"; exit 1; }
 
 steps_of() {  # RUN_DIR STAGE -> the stage's agent steps so far (0 when not started)
   local csv="$1/$2/metrics.csv"

@@ -3,17 +3,17 @@
 # steps per arm, same seed, same curriculum (AEC-SW, window 20, as the shipped model's last phase),
 # each arm with its own --set overrides; then evaluate every arm and the start point at eps 0.3
 # and 0.9 with the same episode seeds. Resumable: rerun the same command after an interruption.
-#   nohup bash scripts/reward_ab.sh >> runs/reward_ab.log 2>&1 &
+#   nohup bash experiments/reward-extensions/train.sh >> runs/reward_ab.log 2>&1 &
 # Knobs (environment): ARMS ("name:key=value,key=value ..."; a bare name is the control), INIT (a
 # *.pt checkpoint or *.onnx policy), STEPS, SEED, EPISODES, OUT.
 set -uo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 ARMS=${ARMS:-"nocov: cov:env.reward.coverage=0.05 approach:env.reward.approach=1.0"}
 INIT=${INIT:-acemsl/models/acemsl-2drones.onnx}
 STEPS=${STEPS:-500000}
 SEED=${SEED:-0}
 EPISODES=${EPISODES:-100}
-OUT=${OUT:-docs/reward-ab}
+OUT=${OUT:-experiments/reward-extensions}
 A=.venv/bin/acemsl
 common=(--method acemsl --preset cpu --stages stage2 --init-from "$INIT" --seed "$SEED"
         --set stages.0.curriculum.kind=aec-sw --set stages.0.curriculum.window=20 --set "stages.0.max_steps=$STEPS")
