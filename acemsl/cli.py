@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from acemsl.config import ConfigError, parse_room
@@ -98,6 +99,50 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_pretrain_encoder(args: argparse.Namespace) -> int:
+    from acemsl.encoder import pretrain_encoder
+    from acemsl.train import save_encoder
+
+    layouts = tuple(args.layout_seed)
+    enc, report = pretrain_encoder(size=args.size, frames=args.frames, epochs=args.epochs, seed=args.seed,
+                                   epsilon=args.epsilon, face=args.face, near=args.near, room=args.room,
+                                   layout_seeds=layouts)
+    command = (f"acemsl pretrain-encoder --out {args.out} --size {args.size} --frames {args.frames} --epochs {args.epochs}"
+               f" --seed {args.seed} --epsilon {args.epsilon:g} --face {args.face:g} --near {args.near:g} --room {args.room}"
+               f" --layout-seed {' '.join(str(x) for x in layouts)}")
+    save_encoder(args.out, enc, args.size, note=command + "\n" + "\n".join(report.lines()))
+    for line in report.lines():
+        print(line)
+    print(f"wrote {args.out} (for --set net.encoder_init={args.out} --set net.freeze_encoder=true)")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from acemsl import reproduce
+
+    exp = reproduce.load_experiment(args.config)
+    root = Path(args.runs) if args.runs else Path("runs") / exp.name
+    if args.plan:
+        print(reproduce.plan(exp, root))
+        return 0
+
+    def results() -> None:
+        from acemsl.results import write_results
+
+        md, js = Path(args.results_dir) / "results.md", Path(args.results_dir) / "results" / "results.json"
+        write_results(exp, root, md, js, args.config)
+        print(f"wrote {md} and {js}")
+
+    if args.results:
+        results()
+        return 0
+    left = reproduce.run(exp, root, evaluate=not args.no_eval, only=args.arms,
+                         log=lambda m: print(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {m}", flush=True))
+    print(reproduce.plan(exp, root))
+    results()
+    return 0 if left == 0 else 1
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from acemsl.plot import plot_runs
 
@@ -145,6 +190,28 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_robustness(args: argparse.Namespace) -> int:
+    import shlex
+    import time
+
+    from acemsl.robustness import markdown_robustness, robustness, write_robustness
+
+    t0 = time.perf_counter()
+    say = None if args.quiet else (lambda r: print(f"  {r['name']} {r['set']}: SR {r['sr']:.1f} %", flush=True))
+    try:
+        from acemsl.robustness import DEFAULT_SETS
+
+        rows = robustness(args.model, args.drones, args.sets or DEFAULT_SETS, args.episodes, args.tdl, args.seed, args.envs,
+                          args.t_max or 1000, args.room, progress=say)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    command = "acemsl robustness " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else None
+    paths = write_robustness(rows, args.out, command)
+    print(markdown_robustness(rows))
+    print(f"wrote {', '.join(str(p) for p in paths.values())} in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     from acemsl.demo import model_flight
 
@@ -155,29 +222,48 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:
+    """Serve emulated Tellos until Ctrl-C; the emulator's events (SDK mode, takeoff, landing,
+    auto-land, crash, emergency, faults) are printed to stderr, one line each, as they happen."""
+    import logging
     import time
 
     from acemsl.config import SimConfig
     from acemsl.deploy.emulator import TelloEmulator
 
-    sim = SimConfig(room=args.room, n_envs=1, n_drones=args.drones, image_size=64)
-    emu = TelloEmulator(args.drones, sim=sim, seed=args.seed, fps=args.fps, packet_loss=args.packet_loss,
-                        latency=args.latency, drop_video=args.drop_video, drop_state=args.drop_state)
-    emu.start()
-    from acemsl.deploy.mocap import UdpPoseServer
-
-    pose_server = UdpPoseServer(emu, "127.0.0.1", args.pose_port)
-    print(f"  mock motion capture (poses of the drones and 'target'): emulator://127.0.0.1:{args.pose_port}")
-    hosts = ", ".join(f"{n} at {h}:8889" for n, h in zip(emu.names, emu.hosts)) if hasattr(emu, "hosts") else ""
-    print(f"acemsl emulate: {args.drones} emulated Tello EDU(s) in the {args.room} room ({hosts}); Ctrl-C stops")
+    events = logging.getLogger("acemsl.deploy")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(asctime)s.%(msecs)03d %(message)s", datefmt="%H:%M:%S"))
+    handler.setLevel(logging.INFO)
+    level = events.level
+    events.addHandler(handler)
+    if events.getEffectiveLevel() > logging.INFO:
+        events.setLevel(logging.INFO)
     try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
+        sim = SimConfig(room=args.room, n_envs=1, n_drones=args.drones, image_size=64)
+        emu = TelloEmulator(args.drones, sim=sim, seed=args.seed, fps=args.fps, packet_loss=args.packet_loss,
+                            latency=args.latency, drop_video=args.drop_video, drop_state=args.drop_state)
+        pose_server = None
+        try:
+            emu.start()
+            from acemsl.deploy.mocap import UdpPoseServer
+
+            pose_server = UdpPoseServer(emu, "127.0.0.1", args.pose_port)
+            print(f"  mock motion capture (poses of the drones and 'target'): emulator://127.0.0.1:{args.pose_port}",
+                  flush=True)
+            hosts = ", ".join(f"{n} at {h}:{emu.cmd_port}" for n, h in zip(emu.names, emu.hosts))
+            print(f"acemsl emulate: {args.drones} emulated Tello EDU(s) in the {args.room} room ({hosts}); "
+                  "Ctrl-C stops", flush=True)
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            if pose_server is not None:
+                pose_server.close()
+            emu.close()
     finally:
-        pose_server.close()
-        emu.close()
+        events.removeHandler(handler)
+        events.setLevel(level)
     return 0
 
 
@@ -255,7 +341,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="acemsl", description="Visual drone swarms that search for a hidden target (ACEMSL).")
+    p = _Parser(prog="acemsl", description="Visual drone swarms that search for a hidden target (ACEMSL).")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("render", help="bird's-eye view with numbered hidden spots and drone camera images")
     r.add_argument("--room", nargs="+", type=_room, default=["5x5x3"])
@@ -300,6 +386,31 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pause once the stage being trained has STEPS agent steps (checkpoint, no final.pt); "
                         "--resume with a larger --until or none continues, e.g. to compare methods at equal steps")
     t.set_defaults(func=cmd_train)
+    pe = sub.add_parser("pretrain-encoder", help="train the image encoder from the simulator by supervision (for "
+                        "net.encoder_init with net.freeze_encoder: PPO's fast path; an extension)")
+    pe.add_argument("--out", required=True, metavar="FILE.pt")
+    pe.add_argument("--size", type=_positive_int, default=64, help="image size (the run's env.sim.image_size)")
+    pe.add_argument("--frames", type=_positive_int, default=64000)
+    pe.add_argument("--epochs", type=_positive_int, default=20)
+    pe.add_argument("--seed", type=int, default=1)
+    pe.add_argument("--epsilon", type=float, default=0.5, help="share of hidden targets")
+    pe.add_argument("--face", type=float, default=0.8, help="share of the poses turned toward the target")
+    pe.add_argument("--near", type=float, default=0.0, help="share of the poses 0.5-2 m from the target")
+    pe.add_argument("--room", type=_room, default="5x5x3")
+    pe.add_argument("--layout-seed", type=int, nargs="+", default=[0], metavar="K",
+                    help="furniture layouts the frames are split over (0: the base room)")
+    pe.set_defaults(func=cmd_pretrain_encoder)
+    rp_ = sub.add_parser("reproduce", help="train every arm of an experiment grid (YAML) to its budget, resumably, "
+                         "then evaluate them")
+    rp_.add_argument("config", help="experiment file, e.g. configs/experiments/paper.yaml")
+    rp_.add_argument("--plan", action="store_true", help="print the arms, their budgets and what is done; run nothing")
+    rp_.add_argument("--runs", default=None, metavar="DIR", help="run directories (default: runs/NAME)")
+    rp_.add_argument("--arms", nargs="+", default=None, metavar="ARM", help="only these arms")
+    rp_.add_argument("--no-eval", action="store_true", help="train only")
+    rp_.add_argument("--results", action="store_true",
+                     help="only regenerate the results page (RESULTS_DIR/results.md, RESULTS_DIR/results/results.json)")
+    rp_.add_argument("--results-dir", default="docs", metavar="RESULTS_DIR")
+    rp_.set_defaults(func=cmd_reproduce)
     pl = sub.add_parser("plot", help="the paper's four-panel learning-curve figure from run directories")
     pl.add_argument("runs", nargs="+")
     pl.add_argument("--out", default="out/curves.png")
@@ -333,6 +444,15 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--room", type=_room, default="5x5x3")
     _eval_options(cp, "out/compare")
     cp.set_defaults(func=cmd_compare)
+    rb = sub.add_parser("robustness", help="SR, plain-view and hidden SR under camera perturbation sets, the same episodes for every set")
+    rb.add_argument("model", nargs="+")
+    rb.add_argument("--drones", nargs="+", type=_positive_int, default=[1], help="swarm size per model (one for all)")
+    rb.add_argument("--sets", nargs="+", default=None, help="perturbation sets (default: all; see acemsl.robustness.SETS)")
+    rb.add_argument("--tdl", type=float, default=0.3)
+    rb.add_argument("--episodes", type=_positive_int, default=100)
+    rb.add_argument("--room", type=_room, default="5x5x3")
+    _eval_options(rb, "out/robustness")
+    rb.set_defaults(func=cmd_robustness)
     rp = sub.add_parser("replay", help="fly any model (run directory, checkpoint or ONNX) and write MP4 + PNG")
     rp.add_argument("model")
     rp.add_argument("--episodes", type=int, default=8)
@@ -376,12 +496,27 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _error_line(message: str) -> str:
+    """``acemsl: error: MESSAGE`` on one line (a message that lists several fields joins them with "; ")."""
+    head, *rest = [line.strip() for line in str(message).splitlines() if line.strip()] or ["(no message)"]
+    return f"acemsl: error: {head}" + (f" {'; '.join(rest)}" if rest else "")
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line, ``acemsl: error: ...`` with a pointer to ``--help``, exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, _error_line(f"{message} (see {self.prog} --help)") + "\n")
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run a subcommand. A mistake of the user's (a bad option, value or file: :class:`ConfigError`)
+    prints one line, ``acemsl: error: ...``, and returns 2; anything else is a bug and raises."""
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ConfigError as err:
-        print(f"acemsl: {err}", file=sys.stderr)
+    except (ConfigError, argparse.ArgumentTypeError) as err:
+        print(_error_line(str(err)), file=sys.stderr)
         return 2
 
 

@@ -20,7 +20,8 @@ counted by the curriculum. Training goes on. A worker that dies while the learne
 resumes is restarted the same way (nothing of a block is lost then), and the call is made again
 on the new actor: a checkpoint then holds the new worker's fresh environments.
 
-Ray is imported only here, and this module only when ``--ray`` is given.
+Ray is imported only here, and this module only when ``--ray`` is given; without Ray installed,
+:class:`RayOptions` raises :class:`~acemsl.config.ConfigError` naming the extra to install.
 """
 
 from __future__ import annotations
@@ -36,7 +37,20 @@ import torch
 
 from acemsl.config import ConfigError
 
-__all__ = ["RayOptions", "RolloutWorker", "RayCollector", "init_ray", "split_envs"]
+__all__ = ["RayOptions", "RolloutWorker", "RayCollector", "init_ray", "import_ray", "split_envs"]
+
+RAY_MISSING = '--ray: Ray is not installed; install the extra with pip install -e ".[ray]"'
+
+
+def import_ray():
+    """The ``ray`` module, or :class:`ConfigError` (:data:`RAY_MISSING`) when it is not installed."""
+    try:
+        import ray
+    except ModuleNotFoundError as err:
+        if err.name != "ray":  # Ray is there but broken: not the user's choice of options
+            raise
+        raise ConfigError(RAY_MISSING) from None
+    return ray
 
 
 @dataclass
@@ -49,6 +63,9 @@ class RayOptions:
     cpus_per_worker: float = 1.0
     num_cpus: int | None = None  # CPUs of a local instance (default: all of this machine)
     timeout_s: float = 600.0  # a round slower than this counts as a failed worker
+
+    def __post_init__(self) -> None:
+        import_ray()  # fail before anything starts when Ray is not installed
 
 
 def split_envs(n_envs: int, workers: int) -> list[slice]:
@@ -64,7 +81,7 @@ def split_envs(n_envs: int, workers: int) -> list[slice]:
 
 def init_ray(options: RayOptions) -> bool:
     """Connect to (or start) Ray once per process; True when this call started it."""
-    import ray
+    ray = import_ray()
 
     if ray.is_initialized():
         return False
@@ -149,7 +166,7 @@ class RayCollector:
     """The learner's side: starts the workers, runs rounds, restarts dead workers."""
 
     def __init__(self, cfg, stage_index: int, options: RayOptions, run_dir: Path, log=print):
-        import ray
+        ray = import_ray()
 
         self.ray, self.cfg, self.stage_index, self.opt, self.log = ray, cfg, stage_index, options, log
         stage = cfg.stages[stage_index]

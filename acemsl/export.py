@@ -13,7 +13,9 @@ ML-Agents, a *sample* mu + randn * sigma clipped as ``clamp(x, -3, 3) / 3``; wit
 ``deterministic_continuous_actions`` output is opt-in (``extra_deterministic_output``) because
 it breaks scripts that unpack exactly five outputs.
 
-:func:`OnnxPolicy` validates a model file against what the caller will feed it before use.
+:func:`OnnxPolicy` validates a model file against this interface and against what the caller will
+feed it before use; a file that is missing, unreadable or of another interface raises
+:class:`~acemsl.config.ConfigError` naming the file and what was expected.
 """
 
 from __future__ import annotations
@@ -24,11 +26,16 @@ import numpy as np
 import torch
 from torch import nn
 
+from acemsl.config import ConfigError
 from acemsl.nn import ActorCritic, copy_leading_columns
 
 __all__ = ["PolicyExport", "export_onnx", "OnnxPolicy", "load_policy_net", "import_onnx_policy"]
 
 MLAGENTS_VERSION = 3
+#: the outputs every ML-Agents-style policy file has (``deterministic_continuous_actions`` is optional)
+ONNX_OUTPUTS = ("version_number", "memory_size", "continuous_actions", "continuous_action_output_shape", "recurrent_out")
+#: the vector observations a policy can take: the paper's 17 floats, or 14 without the teammate's
+VECTOR_SIZES = (14, 17)
 
 
 class PolicyExport(nn.Module):
@@ -76,9 +83,9 @@ def export_onnx(net: ActorCritic, out: str | Path, deterministic: bool = False, 
     import onnx
 
     if not hasattr(net, "pi_encoder"):
-        raise ValueError("ONNX export supports the PPO policies (recurrent, ML-Agents' interface); SAC-AEC is feed-forward")
+        raise ConfigError("ONNX export supports the PPO policies (recurrent, ML-Agents' interface); SAC-AEC is feed-forward")
     if not net.cfg.use_lstm:
-        raise ValueError("export needs a recurrent policy (use_lstm=True): ML-Agents' interface has recurrent_in")
+        raise ConfigError("export needs a recurrent policy (net.use_lstm=true): ML-Agents' interface has recurrent_in")
     net = net.eval().cpu()
     wrapper = PolicyExport(net, deterministic, extra_deterministic_output).eval()
     s, v, m = net.cfg.image_size, net.cfg.vector_size, net.cfg.memory_size
@@ -111,17 +118,23 @@ def export_onnx(net: ActorCritic, out: str | Path, deterministic: bool = False, 
 
 def resolve_model_path(path: str | Path) -> Path:
     """A checkpoint file, or a run directory (its last finished stage's ``final.pt``, else the
-    newest checkpoint of its last stage with any)."""
+    newest checkpoint of its last stage with any). A missing path, or a directory without any,
+    raises :class:`~acemsl.config.ConfigError`."""
     import yaml
 
     path = Path(path)
     if path.is_file():
         return path
     if not path.is_dir():
-        raise FileNotFoundError(f"{path}: no such checkpoint or run directory")
+        raise ConfigError(f"{path}: no such file or directory; expected a checkpoint (*.pt) or a run directory")
     order = []
     if (path / "config.yaml").exists():
-        order = [s["name"] for s in (yaml.safe_load((path / "config.yaml").read_text()) or {}).get("stages", [])]
+        try:
+            saved = yaml.safe_load((path / "config.yaml").read_text()) or {}
+            order = [s["name"] for s in saved.get("stages", [])]
+        except (yaml.YAMLError, AttributeError, KeyError, TypeError):
+            raise ConfigError(f"{path / 'config.yaml'}: not a run's configuration (expected the stages that "
+                              "acemsl train writes)") from None
     order = order or sorted(p.name for p in path.iterdir() if p.is_dir())
     for name in reversed(order):
         if (path / name / "final.pt").exists():
@@ -129,7 +142,8 @@ def resolve_model_path(path: str | Path) -> Path:
         ckpts = sorted((path / name / "checkpoints").glob("ckpt_*.pt"))
         if ckpts:
             return ckpts[-1]
-    raise FileNotFoundError(f"{path}: no final.pt or checkpoint in any stage {order}")
+    raise ConfigError(f"{path}: no final.pt or checkpoints/ckpt_*.pt in any stage (stages: {', '.join(order) or 'none'}); "
+                      "expected a run directory of acemsl train")
 
 
 def load_policy_net(path: str | Path) -> ActorCritic:
@@ -139,6 +153,8 @@ def load_policy_net(path: str | Path) -> ActorCritic:
     from acemsl.config import TrainConfig, validate
     from acemsl.train import build_net, load_checkpoint, stage_env_config
 
+    if Path(path).suffix == ".onnx":
+        raise ConfigError(f"{path}: an exported ONNX policy; expected a checkpoint (*.pt) or a run directory")
     data = load_checkpoint(resolve_model_path(path))
     cfg = validate(TrainConfig, json.loads(data["config"]))
     stage = next(s for s in cfg.stages if s.name == data["stage"])
@@ -160,22 +176,34 @@ def load_policy_net(path: str | Path) -> ActorCritic:
 class OnnxPolicy:
     """An ML-Agents-style ONNX policy run with onnxruntime, validated before use.
 
-    ``OnnxPolicy(path, image_size=64, vector_size=17)`` raises ``ValueError`` naming the input
-    when the model's inputs do not match what the caller will feed it.
+    ``OnnxPolicy(path, image_size=64, vector_size=17)`` raises :class:`~acemsl.config.ConfigError`
+    (a ``ValueError``) naming the file and the input when the file is missing or unreadable, when
+    its graph lacks ML-Agents' interface (inputs ``obs_0`` [B, 3, H, H], optionally ``obs_1``
+    [B, 14 or 17], ``recurrent_in`` [B, 1, M]; the outputs :data:`ONNX_OUTPUTS`, ``continuous_actions``
+    [B, 4] and ``recurrent_out`` [B, 1, M]), or when its inputs do not match what the caller will
+    feed it.
     """
 
     def __init__(self, path: str | Path, image_size: int | None = None, vector_size: int | None = None,
                  seed: int | None = None, threads: int = 1, deterministic: bool = False):
         import onnx
         import onnxruntime as ort
+        from google.protobuf.message import DecodeError
+        from onnxruntime.capi import onnxruntime_pybind11_state as ort_errors
 
         self.path = Path(path)
         if not self.path.is_file():
-            raise FileNotFoundError(f"{self.path}: no such ONNX model")
+            raise ConfigError(f"{self.path}: no such file; expected an ONNX policy (*.onnx)")
         so = ort.SessionOptions()
         so.intra_op_num_threads = threads
         model: bytes | str = str(self.path)
-        proto = onnx.load(str(self.path))
+        try:
+            proto = onnx.load(str(self.path))
+        except DecodeError:
+            raise ConfigError(f"{self.path}: not an ONNX file (the protobuf does not parse); expected an ONNX policy "
+                              "such as acemsl export writes") from None
+        if not proto.graph.node:
+            raise ConfigError(f"{self.path}: the ONNX file holds no graph; expected an ONNX policy such as acemsl export writes")
         samplers = [n for n in proto.graph.node if n.op_type in ("RandomNormalLike", "RandomNormal")]
         if seed is not None and samplers:  # seed the sampling nodes so that stochastic runs are reproducible
             for i, node in enumerate(samplers):
@@ -184,36 +212,70 @@ class OnnxPolicy:
                         node.attribute.remove(a)
                 node.attribute.append(onnx.helper.make_attribute("seed", float(seed + i)))
             model = proto.SerializeToString()
-        self.session = ort.InferenceSession(model, so, providers=["CPUExecutionProvider"])
+        try:
+            self.session = ort.InferenceSession(model, so, providers=["CPUExecutionProvider"])
+        except (ort_errors.InvalidProtobuf, ort_errors.InvalidGraph, ort_errors.InvalidArgument, ort_errors.Fail,
+                ort_errors.NotImplemented) as err:
+            reason = str(err).split(":", 3)[-1].strip().splitlines()[0] if str(err) else type(err).__name__
+            raise ConfigError(f"{self.path}: onnxruntime cannot load the graph ({reason}); expected an ONNX policy "
+                              "such as acemsl export writes") from None
         ins = {i.name: i for i in self.session.get_inputs()}
         outs = [o.name for o in self.session.get_outputs()]
-        for name in ("obs_0", "recurrent_in"):
-            if name not in ins:
-                raise ValueError(f"{self.path}: input {name!r} missing (inputs: {list(ins)}); not an ML-Agents-style model")
-        if "continuous_actions" not in outs or "recurrent_out" not in outs:
-            raise ValueError(f"{self.path}: outputs {outs} lack continuous_actions/recurrent_out")
-        shp = ins["obs_0"].shape
-        if len(shp) != 4 or shp[1] != 3 or not isinstance(shp[2], int) or shp[2] != shp[3]:
-            raise ValueError(f"{self.path}: obs_0 must be [batch, 3, H, H], got {shp}")
-        self.image_size = int(shp[2])
+        self._check_interface(ins, {o.name: o for o in self.session.get_outputs()})
+        self.image_size = int(ins["obs_0"].shape[2])
         self.vector_size = int(ins["obs_1"].shape[1]) if "obs_1" in ins else 0
         self.memory_size = int(ins["recurrent_in"].shape[2])
         if image_size is not None and image_size != self.image_size:
-            raise ValueError(f"{self.path}: obs_0 expects {self.image_size}x{self.image_size} images, caller gives {image_size}x{image_size}")
+            raise ConfigError(f"{self.path}: obs_0 expects {self.image_size}x{self.image_size} images, caller gives {image_size}x{image_size}")
         if vector_size is not None and vector_size != self.vector_size:
-            raise ValueError(f"{self.path}: obs_1 expects {self.vector_size} floats, caller gives {vector_size}")
+            raise ConfigError(f"{self.path}: obs_1 expects {self.vector_size} floats, caller gives {vector_size}")
         self._out_index = {n: i for i, n in enumerate(outs)}
         self.graph = proto.graph  # as read (sampling seeds aside), for import_onnx_policy
         # which output gives the actions, and what they are: the file decides, not the request
         self._actions = "continuous_actions"
         if deterministic and samplers:
             if "deterministic_continuous_actions" not in outs:
-                raise ValueError(f"{self.path}: the file samples its actions and has no deterministic_continuous_actions "
+                raise ConfigError(f"{self.path}: the file samples its actions and has no deterministic_continuous_actions "
                                  "output; for mean actions export with --deterministic or --extra-deterministic-output, "
                                  "or evaluate the checkpoint")
             self._actions = "deterministic_continuous_actions"
         #: "stochastic" when the actions returned are samples, else "deterministic"
         self.mode = "stochastic" if samplers and self._actions == "continuous_actions" else "deterministic"
+
+    def _check_interface(self, ins: dict, outs: dict) -> None:
+        """ML-Agents' names and shapes (see the class); a ``ConfigError`` naming the first mismatch."""
+        expected = "an ML-Agents-style policy such as acemsl export writes"
+        for name in ("obs_0", "recurrent_in"):
+            if name not in ins:
+                raise ConfigError(f"{self.path}: input {name!r} missing (inputs: {list(ins)}); expected {expected}")
+        extra = [n for n in ins if n not in ("obs_0", "obs_1", "recurrent_in")]
+        if extra:
+            raise ConfigError(f"{self.path}: unexpected input(s) {extra}; expected obs_0, obs_1 (optional) and "
+                              f"recurrent_in of {expected}")
+        missing = [n for n in ONNX_OUTPUTS if n not in outs]
+        if missing:
+            raise ConfigError(f"{self.path}: output(s) {missing} missing (outputs: {list(outs)}); expected {expected}")
+
+        def fixed(dim) -> bool:
+            return isinstance(dim, int) and dim > 0
+
+        shp = ins["obs_0"].shape
+        if len(shp) != 4 or shp[1] != 3 or not fixed(shp[2]) or shp[2] != shp[3]:
+            raise ConfigError(f"{self.path}: input obs_0 must be [batch, 3, H, H], got {shp}")
+        if "obs_1" in ins:
+            shp = ins["obs_1"].shape
+            if len(shp) != 2 or shp[1] not in VECTOR_SIZES:
+                raise ConfigError(f"{self.path}: input obs_1 must be [batch, 14] or [batch, 17], got {shp}")
+        mem = ins["recurrent_in"].shape
+        if len(mem) != 3 or mem[1] != 1 or not fixed(mem[2]):
+            raise ConfigError(f"{self.path}: input recurrent_in must be [batch, 1, memory_size], got {mem}")
+        shp = outs["recurrent_out"].shape
+        if len(shp) != 3 or shp[1:] != mem[1:]:
+            raise ConfigError(f"{self.path}: output recurrent_out must be [batch, 1, {mem[2]}] as recurrent_in, got {shp}")
+        for name in ("continuous_actions", "deterministic_continuous_actions"):
+            shp = outs[name].shape if name in outs else [None, 4]
+            if len(shp) != 2 or shp[1] != 4:
+                raise ConfigError(f"{self.path}: output {name} must be [batch, 4] (vx, vy, vz, yaw rate), got {shp}")
 
     def initial_memory(self, batch: int = 1) -> np.ndarray:
         return np.zeros((batch, 1, self.memory_size), np.float32)

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from acemsl.config import ConfigError
+
 __all__ = ["read_metrics", "plot_runs", "cut_at", "band_limits"]
 
 PANELS = [("reward", None, "Cumulative reward"), ("episode_length", None, "Episode length"),
@@ -37,17 +39,20 @@ def read_metrics(run: str | Path, stage: str | None = None) -> tuple[str, dict[s
     else:
         stages = sorted(p.parent.name for p in run.glob("*/metrics.csv"))
         if not stages:
-            raise FileNotFoundError(f"{run}: no metrics.csv (is it a run directory?)")
+            what = "no such directory" if not run.is_dir() else "no metrics.csv in it or its stages"
+            raise ConfigError(f"{run}: {what}; expected a run directory of acemsl train")
         import yaml
 
         cfg = yaml.safe_load((run / "config.yaml").read_text()) if (run / "config.yaml").exists() else {}
         order = [s["name"] for s in cfg.get("stages", [])] or stages
+        if stage is not None and stage not in stages:
+            raise ConfigError(f"--stage: {run} has no stage {stage!r} with metrics (stages: {stages})")
         chosen = stage or [s for s in order if s in stages][-1]
         path, label = run / chosen / "metrics.csv", cfg.get("method", run.name)
     with open(path) as f:
         rows = list(csv.DictReader(f))
     if not rows:
-        raise ValueError(f"{path}: no rows yet")
+        raise ConfigError(f"{path}: no rows yet; expected at least one PPO update's metrics")
     cols = {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0] if k != "stage"}
     return label, cols
 
@@ -72,7 +77,7 @@ def plot_runs(runs, out: str | Path, stage: str | None = None, labels: list[str]
         data = [(lab, cut_at(d, max_steps)) for lab, d in data]
     if labels:
         if len(labels) != len(runs):
-            raise ValueError(f"--labels: {len(labels)} labels for {len(runs)} runs")
+            raise ConfigError(f"--labels: {len(labels)} labels for {len(runs)} runs")
         data = [(lab, d) for lab, (_, d) in zip(labels, data)]
     groups: dict[str, list[dict]] = {}
     for lab, d in data:

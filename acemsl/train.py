@@ -24,6 +24,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import pickle
 import time
 from importlib import resources
 from pathlib import Path
@@ -110,11 +111,22 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
             if s.get("init_from") is not None and s["init_from"] not in kept and not is_weights_file(s["init_from"]):
                 dropped[s["name"]] = s["init_from"]
                 s["init_from"] = None
+    # A method file's ``max_steps`` per stage is the paper's budget; a preset or an override that
+    # sets ``ppo.max_steps`` (``sac.max_steps`` for SAC stages) replaces it for every stage (tests, quick
+    # trials); ``stages.N.max_steps`` replaces it for one stage.
+    budgets = [s.pop("max_steps", None) for s in data.get("stages", [])]
+    preset_algo_steps = {k for k in ("ppo", "sac") if "max_steps" in (data.get(k) or {})}
     for item in overrides or []:
         if "=" not in item:
             raise ConfigError(f"override {item!r}: expected key.path=value")
         key, raw = item.split("=", 1)
         _set_path(data, key.strip(), yaml.safe_load(raw))
+        if key.strip() in ("ppo.max_steps", "sac.max_steps"):
+            preset_algo_steps.add(key.strip().split(".")[0])
+    for s, budget in zip(data.get("stages", []), budgets):
+        if isinstance(s, dict) and s.get("max_steps") is None and budget is not None \
+                and s.get("algo", "ppo") not in preset_algo_steps:
+            s["max_steps"] = budget
     if init_from is not None:
         if not is_weights_file(init_from):
             raise ConfigError(f"init_from: {init_from!r} must be a checkpoint (*.pt) or an exported policy (*.onnx)")
@@ -247,11 +259,32 @@ def atomic_write(path: Path, write) -> None:
         pass
 
 
+def load_weights_file(path: str | Path, expected: str, map_location="cpu"):
+    """``torch.load(weights_only=True)`` of a file the user names: a missing, unreadable or corrupt
+    file raises :class:`ConfigError` naming it and what was ``expected``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such file; expected {expected}")
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except OSError as err:
+        reason = f"cannot be read ({err.strerror or type(err).__name__})"
+    except pickle.UnpicklingError:
+        reason = "not a PyTorch file, or one holding Python objects besides tensors (weights_only=True runs no code)"
+    except Exception:  # torch.load raises EOFError, KeyError, RuntimeError, ... on bytes of another kind
+        reason = "not a PyTorch file, or a truncated one"
+    raise ConfigError(f"{path}: {reason}; expected {expected}")
+
+
 def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
-    """Load without executing code (``weights_only=True``); refuses files of another format."""
-    data = torch.load(Path(path), map_location=map_location, weights_only=True)
+    """Load without executing code (``weights_only=True``); a missing or unreadable file, or one of
+    another format, raises :class:`ConfigError`."""
+    written = "final.pt or ckpt_*.pt written by acemsl train"
+    data = load_weights_file(path, f"an acemsl checkpoint ({written})", map_location)
     if not isinstance(data, dict) or data.get("format") != CKPT_FORMAT:
-        raise ValueError(f"{path}: not an acemsl checkpoint (format {data.get('format') if isinstance(data, dict) else type(data).__name__!r})")
+        found = (f"format {data['format']!r}" if isinstance(data, dict) and "format" in data
+                 else f"a {type(data).__name__} without acemsl's format tag")
+        raise ConfigError(f"{path}: not an acemsl checkpoint ({found}); expected {written}")
     return data
 
 
@@ -268,7 +301,10 @@ def load_encoder(path: str | Path, image_size: int, width: int, field: str = "ne
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{field}: {path} does not exist")
-    data = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        data = load_weights_file(path, "an acemsl encoder file (written by acemsl.train.save_encoder)")
+    except ConfigError as err:
+        raise ConfigError(f"{field}: {err}") from None
     if not isinstance(data, dict) or data.get("format") != ENCODER_FORMAT:
         raise ConfigError(f"{field}: {path} is not an acemsl encoder file (format {ENCODER_FORMAT!r}, "
                           "written by acemsl.train.save_encoder)")
@@ -307,7 +343,10 @@ def load_init_weights(cfg: TrainConfig, stage: StageConfig, src: str | Path, fie
     src = Path(src)
     if src.suffix == ".onnx":
         return onnx_init_weights(cfg, stage, src, field)
-    data = load_checkpoint(src)
+    try:
+        data = load_checkpoint(src)
+    except ConfigError as err:
+        raise ConfigError(f"{field}: {err}") from None
     return data["net"] if "net" in data else data["ppo"]["net"]
 
 
@@ -557,7 +596,7 @@ class Trainer:
             self._csv_truncate()
             self._log(f"resumed from {ckpt.name} at {self.ppo.steps} steps")
         else:
-            if not resume and (self.dir / "metrics.csv").exists():
+            if (self.dir / "metrics.csv").exists():  # rows of a start that wrote no checkpoint are stale too
                 (self.dir / "metrics.csv").unlink()
             if init_weights is not None:
                 self.net.load_state_dict(fit_extensions(self.net, init_weights))

@@ -65,6 +65,7 @@ def test_pettingzoo_crashed_drone_leaves_agents():
         env.step({"drone_0": np.zeros(4)})
 
 
+@pytest.mark.slow
 def test_stable_baselines3_ppo_runs_on_the_gym_view():
     import stable_baselines3 as sb3  # in the test extras: a real outside client
     env = CTSGymEnv({"sim": {"image_size": 36}, "t_max": 50})

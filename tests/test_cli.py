@@ -2,6 +2,7 @@
 
 import cv2
 import numpy as np
+import pytest
 
 from acemsl.cli import main
 
@@ -27,6 +28,7 @@ def test_scripted_flight_reaches_the_target(tmp_path):
         assert cv2.imread(str(tmp_path / name)) is not None
 
 
+@pytest.mark.slow
 def test_demo_flies_a_model_and_writes_a_playable_mp4(tmp_path, capsys):
     from acemsl.export import export_onnx, load_policy_net
     from acemsl.train import resolve_config, train
@@ -38,8 +40,9 @@ def test_demo_flies_a_model_and_writes_a_playable_mp4(tmp_path, capsys):
     assert main(["demo", "--model", str(onnx_path), "--drones", "2", "--episodes", "3", "--out", str(tmp_path / "d")]) == 0
     out = capsys.readouterr().out
     assert "2 drone(s)" in out and "SR" in out
+    assert all(f"episode {k}/3, target " in out for k in (1, 2, 3))
     frames, (w, h) = count_frames(tmp_path / "d" / "2drone_flight.mp4")
-    assert frames >= 2 and w > 240 and h >= 240
+    assert frames >= 3 * (2 + 15) and w > 240 and h >= 240  # every episode: its start, a step, its end held
     assert cv2.imread(str(tmp_path / "d" / "2drone_trajectories.png")) is not None
 
 

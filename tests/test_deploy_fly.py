@@ -86,6 +86,7 @@ def _settled_mode(emu, i: int = 0, timeout: float = 10.0) -> str:
     return emu.mode(i)
 
 
+@pytest.mark.slow
 def test_shipped_model_flies_an_emulated_tello_to_a_visible_target_and_lands():
     from acemsl.demo import shipped_models
     from acemsl.export import OnnxPolicy
@@ -101,6 +102,7 @@ def test_shipped_model_flies_an_emulated_tello_to_a_visible_target_and_lands():
         assert _settled_mode(emu) == "landed", emu.status(0)
 
 
+@pytest.mark.slow
 def test_shipped_swarm_model_flies_two_emulated_tellos_from_one_computer():
     """Two drones, each with its own local bind address (one Wi-Fi adapter each on real hardware).
     Both land: the second one must not keep flying its last rc while the first is landing."""
@@ -141,6 +143,7 @@ def test_shipped_swarm_model_flies_two_emulated_tellos_from_one_computer():
         emu.close()
 
 
+@pytest.mark.slow
 def test_fly_command_against_an_emulator_with_its_pose_stream(capsys):
     from acemsl.cli import main
     from acemsl.demo import shipped_models
@@ -173,6 +176,7 @@ def test_unreachable_motion_capture_fails_fast():
     assert time.monotonic() - t0 < 1
 
 
+@pytest.mark.slow
 def test_motion_capture_that_never_answers_cannot_hang_the_flight():
     """optitrack/vicon constructors block forever without a server: the child process is abandoned."""
     from acemsl.deploy.mocap import MotionCapturePoses
@@ -212,6 +216,7 @@ class _Freezable:
         return self.last
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fault", ["video", "poses", "loss"])
 def test_faults_end_in_a_hover_then_a_safe_landing(fault):
     from acemsl.demo import shipped_models
@@ -270,6 +275,7 @@ def test_faults_end_in_a_hover_then_a_safe_landing(fault):
         emu.close()
 
 
+@pytest.mark.slow
 def test_a_slow_loop_stops_short_of_the_target_instead_of_coasting_into_it():
     """The loop stops when the drone's predicted resting point is within reach. Without that, a drone
     flying at 1 m/s into a loop slowed to ~4 Hz (a loaded computer) coasts into the target box after

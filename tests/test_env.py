@@ -135,6 +135,7 @@ def test_time_out_is_a_truncation_not_a_termination():
     assert "final_obs" in info and info["_final_obs"][0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("eps", [0.1, 0.5, 0.9])
 def test_fraction_of_hidden_targets_matches_epsilon(eps):
     env = make(n_envs=100, size=16, epsilon=eps)

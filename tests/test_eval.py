@@ -26,6 +26,7 @@ def tiny_run(tmp_path_factory):
     return train(cfg, tmp_path_factory.mktemp("run") / "r", quiet=True)
 
 
+@pytest.mark.slow
 def test_exactly_the_requested_episodes_and_reproducible(tiny_run):
     pol = load_eval_policy(tiny_run, seed=3)
     a = evaluate_cell(pol, 0.5, 1, "5x5x3", episodes=11, seed=3, n_envs=4, t_max=25)
@@ -42,6 +43,7 @@ def test_exactly_the_requested_episodes_and_reproducible(tiny_run):
     assert 1 <= always_hidden.coverage_mean <= 8 and always_hidden.hidden_coverage_mean == always_hidden.coverage_mean
 
 
+@pytest.mark.slow
 def test_on_step_sees_every_step_of_every_episode_before_it_restarts(tiny_run):
     calls, ended = [], []
 
@@ -60,6 +62,7 @@ def test_on_step_sees_every_step_of_every_episode_before_it_restarts(tiny_run):
     assert len(calls) == max(per_env)
 
 
+@pytest.mark.slow
 def test_sim_overrides_change_the_world_of_a_probe_only(tiny_run):
     spots = []
     on_step = lambda env, info: spots.extend(ep["spot"] for ep in info["episodes"])  # noqa: E731
@@ -73,6 +76,7 @@ def test_sim_overrides_change_the_world_of_a_probe_only(tiny_run):
         evaluate_cell(load_eval_policy(tiny_run, seed=1), **kw, sim={"near_spot": 2.0})
 
 
+@pytest.mark.slow
 def test_checkpoint_and_onnx_give_the_same_numbers(tiny_run, tmp_path):
     from acemsl.export import export_onnx, load_policy_net
 
@@ -84,6 +88,7 @@ def test_checkpoint_and_onnx_give_the_same_numbers(tiny_run, tmp_path):
     assert ck.ttr_steps_mean == ox.ttr_steps_mean
 
 
+@pytest.mark.slow
 def test_onnx_mode_is_what_the_file_does_not_what_was_asked(tiny_run, tmp_path):
     from acemsl.export import export_onnx, load_policy_net
 
@@ -101,6 +106,7 @@ def test_onnx_mode_is_what_the_file_does_not_what_was_asked(tiny_run, tmp_path):
     assert (ck.successes, ck.crashes_per_episode, ck.ttr_steps_mean) == (ox.successes, ox.crashes_per_episode, ox.ttr_steps_mean)
 
 
+@pytest.mark.slow
 def test_grid_tables_have_the_papers_shapes(tiny_run, tmp_path):
     cells = evaluate_grid(tiny_run, tdls=(0.3, 0.9), drones=(1, 2), rooms=("5x5x3", "8x8x3"), episodes=4, seed=0,
                           n_envs=4, t_max=15, quiet=True)
@@ -116,6 +122,7 @@ def test_grid_tables_have_the_papers_shapes(tiny_run, tmp_path):
     assert paths["csv"].read_text().count("\n") == 9
 
 
+@pytest.mark.slow
 def test_eval_cli(tiny_run, tmp_path, capsys):
     from acemsl.cli import main
 
@@ -125,6 +132,7 @@ def test_eval_cli(tiny_run, tmp_path, capsys):
     assert "Mode: deterministic" in out and (tmp_path / "tables.md").exists()
 
 
+@pytest.mark.slow
 def test_paired_episodes_meet_the_same_targets_whatever_the_swarm(tiny_run):
     """With ``paired=True`` episode (environment, k) has the same target for 1 and 2 drones, though
     the episodes end at different steps; without it the world's shared stream differs."""
@@ -189,6 +197,7 @@ def test_paired_stats_against_a_hand_computation():
         paired_stats(a, b[:-1])
 
 
+@pytest.mark.slow
 def test_compare_cli(tiny_run, tmp_path, capsys):
     from acemsl.cli import main
 

@@ -90,6 +90,7 @@ def test_wrong_inputs_are_refused_before_use(tmp_path):
         OnnxPolicy(tmp_path / "junk.onnx")
 
 
+@pytest.mark.slow
 def test_export_cli_from_a_run_directory(tmp_path):
     from acemsl.cli import main
     from acemsl.train import resolve_config, train

@@ -33,6 +33,7 @@ def _fit_error(net, d):
     return loss
 
 
+@pytest.mark.slow
 def test_clone_fits_the_teacher_and_resumes(tmp_path):
     run = tmp_path / "bc"
     final = clone(run, None, preset="smoke", overrides=["env.t_max=200"], cc=CloneConfig(rounds=1, **TINY))
@@ -69,6 +70,7 @@ def test_clone_fits_the_teacher_and_resumes(tmp_path):
     assert not np.allclose(after["mu.weight"].numpy(), d["net"]["mu.weight"].numpy())
 
 
+@pytest.mark.slow
 def test_clone_into_a_one_drone_stage(tmp_path):
     """``stage`` picks another of the method's stages: ACEMSL's stage 1 clones one drone, writes
     RUN/stage1/final.pt and names the stage in the recorded command; an unknown stage names the

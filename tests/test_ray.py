@@ -16,6 +16,8 @@ from acemsl.config import ConfigError
 from acemsl.distributed import RayOptions, split_envs
 from acemsl.train import load_checkpoint, resolve_config, train
 
+pytestmark = pytest.mark.slow  # a Ray instance and training runs
+
 SMOKE = ["ppo.buffer_size=128", "env.t_max=30", "env.sim.n_envs=2"]
 
 

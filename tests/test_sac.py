@@ -109,6 +109,7 @@ def mean_action_reward(sac, seed=123):
     return float(np.mean(out))
 
 
+@pytest.mark.slow
 def test_learns_one_step_continuous_task():
     # 64 agents; learning rate 3e-3 and batch 32 (not the paper's) so ~270 gradient steps suffice
     env = TargetEnv()

@@ -39,6 +39,7 @@ def test_the_straight_line_oracle_reaches_the_targets_in_plain_view():
     assert all(20 <= ends[e]["ttr_steps"] <= 80 for e in range(4))
 
 
+@pytest.mark.slow
 def test_the_feature_probe_reads_features_labels_and_the_aux_head(tmp_path):
     from acemsl.train import resolve_config, train
 
@@ -63,6 +64,7 @@ def test_the_feature_probe_reads_features_labels_and_the_aux_head(tmp_path):
     assert probe.main([str(run / "stage1" / "final.pt"), "--envs", "2", "--episodes", "2", "--t-max", "6"]) == 0
 
 
+@pytest.mark.slow
 def test_the_encoder_probe_labels_what_the_camera_sees(tmp_path):
     probe = _load("probe_encoder")
     truth = np.array([True, True, False, False, False])

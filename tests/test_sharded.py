@@ -15,6 +15,7 @@ def sharded():
     w.close()
 
 
+@pytest.mark.slow
 def test_shapes_and_slices(sharded):
     w = sharded
     assert [(s.start, s.stop) for s in w.slices] == [(0, 2), (2, 3)]
@@ -28,6 +29,7 @@ def test_shapes_and_slices(sharded):
         w.step(np.zeros((2, 2, 4)))
 
 
+@pytest.mark.slow
 def test_crash_in_a_worker_is_reported_and_the_drone_leaves(sharded):
     w = sharded
     w.reset()
@@ -44,6 +46,7 @@ def test_crash_in_a_worker_is_reported_and_the_drone_leaves(sharded):
     assert (w.render()["rgb"][2] == 0).all()
 
 
+@pytest.mark.slow
 def test_same_seed_same_run_for_the_same_worker_count():
     def run():
         w = ShardedWorld(SimConfig(n_envs=2, n_drones=1, image_size=16, render_workers=2), seed=3)
@@ -66,6 +69,7 @@ def test_make_world_picks_the_implementation():
     w.close()
 
 
+@pytest.mark.slow
 def test_start_near_is_published_by_the_workers():
     w = ShardedWorld(SimConfig(n_envs=3, n_drones=2, image_size=16, render_workers=2, start_near=1.0), seed=2)
     try:
@@ -78,6 +82,7 @@ def test_start_near_is_published_by_the_workers():
         w.close()
 
 
+@pytest.mark.slow
 def test_start_low_is_published_by_the_workers():
     w = ShardedWorld(SimConfig(n_envs=3, n_drones=2, image_size=16, render_workers=2, start_low=1.0), seed=2)
     try:

@@ -488,7 +488,7 @@ def test_step_rejects_a_wrong_command_shape():
         w.step(np.zeros((1, 2, 4)))
 
 
-@pytest.mark.parametrize("dynamics,room", [("velocity", "5x5x3"), ("quadrotor", "8x8x3")])
+@pytest.mark.parametrize("dynamics,room", [("velocity", "5x5x3"), pytest.param("quadrotor", "8x8x3", marks=pytest.mark.slow)])
 def test_collision_broad_phase_reports_exactly_what_checking_everything_does(dynamics, room):
     """The broad phase only skips MuJoCo where no contact can happen: same crashes, same
     substeps, same contact points and objects, same states and images as the brute-force check."""

@@ -55,6 +55,7 @@ def _fly(env, teacher, episodes):
     return out[:episodes]
 
 
+@pytest.mark.slow
 def test_teacher_routes_and_plain_targets(teacher_env):
     env, teacher = teacher_env
     # every drone's route passes through B first, visits every reachable spot once, and comes back
@@ -72,6 +73,7 @@ def test_teacher_routes_and_plain_targets(teacher_env):
     assert np.mean([e["ttr_steps"] for e in eps if e["success"]]) < 80
 
 
+@pytest.mark.slow
 def test_teacher_finds_hidden_targets(teacher_env):
     env, teacher = teacher_env
     env.set_epsilon(1.0)
@@ -83,6 +85,7 @@ def test_teacher_finds_hidden_targets(teacher_env):
     assert sum(e["success"] for e in reachable) >= len(reachable) - 2
 
 
+@pytest.mark.slow
 def test_teammate_clearance_pushes_close_drones_apart(teacher_env):
     env, teacher = teacher_env
     env.reset(seed=7)
@@ -101,6 +104,7 @@ def test_teammate_clearance_pushes_close_drones_apart(teacher_env):
     assert not push[..., 1:].any()
 
 
+@pytest.mark.slow
 def test_a_faster_teacher_reaches_plain_targets_sooner(teacher_env):
     env, teacher = teacher_env
     env.set_epsilon(0.0)

@@ -21,6 +21,7 @@ from acemsl.teacher import SearchTeacher  # noqa: E402
 from acemsl.train import Trainer, load_checkpoint, resolve_config, train  # noqa: E402
 
 
+@pytest.mark.slow
 def test_bc_loss_pulls_the_policy_to_the_teachers_actions():
     torch.manual_seed(0)
     env = acemsl.make_env({"sim": {"n_envs": 3, "n_drones": 2, "image_size": 36}, "t_max": 60, "epsilon": 0.5}, seed=1)
@@ -60,6 +61,7 @@ def _rows(path):
         return [{k: v for k, v in r.items() if k not in ("wall_s", "steps_per_s")} for r in csv.DictReader(f)]
 
 
+@pytest.mark.slow
 def test_a_run_with_the_teacher_logs_its_loss_and_resumes_exactly(tmp_path):
     cfg = resolve_config("direct", "smoke", seed=5, overrides=SMOKE)  # one stage, two drones
     ref = train(cfg, tmp_path / "ref", quiet=True)

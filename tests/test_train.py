@@ -76,6 +76,7 @@ def _rows(run: Path, stage: str) -> list[list[str]]:
     return [[r[k] for k in r if k not in ("wall_s", "steps_per_s")] for r in rows]
 
 
+@pytest.mark.slow
 def test_two_stage_run_and_kill_minus_9_resume_match_an_uninterrupted_run(tmp_path):
     cfg = resolve_config("acemsl", "smoke", seed=3, overrides=SMOKE)
     ref = train(cfg, tmp_path / "ref", quiet=True)
@@ -105,6 +106,7 @@ def test_two_stage_run_and_kill_minus_9_resume_match_an_uninterrupted_run(tmp_pa
     assert _rows(ref, "stage1") == _rows(run, "stage1")
 
 
+@pytest.mark.slow
 def test_until_pauses_a_stage_at_a_step_budget_and_resume_finishes_it_exactly(tmp_path):
     cfg = resolve_config("acemsl", "smoke", seed=4, overrides=SMOKE)
     ref = train(cfg, tmp_path / "ref", quiet=True)
@@ -129,6 +131,7 @@ def test_until_pauses_a_stage_at_a_step_budget_and_resume_finishes_it_exactly(tm
     assert log.index("paused at") < log.rindex("resumed from") < log.index("finished at")
 
 
+@pytest.mark.slow
 def test_a_stage_can_start_from_another_runs_checkpoint(tmp_path):
     src = train(resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE), tmp_path / "s1", quiet=True)
     ckpt = sorted((src / "stage1" / "checkpoints").glob("ckpt_*.pt"))[-1]  # a periodic checkpoint, not final.pt
@@ -164,6 +167,7 @@ def test_a_stage_can_start_from_another_runs_checkpoint(tmp_path):
         resolve_config("acemsl", "smoke", stages=["stage2"], init_from=str(tmp_path / "missing.pt"))
 
 
+@pytest.mark.slow
 def test_a_stage_can_start_from_an_exported_policy(tmp_path):
     from acemsl.export import export_onnx, load_policy_net
 
@@ -192,6 +196,7 @@ def test_a_stage_can_start_from_an_exported_policy(tmp_path):
         resolve_config("acemsl", "smoke", stages=["stage2"], init_from=str(tmp_path / "weights.bin"))
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_different_config(tmp_path):
     cfg = resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=128", "ppo.buffer_size=128"])
     train(cfg, tmp_path, quiet=True)
@@ -200,6 +205,7 @@ def test_resume_refuses_a_different_config(tmp_path):
         train(other, tmp_path, resume=True, quiet=True)
 
 
+@pytest.mark.slow
 def test_plot_draws_the_four_panels(tmp_path):
     from acemsl.plot import plot_runs
 
@@ -226,6 +232,7 @@ def test_plot_draws_the_four_panels(tmp_path):
     assert band_limits("reward", np.array([0.1]), np.array([0.3]))[0].tolist() == pytest.approx([-0.2])
 
 
+@pytest.mark.slow
 def test_ppo_lstm_learns_a_task_that_needs_memory():
     """A cue shown only at the first step decides the reward three steps later: without memory
     the success rate stays near 0.5; PPO + LSTM must exceed 0.9."""
@@ -254,6 +261,7 @@ def test_ppo_lstm_learns_a_task_that_needs_memory():
     assert np.mean(history[-300:]) > 0.9
 
 
+@pytest.mark.slow
 def test_ppo_learns_to_reach_a_visible_target_on_a_small_cts(tmp_path):
     """Target always in plain view (epsilon = 0), 36x36 images, 10 s episodes: an untrained policy
     almost never reaches it; after 32k agent steps the success rate must be clearly higher."""
@@ -271,6 +279,7 @@ def test_ppo_learns_to_reach_a_visible_target_on_a_small_cts(tmp_path):
     assert np.mean(success[-3:]) > 0.2  # seen: 0.26 (1 torch thread) to 0.5 (2 threads)
 
 
+@pytest.mark.slow
 def test_sac_aec_trains_through_the_same_pipeline(tmp_path):
     cfg = resolve_config("sac-aec", "smoke", overrides=["sac.max_steps=300", "sac.log_every=100", "sac.hidden_units=32",
                                                         "sac.warmup_steps=64"])
@@ -285,6 +294,7 @@ def test_sac_aec_trains_through_the_same_pipeline(tmp_path):
     assert res.episodes == 2
 
 
+@pytest.mark.slow
 def test_start_near_episodes_are_logged_apart_and_an_older_metrics_file_keeps_its_columns(tmp_path):
     import csv
 
@@ -313,6 +323,7 @@ def test_start_near_episodes_are_logged_apart_and_an_older_metrics_file_keeps_it
     assert any(r[-3] not in ("", "nan") for r in table[len(old):])
 
 
+@pytest.mark.slow
 def test_aux_target_head_learns_the_labels_and_stays_out_of_the_export(tmp_path):
     """ppo.aux_target (an extension): the head's loss falls on a fixed block; a run with it starts
     from a checkpoint without it, logs aux_loss, and exports the same policy graph as without it."""
@@ -357,6 +368,7 @@ def test_aux_target_head_learns_the_labels_and_stays_out_of_the_export(tmp_path)
     assert [i.name for i in a.session.get_outputs()] == [i.name for i in b.session.get_outputs()]
 
 
+@pytest.mark.slow
 def test_a_pretrained_encoder_starts_both_cnns_and_bad_files_are_refused(tmp_path):
     """net.encoder_init (an extension): a fresh run's policy and critic CNNs start from the file;
     a missing file, another format or another image size is refused naming the field."""
@@ -402,6 +414,7 @@ def test_a_pretrained_encoder_starts_both_cnns_and_bad_files_are_refused(tmp_pat
         load_encoder(tmp_path / "enc.pt", size, width + 1)
 
 
+@pytest.mark.slow
 def test_an_asymmetric_critic_reads_the_target_and_the_policy_does_not(tmp_path):
     """net.critic_target (an extension): the critic's value moves with the privileged label and
     the policy's action does not; PPO feeds the labels and trains their weights; a run with it

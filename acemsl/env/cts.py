@@ -5,7 +5,10 @@ spawning eq. spawnpdf) for a swarm of N drones sharing one policy.
 
 Observation of drone n (``obs["image"][e, n]``, ``obs["vector"][e, n]``):
 
-* image: its forward RGB camera, uint8 ``[3, H, W]`` (black once the drone has crashed); with
+* image: its forward RGB camera, uint8 ``[3, H, W]`` (black once the drone has crashed), through
+  the camera's effects of ``SimConfig.randomise.camera`` (exposure, white balance, tone, noise,
+  motion blur, codec, the deployment's resize: :mod:`acemsl.sim.camera_effects`; off by default)
+  where any is on, for training and evaluation alike; with
   ``SimConfig.backend = "warp"`` the batch is a torch tensor on the simulator's device;
 * vector (17 floats): position (3), quaternion w x y z (4), normalised forward direction (3),
   last action (4), relative position ``p_j - p_n`` of the nearest *active* teammate j (3; zeros
@@ -76,7 +79,17 @@ class CTSVecEnv:
         ss = np.random.SeedSequence(seed)
         env_ss, world_ss = ss.spawn(2)
         self.rng = np.random.default_rng(env_ss)
+        cam = sim.randomise.camera
+        if cam.render_scale > 1:  # the deployment's pipeline: render larger, the camera effects resize
+            from acemsl.config import SimConfig
+
+            sim = SimConfig.model_validate({**sim.model_dump(), "image_size": sim.image_size * cam.render_scale})
         self.world = make_world(sim, seed=int(world_ss.generate_state(1)[0]))
+        self.camera = None  # the camera's effects on the frames (SimConfig.randomise.camera), when any is on
+        if cam.enabled:
+            from acemsl.sim.camera_effects import CameraEffects
+
+            self.camera = CameraEffects(cam, self.E, self.N, cfg.sim.image_size, rng=np.random.default_rng(ss.spawn(1)[0]))
         dyn = sim.velocity if sim.dynamics == "velocity" else sim.quadrotor
         self.action_scale = np.array([dyn.v_max, dyn.v_max, dyn.v_max, dyn.yaw_rate_max])
         self.size = sim.image_size
@@ -134,14 +147,17 @@ class CTSVecEnv:
         """Start new episodes everywhere; returns ``(obs, info)``. ``seed`` reseeds everything."""
         world_seed = None
         if seed is not None:
-            env_ss, world_ss = np.random.SeedSequence(seed).spawn(2)
+            root = np.random.SeedSequence(seed)
+            env_ss, world_ss = root.spawn(2)
             self.rng = np.random.default_rng(env_ss)
+            if self.camera is not None:
+                self.camera.rng = np.random.default_rng(root.spawn(1)[0])
             world_seed = int(world_ss.generate_state(1)[0])
         if options and "epsilon" in options:
             self.set_epsilon(options["epsilon"])
         ids = np.arange(self.E)
         self._start(ids, seed=world_seed)
-        self._images = self.world.render(depth=False, segmentation=False, channels_first=True)["rgb"]
+        self._images = self._frames(self.world.render(depth=False, segmentation=False, channels_first=True)["rgb"], ids)
         self._started = True
         return self._observe(), {"epsilon": self.epsilon.copy(), "hidden": self.hidden.copy()}
 
@@ -151,7 +167,7 @@ class CTSVecEnv:
         if ids.size:
             self._start(ids)
             fresh = self.world.render(depth=False, segmentation=False, env_ids=ids, channels_first=True)["rgb"]
-            self._images[ids] = fresh[ids]
+            self._images[ids] = self._frames(fresh[ids], ids)
         return self._observe()
 
     def place_target(self, env_ids, positions, yaw=None, edge=None, spot=None) -> dict[str, np.ndarray]:
@@ -174,7 +190,7 @@ class CTSVecEnv:
         self.hidden[ids] = spots > 0
         self._target_dist[ids] = self._distances()[ids]
         fresh = w.render(depth=False, segmentation=False, env_ids=ids, channels_first=True)["rgb"]
-        self._images[ids] = fresh[ids]
+        self._images[ids] = self._frames(fresh[ids], ids)
         return self._observe()
 
     def _cells(self, pos: np.ndarray) -> np.ndarray:
@@ -197,6 +213,8 @@ class CTSVecEnv:
         eps = self.epsilon[ids].copy()
         hidden = draw_hidden(self.rng, eps)
         self.world.reset(ids, hidden=hidden, seed=seed)
+        if self.camera is not None:
+            self.camera.draw(ids)
         self.hidden[ids] = hidden
         self.episode_epsilon[ids] = eps
         self.steps[ids] = 0
@@ -215,6 +233,21 @@ class CTSVecEnv:
         """[E, N]: every drone's distance to its environment's target centre (m)."""
         w = self.world
         return np.linalg.norm(np.asarray(w.drone_pos) - np.asarray(w.target_pos)[:, None], axis=-1)
+
+    def _frames(self, rgb, ids: np.ndarray, pose=None):
+        """The rendered frames ``rgb [k, N, 3, R, R]`` of environments ``ids`` as the policy sees them:
+        unchanged, or through the camera's effects (``SimConfig.randomise.camera``), with the motion
+        blur of each drone's move from ``pose = (pos, quat)`` before the step to its pose now."""
+        if self.camera is None:
+            return rgb
+        motion = None
+        if pose is not None:
+            from acemsl.sim.camera_effects import image_motion
+
+            w = self.world
+            motion = image_motion(pose[0][ids], pose[1][ids], np.asarray(w.drone_pos)[ids], np.asarray(w.drone_quat)[ids],
+                                  self.decision_dt, self.camera.focal, self.camera.cfg.blur_depth)
+        return self.camera.apply(rgb, ids, motion, np.asarray(self.world.active)[ids])
 
     # ------------------------------------------------------------------ privileged labels
     def target_label(self) -> np.ndarray:
@@ -267,8 +300,9 @@ class CTSVecEnv:
         running = ~self.done
         alive = np.asarray(w.active) & running[:, None]
         a = np.where(alive[..., None], a, 0.0)
+        pose = (np.array(w.drone_pos), np.array(w.drone_quat)) if self.camera is not None and self.camera.needs_motion else None
         rep, out = w.step_render(a * self.action_scale, channels_first=True)
-        self._images = out["rgb"]
+        self._images = self._frames(out["rgb"], np.arange(self.E), pose)
         self.steps[running] += 1
         active_now = np.asarray(w.active) & running[:, None]
         crashed = rep.collided & alive
@@ -360,6 +394,8 @@ class CTSVecEnv:
         """The environment's full state (world included) for an exact resume."""
         st = {k: _host(getattr(self, k)) for k in self._STATE}
         st.update(rng=self.rng.bit_generator.state, world=self.world.get_state(), started=self._started)
+        if self.camera is not None:
+            st["camera"] = self.camera.get_state()
         return st
 
     def set_state(self, state: dict) -> dict[str, np.ndarray]:
@@ -376,6 +412,8 @@ class CTSVecEnv:
         if "_target_dist" not in state:
             self._target_dist = self._distances()
         self._started = bool(state["started"])
+        if self.camera is not None and "camera" in state:
+            self.camera.set_state(state["camera"])
         return self._observe()
 
     def close(self) -> None:

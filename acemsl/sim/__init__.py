@@ -7,7 +7,8 @@ Conventions (said once, converted at the edges):
 * Quaternions are (w, x, y, z), as MuJoCo.
 * Arrays are batched ``[E, N, ...]``: E environments, N drones.
 * Images are uint8 ``[E, N, H, W, 3]`` as rendered (``World.render``); the env layer transposes
-  to channels-first.
+  to channels-first. The MuJoCo Warp backend (``SimConfig.backend = "warp"``, :mod:`acemsl.sim.warp`)
+  returns them as torch tensors on its device.
 
 Headless rendering backend: ``MUJOCO_GL`` is honoured when set; otherwise EGL is chosen when
 libEGL is installed (Mesa llvmpipe on CPU, the NVIDIA driver on GPU), else OSMesa. This must

@@ -9,6 +9,10 @@ Split from ``scene.py`` (which stays pure geometry, testable without MuJoCo).
   are collided normally); a collision sphere of ``collision_radius`` (group 3) and a Tello-sized
   visual: body box in the team colour and a dark propeller-guard cross (group 1).
 * Target: a free body with one box geom textured with six tag36h11 markers (see ``tags.py``).
+  ``target_faces=True`` (the MuJoCo Warp backend, whose ray caster maps a cube texture onto a box
+  as one 2-D image) keeps that box as the invisible collider and shows the tags on six thin boxes,
+  one per face, each with its marker as a 2-D texture, laid out as MuJoCo's cube map shows them;
+  they come after every other geom, so all other geom ids are the same in both models.
 
 We never call ``mj_step``: the dynamics are integrated in numpy (``dynamics.py``), poses are
 written into ``qpos``, and MuJoCo provides kinematics, collision detection and rendering.
@@ -17,7 +21,7 @@ written into ``qpos``, and MuJoCo provides kinematics, collision detection and r
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -25,13 +29,48 @@ import numpy as np
 from acemsl.sim.scene import DRONE_COLOURS, Box, Layout
 from acemsl.sim.tags import CUBE_FACES, cube_texture_assets
 
-__all__ = ["SceneIndex", "build_model", "CATEGORY", "CATEGORY_NAMES"]
+__all__ = ["SceneIndex", "build_model", "CATEGORY", "CATEGORY_NAMES", "TARGET_FACE_THICKNESS", "target_face_layout"]
 
 CATEGORY_NAMES = ("none", "furniture", "wall", "floor", "ceiling", "drone", "target")
 CATEGORY = {n: i for i, n in enumerate(CATEGORY_NAMES)}
 
 DRONE_BODY_HALF = (0.05, 0.045, 0.02)  # Tello EDU: 98 x 92.5 x 41 mm
 CAMERA_OFFSET = 0.105  # forward camera just in front of the collision sphere (m)
+TARGET_FACE_THICKNESS = 1e-3  # m, of each tag face of ``build_model(target_faces=True)``
+
+# (local axis, sign) of the target's faces in the order of CUBE_FACES, and the dihedral transform
+# (quarter turns counter-clockwise, then a left-right mirror) that makes a face's 2-D texture, as
+# MuJoCo Warp maps it onto a thin box, look as MuJoCo's cube map shows that face
+_FACE_AXES = ((0, 1), (0, -1), (1, 1), (1, -1), (2, 1), (2, -1))
+_FACE_TRANSFORM = {"right": (3, False), "left": (1, False), "up": (2, False), "down": (0, False),
+                   "front": (0, False), "back": (2, False)}
+
+
+def target_face_layout(half: float) -> tuple[np.ndarray, np.ndarray]:
+    """Local positions ``[6, 3]`` and half sizes ``[6, 3]`` of the six tag faces of a target cube of
+    half edge ``half`` (``build_model(target_faces=True)``): thin boxes whose outer side is the face."""
+    t = TARGET_FACE_THICKNESS / 2
+    pos, size = np.zeros((6, 3)), np.full((6, 3), half)
+    for i, (axis, sign) in enumerate(_FACE_AXES):
+        pos[i, axis] = sign * (half - t)
+        size[i, axis] = t
+    return pos, size
+
+
+def _face_texture_assets() -> dict[str, bytes]:
+    import cv2
+
+    out, cube = {}, cube_texture_assets()
+    for face in CUBE_FACES:
+        img = cv2.imdecode(np.frombuffer(cube[f"tag_{face}.png"], np.uint8), cv2.IMREAD_COLOR)
+        k, mirror = _FACE_TRANSFORM[face]
+        img = np.rot90(img, k)
+        if mirror:
+            img = img[:, ::-1]
+        ok, buf = cv2.imencode(".png", np.ascontiguousarray(img))
+        assert ok
+        out[f"tagface_{face}.png"] = buf.tobytes()
+    return out
 
 
 @dataclass
@@ -51,6 +90,7 @@ class SceneIndex:
     geom_label: list[str]
     n_static_collision: int
     n_visual_meshes: int
+    target_face_geom: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [6] or []
 
 
 def _fmt(values) -> str:
@@ -123,11 +163,16 @@ def build_model(
     physics_dt: float = 0.02,
     merge_static: str | bool = "colour",
     fovy_deg: float = 55.6,
+    target_faces: bool = False,
+    draw_boxes: bool = False,
 ) -> tuple[mujoco.MjModel, SceneIndex]:
     """The MJCF of the room; ``merge_static``: "colour" (default: one flat-coloured mesh per colour,
     ~11 draw calls), "atlas" (one mesh textured from a colour atlas plus the ceiling: 2 draw
     calls, but texturing costs llvmpipe more than the draw calls it saves: 10 % slower at 64x64,
-    40 % at 224x224) or "none" (a geom per box, the plain baseline)."""
+    40 % at 224x224) or "none" (a geom per box, the plain baseline). ``draw_boxes`` shows the
+    collision boxes in their colours and hides the merged meshes (group 3) instead, with the same
+    geom ids: a ray caster (MuJoCo Warp) intersects boxes faster than meshes. ``target_faces``: see
+    the module docstring."""
     if merge_static is True:
         merge_static = "colour"
     if merge_static is False:
@@ -155,8 +200,14 @@ def build_model(
     face_files = {f"file{face}": f"tag_{face}.png" for face in CUBE_FACES}
     add('<texture name="tag" type="cube" ' + " ".join(f'{k}="{v}"' for k, v in face_files.items()) + "/>")
     add('<material name="tag" texture="tag" specular="0" shininess="0" reflectance="0"/>')
+    if target_faces:
+        for face in CUBE_FACES:
+            add(f'<texture name="tagface_{face}" type="2d" file="tagface_{face}.png"/>')
+            add(f'<material name="tagface_{face}" texture="tagface_{face}" specular="0" shininess="0" reflectance="0"/>')
     groups: dict[tuple, list[Box]] = {}
     assets = dict(cube_texture_assets())
+    if target_faces:
+        assets.update(_face_texture_assets())
     visual: list[tuple[str, str, int]] = []  # (mesh name, geom attributes, group)
     if merge_static == "colour":
         for b in static:
@@ -202,7 +253,7 @@ def build_model(
     for b in static:
         cat = b.label if b.label in ("floor", "ceiling", "wall") else "furniture"
         vis = f' rgba="{_fmt(b.rgba)}" group="{2 if b.label == "ceiling" else 0}"'
-        hide = ' rgba="0 0 0 0" group="3"' if merge_static != "none" else vis
+        hide = ' rgba="0 0 0 0" group="3"' if merge_static != "none" and not draw_boxes else vis
         geom(
             f'<geom type="box" size="{_fmt(b.half)}" pos="{_fmt(b.center)}" euler="0 0 {b.yaw:.6g}"{hide}'
             ' contype="1" conaffinity="1"/>',
@@ -211,6 +262,7 @@ def build_model(
         )
     n_static = len(static)
     for mesh, attrs, grp in visual:
+        grp = 3 if draw_boxes else grp
         geom(f'<geom type="mesh" mesh="{mesh}" {attrs} contype="0" conaffinity="0" group="{grp}"/>', "static mesh", "none")
     # drones start parked far below the floor; World.reset places them
     for i in range(n_drones):
@@ -229,7 +281,13 @@ def build_model(
         geom(f'<geom type="mesh" mesh="drone_vis" rgba="{_fmt(rgba)}" contype="0" conaffinity="0" group="1" mass="0"/>', "drone body", "none")
         add("</body>")
     add('<body name="target" pos="0 0 -40"><freejoint name="target"/>')
-    geom('<geom name="target" type="box" size="0.125 0.125 0.125" material="tag" contype="1" conaffinity="1" group="0" mass="0.1"/>', "target", "target")
+    look = ' rgba="0 0 0 0" group="3"' if target_faces else ' material="tag" group="0"'
+    geom(f'<geom name="target" type="box" size="0.125 0.125 0.125"{look} contype="1" conaffinity="1" mass="0.1"/>', "target", "target")
+    if target_faces:
+        fpos, fsize = target_face_layout(0.125)
+        for face, p, sz in zip(CUBE_FACES, fpos, fsize):
+            geom(f'<geom name="target_{face}" type="box" size="{_fmt(sz)}" pos="{_fmt(p)}" material="tagface_{face}" '
+                 'contype="0" conaffinity="0" group="0" mass="0"/>', "target face", "target")
     add("</body>")
     add("</worldbody>")
     add("</mujoco>")
@@ -252,6 +310,7 @@ def build_model(
         geom_label=labels,
         n_static_collision=n_static,
         n_visual_meshes=len(visual),
+        target_face_geom=np.array([model.geom(f"target_{f}").id for f in CUBE_FACES] if target_faces else [], dtype=np.int64),
     )
     assert model.ngeom == len(labels), (model.ngeom, len(labels))
     return model, index

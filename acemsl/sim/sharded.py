@@ -331,7 +331,13 @@ for _k in _STATE:
 
 
 def make_world(cfg: SimConfig, seed: int | None = None):
-    """A ``World`` when ``cfg.render_workers == 1``, else a ``ShardedWorld``."""
+    """A ``WarpWorld`` for ``cfg.backend == "warp"`` (every environment on one Warp device;
+    ``render_workers`` does not apply), else a ``World`` when ``cfg.render_workers == 1``, else a
+    ``ShardedWorld``."""
+    if cfg.backend == "warp":
+        from acemsl.sim.warp.world import WarpWorld
+
+        return WarpWorld(cfg, seed)
     if cfg.render_workers > 1:
         return ShardedWorld(cfg, seed)
     from acemsl.sim.world import World

@@ -126,13 +126,7 @@ class World:
         self.cfg = cfg = cfg or SimConfig()
         self.E, self.N = cfg.n_envs, cfg.n_drones
         self.layout = layout or make_layout(cfg.room, cfg.layout_seed, cfg.sphere_radius)
-        from acemsl.sim.camera import TELLO_FOVY_DEG
-
-        self.model, self.index = build_model(
-            self.layout, self.N, collision_radius=cfg.collision_radius, physics_dt=cfg.physics_dt, fovy_deg=TELLO_FOVY_DEG
-        )
-        self.models = [copy.copy(self.model) for _ in range(self.E)]
-        self.datas = [mujoco.MjData(m) for m in self.models]
+        self._build_models()
         params = (cfg.velocity if cfg.dynamics == "velocity" else cfg.quadrotor).model_dump()
         self.dynamics = make_dynamics(cfg.dynamics, params, (self.E, self.N))
         self.randomizer = DomainRandomizer(cfg)
@@ -163,6 +157,17 @@ class World:
         self._renderer = None
         self.broadphase = cfg.collision_broadphase  # False: MuJoCo's check in every environment at every substep
         self._init_broadphase()
+
+    def _build_models(self) -> None:
+        """The room's model (``self.model``, ``self.index``) and each environment's copy and data."""
+        from acemsl.sim.camera import TELLO_FOVY_DEG
+
+        cfg = self.cfg
+        self.model, self.index = build_model(
+            self.layout, self.N, collision_radius=cfg.collision_radius, physics_dt=cfg.physics_dt, fovy_deg=TELLO_FOVY_DEG
+        )
+        self.models = [copy.copy(self.model) for _ in range(self.E)]
+        self.datas = [mujoco.MjData(m) for m in self.models]
 
     def _init_broadphase(self) -> None:
         """The static part of the broad phase: a voxel grid (``BROAD_VOXEL``) of the room that marks

@@ -1,0 +1,147 @@
+"""Robustness of trained policies to the camera: success rates under named perturbation sets.
+
+Every set is a ``SimConfig.randomise.camera`` (:mod:`acemsl.sim.camera_effects`) applied to the
+frames the policy sees; each model runs the same episodes under every set: the targets come from
+:func:`acemsl.evaluate.paired_targets` (``evaluate_cell(..., paired=True)``), so that a set's
+difference from ``none`` is the perturbation's, not a different draw of targets (the check
+``same_targets`` compares the episodes' targets across sets). Reported per model and set: SR,
+plain-view SR and hidden SR (%), each with its 95 % Wilson interval, and the change of SR from
+``none``.
+
+Sets (:data:`SETS`): ``none``; ``colour`` (exposure, white balance, gamma, brightness, flicker),
+``noise-blur`` (sensor noise, motion blur, defocus), ``codec`` (JPEG) and ``all``, each at the
+training ranges :data:`acemsl.sim.camera_effects.TRAINING_CAMERA`; the ``*-held-out`` sets draw
+from beyond those ranges only (stronger colour casts, exposures, noise, blur, lower JPEG
+qualities), so a model trained with the training ranges has never seen them; ``pipeline`` renders
+at 4x the policy's size, compresses there (JPEG quality 70-90) and resizes to the policy's input
+as ``acemsl.deploy.fly`` does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from acemsl.evaluate import cell_dict, evaluate_cell, load_eval_policy, one_torch_thread, wilson_interval
+from acemsl.sim.camera_effects import TRAINING_CAMERA
+
+__all__ = ["SETS", "DEFAULT_SETS", "robustness", "markdown_robustness", "write_robustness"]
+
+_T = TRAINING_CAMERA
+_COLOUR = ("exposure_stops", "exposure_jitter_stops", "white_balance_stops", "gamma_stops", "brightness")
+_NOISE_BLUR = ("noise_sigma", "exposure_time", "defocus_sigma")
+_COLOUR_OUT = {"exposure_stops": (0.5, 0.8), "exposure_jitter_stops": 0.06, "white_balance_stops": (0.3, 0.45),
+               "gamma_stops": (0.3, 0.45), "brightness": (15.0, 30.0)}
+_NOISE_BLUR_OUT = {"noise_sigma": (6.0, 12.0), "exposure_time": (0.02, 0.04), "defocus_sigma": (0.7, 1.2)}
+_CODEC_OUT = {"jpeg_quality": (10, 39)}
+
+#: name -> (camera config, held out of the training ranges, description)
+SETS: dict[str, tuple[dict, bool, str]] = {
+    "none": ({}, False, "frames as rendered"),
+    "colour": ({k: _T[k] for k in _COLOUR}, False, "exposure +-0.5 stop, white balance +-0.3 stop per channel, gamma +-0.3 stop, brightness +-15, flicker"),
+    "noise-blur": ({k: _T[k] for k in _NOISE_BLUR}, False, "noise sigma 0-6, motion blur over 0-20 ms, defocus sigma 0-0.7 px"),
+    "codec": ({"jpeg_quality": _T["jpeg_quality"]}, False, "JPEG quality 40-95"),
+    "all": (dict(_T), False, "all of the above together"),
+    "colour-held-out": (_COLOUR_OUT, True, "exposure 0.5-0.8 stop, white balance 0.3-0.45 stop per channel, gamma 0.3-0.45 stop, brightness 15-30 (either sign), stronger flicker"),
+    "noise-blur-held-out": (_NOISE_BLUR_OUT, True, "noise sigma 6-12, motion blur over 20-40 ms, defocus sigma 0.7-1.2 px"),
+    "codec-held-out": (_CODEC_OUT, True, "JPEG quality 10-39"),
+    "all-held-out": ({**_COLOUR_OUT, **_NOISE_BLUR_OUT, **_CODEC_OUT}, True, "all held-out sets together"),
+    "pipeline": ({"render_scale": 4, "jpeg_quality": (70, 90)}, False, "rendered at 4x, JPEG 70-90 there, resized as acemsl fly does"),
+}
+DEFAULT_SETS = tuple(SETS)
+
+
+def _ci(successes: int, n: int) -> tuple[float, float]:
+    lo, hi = wilson_interval(successes, n)
+    return 100.0 * lo, 100.0 * hi
+
+
+def _digest(record: list[dict]) -> str:
+    """A digest of the episodes' keys, target centres and kinds (hidden or not)."""
+    rows = sorted((tuple(r["episode"]), tuple(round(v, 9) for v in r["target"]), bool(r["hidden"])) for r in record)
+    return hashlib.sha1(repr(rows).encode()).hexdigest()[:16]
+
+
+def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: float = 0.3, seed: int = 0,
+               n_envs: int = 16, t_max: int = 1000, room: str = "5x5x3", progress=None) -> list[dict]:
+    """One row per model and set: the set, its camera config, ``cell`` (:func:`acemsl.evaluate.cell_dict`),
+    SR, plain-view and hidden SR with 95 % Wilson intervals, the change of SR from the model's
+    ``none`` row (when run) and ``same_targets`` (the episodes' targets equal those of the model's
+    first set). ``drones``: one swarm size per model (or one for all)."""
+    models = [str(m) for m in models]
+    drones = list(drones) if hasattr(drones, "__len__") else [drones]
+    if len(drones) == 1:
+        drones = drones * len(models)
+    if len(drones) != len(models):
+        raise ValueError(f"robustness: {len(models)} models but {len(drones)} swarm sizes")
+    unknown = [s for s in sets if s not in SETS]
+    if unknown:
+        raise ValueError(f"robustness: unknown sets {unknown}; known: {', '.join(SETS)}")
+    rows = []
+    with one_torch_thread():
+        for model, n in zip(models, drones):
+            first, base = None, None
+            for name in sets:
+                camera, held_out, about = SETS[name]
+                policy = load_eval_policy(model, seed=seed)
+                record: list[dict] = []
+                c = evaluate_cell(policy, tdl, n, room, episodes, seed, n_envs, t_max, paired=True, record=record,
+                                  sim={"randomise": {"camera": camera}})
+                digest = _digest(record)
+                first = first or digest
+                vis = round((c.visible_sr or 0.0) * c.visible_episodes / 100)
+                hid = round((c.hidden_sr or 0.0) * c.hidden_episodes / 100)
+                row = {"model": model, "name": Path(model).stem, "drones": n, "set": name, "held_out": held_out,
+                       "about": about, "camera": camera, "episodes": c.episodes, "tdl": tdl, "seed": seed,
+                       "sr": c.sr, "sr_ci": [c.sr_low, c.sr_high],
+                       "visible_episodes": c.visible_episodes, "visible_sr": c.visible_sr, "visible_sr_ci": list(_ci(vis, c.visible_episodes)),
+                       "hidden_episodes": c.hidden_episodes, "hidden_sr": c.hidden_sr, "hidden_sr_ci": list(_ci(hid, c.hidden_episodes)),
+                       "targets": digest, "same_targets": digest == first, "cell": cell_dict(c)}
+                if name == "none":
+                    base = c.sr
+                row["delta_sr"] = None if base is None else c.sr - base
+                rows.append(row)
+                if progress is not None:
+                    progress(row)
+    for r in rows:  # the change from "none" where it ran after the set
+        if r["delta_sr"] is None:
+            b = [s["sr"] for s in rows if s["model"] == r["model"] and s["set"] == "none"]
+            r["delta_sr"] = r["sr"] - b[0] if b else None
+    return rows
+
+
+def _pct(v, ci) -> str:
+    return "-" if v is None else f"{v:.1f} [{ci[0]:.0f}, {ci[1]:.0f}]"
+
+
+def markdown_robustness(rows: list[dict]) -> str:
+    """One table per model: SR, plain-view SR, hidden SR (%, 95 % Wilson interval), change from ``none``."""
+    lines = []
+    for model in dict.fromkeys(r["model"] for r in rows):
+        rs = [r for r in rows if r["model"] == model]
+        r0 = rs[0]
+        lines += [f"### {r0['name']}: {r0['drones']} drone(s), eps={r0['tdl']:g}, {r0['episodes']} episodes per set, seed {r0['seed']}",
+                  "SR in % with 95 % Wilson interval; every set runs the same episodes (targets)"
+                  + ("" if all(r["same_targets"] for r in rs) else " - NOT the same targets in every set") + ".", "",
+                  "| set | held out | SR | change of SR | plain-view SR (episodes) | hidden SR (episodes) | camera |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in rs:
+            d = "-" if r["delta_sr"] is None or r["set"] == "none" else f"{r['delta_sr']:+.1f}"
+            lines.append(f"| {r['set']} | {'yes' if r['held_out'] else 'no'} | {_pct(r['sr'], r['sr_ci'])} | {d} | "
+                         f"{_pct(r['visible_sr'], r['visible_sr_ci'])} ({r['visible_episodes']}) | "
+                         f"{_pct(r['hidden_sr'], r['hidden_sr_ci'])} ({r['hidden_episodes']}) | {r['about']} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_robustness(rows: list[dict], out_dir, command: str | None = None) -> dict[str, Path]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"md": out / "robustness.md", "json": out / "robustness.json"}
+    md = markdown_robustness(rows)
+    if command:
+        md = f"`{command}`\n\n" + md
+    paths["md"].write_text(md + "\n")
+    paths["json"].write_text(json.dumps(rows, indent=2))
+    return paths
