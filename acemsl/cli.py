@@ -81,7 +81,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from acemsl.train import resolve_config, train
+    from acemsl.registry import resolve_config
+    from acemsl.trainer import train
 
     cfg = resolve_config(args.method, args.preset, args.seed, args.set, stages=args.stages, init_from=args.init_from)
     run_dir = Path(args.run_dir)
@@ -101,7 +102,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_pretrain_encoder(args: argparse.Namespace) -> int:
     from acemsl.encoder import pretrain_encoder
-    from acemsl.train import save_encoder
+    from acemsl.checkpoint import save_encoder
 
     layouts = tuple(args.layout_seed)
     enc, report = pretrain_encoder(size=args.size, frames=args.frames, epochs=args.epochs, seed=args.seed,
@@ -361,7 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--episodes", type=int, default=8)
     d.add_argument("--epsilon", type=float, default=0.3)
     d.set_defaults(func=cmd_demo)
-    from acemsl.train import METHODS, PRESETS
+    from acemsl.registry import METHODS, PRESETS
 
     t = sub.add_parser("train", help="train a method (multistage, with curriculum) into a run directory")
     t.add_argument("--method", required=True, choices=METHODS)

@@ -188,7 +188,7 @@ class SimConfig(_Strict):
     # height the search starts from. The evaluation always starts at the start area's height.
     start_low: float = Field(0.0, **_range(0.0, 1.0))
     start_low_height: tuple[float, float] = (0.3, 0.6)
-    n_envs: int = Field(1, **_range(1, 512))
+    n_envs: int = Field(1, **_range(1, 16384))
     n_drones: int = Field(1, **_range(1, 8))
     image_size: int = Field(224, **_range(16, 512))
     dynamics: Literal["velocity", "quadrotor"] = "velocity"

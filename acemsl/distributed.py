@@ -107,7 +107,7 @@ class RolloutWorker:
         from acemsl.config import TrainConfig, validate
         from acemsl.curriculum import make_curriculum
         from acemsl.env.cts import CTSVecEnv
-        from acemsl.train import build_net, stage_env_config
+        from acemsl.registry import build_net, stage_env_config
 
         cfg = validate(TrainConfig, json.loads(cfg_json))
         stage = cfg.stages[stage_index]

@@ -338,7 +338,7 @@ def _training_t_max(model) -> int:
     if path.suffix == ".onnx":
         return 1000
     from acemsl.export import resolve_model_path
-    from acemsl.train import load_checkpoint
+    from acemsl.checkpoint import load_checkpoint
 
     cfg = json.loads(load_checkpoint(resolve_model_path(path))["config"])
     return int(cfg["env"]["t_max"])

@@ -151,7 +151,8 @@ def load_policy_net(path: str | Path) -> ActorCritic:
     import json
 
     from acemsl.config import TrainConfig, validate
-    from acemsl.train import build_net, load_checkpoint, stage_env_config
+    from acemsl.checkpoint import load_checkpoint
+    from acemsl.registry import build_net, stage_env_config
 
     if Path(path).suffix == ".onnx":
         raise ConfigError(f"{path}: an exported ONNX policy; expected a checkpoint (*.pt) or a run directory")

@@ -197,8 +197,9 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     directory with rounds already done resumes after them."""
     from acemsl.env.cts import CTSVecEnv
     from acemsl.teacher import SearchTeacher
-    from acemsl.train import (CKPT_FORMAT, build_net, fit_extensions, load_init_weights, resolve_config,
-                              save_checkpoint, stage_env_config)
+    from acemsl.checkpoint import CKPT_FORMAT, save_checkpoint
+    from acemsl.registry import build_net, resolve_config, stage_env_config
+    from acemsl.trainer import fit_extensions, load_init_weights
 
     cc = cc or CloneConfig()
     run_dir = Path(run_dir)
@@ -226,7 +227,7 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     out.mkdir(parents=True, exist_ok=True)
     (out / "clone_config.json").write_text(json.dumps(clone_record(cc, init_from, method, preset, seed, overrides, named), indent=1))
     if init_from is not None and str(init_from).endswith(".onnx"):  # the start's lineage, as training records it
-        from acemsl.train import ONNX_LINEAGE, atomic_write, onnx_lineage
+        from acemsl.checkpoint import ONNX_LINEAGE, atomic_write, onnx_lineage
 
         rec = run_dir / stage.name / ONNX_LINEAGE
         if not rec.exists():

@@ -87,7 +87,7 @@ class ExperimentConfig(_Strict):
 def load_experiment(path: str | Path) -> ExperimentConfig:
     """Load and check an experiment file: unique arm names, known methods and presets, shared
     stages that name an earlier arm's stage of the same method's stage list."""
-    from acemsl.train import METHODS, PRESETS
+    from acemsl.registry import METHODS, PRESETS
 
     exp = load_config(path, ExperimentConfig)
     names = [a.name for a in exp.arms]
@@ -107,7 +107,7 @@ def load_experiment(path: str | Path) -> ExperimentConfig:
 
 
 def _stage_names(method: str, preset: str) -> list[str]:
-    from acemsl.train import resolve_config
+    from acemsl.registry import resolve_config
 
     return [s.name for s in resolve_config(method, preset).stages]
 
@@ -115,7 +115,7 @@ def _stage_names(method: str, preset: str) -> list[str]:
 def arm_config(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> TrainConfig:
     """The arm's resolved configuration: the one its run directory keeps when it has started (so a
     resumed arm trains as it began), else resolved anew from its method, preset and overrides."""
-    from acemsl.train import resolve_config
+    from acemsl.registry import resolve_config
 
     saved = root / arm.name / "config.yaml"
     if saved.exists():
@@ -172,7 +172,7 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> dict:
     if cfg is not None:
         budgets = {s.name: s.max_steps or (cfg.sac if s.algo == "sac" else cfg.ppo).max_steps for s in cfg.stages}
     else:  # waiting on a shared stage: the method file's budgets
-        from acemsl.train import resolve_config
+        from acemsl.registry import resolve_config
 
         ref = resolve_config(arm.method, preset)
         budgets = {s.name: s.max_steps or ref.ppo.max_steps for s in ref.stages} | dict(arm.budget)
@@ -244,7 +244,7 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
 def run(exp: ExperimentConfig, root: Path, evaluate: bool = True, only: list[str] | None = None, log=print) -> int:
     """Train every unfinished arm (in order), evaluate the finished ones; returns the number of arms
     left unfinished (waiting on a shared stage that another invocation has not finished)."""
-    from acemsl.train import train
+    from acemsl.trainer import train
 
     root.mkdir(parents=True, exist_ok=True)
     lock = open(root / ".lock", "w")
@@ -259,7 +259,7 @@ def run(exp: ExperimentConfig, root: Path, evaluate: bool = True, only: list[str
 
 
 def _run_locked(exp: ExperimentConfig, root: Path, evaluate: bool, only: list[str] | None, log) -> int:
-    from acemsl.train import train
+    from acemsl.trainer import train
 
     arms = [a for a in exp.arms if only is None or a.name in only]
     left = 0

@@ -36,7 +36,7 @@ def run(cfg, updates: int, ray_opts=None) -> dict:
     tr = Trainer(cfg, cfg.stages[0], tempfile.mkdtemp(), 0, quiet=True, ray=ray_opts)
     if tr.ray is None:
         obs, _ = tr.env.reset(seed=0)
-        tr.ppo.start(tr.env, obs)
+        tr.learner.start(tr.env, obs)
     n_threads = torch.get_num_threads()
     t_col = t_upd = 0.0
     steps = rounds = 0
@@ -50,14 +50,14 @@ def run(cfg, updates: int, ray_opts=None) -> dict:
                 worker_collect.append(max(tr.ray.collect_s))
             else:
                 torch.set_num_threads(cfg.collect_threads)
-                new = [tr.ppo.collect(tr.env)]
+                new = [tr.learner.collect(tr.env)]
                 torch.set_num_threads(n_threads)
             blocks += new
             buffered += sum(b.steps for b in new)
             if u:
                 rounds += 1
         c = time.perf_counter()
-        tr.ppo.update(blocks)
+        tr.learner.update(blocks)
         d = time.perf_counter()
         if u:  # the first update is warm-up
             t_col += c - a

@@ -51,7 +51,7 @@ def main() -> None:
 
         tr = Trainer(cfg, cfg.stages[0], tempfile.mkdtemp(), 0, quiet=True)
         obs, _ = tr.env.reset(seed=0)
-        tr.ppo.start(tr.env, obs)
+        tr.learner.start(tr.env, obs)
         t_col = t_upd = 0.0
         steps0 = 0
         for u in range(args.updates + 1):
@@ -61,19 +61,19 @@ def main() -> None:
             if args.collect_threads:
                 torch.set_num_threads(args.collect_threads)
             while buffered < cfg.ppo.buffer_size:
-                b = tr.ppo.collect(tr.env)
+                b = tr.learner.collect(tr.env)
                 blocks.append(b)
                 buffered += b.steps
             torch.set_num_threads(n_threads)
             c = time.perf_counter()
-            tr.ppo.update(blocks)
+            tr.learner.update(blocks)
             d = time.perf_counter()
             if u == 0:
-                steps0 = tr.ppo.steps
+                steps0 = tr.learner.steps
                 continue
             t_col += c - a
             t_upd += d - c
-        steps = tr.ppo.steps - steps0
+        steps = tr.learner.steps - steps0
         total = t_col + t_upd
         rates[(path, size)] = steps / total
         print(f"{path:>10} {f'{size}x{size}':>7} {f'{steps / total:.0f} agent-steps/s':>20} {t_col:>10.1f} {t_upd:>9.1f}"

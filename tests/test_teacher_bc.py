@@ -80,7 +80,7 @@ def test_a_run_with_the_teacher_logs_its_loss_and_resumes_exactly(tmp_path):
     trainer = Trainer(cfg, cfg.stages[0], run, 0, quiet=True)
     try:
         trainer.restore(data)
-        assert np.array_equal(trainer.ppo.teacher.step_i, step_i) and np.array_equal(trainer.ppo.teacher.diverted, diverted)
+        assert np.array_equal(trainer.learner.teacher.step_i, step_i) and np.array_equal(trainer.learner.teacher.diverted, diverted)
     finally:
         trainer.close()
     train(cfg, run, resume=True, quiet=True)

@@ -178,10 +178,13 @@ class PPO:
 
     # ------------------------------------------------------------------ acting
     def _tensors(self, obs, B):
-        img = torch.from_numpy(np.ascontiguousarray(obs["image"])).reshape(1, B, *obs["image"].shape[2:]).to(self.device)
-        vec = None
-        if "vector" in obs:
-            vec = torch.from_numpy(np.ascontiguousarray(obs["vector"])).reshape(1, B, -1).to(self.device)
+        """The observation as tensors ``[1, B, ...]`` on the learner's device (images that a device
+        renderer keeps as tensors stay where they are: no copy through the host)."""
+        def t(x):
+            return torch.as_tensor(x if torch.is_tensor(x) else np.ascontiguousarray(x), device=self.device)
+
+        img = t(obs["image"]).reshape(1, B, *obs["image"].shape[2:])
+        vec = t(obs["vector"]).reshape(1, B, -1) if "vector" in obs else None
         return img, vec
 
     def start(self, env, obs) -> None:

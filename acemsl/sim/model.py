@@ -29,7 +29,7 @@ import numpy as np
 from acemsl.sim.scene import DRONE_COLOURS, Box, Layout
 from acemsl.sim.tags import CUBE_FACES, cube_texture_assets
 
-__all__ = ["SceneIndex", "build_model", "CATEGORY", "CATEGORY_NAMES", "TARGET_FACE_THICKNESS", "target_face_layout"]
+__all__ = ["SceneIndex", "build_model", "CATEGORY", "CATEGORY_NAMES", "TARGET_FACE_AXES", "TARGET_FACE_THICKNESS", "target_face_layout"]
 
 CATEGORY_NAMES = ("none", "furniture", "wall", "floor", "ceiling", "drone", "target")
 CATEGORY = {n: i for i, n in enumerate(CATEGORY_NAMES)}
@@ -41,7 +41,7 @@ TARGET_FACE_THICKNESS = 1e-3  # m, of each tag face of ``build_model(target_face
 # (local axis, sign) of the target's faces in the order of CUBE_FACES, and the dihedral transform
 # (quarter turns counter-clockwise, then a left-right mirror) that makes a face's 2-D texture, as
 # MuJoCo Warp maps it onto a thin box, look as MuJoCo's cube map shows that face
-_FACE_AXES = ((0, 1), (0, -1), (1, 1), (1, -1), (2, 1), (2, -1))
+TARGET_FACE_AXES = ((0, 1), (0, -1), (1, 1), (1, -1), (2, 1), (2, -1))
 _FACE_TRANSFORM = {"right": (3, False), "left": (1, False), "up": (2, False), "down": (0, False),
                    "front": (0, False), "back": (2, False)}
 
@@ -51,7 +51,7 @@ def target_face_layout(half: float) -> tuple[np.ndarray, np.ndarray]:
     half edge ``half`` (``build_model(target_faces=True)``): thin boxes whose outer side is the face."""
     t = TARGET_FACE_THICKNESS / 2
     pos, size = np.zeros((6, 3)), np.full((6, 3), half)
-    for i, (axis, sign) in enumerate(_FACE_AXES):
+    for i, (axis, sign) in enumerate(TARGET_FACE_AXES):
         pos[i, axis] = sign * (half - t)
         size[i, axis] = t
     return pos, size
