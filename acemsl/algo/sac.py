@@ -155,7 +155,8 @@ class SAC:
         return torch.randn(shape, generator=self.gen).to(self.device)
 
     def _tensors(self, obs: dict, B: int):
-        img = torch.from_numpy(np.ascontiguousarray(obs["image"]).reshape(B, *obs["image"].shape[2:])).to(self.device)
+        x = obs["image"]  # a device renderer's tensor stays where it is
+        img = torch.as_tensor(x if torch.is_tensor(x) else np.ascontiguousarray(x), device=self.device).reshape(B, *x.shape[2:])
         vec = obs["vector"].reshape(B, -1) if "vector" in obs else np.zeros((B, 0), np.float32)
         return img, torch.from_numpy(np.ascontiguousarray(vec, dtype=np.float32)).to(self.device)
 
@@ -180,12 +181,14 @@ class SAC:
         T = T or self.cfg.time_horizon
         E, N = env.E, env.N
         B = E * N
-        rows = lambda o, k, idx: np.asarray(o[k]).reshape(B, *np.shape(o[k])[2:])[idx]  # noqa: E731
+        host = lambda x: x.cpu().numpy() if torch.is_tensor(x) else np.asarray(x)  # noqa: E731
+        rows = lambda o, k, idx: host(o[k]).reshape(B, *o[k].shape[2:])[idx]  # noqa: E731
         keys = ("image", "vector") if self.net.vector_size else ("image",)
         episodes, steps, sums, count = [], 0, dict.fromkeys(STAT_KEYS, 0.0), 0
         obs = self.obs
         for _ in range(T):
-            cur = {k: np.array(obs[k]) for k in keys}  # copy: the env may reuse its buffers
+            # copy to the host replay (the env may reuse its buffers; a device renderer's tensors come back)
+            cur = {k: obs[k].cpu().numpy() if torch.is_tensor(obs[k]) else np.array(obs[k]) for k in keys}
             action = self.act(obs)
             obs, r, te, tr, info = env.step(action)
             idx = np.flatnonzero(np.asarray(info["alive"]).reshape(B))
