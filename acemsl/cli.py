@@ -84,7 +84,21 @@ def cmd_train(args: argparse.Namespace) -> int:
     from acemsl.registry import resolve_config
     from acemsl.trainer import train
 
-    cfg = resolve_config(args.method, args.preset, args.seed, args.set, stages=args.stages, init_from=args.init_from)
+    if args.config is not None:  # a recipe file; options on the command line replace its values
+        from acemsl.config import RecipeConfig, load_config
+
+        rec = load_config(args.config, RecipeConfig)
+        args.method = args.method or rec.method
+        args.preset = args.preset or rec.preset
+        args.seed = rec.seed if args.seed is None else args.seed
+        args.set = [*rec.overrides, *args.set]
+        args.stages = args.stages or rec.stages
+        args.init_from = args.init_from or rec.init_from
+        args.until = args.until or rec.until
+    if args.method is None:
+        raise ConfigError("--method: required (or give a recipe file with --config)")
+    cfg = resolve_config(args.method, args.preset or "cpu", 0 if args.seed is None else args.seed, args.set,
+                         stages=args.stages, init_from=args.init_from)
     run_dir = Path(args.run_dir)
     print(f"acemsl train: method {cfg.method}, preset {cfg.preset}, seed {cfg.seed}, stages "
           f"{[s.name for s in cfg.stages]} -> {run_dir}")
@@ -365,10 +379,12 @@ def build_parser() -> argparse.ArgumentParser:
     from acemsl.registry import METHODS, PRESETS
 
     t = sub.add_parser("train", help="train a method (multistage, with curriculum) into a run directory")
-    t.add_argument("--method", required=True, choices=METHODS)
-    t.add_argument("--preset", default="cpu", choices=PRESETS)
+    t.add_argument("--config", default=None, metavar="FILE",
+                   help="a recipe file (method, preset, seed, overrides, stages, init_from, until; configs/recipes/)")
+    t.add_argument("--method", default=None, choices=METHODS)
+    t.add_argument("--preset", default=None, choices=PRESETS, help="default: cpu")
     t.add_argument("--run-dir", required=True)
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=int, default=None, help="default: 0")
     t.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set ppo.max_steps=100000 --set env.sim.n_envs=8")

@@ -31,6 +31,7 @@ __all__ = [
     "StageConfig",
     "SACTrainConfig",
     "TrainConfig",
+    "RecipeConfig",
     "VelocityConfig",
     "QuadrotorConfig",
     "load_config",
@@ -522,6 +523,20 @@ class TrainConfig(_Strict):
                 raise ValueError(f"stages[{i}].init_from: {s.init_from!r} is neither an earlier stage "
                                  f"(earlier: {names[:i]}) nor a checkpoint (*.pt) or exported policy (*.onnx)")
         return self
+
+
+class RecipeConfig(_Strict):
+    """A training recipe file (``acemsl train --config FILE``): what ``acemsl train``'s options say,
+    in a file that can be kept beside a model (``configs/recipes/``). Options given on the command
+    line as well replace the file's; ``--set`` overrides come after the file's ``overrides``."""
+
+    method: str
+    preset: str = "cpu"
+    seed: int = Field(0, **_range(0, 2**31 - 1))
+    overrides: list[str] = []
+    stages: list[str] | None = None  # only these stages of the method
+    init_from: str | None = None  # a checkpoint or exported policy that initialises the first stage run
+    until: int | None = Field(None, ge=1, json_schema_extra={"allowed": ">= 1"})  # pause at this many agent steps
 
 
 def _check_interval(name: str, v: tuple[float, float], lo: float, hi: float) -> tuple[float, float]:
