@@ -56,7 +56,7 @@ from typing import Callable
 import numpy as np
 
 from acemsl.config import EnvConfig
-from acemsl.env.reward import crash_penalty, existential_penalty
+from acemsl.env.reward import crash_penalty, existential_penalty, step_reward
 from acemsl.env.spawn import draw_hidden
 from acemsl.sim.dynamics import quat_to_rotmat
 from acemsl.sim.model import CATEGORY_NAMES
@@ -309,29 +309,20 @@ class CTSVecEnv:
         dist = self._distances()
         reached = active_now & (dist <= cfg.reach_distance)
         success = reached.any(1)
-        reward = np.where(alive, self._r_exist, 0.0)
-        if cfg.reward.approach > 0.0:
-            if cfg.reward.approach_by == "team":  # the nearest of the drones that flew this step
-                near = lambda d: np.where(alive, d, np.inf).min(1, keepdims=True)  # noqa: E731
-                gain = np.where(alive, near(self._target_dist) - near(dist), 0.0)
-            else:
-                gain = self._target_dist - dist
-            reward += np.where(alive, cfg.reward.approach * gain, 0.0)
+        prev_dist = self._target_dist
         self._target_dist = np.where(alive, dist, self._target_dist)
+        gap = None
         if cfg.reward.separation > 0.0 and self.N > 1:  # drones that flew this step, after it
             gap = np.linalg.norm(self._nearest_teammate(np.asarray(w.drone_pos), alive), axis=-1)
-            close = alive & (alive.sum(1, keepdims=True) > 1) & (gap < cfg.reward.separation_radius)
-            reward -= np.where(close, cfg.reward.separation * (1.0 - gap / cfg.reward.separation_radius), 0.0)
         new_cells = self._visit(active_now)
-        if cfg.reward.coverage > 0.0:
-            reward += np.where(new_cells, cfg.reward.coverage, 0.0)
+        r_c = None
         if crashed.any():
             r_c = crash_penalty(cfg.reward, rep.contact_pos, np.asarray(w.target_pos)[:, None],
                                 np.asarray(w.start_pos), np.asarray(w.camera_forward))
-            reward += np.where(crashed, np.nan_to_num(r_c), 0.0)
             self.crash_step[crashed] = self.steps[:, None].repeat(self.N, 1)[crashed]
             self.crash_category[crashed] = rep.contact_category[crashed]
-        reward += np.where(active_now & success[:, None], cfg.reward.reach, 0.0)
+        reward = step_reward(cfg.reward, self._r_exist, alive, active_now, success, crashed, r_c,
+                             dist=dist, prev_dist=prev_dist, gap=gap, new_cells=new_cells)
         all_crashed = running & ~active_now.any(1)
         timeout = running & (self.steps >= cfg.t_max) & ~success & ~all_crashed
         terminated = crashed | (active_now & success[:, None])

@@ -9,6 +9,10 @@
 
   with d_T from the collision point to the target, d_init from the drone's start position to the
   target, d_W its forward direction (alpha = 1, beta = 0.1, crash = 3 by default).
+
+:func:`step_reward` is the whole reward of one decision step, R_P + R_T (+ r_C), then the optional
+shaping terms of the extensions (all off by default): a potential-based approach term, a
+separation penalty between teammates, a bonus for each new cube of the room a drone enters.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ import numpy as np
 
 from acemsl.config import RewardConfig
 
-__all__ = ["existential_penalty", "crash_penalty"]
+__all__ = ["existential_penalty", "crash_penalty", "step_reward"]
 
 _EPS = 1e-9
 
@@ -37,3 +41,34 @@ def crash_penalty(cfg: RewardConfig, contact_pos, target_pos, start_pos, forward
     cos = np.einsum("...i,...i->...", d_t, d_w) / np.maximum(n_t * np.linalg.norm(d_w, axis=-1), _EPS)
     angle = np.arccos(np.clip(cos, -1.0, 1.0))
     return -cfg.alpha * n_t / n_init - (cfg.beta / np.pi) * angle - cfg.crash
+
+
+def step_reward(cfg: RewardConfig, r_exist: float, alive, active_now, success, crashed, crash_r=None,
+                dist=None, prev_dist=None, gap=None, new_cells=None) -> np.ndarray:
+    """The reward ``[E, N]`` of one decision step.
+
+    ``alive``: the drones that flew this step; ``active_now``: those still flying after it;
+    ``success [E]``: a drone of the team reached the target; ``crashed``: drones that crashed this
+    step, ``crash_r`` their r_C (:func:`crash_penalty`; NaN elsewhere is ignored). The paper's reward
+    is R_P to every drone that flew, r_C to a drone that crashed, ``reach`` to every drone still
+    flying when the team succeeds. Shaping terms (extensions): ``approach`` (``dist`` and
+    ``prev_dist`` [E, N]: distances to the target after and before the step), ``separation``
+    (``gap`` [E, N]: distance to the nearest teammate that flew), ``coverage`` (``new_cells``
+    [E, N]: the drone entered a cube of the room its team had not visited)."""
+    alive = np.asarray(alive, bool)
+    reward = np.where(alive, r_exist, 0.0)
+    if cfg.approach > 0.0:
+        if cfg.approach_by == "team":  # the nearest of the drones that flew this step
+            near = lambda d: np.where(alive, d, np.inf).min(1, keepdims=True)  # noqa: E731
+            gain = np.where(alive, near(prev_dist) - near(dist), 0.0)
+        else:
+            gain = prev_dist - dist
+        reward = reward + np.where(alive, cfg.approach * gain, 0.0)
+    if cfg.separation > 0.0 and gap is not None and alive.shape[1] > 1:
+        close = alive & (alive.sum(1, keepdims=True) > 1) & (gap < cfg.separation_radius)
+        reward = reward - np.where(close, cfg.separation * (1.0 - gap / cfg.separation_radius), 0.0)
+    if cfg.coverage > 0.0 and new_cells is not None:
+        reward = reward + np.where(new_cells, cfg.coverage, 0.0)
+    if crash_r is not None:
+        reward = reward + np.where(crashed, np.nan_to_num(crash_r), 0.0)
+    return reward + np.where(np.asarray(active_now, bool) & np.asarray(success, bool)[:, None], cfg.reach, 0.0)
