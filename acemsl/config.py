@@ -465,6 +465,7 @@ class SACTrainConfig(_Strict):
     buffer_size: int = Field(1000, **_range(1, 10_000_000))
     steps_per_update: float = Field(10.0, gt=0.0, le=1000.0, json_schema_extra={"allowed": "(0, 1000]"})
     init_entcoef: float = Field(0.5, gt=0.0, le=10.0, json_schema_extra={"allowed": "(0, 10]"})
+    target_entropy: float | None = None  # None: -action_dim (ML-Agents)
     warmup_steps: int = Field(256, **_range(0, 10_000_000))
     hidden_units: int = Field(256, **_range(8, 4096))
     time_horizon: int = Field(128, **_range(1, 100_000))

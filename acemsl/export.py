@@ -162,9 +162,9 @@ def load_policy_net(path: str | Path) -> ActorCritic:
     env_cfg = stage_env_config(cfg, stage)
     state = data["net"] if "net" in data else data["ppo"]["net"]
     if stage.algo == "sac":
-        from acemsl.algo.sac import SACConfig, SACNet
+        from acemsl.algo.sac import SACNet
 
-        sac_cfg = SACConfig(**cfg.sac.model_dump(exclude={"log_every"}))
+        sac_cfg = cfg.sac
         net = SACNet.from_config(sac_cfg, env_cfg.sim.image_size, env_cfg.vector_size, normalize=cfg.net.normalize)
         net.load_state_dict(state)
         net.image_size, net.vector_size = env_cfg.sim.image_size, env_cfg.vector_size

@@ -148,11 +148,9 @@ class Trainer:
             self.curriculum = make_curriculum(stage.curriculum, self.env.E)
             self.curriculum.attach(self.env)
         if stage.algo == "sac":
-            from acemsl.algo.sac import SAC, SACConfig, SACNet
+            from acemsl.algo.sac import SAC, SACNet
 
-            sac_cfg = SACConfig(**cfg.sac.model_dump(exclude={"log_every"}))
-            if stage.max_steps is not None:
-                sac_cfg = SACConfig(**{**sac_cfg.__dict__, "max_steps": stage.max_steps})
+            sac_cfg = cfg.sac if stage.max_steps is None else cfg.sac.model_copy(update={"max_steps": stage.max_steps})
             self.net = SACNet.from_config(sac_cfg, self.env_cfg.sim.image_size, self.env_cfg.vector_size,
                                           normalize=cfg.net.normalize)
             self.learner = SAC(self.net, sac_cfg, self.device, seed=seed)  # same driver interface as PPO

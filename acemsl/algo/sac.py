@@ -33,6 +33,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from acemsl.config import SACTrainConfig
 from acemsl.nn import NatureCNN, Normalizer, gaussian_log_prob
 
 __all__ = ["SACConfig", "SACNet", "SAC", "SACBlock", "td_target"]
@@ -41,20 +42,8 @@ LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 STAT_KEYS = ("policy_loss", "value_loss", "entropy", "entcoef")
 
 
-@dataclass(frozen=True)
-class SACConfig:
-    learning_rate: float = 3e-4
-    gamma: float = 0.99
-    tau: float = 0.005
-    batch_size: int = 128
-    buffer_size: int = 1000
-    steps_per_update: float = 10.0
-    init_entcoef: float = 0.5
-    target_entropy: float | None = None  # None -> -action_dim
-    warmup_steps: int = 256
-    hidden_units: int = 256
-    time_horizon: int = 128
-    max_steps: int = 3_000_000
+#: SAC's settings: the training config's own class (one class per concept)
+SACConfig = SACTrainConfig
 
 
 class _Body(nn.Module):
