@@ -28,6 +28,16 @@ def _room(v: str) -> str:
     return v
 
 
+def _layout_seed(text: str) -> int:
+    try:
+        k = int(text)
+    except ValueError:
+        k = -1
+    if not 0 <= k < 2**31:
+        raise argparse.ArgumentTypeError(f"layout seed must be an integer in [0, 2^31), got {text!r}")
+    return k
+
+
 def _eval_options(p: argparse.ArgumentParser, out: str) -> None:
     """The options ``eval`` and ``compare`` share."""
     p.add_argument("--seed", type=int, default=0)
@@ -42,8 +52,10 @@ def cmd_render(args: argparse.Namespace) -> int:
     from acemsl.demo import render_room
 
     for room in args.room:
-        for p in render_room(room, args.out, sizes=tuple(args.size), n_drones=args.drones, seed=args.seed, hidden=args.hidden):
-            print(p)
+        for k in args.layout_seed:
+            for p in render_room(room, args.out, sizes=tuple(args.size), n_drones=args.drones, seed=args.seed,
+                                 hidden=args.hidden, layout_seed=k):
+                print(p)
     return 0
 
 
@@ -183,7 +195,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     cells = evaluate_grid(args.model, args.tdl, args.drones, args.room, args.episodes, args.seed,
-                          args.deterministic, args.envs, args.t_max, quiet=args.quiet)
+                          args.deterministic, args.envs, args.t_max, quiet=args.quiet, layout_seeds=tuple(args.layout_seed))
     name = Path(args.model).stem if Path(args.model).suffix else Path(args.model).name
     paths = write_tables(cells, args.out, name)
     print(markdown_tables(cells, name))
@@ -365,6 +377,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--drones", type=int, default=2)
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--hidden", action="store_true", help="hide the target in C instead of B")
+    r.add_argument("--layout-seed", type=_layout_seed, nargs="+", default=[0], metavar="K",
+                   help="furniture layouts (0: the base room at 5x5x3, the Table tests rooms at other sizes); "
+                        "files of a layout other than 0 are named room_<room>_layout<K>_*")
     r.set_defaults(func=cmd_render)
     d = sub.add_parser("demo", help="the main demo (scripted flight until trained models ship)")
     d.add_argument("--room", type=_room, default="5x5x3")
@@ -449,6 +464,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=500)
     ev.add_argument("--drones", nargs="+", type=int, default=[1])
     ev.add_argument("--room", nargs="+", type=_room, default=["5x5x3"])
+    ev.add_argument("--layout-seed", type=_layout_seed, nargs="+", default=[0], metavar="K",
+                    help="furniture layouts, a cell each (0: the base room at 5x5x3, the Table tests rooms at other sizes)")
     _eval_options(ev, "out/eval")
     ev.set_defaults(func=cmd_eval)
     cp = sub.add_parser("compare", help="two models on the same (paired) episodes: SR, and TTR where both reach the target")

@@ -27,16 +27,19 @@ def _save(path: Path, rgb: np.ndarray) -> Path:
     return path
 
 
-def render_room(room: str, out: str | Path, sizes=(224, 64), n_drones: int = 2, seed: int = 0, hidden: bool = False) -> list[Path]:
-    """Bird's-eye view with hidden spots numbered, and each drone's camera image per size."""
+def render_room(room: str, out: str | Path, sizes=(224, 64), n_drones: int = 2, seed: int = 0, hidden: bool = False,
+                layout_seed: int = 0) -> list[Path]:
+    """Bird's-eye view with hidden spots numbered, and each drone's camera image per size, in the
+    furniture layout ``layout_seed`` (files ``room_<room>[_layout<K>]_*.png``, K where it is not 0)."""
     from acemsl.sim import World
     from acemsl.sim.topview import TopView
 
     out = Path(out)
-    tag = room.replace(" ", "")
+    tag = room.replace(" ", "") + (f"_layout{layout_seed}" if layout_seed else "")
     written = []
     for size in sizes:
-        world = World(SimConfig(room=room, n_envs=1, n_drones=n_drones, image_size=size, light_intensity=(1.0, 1.0)), seed=seed)
+        world = World(SimConfig(room=room, n_envs=1, n_drones=n_drones, image_size=size, light_intensity=(1.0, 1.0),
+                                layout_seed=layout_seed), seed=seed)
         world.reset(hidden=hidden)
         if size == sizes[0]:
             top = TopView(world)

@@ -1,6 +1,6 @@
 """Success rate and time to reach (paper "Validation" and "Testing", Tables performance and tests).
 
-For every cell (task difficulty level epsilon, swarm size N, room) a batch of environments runs
+For every cell (task difficulty level epsilon, swarm size N, room and its furniture layout) a batch of environments runs
 exactly ``episodes`` episodes of the policy with a fixed epsilon (no curriculum). Each
 environment gets a fixed quota of episodes, so short (successful) episodes are not
 over-represented. Reported per cell: success rate (%) with its 95 % Wilson score interval, and
@@ -92,6 +92,8 @@ class CellResult:
     hidden_coverage_mean: float | None = None
     # physics steps per decision: TTR in the paper's unit (Unity's 50 Hz steps) is decisions x this
     decision_period: int = 5
+    # the furniture layout (SimConfig.layout_seed): 0 is the base room at 5x5x3 and Table tests' rooms
+    layout_seed: int = 0
 
     @property
     def ttr_paper_steps_mean(self) -> float | None:
@@ -283,7 +285,7 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
     split["coverage_mean"] = cover(results)
     split["hidden_coverage_mean"] = cover([r for r in results if r["hidden"]])
     return CellResult(**split,
-        tdl=float(tdl), drones=drones, room=room, episodes=len(results), successes=len(succ),
+        tdl=float(tdl), drones=drones, room=room, layout_seed=int(env.cfg.sim.layout_seed), episodes=len(results), successes=len(succ),
         sr=100.0 * len(succ) / max(len(results), 1), sr_low=100.0 * lo, sr_high=100.0 * hi,
         ttr_steps_mean=stat(steps, np.mean), ttr_steps_std=stat(steps, np.std),
         ttr_seconds_mean=stat(secs, np.mean), ttr_seconds_std=stat(secs, np.std),
@@ -305,16 +307,19 @@ def one_torch_thread():
 
 
 def evaluate_grid(model, tdls=(0.3, 0.5, 0.7, 0.9), drones=(1,), rooms=("5x5x3",), episodes: int = 500, seed: int = 0,
-                  deterministic: bool = False, n_envs: int = 16, t_max: int | None = None, quiet: bool = False) -> list[CellResult]:
+                  deterministic: bool = False, n_envs: int = 16, t_max: int | None = None, quiet: bool = False,
+                  layout_seeds=(0,)) -> list[CellResult]:
+    """A cell per room x furniture layout (``layout_seeds``, SimConfig.layout_seed) x swarm size x
+    TDL; cell i runs with seed ``seed + i`` in that order."""
     with one_torch_thread():
-        return _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet)
+        return _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, tuple(layout_seeds))
 
 
-def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet):
+def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, layout_seeds=(0,)):
     policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
     if t_max is None:
         t_max = _training_t_max(model)
-    cells = [(t, n, r) for r in rooms for n in drones for t in tdls]
+    cells = [(t, n, r, k) for r in rooms for k in layout_seeds for n in drones for t in tdls]
     out = []
     bar = None
     if not quiet:
@@ -324,9 +329,10 @@ def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_m
         bar.start()
         task = bar.add_task("eval", total=len(cells) * episodes)
     try:
-        for i, (t, n, r) in enumerate(cells):
+        for i, (t, n, r, k) in enumerate(cells):
             cb = (lambda: bar.advance(task)) if bar else None
-            out.append(evaluate_cell(policy, t, n, r, episodes, seed + i, n_envs, t_max, progress=cb))
+            out.append(evaluate_cell(policy, t, n, r, episodes, seed + i, n_envs, t_max, progress=cb,
+                                     sim={"layout_seed": int(k)} if k else None))
     finally:
         if bar:
             bar.stop()
@@ -365,15 +371,20 @@ def _fmt_split(c: CellResult, key: str) -> str:
 
 
 def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
-    """The paper's layouts: SR/TTR by TDL (Table performance), SR/TTR by room and swarm size (Table tests)."""
+    """The paper's layouts: SR/TTR by TDL (Table performance), SR/TTR by room and swarm size (Table
+    tests). Where a cell has a furniture layout other than 0, every room is named with its layout
+    ("5x5x3 layout 3")."""
     lines = [f"Mode: {cells[0].mode if cells else '-'} actions; SR in % with 95 % Wilson interval; "
              "TTR over successful episodes in decisions = the paper's steps (decisions x "
              f"{cells[0].decision_period if cells else 5} physics steps of 0.02 s) (seconds).", ""]
     tdls = sorted({c.tdl for c in cells})
-    for room in sorted({c.room for c in cells}):
+    named = any(c.layout_seed for c in cells)  # rooms are named with their layout where one is not the default
+    where = lambda c: (c.room, c.layout_seed)  # noqa: E731
+    room_label = lambda r: f"{r[0]} layout {r[1]}" if named else r[0]  # noqa: E731
+    for room in sorted({where(c) for c in cells}):
         for n in sorted({c.drones for c in cells}):
-            row = {c.tdl: c for c in cells if c.room == room and c.drones == n}
-            lines.append(f"### {name}: {n} drone(s), room {room}, by TDL")
+            row = {c.tdl: c for c in cells if where(c) == room and c.drones == n}
+            lines.append(f"### {name}: {n} drone(s), room {room_label(room)}, by TDL")
             lines.append("| metric | " + " | ".join(f"eps={t:g}" for t in tdls) + " |")
             lines.append("|---|" + "---|" * len(tdls))
             lines.append("| SR (%) | " + " | ".join(
@@ -386,7 +397,7 @@ def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
             lines.append("| cubes of the room searched per episode (all / hidden target) | " + " | ".join(
                 _fmt_cover(row[t]) if t in row else "-" for t in tdls) + " |")
             lines.append("")
-    rooms = sorted({c.room for c in cells}, key=lambda r: float(r.split("x")[0]))
+    rooms = sorted({where(c) for c in cells}, key=lambda r: (float(r[0].split("x")[0]), r[1]))
     drones = sorted({c.drones for c in cells})
     if len(rooms) > 1 or len(drones) > 1:
         for t in tdls:
@@ -394,8 +405,8 @@ def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
             lines.append("| room | " + " | ".join(f"N={n}: SR (%)" for n in drones) + " | " + " | ".join(f"N={n}: TTR" for n in drones) + " |")
             lines.append("|---|" + "---|" * (2 * len(drones)))
             for r in rooms:
-                cs = {c.drones: c for c in cells if c.room == r and c.tdl == t}
-                lines.append(f"| {r} | " + " | ".join(f"{cs[n].sr:.1f}" if n in cs else "-" for n in drones) + " | "
+                cs = {c.drones: c for c in cells if where(c) == r and c.tdl == t}
+                lines.append(f"| {room_label(r)} | " + " | ".join(f"{cs[n].sr:.1f}" if n in cs else "-" for n in drones) + " | "
                              + " | ".join(_fmt_ttr(cs[n]) if n in cs else "-" for n in drones) + " |")
             lines.append("")
     return "\n".join(lines)

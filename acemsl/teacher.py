@@ -19,8 +19,10 @@ comes into its view.
 
 Paths go around the furniture on a voxel grid of the free space (``voxel`` m cubes, every point
 farther than the drone's collision radius + ``margin`` from anything static): a distance field to
-every goal, computed once per layout, and each drone steers at a point ``lookahead`` voxels
-ahead on its path. Everything is batched over environments and drones.
+every goal (:func:`distance_fields`, all goals in a few sweeps of the grid), built once per layout
+and kept for the process (a teacher of a layout seen before is ready at once), and each drone
+steers at a point ``lookahead`` voxels ahead on its path, its next voxels looked up where it flies.
+Everything is batched over environments and drones. ``bench/teacher_map.py`` times the map.
 
 Used by ``scripts/teacher_rollout.py`` (how well the teacher searches) and by behaviour cloning
 (:mod:`acemsl.imitate`), whose student sees only its own observation.
@@ -28,6 +30,7 @@ Used by ``scripts/teacher_rollout.py`` (how well the teacher searches) and by be
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import math
 
@@ -37,7 +40,7 @@ from acemsl.sim.camera import TELLO_FOVY_DEG
 from acemsl.sim.scene import boxes_to_arrays
 from acemsl.sim.world import _near_grid
 
-__all__ = ["SearchTeacher", "distance_field", "segments_hit_boxes"]
+__all__ = ["SearchTeacher", "distance_field", "distance_fields", "segments_hit_boxes"]
 
 _OFFSETS = np.array([o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)], dtype=np.int64)
 _COSTS = np.linalg.norm(_OFFSETS, axis=1)
@@ -52,18 +55,46 @@ def _shift_slices(o: int):
 
 def distance_field(free: np.ndarray, goal: tuple[int, int, int]) -> np.ndarray:
     """Path length (in voxels, 26-neighbour moves) from every free voxel to ``goal``; inf where
-    no free path leads there. Relaxes all 26 moves over the whole grid until nothing changes."""
-    if not free[goal]:
-        raise ValueError(f"distance_field: the goal voxel {goal} is not free")
-    dist = np.full(free.shape, np.inf)
-    dist[goal] = 0.0
+    no free path leads there (:func:`distance_fields` for one goal)."""
+    return distance_fields(free, [goal])[0]
+
+
+def distance_fields(free: np.ndarray, goals) -> np.ndarray:
+    """``[G, X, Y, Z]``: the path length (in voxels, 26-neighbour moves of cost 1, sqrt 2 and
+    sqrt 3) from every free voxel to each of ``goals``; inf where no free path leads there.
+
+    Sweeps (Gauss-Seidel): along each axis, forwards then backwards, every slice takes the best
+    of its 9 neighbours in the slice before it, for all goals at once; sweeps repeat until a
+    round of all six changes nothing. Then every one of the 26 moves is relaxed everywhere, so the
+    fields are the shortest paths, those of relaxing all moves over the whole grid until nothing
+    changes (Bellman-Ford), in a few rounds instead of one pass per voxel of path length."""
+    goals = [tuple(int(v) for v in g) for g in goals]
+    for g in goals:
+        if not free[g]:
+            raise ValueError(f"distance_field: the goal voxel {g} is not free")
+    dist = np.full((len(goals),) + free.shape, np.inf)
+    for k, g in enumerate(goals):
+        dist[(k,) + g] = 0.0
+    off = [(a, b, math.sqrt(1 + a * a + b * b)) for a in (-1, 0, 1) for b in (-1, 0, 1)]
     while True:
-        prev = dist.copy()
-        for (ox, oy, oz), c in zip(_OFFSETS, _COSTS):
-            (dx, sx), (dy, sy), (dz, sz) = _shift_slices(ox), _shift_slices(oy), _shift_slices(oz)
-            # the neighbour at +o reaches the goal in dist[+o]; this voxel through it in dist[+o] + c
-            np.minimum(dist[sx, sy, sz], dist[dx, dy, dz] + c, out=dist[sx, sy, sz], where=free[sx, sy, sz])
-        if np.array_equal(dist, prev):
+        changed = False
+        for axis in range(3):
+            d = np.moveaxis(dist, axis + 1, 1)  # a view: [G, A, B, C]
+            fr = np.moveaxis(free, axis, 0)  # [A, B, C]
+            A, B, C = fr.shape
+            pad = np.full((len(goals), B + 2, C + 2), np.inf)
+            for order in (range(1, A), range(A - 2, -1, -1)):
+                step = 1 if order.step == 1 else -1
+                for i in order:
+                    pad[:, 1:-1, 1:-1] = d[:, i - step]
+                    best = d[:, i].copy()
+                    for a, b, c in off:
+                        np.minimum(best, pad[:, 1 + a:1 + a + B, 1 + b:1 + b + C] + c, out=best)
+                    best[:, ~fr[i]] = np.inf
+                    if (best < d[:, i]).any():
+                        changed = True
+                        d[:, i] = best
+        if not changed:
             return dist
 
 
@@ -92,6 +123,54 @@ def segments_hit_boxes(p0: np.ndarray, p1: np.ndarray, centers, halves, yaws) ->
     return (enter <= leave).any(-1)
 
 
+#: maps built in this process, by geometry and goals: a teacher of a layout seen before is ready at once
+_MAPS: dict = {}
+
+
+def _geometry_key(model) -> str:
+    """A digest of the static collision geometry of a MuJoCo model (what the map is built from)."""
+    from acemsl.sim.world import _static_collision_geoms
+
+    g = _static_collision_geoms(model)
+    geo = np.concatenate([model.geom_pos[g], model.geom_quat[g], model.geom_size[g], model.geom_type[g, None]], 1)
+    return hashlib.sha1(np.ascontiguousarray(geo).tobytes()).hexdigest()
+
+
+class _NextVoxel:
+    """``table[goal, flat]``: the flat index of the neighbour of voxel ``flat`` with the shortest
+    way on to goal ``goal`` (the voxel itself at the goal or where no way leads on), from the
+    distance fields ``[G, X, Y, Z]``; ties go to the first of the 26 moves in ``_OFFSETS``. Computed
+    where asked and kept."""
+
+    def __init__(self, fields: np.ndarray):
+        self.shape = np.array(fields.shape[1:])
+        self.fields = fields.reshape(fields.shape[0], -1)
+        self.table = np.full(self.fields.shape, -1, dtype=np.int64)
+
+    def __getitem__(self, key):
+        goal, flat = np.broadcast_arrays(*(np.asarray(k, dtype=np.int64) for k in key))
+        out = self.table[goal, flat]
+        todo = out < 0
+        if todo.any():
+            g, f = goal[todo], flat[todo]
+            ijk = np.stack(np.unravel_index(f, tuple(self.shape)), -1)
+            best = np.full(len(f), np.inf)
+            nxt = f.copy()
+            for o, c in zip(_OFFSETS, _COSTS):
+                nb = ijk + o
+                inside = ((nb >= 0) & (nb < self.shape)).all(-1)
+                nbf = np.ravel_multi_index(tuple(np.clip(nb, 0, self.shape - 1).T), tuple(self.shape))
+                cand = np.where(inside, self.fields[g, nbf] + c, np.inf)
+                better = cand < best - 1e-9
+                best = np.where(better, cand, best)
+                nxt = np.where(better, nbf, nxt)
+            nxt = np.where(self.fields[g, f] == 0, f, nxt)  # the goal voxel stays
+            self.table[g, f] = nxt
+            out = out.copy()
+            out[todo] = nxt
+        return out
+
+
 class SearchTeacher:
     """Scripted privileged search for a :class:`~acemsl.env.CTSVecEnv` (see the module docstring).
 
@@ -113,39 +192,28 @@ class SearchTeacher:
         self.view_distance = view_distance
         self.teammate_clearance = teammate_clearance
         self.half_fov = math.radians(TELLO_FOVY_DEG / 2 - fov_margin_deg)
-        near, self.lo = _near_grid(w.model, lay.size, w.cfg.collision_radius + margin, voxel)
-        self.shape = np.array(near.shape)
         self.boxes = boxes_to_arrays(lay.furniture_boxes())
         self.spot_centres = np.array([[x, y, z + 0.125] for x, y, z in (s.position for s in lay.hidden)]).reshape(-1, 3)
-        self.free = ~near
         # goals: the pass through B of each drone, then the reach point of every hiding spot
         ct = np.asarray(lay.sphere_center, dtype=np.float64)
         starts = w.nominal_start
         spread = min(0.3, lay.sphere_radius * 0.6)
         side = np.sign(starts[:, 1] - starts[:, 1].mean())
         passes = ct[None] + np.stack([np.zeros(self.N), side * spread * (self.N > 1), np.zeros(self.N)], -1)
-        self.spot_numbers = np.array([s.number for s in lay.hidden], dtype=np.int64)
         reach = env.cfg.reach_distance
-        goals = [self._nearest_free(p) for p in passes]
-        from_start = distance_field(self.free, tuple(self._nearest_free(starts.mean(0))))
-        ijk = np.argwhere(self.free & np.isfinite(from_start))
-        centres = self._centre(ijk)
-        self.skipped: list[int] = []  # hiding spots with no free voxel within reach (too coarse a grid)
-        keep = []
-        for k, p in enumerate(self.spot_centres):
-            # the reach point: of the free voxels well within reach of the target's centre, the one
-            # with the shortest way from the start
-            d = np.linalg.norm(centres - p, axis=1)
-            near_ones = np.flatnonzero(d <= reach - 0.08)
-            if near_ones.size == 0:
-                self.skipped.append(int(self.spot_numbers[k]))
-                continue
-            keep.append(k)
-            goals.append(ijk[near_ones[np.argmin(from_start[tuple(ijk[near_ones].T)])]])
-        self.spot_centres, self.spot_numbers = self.spot_centres[keep], self.spot_numbers[keep]
-        self.goal_points = np.array([self._centre(g) for g in goals])
-        fields = np.stack([distance_field(self.free, tuple(g)) for g in goals])  # [G, X, Y, Z]
-        self.next = self._pointers(fields)  # [G, V] flat index of the next voxel toward goal g
+        key = (_geometry_key(w.model), tuple(lay.size), float(w.cfg.collision_radius + margin), float(voxel),
+               np.round(starts, 9).tobytes(), np.round(passes, 9).tobytes(), np.round(self.spot_centres, 9).tobytes(),
+               float(reach))
+        if key not in _MAPS:
+            _MAPS[key] = self._build_map(w, lay, margin, voxel, starts, passes, reach)
+        m = _MAPS[key]
+        self.free, self.lo, self.shape = m["free"], m["lo"], np.array(m["free"].shape)
+        self.skipped = list(m["skipped"])  # hiding spots with no free voxel within reach (too coarse a grid)
+        keep = m["keep"]
+        self.spot_numbers = np.array([s.number for s in lay.hidden], dtype=np.int64)[keep]
+        self.spot_centres = self.spot_centres[keep]
+        self.goal_points, self.fields, self.next = m["goal_points"], m["fields"], m["next"]
+        fields, goals = self.fields, m["goals"]
         G = len(goals)
         # routes: own pass through B, own side's spots, then the rest, each in the shortest order
         K = len(self.spot_centres)
@@ -163,6 +231,30 @@ class SearchTeacher:
         self.routes = np.array(routes, dtype=np.int64)  # [N, K + 2] goal ids
         self.step_i = np.zeros((self.E, self.N), dtype=np.int64)
         self.diverted = np.zeros((self.E, self.N), dtype=bool)
+
+    def _build_map(self, w, lay, margin, voxel, starts, passes, reach) -> dict:
+        """The map of a layout (shared through ``_MAPS`` by every teacher of the same geometry)."""
+        near, self.lo = _near_grid(w.model, lay.size, w.cfg.collision_radius + margin, voxel)
+        self.free = ~near
+        goals = [self._nearest_free(p) for p in passes]
+        from_start = distance_field(self.free, tuple(self._nearest_free(starts.mean(0))))
+        ijk = np.argwhere(self.free & np.isfinite(from_start))
+        centres = self._centre(ijk)
+        skipped, keep = [], []
+        for k, p in enumerate(self.spot_centres):
+            # the reach point: of the free voxels well within reach of the target's centre, the one
+            # with the shortest way from the start
+            d = np.linalg.norm(centres - p, axis=1)
+            near_ones = np.flatnonzero(d <= reach - 0.08)
+            if near_ones.size == 0:
+                skipped.append(int(lay.hidden[k].number))
+                continue
+            keep.append(k)
+            goals.append(ijk[near_ones[np.argmin(from_start[tuple(ijk[near_ones].T)])]])
+        fields = distance_fields(self.free, goals)  # [G, X, Y, Z]
+        return {"free": self.free, "lo": self.lo, "skipped": skipped, "keep": np.array(keep, dtype=np.int64),
+                "goals": goals, "goal_points": np.array([self._centre(g) for g in goals]), "fields": fields,
+                "next": _NextVoxel(fields)}
 
     # -- grid helpers
     def _centre(self, ijk) -> np.ndarray:
@@ -182,26 +274,6 @@ class SearchTeacher:
         ijk = np.argwhere(self.free)
         d = np.linalg.norm(self._centre(ijk) - np.asarray(p, dtype=np.float64), axis=1)
         return ijk[int(np.argmin(d))]
-
-    def _pointers(self, fields: np.ndarray) -> np.ndarray:
-        """For every goal and voxel, the flat index of the neighbour with the shortest way on (the
-        voxel itself at the goal or where no way leads on)."""
-        G = fields.shape[0]
-        X, Y, Z = self.free.shape
-        best = np.full(fields.shape, np.inf)
-        nxt = np.broadcast_to(np.arange(X * Y * Z).reshape(X, Y, Z), fields.shape).copy()
-        pad = np.pad(fields, ((0, 0), (1, 1), (1, 1), (1, 1)), constant_values=np.inf)
-        ii, jj, kk = np.meshgrid(np.arange(X), np.arange(Y), np.arange(Z), indexing="ij")
-        for (ox, oy, oz), c in zip(_OFFSETS, _COSTS):
-            cand = pad[:, 1 + ox:1 + ox + X, 1 + oy:1 + oy + Y, 1 + oz:1 + oz + Z] + c
-            better = cand < best - 1e-9
-            ni = np.clip(ii + ox, 0, X - 1), np.clip(jj + oy, 0, Y - 1), np.clip(kk + oz, 0, Z - 1)
-            flat = np.ravel_multi_index(ni, (X, Y, Z))
-            best = np.where(better, cand, best)
-            nxt = np.where(better, flat[None], nxt)
-        ident = np.broadcast_to(np.arange(X * Y * Z).reshape(X, Y, Z), fields.shape)
-        nxt = np.where(fields == 0, ident, nxt)  # the goal voxel stays
-        return nxt.reshape(G, -1)
 
     def _order(self, cost: np.ndarray, goals: np.ndarray, start: int) -> list[int]:
         """The visiting order of ``goals`` from goal ``start`` with the shortest total path (exact

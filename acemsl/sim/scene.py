@@ -9,6 +9,10 @@ its footprint on the floor, front facing local +x) plus named *hiding spots*: po
 (floor, shelf, top) where a target box of the largest randomised size fits at any yaw. A
 :class:`Layout` places pieces in a room and numbers their hiding spots 1..9 (set C).
 
+:func:`free_space` maps where a drone's collision sphere fits, and :func:`reachable_spots` asks
+whether a drone can fly from the start area to within reach of a target on each hiding spot; the
+procedural layouts declare only spots that pass.
+
 The MuJoCo model keeps one invisible collision box per furniture part (geom group 3) and draws
 the static scene as a few merged meshes, one per colour (rendering cost is draw calls, not
 pixels: see ``shared/notes/measurements.md``).
@@ -16,6 +20,7 @@ pixels: see ``shared/notes/measurements.md``).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -33,6 +38,8 @@ __all__ = [
     "make_layout",
     "base_layout",
     "procedural_layout",
+    "reachable_spots",
+    "free_space",
     "DRONE_COLOURS",
     "TARGET_MAX_EDGE",
 ]
@@ -346,6 +353,175 @@ def spot_fits(layout_boxes, spot_xyz, edge: float = TARGET_MAX_EDGE, yaws=None, 
 
 
 # ---------------------------------------------------------------------------------------------
+# Free space: where a drone's collision sphere fits, and which points the start area connects to.
+
+#: defaults of the free-space map shared by the approach check below and the search teacher
+MAP_VOXEL = 0.1  # m, edge of the map's cubes
+MAP_CLEARANCE = 0.14  # m, a drone's collision sphere (0.1 m, SimConfig.collision_radius) + 0.04 m
+DRONE_RADIUS = 0.1  # m, SimConfig.collision_radius
+#: a hiding spot counts as reachable when a connected free point lies this close to the target's centre:
+#: the success distance (EnvConfig.reach_distance, 0.5 m) less 5 cm for the flight's tolerance
+APPROACH_WITHIN = 0.45
+
+
+def box_distances(points: np.ndarray, centers, halves, yaws) -> np.ndarray:
+    """``[P, K]`` Euclidean distance from each point ``[P, 3]`` to each yaw-rotated box (0 inside)."""
+    d = np.asarray(points, dtype=np.float64)[:, None, :] - centers[None]
+    c, s = np.cos(yaws), np.sin(yaws)
+    local = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], d[..., 2]], -1)
+    gap = np.maximum(np.abs(local) - halves[None], 0.0)
+    return np.sqrt((gap * gap).sum(-1))
+
+
+def free_space(boxes: list[Box] | tuple, size, clearance: float = MAP_CLEARANCE,
+               voxel: float = MAP_VOXEL) -> tuple[np.ndarray, np.ndarray]:
+    """Voxel grid over the room's interior (cubes of ``voxel`` m from the corner ``lo`` = (-w/2,
+    -l/2, 0)): True where the voxel's centre is farther than ``clearance`` from every box of
+    ``boxes`` (a list of :class:`Box`, or the arrays of :func:`boxes_to_arrays`) and from the walls,
+    floor and ceiling. Vectorised over each box's neighbourhood. Returns ``(free, lo)``.
+
+    A straight move between two free centres at most ``voxel * sqrt(3)`` apart keeps at least
+    ``sqrt(clearance^2 - 3 voxel^2 / 4)`` from everything (0.11 m at the defaults)."""
+    centers, halves, yaws = boxes_to_arrays(boxes) if isinstance(boxes, list) else boxes
+    size = np.asarray(size, dtype=np.float64)
+    lo = np.array([-size[0] / 2, -size[1] / 2, 0.0])
+    shape = np.maximum(np.ceil(size / voxel - 1e-9).astype(int), 1)
+    axes = [lo[k] + (np.arange(shape[k]) + 0.5) * voxel for k in range(3)]
+    free = np.ones(shape, dtype=bool)
+    for k in range(3):  # walls, floor and ceiling
+        hi = size[k] if k < 2 else size[2]
+        bad = (axes[k] - lo[k] <= clearance) | (lo[k] + hi - axes[k] <= clearance)
+        idx = [slice(None)] * 3
+        idx[k] = bad
+        free[tuple(idx)] = False
+    for c, h, a in zip(centers, halves, yaws):
+        ext = np.array([abs(math.cos(a)) * h[0] + abs(math.sin(a)) * h[1],
+                        abs(math.sin(a)) * h[0] + abs(math.cos(a)) * h[1], h[2]]) + clearance
+        i0 = np.clip(np.floor((c - ext - lo) / voxel - 0.5).astype(int), 0, shape)
+        i1 = np.clip(np.ceil((c + ext - lo) / voxel + 0.5).astype(int), 0, shape)
+        if np.any(i1 <= i0):
+            continue
+        px, py, pz = (axes[k][i0[k]:i1[k]] - c[k] for k in range(3))
+        cs, sn = math.cos(a), math.sin(a)
+        gx = np.maximum(np.abs(cs * px[:, None] + sn * py[None, :]) - h[0], 0.0)
+        gy = np.maximum(np.abs(-sn * px[:, None] + cs * py[None, :]) - h[1], 0.0)
+        gz = np.maximum(np.abs(pz) - h[2], 0.0)
+        d2 = (gx * gx + gy * gy)[:, :, None] + (gz * gz)[None, None, :]
+        free[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]] &= d2 > clearance * clearance
+    return free, lo
+
+
+def connected(free: np.ndarray, seeds) -> np.ndarray:
+    """The free voxels that a chain of 26-neighbour moves through free voxels links to any of
+    ``seeds`` (``[S, 3]`` voxel indices; seeds that are not free link nothing)."""
+    reached = np.zeros_like(free)
+    seeds = np.atleast_2d(np.asarray(seeds, dtype=np.int64))
+    reached[tuple(seeds.T)] = True
+    reached &= free
+    while True:
+        grown = reached.copy()
+        for k in range(3):  # dilation by the 3x3x3 cube, one axis at a time
+            g = grown.copy()
+            lo_, hi_ = [slice(None)] * 3, [slice(None)] * 3
+            lo_[k], hi_[k] = slice(1, None), slice(None, -1)
+            g[tuple(lo_)] |= grown[tuple(hi_)]
+            g[tuple(hi_)] |= grown[tuple(lo_)]
+            grown = g
+        grown &= free
+        if np.array_equal(grown, reached):
+            return reached
+        reached = grown
+
+
+def nearest_voxel(free: np.ndarray, lo, voxel: float, point) -> np.ndarray:
+    """Index ``[3]`` of the free voxel whose centre is nearest to ``point``."""
+    ijk = np.argwhere(free)
+    d = np.linalg.norm(lo + (ijk + 0.5) * voxel - np.asarray(point, dtype=np.float64), axis=1)
+    return ijk[int(np.argmin(d))]
+
+
+def spot_target_centres(position, edges=(0.2, TARGET_MAX_EDGE)) -> np.ndarray:
+    """``[len(edges), 3]``: where a target of each edge resting on the spot has its centre."""
+    x, y, z = position
+    return np.array([[x, y, z + e / 2 + 0.005] for e in edges])
+
+
+def approach_points(static, linked: np.ndarray, lo, voxel: float, target_centres, target_edge: float,
+                    within: float = APPROACH_WITHIN, radius: float = DRONE_RADIUS, step: float = 0.04):
+    """Where a drone can hover near a target: ``(points [M, 3], voxels [M, 3])``.
+
+    The points lie on a ``step`` m lattice within ``within`` m of every one of ``target_centres``
+    (``[T, 3]``: the centres of targets of several sizes on one spot), farther than ``radius`` +
+    1 cm from every box of ``static`` (arrays of :func:`boxes_to_arrays`) and from a target cube
+    of ``target_edge`` there at any yaw (its bounding cylinder); each is joined by a clear
+    straight segment to a voxel of ``linked`` (a map of :func:`free_space` restricted to what
+    the start area connects to), given in ``voxels``."""
+    tc = np.atleast_2d(np.asarray(target_centres, dtype=np.float64))
+    mid = tc.mean(0)
+    n = int(math.ceil(within / step))
+    g = np.arange(-n, n + 1) * step
+    q = mid + np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    q = q[(np.linalg.norm(q[:, None] - tc[None], axis=-1) <= within).all(1)]
+    none = np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    if not len(q):
+        return none
+    centers, halves, yaws = static
+    near = box_distances(mid[None], centers, halves, yaws)[0] < within + radius + 0.5
+    centers, halves, yaws = centers[near], halves[near], yaws[near]
+    clear = radius + 0.01
+    radial = np.maximum(np.linalg.norm(q[:, :2] - tc[-1, :2], axis=1) - target_edge / math.sqrt(2), 0.0)
+    vertical = np.maximum(np.abs(q[:, 2] - tc[:, 2].mean()) - target_edge / 2 - np.ptp(tc[:, 2]) / 2, 0.0)
+    ok = np.hypot(radial, vertical) > clear
+    if len(centers):
+        ok[ok] = box_distances(q[ok], centers, halves, yaws).min(1) > clear
+    q = q[ok]
+    if not len(q):
+        return none
+    # the linked voxel nearest to each point among the 27 around it, and a clear segment to it
+    base = np.floor((q - lo) / voxel).astype(np.int64)
+    offs = np.array(list(itertools.product((-1, 0, 1), repeat=3)), dtype=np.int64)
+    cand = base[:, None] + offs[None]  # [Q, 27, 3]
+    inside = ((cand >= 0) & (cand < np.asarray(linked.shape))).all(-1)
+    cc = np.clip(cand, 0, np.asarray(linked.shape) - 1)
+    good = inside & linked[cc[..., 0], cc[..., 1], cc[..., 2]]
+    dist = np.where(good, np.linalg.norm(lo + (cc + 0.5) * voxel - q[:, None], axis=-1), np.inf)
+    j = np.argmin(dist, axis=1)
+    has = np.isfinite(dist[np.arange(len(q)), j])
+    q, v = q[has], cc[np.arange(len(q)), j][has]
+    if not len(q) or not len(centers):
+        return q, v
+    t = np.linspace(0.0, 1.0, 6)[None, :, None]
+    seg = q[:, None] + (lo + (v + 0.5) * voxel - q)[:, None] * t  # [M, 6, 3]
+    ok = box_distances(seg.reshape(-1, 3), centers, halves, yaws).min(1).reshape(len(q), -1).min(1) > radius + 0.005
+    return q[ok], v[ok]
+
+
+def start_voxels(layout: "Layout", free: np.ndarray, lo, voxel: float, n: int = 8) -> np.ndarray:
+    """The free voxels nearest to the nominal starts of up to ``n`` drones: where flights begin."""
+    return np.array([nearest_voxel(free, lo, voxel, p) for p in layout.start_positions(n)])
+
+
+def reachable_spots(layout: "Layout", spots=None, within: float = APPROACH_WITHIN, clearance: float = MAP_CLEARANCE,
+                    voxel: float = MAP_VOXEL, edges=(0.2, TARGET_MAX_EDGE)) -> list[bool]:
+    """For each hiding spot (default: the layout's hidden set C; else ``(name, xyz)`` pairs): can a
+    drone fly from the start area to a point within ``within`` m of the centre of a target of every
+    edge of ``edges`` resting there (one point for all of them), its collision sphere touching
+    neither the room, the furniture nor the target? The way there runs through the free-space map
+    of :func:`free_space` (``clearance``, ``voxel``), the last stretch is checked against the boxes
+    themselves (:func:`approach_points`). The search teacher takes its reach points from the same
+    functions, so it has one for every spot that passes.
+
+    The continuous form of the question (points sampled in the ball, MuJoCo's collision test) is
+    ``scripts/hidden_reach.py``."""
+    static = boxes_to_arrays(layout.static_boxes())
+    free, lo = free_space(static, layout.size, clearance, voxel)
+    linked = connected(free, start_voxels(layout, free, lo, voxel))
+    positions = [s.position for s in layout.hidden] if spots is None else [xyz for _, xyz in spots]
+    return [len(approach_points(static, linked, lo, voxel, spot_target_centres(xyz, edges), max(edges), within)[0]) > 0
+            for xyz in positions]
+
+
+# ---------------------------------------------------------------------------------------------
 # Layouts
 
 
@@ -387,11 +563,213 @@ def base_layout() -> Layout:
 
 
 def procedural_layout(size: tuple[float, float, float], seed: int = 0, n_loc: int = 9) -> Layout:
-    """A seeded furnished room of any size: pieces along the walls and in the open, start area kept free.
+    """A seeded furnished room of any size, its start area and the view from it to B kept free.
 
-    Every piece type appears at least once; bigger rooms get more pieces (about one per 3 m^2).
-    Pieces keep 0.45 m of clearance from each other so that drones can pass; the hidden set C
-    takes up to ``n_loc`` valid spots, spread over different pieces.
+    Every piece type appears at least once: the bed, couch, desk with its chair, table, cupboard,
+    bookcase and lamp, placed in that order, the big ones first. Desk, cupboard, bookcase and bed
+    stand against a wall (the bed by its headboard or its long side), the lamp in a corner or by a wall,
+    its shade over the floor, the couch and the table in the open (the couch with room behind it), the chair at
+    the desk. Bigger rooms get more pieces (about one per 3 m^2; another desk brings another
+    chair). Pieces keep 0.45 m from each other so that drones can pass; a piece that does not fit
+    after some draws is shortened along its long side (to 85 %, then 70 %, the last draws with
+    0.35 m of clearance), and a room where one still does not fit is drawn again from the same
+    generator. The hidden set C takes up to ``n_loc`` spots, spread over different pieces, each
+    one where the largest target fits at any yaw (:func:`spot_fits`) and that a drone can reach
+    from the start area (:func:`reachable_spots`).
+
+    Seed 0 of a size other than the base room's is the room of the paper's Table tests as the
+    first version of this generator drew it (:func:`_first_procedural_layout`), kept as it was.
+    """
+    size = tuple(float(v) for v in size)
+    if seed == 0:
+        return _first_procedural_layout(size, 0, n_loc)
+    rng = np.random.default_rng(seed)
+    for _ in range(30):
+        layout = _furnish(size, rng, seed)
+        if layout is not None:
+            break
+    else:
+        raise RuntimeError(f"procedural_layout: no room {size} with every piece type for seed {seed}")
+    static = boxes_to_arrays(layout.static_boxes())
+    cand = [(n, xyz) for p in layout.pieces for n, xyz in p.world_spots()]
+    cand = [c for c in cand if spot_fits(static, c[1])]
+    cand = [c for c, ok in zip(cand, reachable_spots(layout, cand)) if ok]
+    order = rng.permutation(len(cand))
+    chosen, seen = [], set()
+    for i in order:  # distinct names first, then fill up
+        if cand[i][0] not in seen:
+            chosen.append(int(i))
+            seen.add(cand[i][0])
+    chosen += [int(i) for i in order if int(i) not in chosen]
+    layout.hidden = [HiddenSpot(k + 1, *cand[i]) for k, i in enumerate(chosen[:n_loc])]
+    return layout
+
+
+_PIECE_ORDER = ("bed", "sofa", "desk", "table", "cupboard", "bookcase", "lamp")
+_EXTRA_SHARE = (0.05, 0.1, 0.15, 0.2, 0.15, 0.2, 0.15)  # the extra pieces of bigger rooms, by _PIECE_ORDER
+_WALL_PIECES = {"desk", "cupboard", "bookcase", "bed"}
+_SHRINKABLE = {"bed", "sofa", "table", "desk", "cupboard", "bookcase"}
+
+
+def shortened(f: Furniture, s: float) -> Furniture:
+    """The piece ``f`` with its long side (the longer footprint axis) scaled by ``s``: parts, spots
+    and footprint; heights and the short side stay."""
+    k = 0 if f.footprint[0] >= f.footprint[1] else 1
+    def sc(v):
+        v = list(v)
+        v[k] *= s
+        return tuple(v)
+    parts = tuple(Box(sc(p.center), sc(p.half), p.rgba, p.yaw, p.label) for p in f.parts)
+    return Furniture(f.kind, parts, tuple((n, sc(xyz)) for n, xyz in f.spots), sc(f.footprint))
+
+
+def _extent(f: Furniture, yaw: float) -> tuple[float, float, float, float]:
+    """World-frame x and y bounds (xmin, xmax, ymin, ymax) of the piece placed at the origin."""
+    xs, ys = [], []
+    for b in Placed(f, 0.0, 0.0, yaw).world_boxes():
+        c, s = abs(math.cos(b.yaw)), abs(math.sin(b.yaw))
+        ex, ey = b.half[0] * c + b.half[1] * s, b.half[0] * s + b.half[1] * c
+        xs += [b.center[0] - ex, b.center[0] + ex]
+        ys += [b.center[1] - ey, b.center[1] + ey]
+    return min(xs), max(xs), min(ys), max(ys)
+
+
+def _draw_placement(f: Furniture, rng: np.random.Generator, size) -> Placed:
+    """One candidate placement of ``f`` by its kind's habit (see :func:`procedural_layout`)."""
+    w, l, _ = size
+    gap = 0.02
+    kind = f.kind
+    if kind == "lamp" and rng.random() < 0.5:  # a corner, the shade hanging towards the room's centre
+        sx, sy = rng.choice([-1.0, 1.0]), rng.choice([-1.0, 1.0])
+        yaw = math.atan2(-sy, -sx) + rng.uniform(-0.2, 0.2)
+        x0, x1, y0, y1 = _extent(f, yaw)
+        x = w / 2 - gap - x1 if sx > 0 else -w / 2 + gap - x0
+        y = l / 2 - gap - y1 if sy > 0 else -l / 2 + gap - y0
+        return Placed(f, float(x), float(y), float(yaw))
+    if kind in _WALL_PIECES or kind == "lamp" or (kind == "table" and rng.random() < 0.5):
+        side = int(rng.integers(4))
+        nx, ny = [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)][side]  # outward normal of the wall
+        yaw = math.atan2(-ny, -nx)  # front into the room
+        if kind == "bed" and rng.random() < 0.4:
+            yaw += rng.choice([-0.5, 0.5]) * math.pi  # long side along the wall
+        x0, x1, y0, y1 = _extent(f, yaw)
+        if nx:
+            x = w / 2 - gap - x1 if nx > 0 else -w / 2 + gap - x0
+            y = rng.uniform(-l / 2 + gap - y0, l / 2 - gap - y1)
+        else:
+            y = l / 2 - gap - y1 if ny > 0 else -l / 2 + gap - y0
+            x = rng.uniform(-w / 2 + gap - x0, w / 2 - gap - x1)
+        return Placed(f, float(x), float(y), float(yaw))
+    # in the open: couch, table
+    yaw = float(rng.integers(4)) * math.pi / 2 + rng.uniform(-0.25, 0.25)
+    x0, x1, y0, y1 = _extent(f, yaw)
+    x = rng.uniform(-w / 2 + 0.3 - x0, w / 2 - 0.3 - x1)
+    y = rng.uniform(-l / 2 + 0.3 - y0, l / 2 - 0.3 - y1)
+    return Placed(f, float(x), float(y), float(yaw))
+
+
+def _chair_at(desk_or_table: Placed, chair: Furniture, rng: np.random.Generator) -> Placed:
+    """A chair facing the desk from its front (or a table from one of its four sides)."""
+    f = desk_or_table.furniture
+    if f.kind == "desk":
+        side = 0.0
+    else:
+        side = float(rng.integers(4)) * math.pi / 2
+    yaw = desk_or_table.yaw + side
+    reach = (f.footprint[0] if side in (0.0, math.pi) else f.footprint[1]) + 0.05
+    reach = f.footprint[0] + 0.05 if f.kind == "desk" else reach
+    off = rng.uniform(-0.2, 0.2) if f.kind == "desk" else 0.0
+    c, s = math.cos(yaw), math.sin(yaw)
+    x = desk_or_table.x + c * reach - s * off
+    y = desk_or_table.y + s * reach + c * off
+    return Placed(chair, float(x), float(y), float(yaw + math.pi))
+
+
+def _furnish(size, rng: np.random.Generator, seed: int) -> Layout | None:
+    """Pieces for one procedural room (None when a piece type does not fit: draw the room again)."""
+    w, l, h = size
+    start = (-w / 2 + 0.55, 0.0, 1.0)
+    view = min(2.4, w - 2.0)
+    ct = (start[0] + view, 0.0, 1.3)
+    rd = 0.5
+    keep = _KeepFree(size, start, ct, rd)
+    n_pieces = max(len(_PIECE_ORDER) + 1, int(w * l / 3.0))
+    extras = list(rng.choice(_PIECE_ORDER, size=max(0, n_pieces - len(_PIECE_ORDER) - 1), p=_EXTRA_SHARE))
+    pieces: list[Placed] = []
+    boxes: list[Box] = []
+
+    def place(kind: str, tries: int, required: bool) -> Placed | None:
+        """Draw placements of ``kind`` until one fits (a desk together with its chair)."""
+        base = FURNITURE[kind]()
+        chair = FURNITURE["chair"]()
+        stages = [(1.0, 0.45)] + ([(0.85, 0.45), (0.7, 0.35)] if required and kind in _SHRINKABLE else
+                                  [(1.0, 0.35)] if required else [])
+        for scale, clearance in stages:
+            f = base if scale == 1.0 else shortened(base, scale)
+            for _ in range(tries):
+                cand = _draw_placement(f, rng, size)
+                if not keep.ok(cand, boxes, clearance):
+                    continue
+                new = [cand]
+                if kind == "desk":
+                    seat = _chair_at(cand, chair, rng)
+                    if not (keep.ok(seat, boxes, clearance) and keep.ok(seat, cand.world_boxes(), 0.03)):
+                        continue
+                    new.append(seat)
+                for p in new:
+                    pieces.append(p)
+                    boxes.extend(p.world_boxes())
+                return cand
+        return None
+
+    for kind in _PIECE_ORDER:
+        if place(kind, 150, True) is None:
+            return None
+    for kind in extras:
+        place(str(kind), 30, False)
+    return Layout(size, pieces, [], ct, rd, start, 0.0, f"procedural-{w:g}x{l:g}x{h:g}-seed{seed}")
+
+
+class _KeepFree:
+    """Where a procedural piece may stand: inside the room, clear of the start area, of the lane
+    from the start to B and of B itself, and ``clearance`` m from the pieces already placed."""
+
+    def __init__(self, size, start, ct, rd):
+        self.size, self.start, self.ct, self.rd = size, start, np.asarray(ct, dtype=np.float64), rd
+        # the start area (rows of up to 4 drones across y, 0.65 m apart) and the lane to B
+        w, l, _ = size
+        x0 = -w / 2
+        self.zones = boxes_to_arrays([
+            Box((0.5 * (x0 + start[0] + 1.1), 0.0, 1.5), (0.5 * (start[0] + 1.1 - x0), 1.7, 1.5), WHITE),
+            Box((0.5 * (x0 + ct[0]), 0.0, 1.5), (0.5 * (ct[0] - x0), 0.9, 1.5), WHITE),
+        ])
+
+    def ok(self, p: Placed, placed: list[Box], clearance: float) -> bool:
+        w, l, _ = self.size
+        boxes = p.world_boxes()
+        for b in boxes:
+            c, s = abs(math.cos(b.yaw)), abs(math.sin(b.yaw))
+            ex, ey = b.half[0] * c + b.half[1] * s, b.half[0] * s + b.half[1] * c
+            if abs(b.center[0]) + ex > w / 2 - 0.01 or abs(b.center[1]) + ey > l / 2 - 0.01:
+                return False
+        c, hh, yy = boxes_to_arrays(boxes)
+        if (box_distances(self.ct[None], c, hh, yy) < self.rd + 0.3).any():
+            return False
+        for b in boxes:
+            if box_overlaps(b.center, b.half, b.yaw, *self.zones).any():
+                return False
+        if placed:
+            pc, ph, py = boxes_to_arrays(placed)
+            for b in boxes:
+                if box_overlaps(b.center, b.half, b.yaw, pc, ph, py, margin=clearance).any():
+                    return False
+        return True
+
+
+def _first_procedural_layout(size: tuple[float, float, float], seed: int = 0, n_loc: int = 9) -> Layout:
+    """The first procedural generator, kept for the rooms of Table tests (seed 0 at 8x8x3 and
+    10x10x3): pieces along the walls and in the open, the start area kept free, pieces 0.45 m apart;
+    a piece with no free place after 200 draws is left out.
     """
     rng = np.random.default_rng(seed)
     w, l, h = size
