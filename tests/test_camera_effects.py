@@ -52,7 +52,9 @@ def test_off_by_default_and_frames_unchanged():
     obs2, _ = zero.reset(seed=3)
     np.testing.assert_array_equal(obs["image"], obs2["image"])
     a = np.random.default_rng(0).uniform(-1, 1, (2, 2, 4))
-    np.testing.assert_array_equal(env.step(a)[0]["image"], zero.step(a)[0]["image"])
+    for e in (env, zero):  # after a step too: the frames are the renderer's own
+        img = e.step(a)[0]["image"]
+        np.testing.assert_array_equal(img, e.world.render(depth=False, segmentation=False, channels_first=True)["rgb"])
     env.close()
     zero.close()
 

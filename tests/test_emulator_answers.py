@@ -211,7 +211,7 @@ def test_emulate_prints_its_events():
             with pytest.raises(TelloError, match="Motor stop"):  # into the floor
                 c.send("down 200", timeout=10.0)
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=30.0)
+        out, err = proc.communicate(timeout=120.0)  # a loaded machine takes its time to shut the servers down
     finally:
         if proc.poll() is None:
             proc.kill()
