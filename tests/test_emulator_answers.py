@@ -173,8 +173,11 @@ def test_quadrotor_state_packets_tilt_while_accelerating():
 
 
 _EMULATE = """
-import sys
+import signal, sys
 from acemsl.deploy import emulator
+
+# Ctrl-C as in a terminal, even when the tests run as a background job (which starts with SIGINT ignored)
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 class Emulator(emulator.TelloEmulator):
     def __init__(self, n, **kw):
