@@ -94,7 +94,8 @@ def collect(exp, root: Path) -> dict:
                  "steps": {s: v["steps"] for s, v in st["stages"].items()},
                  "budget": {s: v["budget"] for s, v in st["stages"].items()},
                  "shared": {s: v["shared_with"] for s, v in st["stages"].items() if "shared_with" in v},
-                 "wall_s": sum(v["wall_s"] for v in st["stages"].values()), "tables": {}}
+                 "wall_s": sum(v["wall_s"] for v in st["stages"].values() if "shared_with" not in v),
+                 "wall_s_with_shared": sum(v["wall_s"] for v in st["stages"].values()), "tables": {}}
         for table in st["evaluated"]:
             data = json.loads((root / arm.name / "eval" / f"{table}.json").read_text())
             entry["tables"][table] = [_cell(c) for c in data["cells"]]
@@ -199,12 +200,12 @@ def _runtime_rows(arms: list[dict]) -> list[str]:
              "|---|---|---|---|---|---|---|"]
     for m in ORDER:
         for a in [x for x in arms if x["method"] == m]:
-            own = {s: n for s, n in a["steps"].items() if s not in a["shared"]}
-            steps = sum(own.values())
-            rate = f"{a['wall_s'] / steps * 1e6:.0f}" if steps else "-"
+            steps = sum(a["steps"].values())  # a shared stage counts, as the paper counts ACEMSL's and CM3's stage 1
+            wall = a["wall_s_with_shared"]
+            rate = f"{wall / steps * 1e6:.0f}" if steps else "-"
             p = PAPER_RUNTIME.get(m)
             state = a["state"] + ("" if not a["shared"] else f" (shares {', '.join(a['shared'])} with {', '.join(a['shared'].values())})")
-            lines.append(f"| {LABEL[m]} | {a['name']} | {state} | {steps:,} | {a['wall_s'] / 3600:.1f} | {rate} | "
+            lines.append(f"| {LABEL[m]} | {a['name']} | {state} | {steps:,} | {wall / 3600:.1f} | {rate} | "
                          f"{'-' if p is None else f'{p[1]:,} +- {p[2]:,}'} |")
     return lines
 
@@ -242,7 +243,8 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
         "",
         "## Runtime",
         "",
-        "Ours: this machine's wall time of training (evaluation excluded); the paper's: a Ryzen 9 5900X with an RTX 3090.",
+        "Ours: this machine's wall time of training (evaluation excluded; a shared stage 1 counted in both arms, "
+        "as the paper counts it for CM3 and ACEMSL); the paper's: a Ryzen 9 5900X with an RTX 3090.",
         "",
         *_runtime_rows(arms),
         "",
