@@ -429,7 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     pe.add_argument("--face", type=float, default=0.8, help="share of the poses turned toward the target")
     pe.add_argument("--near", type=float, default=0.0, help="share of the poses 0.5-2 m from the target")
     pe.add_argument("--room", type=_room, default="5x5x3")
-    pe.add_argument("--layout-seed", type=int, nargs="+", default=[0], metavar="K",
+    pe.add_argument("--layout-seed", type=_layout_seed, nargs="+", default=[0], metavar="K",
                     help="furniture layouts the frames are split over (0: the base room)")
     pe.set_defaults(func=cmd_pretrain_encoder)
     rp_ = sub.add_parser("reproduce", help="train every arm of an experiment grid (YAML) to its budget, resumably, "

@@ -32,7 +32,7 @@ import torch
 
 from acemsl.config import EnvConfig, validate
 
-__all__ = ["wilson_interval", "r_squared", "ridge_fit", "ridge_predict", "CellResult", "TorchPolicy", "load_eval_policy", "evaluate_cell", "evaluate_grid",
+__all__ = ["wilson_interval", "CellResult", "TorchPolicy", "load_eval_policy", "evaluate_cell", "evaluate_grid",
            "paired_targets", "cell_dict",
            "write_tables"]
 
@@ -46,22 +46,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     centre = (p + z * z / (2 * n)) / denom
     half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
     return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-# -- linear probes of what a policy holds (scripts/probe_features.py, scripts/probe_encoder.py)
-def r_squared(pred: np.ndarray, label: np.ndarray) -> np.ndarray:
-    """Coefficient of determination per column: 1 = exact, 0 = no better than the labels' mean."""
-    return 1.0 - ((pred - label) ** 2).mean(0) / np.maximum(label.var(0), 1e-12)
-
-
-def ridge_fit(X: np.ndarray, Y: np.ndarray, lam: float = 1.0) -> np.ndarray:
-    """Ridge regression weights ``[F + 1, K]`` (the last row the intercept) of ``Y [M, K]`` on ``X [M, F]``."""
-    X1 = np.c_[X, np.ones(len(X))]
-    return np.linalg.solve(X1.T @ X1 + lam * np.eye(X1.shape[1]), X1.T @ Y)
-
-
-def ridge_predict(w: np.ndarray, X: np.ndarray) -> np.ndarray:
-    return np.c_[X, np.ones(len(X))] @ w
 
 
 @dataclass

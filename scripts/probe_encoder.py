@@ -43,14 +43,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from acemsl.encoder import LABELS, balanced_accuracy, r_squared, render_dataset, train_encoder  # noqa: E402
-from acemsl.evaluate import ridge_fit, ridge_predict  # noqa: E402
+from acemsl.encoder import LABELS, balanced_accuracy, r_squared, render_dataset, ridge_fit, ridge_predict, train_encoder  # noqa: E402
 from acemsl.export import load_policy_net  # noqa: E402
 from acemsl.nn import NatureCNN  # noqa: E402
 
 BIG_PIXELS = 20  # a target of at least this many pixels: a clear view, scored apart
-train_fresh = train_encoder
-
 
 @torch.no_grad()
 def encode(enc, images, batch: int = 512) -> np.ndarray:
@@ -126,7 +123,7 @@ def main(argv=None) -> int:
     if args.epochs == 0:
         return 0
     t1 = time.time()
-    enc, head = train_fresh(images, seen, labels, fit, args.size, args.epochs, args.seed)
+    enc, head = train_encoder(images, seen, labels, fit, args.size, args.epochs, args.seed)
     with torch.no_grad():
         out = torch.cat([head(enc(torch.from_numpy(images[i:i + 512]))) for i in range(0, len(images), 512)]).numpy()
     print(score(f"fresh CNN, {args.epochs} epochs ({time.time() - t1:.0f} s)", out[:, 0] > 0, seen, out[:, 1:],

@@ -23,7 +23,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from acemsl.evaluate import evaluate_cell, r_squared, ridge_fit, ridge_predict  # noqa: E402
+from acemsl.encoder import r_squared, ridge_fit, ridge_predict  # noqa: E402
+from acemsl.evaluate import evaluate_cell  # noqa: E402
 from acemsl.export import load_policy_net  # noqa: E402
 from acemsl.nn import squash_action  # noqa: E402
 

@@ -43,7 +43,7 @@ def test_the_straight_line_oracle_reaches_the_targets_in_plain_view():
 def test_the_feature_probe_reads_features_labels_and_the_aux_head(tmp_path):
     from acemsl.train import resolve_config, train
 
-    from acemsl.evaluate import r_squared, ridge_fit, ridge_predict
+    from acemsl.encoder import r_squared, ridge_fit, ridge_predict
 
     probe = _load("probe_features")
     lab = np.array([[0.0, 1.0], [1.0, 3.0], [2.0, 5.0]])
