@@ -163,6 +163,11 @@ class SimConfig(_Strict):
 
     room: str = "5x5x3"
     layout_seed: int = Field(0, **_range(0, 2**31 - 1))
+    # Extension, not in the paper (None = off = one room): a pool of furniture layouts, the layout
+    # seeds first..last (inclusive, at most MAX_LAYOUT_POOL) of ``room``, all built into one model;
+    # every episode draws its layout uniformly from the pool (acemsl.sim.world). Training across
+    # rooms; evaluation names its own layout seeds (``acemsl eval --layout-seed``) and has no pool.
+    layout_pool: tuple[int, int] | None = None
     # radius rd of the sphere set B(ct, rd) of targets in plain view; None: the layout's (0.5 m in 5x5x3)
     sphere_radius: float | None = Field(None, **_range(0.0, 5.0))
     # Extension, not in the paper (0 = off = the paper's target distribution): the share of the
@@ -236,12 +241,25 @@ class SimConfig(_Strict):
     def _interval(cls, v: tuple[float, float], info: ValidationInfo) -> tuple[float, float]:
         return _check_interval(info.field_name, v, *cls._INTERVALS[info.field_name])
 
+    MAX_LAYOUT_POOL: ClassVar[int] = 64
+
     @model_validator(mode="after")
     def _workers(self) -> "SimConfig":
         if self.render_workers > self.n_envs:
             raise ValueError(
                 f"render_workers ({self.render_workers}) must be in [1, n_envs={self.n_envs}]"
             )
+        if self.layout_pool is not None:
+            first, last = self.layout_pool
+            if not 0 <= first <= last or last - first + 1 > self.MAX_LAYOUT_POOL:
+                raise ValueError(f"layout_pool: (first, last) layout seeds with 0 <= first <= last and at most "
+                                 f"{self.MAX_LAYOUT_POOL} seeds, got {self.layout_pool}")
+            if self.layout_seed != 0:
+                raise ValueError(f"layout_pool {self.layout_pool} and layout_seed {self.layout_seed}: set one of them")
+            if self.backend != "mujoco":
+                raise ValueError(f"layout_pool: the {self.backend!r} backend has one layout; use backend 'mujoco'")
+            if self.render_workers > 1:
+                raise ValueError("layout_pool: needs render_workers = 1 (each render worker would draw its own rooms)")
         return self
 
     @property

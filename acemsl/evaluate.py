@@ -183,7 +183,8 @@ def paired_targets(env, env_ids, episode_index, seed: int, tdl: float) -> dict[s
         rng = np.random.default_rng(np.random.SeedSequence([PAIRED_STREAM, seed, int(e), int(k)]))
         hidden = bool(draw_hidden(rng, tdl)[0])
         edges[j], yaws[j] = rnd.target_edge(rng, 1)[0], rnd.target_yaw(rng, 1)[0]
-        pos[j], spots[j] = draw_target(w.layout, rng, hidden, edges[j], yaws[j], w.target_overlaps)
+        overlaps = lambda p, y, a, e=int(e): w.target_overlaps(p, y, a, e)  # noqa: E731
+        pos[j], spots[j] = draw_target(w.layout_of(int(e)), rng, hidden, edges[j], yaws[j], overlaps)
     return env.place_target(ids, pos, yaw=yaws, edge=edges, spot=spots)
 
 

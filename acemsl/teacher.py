@@ -186,6 +186,9 @@ class SearchTeacher:
                  teammate_clearance: float = 0.0):
         self.env = env
         w = self.world = env.world
+        if len(getattr(w, "layouts", ())) > 1:
+            raise ValueError("SearchTeacher: the teacher maps one room, and sim.layout_pool draws a room per episode; "
+                             "give the teacher's env one layout (sim.layout_seed)")
         lay = w.layout
         self.E, self.N = env.E, env.N
         self.speed, self.voxel, self.lookahead, self.arrive = speed, voxel, lookahead, arrive

@@ -488,19 +488,21 @@ def test_step_rejects_a_wrong_command_shape():
         w.step(np.zeros((1, 2, 4)))
 
 
-@pytest.mark.parametrize("dynamics,room", [("velocity", "5x5x3"), pytest.param("quadrotor", "8x8x3", marks=pytest.mark.slow)])
-def test_collision_broad_phase_reports_exactly_what_checking_everything_does(dynamics, room):
+@pytest.mark.parametrize("dynamics,room,pool", [("velocity", "5x5x3", None), ("velocity", "5x5x3", (3, 6)),
+                                                pytest.param("quadrotor", "8x8x3", None, marks=pytest.mark.slow)])
+def test_collision_broad_phase_reports_exactly_what_checking_everything_does(dynamics, room, pool):
     """The broad phase only skips MuJoCo where no contact can happen: same crashes, same
-    substeps, same contact points and objects, same states and images as the brute-force check."""
+    substeps, same contact points and objects, same states and images as the brute-force check
+    (with a pool of layouts too: each environment's grid is its own room's)."""
     from acemsl.demo import goto_command
 
-    cfg = SimConfig(n_envs=8, n_drones=3, image_size=32, room=room, dynamics=dynamics)
+    cfg = SimConfig(n_envs=8, n_drones=3, image_size=32, room=room, dynamics=dynamics, layout_pool=pool)
     fast, brute = World(cfg, seed=5), World(cfg.model_copy(update={"collision_broadphase": False}), seed=5)
     assert fast.broadphase and not brute.broadphase
     for w in (fast, brute):
         w.reset()
     rng = np.random.default_rng(0)
-    half = np.array(fast.layout.size) / 2
+    half = np.array(fast.room_size) / 2
     goals = rng.uniform(-1, 1, (8, 3, 3)) * (half[0], half[1], 1.6) + (0, 0, 1.5)
     seen = set()
     skipped = 0

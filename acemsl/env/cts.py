@@ -110,7 +110,7 @@ class CTSVecEnv:
         self._images = self._as_images(np.zeros((E, N, 3, self.size, self.size), dtype=np.uint8))
         # cubes of the room visited by each team in its episode (episode summaries' "coverage", and
         # the optional coverage bonus RewardConfig.coverage)
-        room = np.asarray(self.world.layout.size, dtype=np.float64)
+        room = np.asarray(self.world.room_size, dtype=np.float64)
         self._cell = float(cfg.reward.coverage_cell)
         self._cell_lo = np.array([-room[0] / 2, -room[1] / 2, 0.0])
         self._cell_dims = np.maximum(np.ceil(room / self._cell - 1e-9).astype(np.int64), 1)
@@ -183,7 +183,7 @@ class CTSVecEnv:
         yaws = np.asarray(w.target_yaw)[ids] if yaw is None else np.broadcast_to(np.asarray(yaw, np.float64), ids.shape)
         edges = np.asarray(w.target_edge)[ids] if edge is None else np.broadcast_to(np.asarray(edge, np.float64), ids.shape)
         for e, p, y, a in zip(ids, pos, yaws, edges):
-            if w.target_overlaps(p, float(y), float(a)):
+            if w.target_overlaps(p, float(y), float(a), int(e)):
                 raise ValueError(f"positions: a target of edge {a:.3f} m at {np.round(p, 3).tolist()} overlaps the room or furniture")
         for e, p, y, a, k in zip(ids, pos, yaws, edges, spots):
             w.set_target(int(e), p, float(y), float(a), int(k))
@@ -371,6 +371,7 @@ class CTSVecEnv:
             "epsilon": float(self.episode_epsilon[e]),
             "hidden": bool(self.hidden[e]),
             "spot": int(np.asarray(self.world.target_spot)[e]),
+            "layout_seed": int(self.world.layout_seeds[e]),  # the episode's room (SimConfig.layout_pool)
             "start_near": bool(np.asarray(self.world.start_near)[e]),
             "start_low": bool(np.asarray(self.world.start_low)[e]),
             "coverage": int(self._visited[e].sum()),

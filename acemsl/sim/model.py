@@ -5,6 +5,13 @@ Split from ``scene.py`` (which stays pure geometry, testable without MuJoCo).
 * Static scene: one invisible collision box per furniture part, wall, floor and ceiling
   (geom group 3), and the visible scene merged into one mesh per colour (group 0, no collision):
   the renderer's cost is per draw call, so ~60 boxes become ~10 meshes.
+* Layout pools (``build_model([layout, ...])``, ``SimConfig.layout_pool``): the static scene of
+  every layout of the pool, colliders and meshes, in one model; the template shows and collides
+  with the first layout only. The others' colliders have ``contype = conaffinity = 0`` and their
+  meshes group :data:`HIDDEN_GROUP`, which no camera draws; an environment's copy of the model
+  switches to layout ``p`` by rewriting those two fields (``World``), so that one ``MjrContext``
+  (uploaded once, from the template) draws every layout. A one-layout model is the same model
+  as before pools existed, geom for geom.
 * Drones: free bodies (MuJoCo skips contacts between mocap bodies and the world, free bodies
   are collided normally); a collision sphere of ``collision_radius`` (group 3) and a Tello-sized
   visual: body box in the team colour and a dark propeller-guard cross (group 1).
@@ -21,6 +28,7 @@ written into ``qpos``, and MuJoCo provides kinematics, collision detection and r
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import mujoco
@@ -29,13 +37,14 @@ import numpy as np
 from acemsl.sim.scene import DRONE_COLOURS, Box, Layout
 from acemsl.sim.tags import CUBE_FACES, cube_texture_assets
 
-__all__ = ["SceneIndex", "build_model", "CATEGORY", "CATEGORY_NAMES", "TARGET_FACE_AXES", "TARGET_FACE_THICKNESS", "target_face_layout"]
+__all__ = ["SceneIndex", "build_model", "HIDDEN_GROUP", "CATEGORY", "CATEGORY_NAMES", "TARGET_FACE_AXES", "TARGET_FACE_THICKNESS", "target_face_layout"]
 
 CATEGORY_NAMES = ("none", "furniture", "wall", "floor", "ceiling", "drone", "target")
 CATEGORY = {n: i for i, n in enumerate(CATEGORY_NAMES)}
 
 DRONE_BODY_HALF = (0.05, 0.045, 0.02)  # Tello EDU: 98 x 92.5 x 41 mm
 CAMERA_OFFSET = 0.105  # forward camera just in front of the collision sphere (m)
+HIDDEN_GROUP = 5  # geom group no renderer of the package draws: the meshes of the layouts not shown
 TARGET_FACE_THICKNESS = 1e-3  # m, of each tag face of ``build_model(target_faces=True)``
 
 # (local axis, sign) of the target's faces in the order of CUBE_FACES, and the dihedral transform
@@ -88,8 +97,13 @@ class SceneIndex:
     geom_category: np.ndarray  # [ngeom] index into CATEGORY_NAMES
     geom_drone: np.ndarray  # [ngeom] drone index of a drone collision geom, else -1
     geom_label: list[str]
-    n_static_collision: int
-    n_visual_meshes: int
+    n_static_collision: int  # colliders of the first layout (geom ids 0 .. n_static_collision - 1)
+    n_visual_meshes: int  # meshes of the first layout (the geom ids after its colliders)
+    # per layout of a pool (one entry without a pool): its collider geom ids, and the geom ids a
+    # camera draws when it is shown (its meshes; its boxes where they are drawn)
+    layout_colliders: list = field(default_factory=list)
+    layout_shown: list = field(default_factory=list)
+    shown_group: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [ngeom] group when shown, else -1
     target_face_geom: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [6] or []
 
 
@@ -156,7 +170,7 @@ def colour_atlas(colours: list[tuple]) -> tuple[bytes, list[tuple[float, float]]
     return buf.tobytes(), [((i + 0.5) / len(colours), 0.5) for i in range(len(colours))]
 
 def build_model(
-    layout: Layout,
+    layout: Layout | Sequence[Layout],
     n_drones: int,
     *,
     collision_radius: float = 0.1,
@@ -172,7 +186,14 @@ def build_model(
     40 % at 224x224) or "none" (a geom per box, the plain baseline). ``draw_boxes`` shows the
     collision boxes in their colours and hides the merged meshes (group 3) instead, with the same
     geom ids: a ray caster (MuJoCo Warp) intersects boxes faster than meshes. ``target_faces``: see
-    the module docstring."""
+    the module docstring. ``layout``: one layout, or a pool of layouts of one room size (see the
+    module docstring), the first shown."""
+    layouts = [layout] if isinstance(layout, Layout) else list(layout)
+    if not layouts:
+        raise ValueError("build_model: an empty layout pool")
+    if len({tuple(lay.size) for lay in layouts}) > 1:
+        raise ValueError(f"build_model: the layouts of a pool share one room size, got {sorted({tuple(lay.size) for lay in layouts})}")
+    layout = layouts[0]
     if merge_static is True:
         merge_static = "colour"
     if merge_static is False:
@@ -180,7 +201,6 @@ def build_model(
     if merge_static not in ("atlas", "colour", "none"):
         raise ValueError(f"merge_static must be 'atlas', 'colour' or 'none', got {merge_static!r}")
     w, l, h = layout.size
-    static = layout.static_boxes()
     xml: list[str] = []
     add = xml.append
     add('<mujoco model="acemsl-room">')
@@ -204,31 +224,34 @@ def build_model(
         for face in CUBE_FACES:
             add(f'<texture name="tagface_{face}" type="2d" file="tagface_{face}.png"/>')
             add(f'<material name="tagface_{face}" texture="tagface_{face}" specular="0" shininess="0" reflectance="0"/>')
-    groups: dict[tuple, list[Box]] = {}
     assets = dict(cube_texture_assets())
     if target_faces:
         assets.update(_face_texture_assets())
-    visual: list[tuple[str, str, int]] = []  # (mesh name, geom attributes, group)
-    if merge_static == "colour":
-        for b in static:
-            groups.setdefault(tuple(round(c, 4) for c in b.rgba), []).append(b)
-        for gi, (rgba, boxes) in enumerate(groups.items()):
-            v, n, f = merged_mesh(boxes)
-            add(f'<mesh name="static{gi}" vertex="{_fmt(v)}" normal="{_fmt(n)}" face="{_fmt(f)}" inertia="shell"/>')
-            grp = 2 if all(b.label == "ceiling" for b in boxes) else 0  # top views hide group 2
-            visual.append((f"static{gi}", f'rgba="{_fmt(rgba)}"', grp))
-    elif merge_static == "atlas":
-        colours = sorted({tuple(round(c, 4) for c in b.rgba) for b in static})
-        png, uvs = colour_atlas(colours)
-        assets["atlas.png"] = png
-        add('<texture name="atlas" type="2d" file="atlas.png"/>')
-        add('<material name="atlas" texture="atlas" specular="0" shininess="0" reflectance="0"/>')
-        for name, sel, grp in (("static", lambda b: b.label != "ceiling", 0), ("ceiling", lambda b: b.label == "ceiling", 2)):
-            boxes = [b for b in static if sel(b)]
-            uv = [uvs[colours.index(tuple(round(c, 4) for c in b.rgba))] for b in boxes]
-            v, n, f, t = merged_mesh(boxes, uv)
-            add(f'<mesh name="{name}" vertex="{_fmt(v)}" normal="{_fmt(n)}" texcoord="{_fmt(t)}" face="{_fmt(f)}" inertia="shell"/>')
-            visual.append((name, 'material="atlas"', grp))
+    visual: list[tuple[str, str, int, int]] = []  # (mesh name, geom attributes, group when shown, layout)
+    for li, lay in enumerate(layouts):
+        static = lay.static_boxes()
+        pre = f"l{li}_" if li else ""  # the first layout's names are those of a one-layout model
+        if merge_static == "colour":
+            groups: dict[tuple, list[Box]] = {}
+            for b in static:
+                groups.setdefault(tuple(round(c, 4) for c in b.rgba), []).append(b)
+            for gi, (rgba, boxes) in enumerate(groups.items()):
+                v, n, f = merged_mesh(boxes)
+                add(f'<mesh name="{pre}static{gi}" vertex="{_fmt(v)}" normal="{_fmt(n)}" face="{_fmt(f)}" inertia="shell"/>')
+                grp = 2 if all(b.label == "ceiling" for b in boxes) else 0  # top views hide group 2
+                visual.append((f"{pre}static{gi}", f'rgba="{_fmt(rgba)}"', grp, li))
+        elif merge_static == "atlas":
+            colours = sorted({tuple(round(c, 4) for c in b.rgba) for b in static})
+            png, uvs = colour_atlas(colours)
+            assets[f"{pre}atlas.png"] = png
+            add(f'<texture name="{pre}atlas" type="2d" file="{pre}atlas.png"/>')
+            add(f'<material name="{pre}atlas" texture="{pre}atlas" specular="0" shininess="0" reflectance="0"/>')
+            for name, sel, grp in (("static", lambda b: b.label != "ceiling", 0), ("ceiling", lambda b: b.label == "ceiling", 2)):
+                boxes = [b for b in static if sel(b)]
+                uv = [uvs[colours.index(tuple(round(c, 4) for c in b.rgba))] for b in boxes]
+                v, n, f, t = merged_mesh(boxes, uv)
+                add(f'<mesh name="{pre}{name}" vertex="{_fmt(v)}" normal="{_fmt(n)}" texcoord="{_fmt(t)}" face="{_fmt(f)}" inertia="shell"/>')
+                visual.append((f"{pre}{name}", f'material="{pre}atlas"', grp, li))
     hx, hy, hz = DRONE_BODY_HALF
     arm = 0.095
     drone_parts = [Box((0, 0, 0), (hx, hy, hz), (1, 1, 1, 1))] + [
@@ -250,20 +273,34 @@ def build_model(
         cats.append(CATEGORY[cat])
         drone_of.append(drone)
 
-    for b in static:
-        cat = b.label if b.label in ("floor", "ceiling", "wall") else "furniture"
-        vis = f' rgba="{_fmt(b.rgba)}" group="{2 if b.label == "ceiling" else 0}"'
-        hide = ' rgba="0 0 0 0" group="3"' if merge_static != "none" and not draw_boxes else vis
-        geom(
-            f'<geom type="box" size="{_fmt(b.half)}" pos="{_fmt(b.center)}" euler="0 0 {b.yaw:.6g}"{hide}'
-            ' contype="1" conaffinity="1"/>',
-            b.label,
-            cat,
-        )
-    n_static = len(static)
-    for mesh, attrs, grp in visual:
+    colliders: list[list[int]] = [[] for _ in layouts]
+    shown: list[list[int]] = [[] for _ in layouts]  # what a camera draws of each layout when it is shown
+    shown_group: dict[int, int] = {}
+    for li, lay in enumerate(layouts):
+        on = "1" if li == 0 else "0"  # the template collides with its first layout only
+        for b in lay.static_boxes():
+            cat = b.label if b.label in ("floor", "ceiling", "wall") else "furniture"
+            grp = HIDDEN_GROUP if li else 2 if b.label == "ceiling" else 0
+            vis = f' rgba="{_fmt(b.rgba)}" group="{grp}"'
+            hide = ' rgba="0 0 0 0" group="3"' if merge_static != "none" and not draw_boxes else vis
+            colliders[li].append(len(labels))
+            if hide == vis:
+                shown[li].append(len(labels))
+                shown_group[len(labels)] = 2 if b.label == "ceiling" else 0
+            geom(
+                f'<geom type="box" size="{_fmt(b.half)}" pos="{_fmt(b.center)}" euler="0 0 {b.yaw:.6g}"{hide}'
+                f' contype="{on}" conaffinity="{on}"/>',
+                b.label,
+                cat,
+            )
+    n_static = len(colliders[0])
+    n_meshes = sum(v[3] == 0 for v in visual)
+    for mesh, attrs, grp, li in visual:
         grp = 3 if draw_boxes else grp
-        geom(f'<geom type="mesh" mesh="{mesh}" {attrs} contype="0" conaffinity="0" group="{grp}"/>', "static mesh", "none")
+        shown[li].append(len(labels))
+        shown_group[len(labels)] = grp
+        geom(f'<geom type="mesh" mesh="{mesh}" {attrs} contype="0" conaffinity="0" group="{grp if li == 0 else HIDDEN_GROUP}"/>',
+             "static mesh", "none")
     # drones start parked far below the floor; World.reset places them
     for i in range(n_drones):
         rgba = DRONE_COLOURS[i % len(DRONE_COLOURS)]
@@ -309,7 +346,10 @@ def build_model(
         geom_drone=np.asarray(drone_of, dtype=np.int64),
         geom_label=labels,
         n_static_collision=n_static,
-        n_visual_meshes=len(visual),
+        n_visual_meshes=n_meshes,
+        layout_colliders=[np.asarray(c, dtype=np.int64) for c in colliders],
+        layout_shown=[np.asarray(m, dtype=np.int64) for m in shown],
+        shown_group=np.array([shown_group.get(g, -1) for g in range(len(labels))], dtype=np.int64),
         target_face_geom=np.array([model.geom(f"target_{f}").id for f in CUBE_FACES] if target_faces else [], dtype=np.int64),
     )
     assert model.ngeom == len(labels), (model.ngeom, len(labels))

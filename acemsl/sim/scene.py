@@ -20,6 +20,8 @@ pixels: see ``shared/notes/measurements.md``).
 
 from __future__ import annotations
 
+import copy
+import functools
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -848,15 +850,20 @@ def _placement_ok(p: Placed, placed: list[Box], size, start, ct, rd) -> bool:
     return True
 
 
+@functools.lru_cache(maxsize=256)
+def _layout_of(size: tuple[float, float, float], seed: int) -> Layout:
+    """The layout of a size and seed, drawn once per process (a procedural room takes about a second)."""
+    if size == (5.0, 5.0, 3.0) and seed == 0:
+        return base_layout()
+    return procedural_layout(size, seed)
+
+
 def make_layout(room: str | tuple[float, float, float] = "5x5x3", seed: int = 0,
                 sphere_radius: float | None = None) -> Layout:
     """The base layout for 5x5x3, else a seeded procedural layout of that size; ``sphere_radius``
     replaces the radius rd of the layout's sphere set B."""
     size = parse_room(room) if isinstance(room, str) else tuple(float(v) for v in room)
-    if tuple(size) == (5.0, 5.0, 3.0) and seed == 0:
-        layout = base_layout()
-    else:
-        layout = procedural_layout(size, seed)  # type: ignore[arg-type]
+    layout = copy.deepcopy(_layout_of(tuple(size), int(seed)))
     if sphere_radius is not None:
         layout.sphere_radius = float(sphere_radius)
     return layout

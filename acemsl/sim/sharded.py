@@ -236,9 +236,22 @@ class ShardedWorld:
                 return
         raise IndexError(f"environment {e} out of range [0, {self.E})")
 
-    def target_overlaps(self, pos, yaw: float, edge: float) -> bool:
-        """``World.target_overlaps``."""
+    def target_overlaps(self, pos, yaw: float, edge: float, e: int | None = None) -> bool:
+        """``World.target_overlaps`` (one layout: ``e`` changes nothing)."""
         return self.layout.cube_overlaps(pos, yaw, edge)
+
+    @property
+    def room_size(self) -> tuple[float, float, float]:
+        return tuple(self.layout.size)
+
+    @property
+    def layout_seeds(self) -> np.ndarray:
+        """``World.layout_seeds`` (render workers share one layout)."""
+        return np.full(self.E, self.cfg.layout_seed, dtype=np.int64)
+
+    def layout_of(self, e: int):
+        """``World.layout_of`` (render workers share one layout)."""
+        return self.layout
 
     def get_state(self) -> dict:
         return {"shards": self._call("get_state", [((), {})] * len(self.slices))}

@@ -1,7 +1,7 @@
 """The batched world: E furnished rooms with N drones and a target each. No RL words here.
 
 ``World`` owns, per environment, a copy of the MuJoCo model (they differ only in the target's
-size) and its ``MjData``; the drones' dynamics for all ``E x N`` drones at once
+size and, with a pool of layouts, in which layout they show) and its ``MjData``; the drones' dynamics for all ``E x N`` drones at once
 (``dynamics.py``); the domain randomisation (``randomize.py``); and one batched renderer.
 
 Per physics step the dynamics advance in numpy, drone poses are written into ``qpos``, and
@@ -20,6 +20,13 @@ are tested directly. Only environments where some drone might touch something ru
 contact, so the reports are exactly those of checking everything: tested); the others get their
 kinematics once, at the end of the step, for the cameras. ``SimConfig.collision_broadphase =
 False`` checks every environment at every substep.
+
+Layout pools (``SimConfig.layout_pool``, an extension): every layout seed of the pool's range is
+built into the one model (``build_model``), and each reset draws, per environment and uniformly,
+the layout its episode takes place in (``World.env_layout``, drawn before anything else of the
+episode). The environment's model copy then collides with and shows that layout only, its
+targets, hiding spots, start area and broad-phase grid are that layout's (:meth:`World.layout_of`).
+Without a pool nothing is drawn: the random stream is the one of a fixed room.
 """
 
 from __future__ import annotations
@@ -34,11 +41,11 @@ import numpy as np
 
 from acemsl.config import SimConfig
 from acemsl.sim.dynamics import make_dynamics, quat_to_rotmat
-from acemsl.sim.model import CATEGORY_NAMES, build_model
+from acemsl.sim.model import CATEGORY_NAMES, HIDDEN_GROUP, build_model
 from acemsl.sim.randomize import DomainRandomizer, uniform_in_ball
 from acemsl.sim.scene import Layout, make_layout
 
-__all__ = ["World", "StepReport", "CATEGORY_NAMES", "draw_target"]
+__all__ = ["World", "StepReport", "CATEGORY_NAMES", "draw_target", "pool_layouts"]
 
 _PARK_Z = -100.0
 BROAD_MARGIN = 0.02  # m: a drone closer than its radius + this to any collision geom gets MuJoCo's check
@@ -66,24 +73,32 @@ def draw_target(layout: Layout, rng: np.random.Generator, hidden: bool, edge: fl
     raise RuntimeError(f"no valid target position after {max_tries} draws (hidden={hidden}, edge={edge:.3f})")
 
 
+def pool_layouts(cfg: SimConfig) -> list[Layout]:
+    """The layouts of ``cfg``: the one of ``layout_seed``, or every seed of ``layout_pool``'s range."""
+    seeds = [cfg.layout_seed] if cfg.layout_pool is None else range(cfg.layout_pool[0], cfg.layout_pool[1] + 1)
+    return [make_layout(cfg.room, int(k), cfg.sphere_radius) for k in seeds]
+
+
 def _static_collision_geoms(model: mujoco.MjModel) -> np.ndarray:
     """Ids of the geoms that collide and do not move (those of the world body)."""
     collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
     return np.flatnonzero((model.geom_bodyid == 0) & collides)
 
 
-def _near_grid(model: mujoco.MjModel, size, reach: float, voxel: float = BROAD_VOXEL) -> tuple[np.ndarray, np.ndarray]:
+def _near_grid(model: mujoco.MjModel, size, reach: float, voxel: float = BROAD_VOXEL,
+               geoms=None) -> tuple[np.ndarray, np.ndarray]:
     """Voxel grid (cubes of ``voxel`` m) over the room's interior: True where some point of the voxel
     may be closer than ``reach`` to a static collision geom (boxes exactly, other shapes by their
     bounding sphere; the voxel's half diagonal is added, so a drone anywhere in an unmarked voxel is
-    farther than ``reach`` from everything static)."""
+    farther than ``reach`` from everything static). ``geoms``: those static geoms (default: every
+    static geom that collides in ``model``)."""
     d = mujoco.MjData(model)
     mujoco.mj_kinematics(model, d)
     lo = np.array([-size[0] / 2, -size[1] / 2, 0.0])
     shape = np.ceil(np.asarray(size, float) / voxel).astype(int)
     grid = np.zeros(shape, dtype=bool)
     thr = reach + voxel * math.sqrt(3.0) / 2
-    for g in _static_collision_geoms(model):
+    for g in _static_collision_geoms(model) if geoms is None else geoms:
         c, rot = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
         box = model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
         half = model.geom_size[g] if box else np.zeros(3)
@@ -125,13 +140,18 @@ class World:
     def __init__(self, cfg: SimConfig | None = None, seed: int | None = None, layout: Layout | None = None):
         self.cfg = cfg = cfg or SimConfig()
         self.E, self.N = cfg.n_envs, cfg.n_drones
-        self.layout = layout or make_layout(cfg.room, cfg.layout_seed, cfg.sphere_radius)
+        if layout is not None and cfg.layout_pool is not None:
+            raise ValueError("World: pass a layout or configure sim.layout_pool, not both")
+        self.layouts: list[Layout] = [layout] if layout is not None else pool_layouts(cfg)
+        self.env_layout = np.zeros(self.E, dtype=np.int64)  # index into self.layouts of each environment's room
         self._build_models()
         params = (cfg.velocity if cfg.dynamics == "velocity" else cfg.quadrotor).model_dump()
         self.dynamics = make_dynamics(cfg.dynamics, params, (self.E, self.N))
         self.randomizer = DomainRandomizer(cfg)
         self.rng = np.random.default_rng(seed)
-        self.nominal_start = self.layout.start_positions(self.N)
+        self._starts = np.stack([lay.start_positions(self.N) for lay in self.layouts])  # [P, N, 3]
+        self._start_yaws = np.array([lay.start_yaw for lay in self.layouts])
+        self.nominal_start = self._starts[0]  # the first layout's (the only one without a pool)
         ix = self.index
         self._q_pos = ix.drone_qpos[:, None] + np.arange(3)  # [N, 3] qpos addresses
         self._q_quat = ix.drone_qpos[:, None] + 3 + np.arange(4)  # [N, 4]
@@ -153,7 +173,7 @@ class World:
         self.start_near = np.zeros(self.E, dtype=bool)  # the drones started near the hidden target (SimConfig.start_near)
         self.start_low = np.zeros(self.E, dtype=bool)  # the drones started low (SimConfig.start_low)
         self.time = np.zeros(self.E)  # seconds since the environment's reset
-        self._spot_pieces = None  # (spot, piece) pairs of C, for SimConfig.near_spot
+        self._spot_pieces: dict[int, list] = {}  # per layout: (spot, piece) pairs of C, for SimConfig.near_spot
         self._renderer = None
         self.broadphase = cfg.collision_broadphase  # False: MuJoCo's check in every environment at every substep
         self._init_broadphase()
@@ -164,10 +184,51 @@ class World:
 
         cfg = self.cfg
         self.model, self.index = build_model(
-            self.layout, self.N, collision_radius=cfg.collision_radius, physics_dt=cfg.physics_dt, fovy_deg=TELLO_FOVY_DEG
+            self.layouts, self.N, collision_radius=cfg.collision_radius, physics_dt=cfg.physics_dt, fovy_deg=TELLO_FOVY_DEG
         )
         self.models = [copy.copy(self.model) for _ in range(self.E)]
         self.datas = [mujoco.MjData(m) for m in self.models]
+        ix = self.index
+        self._all_colliders = np.concatenate(ix.layout_colliders)
+        self._all_shown = np.concatenate(ix.layout_shown)
+
+    # ------------------------------------------------------------------ layouts
+    @property
+    def layout(self) -> Layout:
+        """The room's layout (a world with a pool of layouts has one per environment: :meth:`layout_of`)."""
+        if len(self.layouts) > 1:
+            raise RuntimeError("this world draws its layout per episode (sim.layout_pool): use World.layout_of(e)")
+        return self.layouts[0]
+
+    def layout_of(self, e: int) -> Layout:
+        """The layout of environment ``e``'s current episode."""
+        return self.layouts[int(self.env_layout[e])]
+
+    @property
+    def room_size(self) -> tuple[float, float, float]:
+        """The room's size (m), the same for every layout of a pool."""
+        return tuple(self.layouts[0].size)
+
+    @property
+    def layout_seeds(self) -> np.ndarray:
+        """[E] the layout seed of each environment's current episode."""
+        seeds = np.array([self.cfg.layout_seed] if self.cfg.layout_pool is None
+                         else range(self.cfg.layout_pool[0], self.cfg.layout_pool[1] + 1), dtype=np.int64)
+        return seeds[self.env_layout]
+
+    def _show_layouts(self, env_ids) -> None:
+        """Make each environment's model collide with and show its own layout (``env_layout``) only."""
+        if len(self.layouts) == 1:
+            return
+        ix = self.index
+        for e in env_ids:
+            m, p = self.models[e], int(self.env_layout[e])
+            m.geom_contype[self._all_colliders] = 0
+            m.geom_conaffinity[self._all_colliders] = 0
+            m.geom_contype[ix.layout_colliders[p]] = 1
+            m.geom_conaffinity[ix.layout_colliders[p]] = 1
+            m.geom_group[self._all_shown] = HIDDEN_GROUP
+            m.geom_group[ix.layout_shown[p]] = ix.shown_group[ix.layout_shown[p]]
 
     def _init_broadphase(self) -> None:
         """The static part of the broad phase: a voxel grid (``BROAD_VOXEL``) of the room that marks
@@ -178,24 +239,34 @@ class World:
         self._sweep = round(float(self.dynamics.travel_bound(math.sqrt(3.0) * self.dynamics.params.v_max + 0.25, horizon)), 3)
         reach = self.cfg.collision_radius + BROAD_MARGIN + self._sweep
         m = self.model
-        static = _static_collision_geoms(m)
-        geo = np.concatenate([m.geom_pos[static], m.geom_quat[static], m.geom_size[static], m.geom_type[static, None]], 1)
-        key = (tuple(self.layout.size), reach, hashlib.sha1(np.ascontiguousarray(geo).tobytes()).hexdigest())
-        if key not in _NEAR_GRIDS:
-            _NEAR_GRIDS[key] = _near_grid(self.model, self.layout.size, reach)
-        grid, self._grid_lo = _NEAR_GRIDS[key]
-        self._grid_flat = grid.ravel()
+        grids = []
+        for static in self.index.layout_colliders:  # one grid per layout of the pool
+            geo = np.concatenate([m.geom_pos[static], m.geom_quat[static], m.geom_size[static], m.geom_type[static, None]], 1)
+            key = (self.room_size, reach, hashlib.sha1(np.ascontiguousarray(geo).tobytes()).hexdigest())
+            if key not in _NEAR_GRIDS:
+                _NEAR_GRIDS[key] = _near_grid(self.model, self.room_size, reach, geoms=static)
+            grid, self._grid_lo = _NEAR_GRIDS[key]
+            grids.append(grid)
+        self._grid_flat = np.concatenate([g.ravel() for g in grids])
         self._grid_hi = np.array(grid.shape, dtype=np.intp) - 1
         self._grid_strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1], dtype=np.intp)
+        self._grid_size = grid.size
 
-    def near_static(self, pos) -> np.ndarray:
+    def near_static(self, pos, layout=None) -> np.ndarray:
         """For drone positions ``[..., 3]``: True where a drone there may come within reach of a wall
         or furniture in one decision step (its collision radius + ``BROAD_MARGIN`` + the travel of a
-        step at full speed; conservative). False means free space."""
+        step at full speed; conservative). False means free space. ``layout``: the index into
+        ``layouts`` of the room each position is in (broadcast against ``pos[..., 0]``); needed
+        with a pool of layouts."""
+        if layout is None and len(self.layouts) > 1:
+            raise ValueError("near_static: this world has a pool of layouts; name the layout of each position")
         ijk = ((np.asarray(pos, np.float64) - self._grid_lo) * (1.0 / BROAD_VOXEL)).astype(np.intp)
         np.maximum(ijk, 0, out=ijk)  # outside the room (only parked drones): a boundary voxel
         np.minimum(ijk, self._grid_hi, out=ijk)
-        return self._grid_flat[ijk @ self._grid_strides]
+        flat = ijk @ self._grid_strides
+        if layout is not None:
+            flat += np.asarray(layout, dtype=np.intp) * self._grid_size
+        return self._grid_flat[flat]
 
     def _may_touch(self, horizon: float) -> np.ndarray:
         """[E] bool: environments where an active drone might come within BROAD_MARGIN of touching a
@@ -206,7 +277,7 @@ class World:
         vel = dyn.vel
         disp = dyn.travel_bound(np.sqrt(np.einsum("eni,eni->en", vel, vel)), horizon)  # [E, N]
         reach = self.cfg.collision_radius + BROAD_MARGIN
-        near = self.near_static(pos)  # [E, N]
+        near = self.near_static(pos, self.env_layout[:, None] if len(self.layouts) > 1 else None)  # [E, N]
         near |= disp > self._sweep  # faster than the grid allows for: always checked
         d = pos - self.target_pos[:, None, :]  # the target, by its bounding sphere
         r_t = reach + (0.5 * math.sqrt(3.0)) * self.target_edge[:, None] + disp
@@ -238,11 +309,18 @@ class World:
             return
         hidden = np.zeros(len(ids), dtype=bool) if hidden is None else np.broadcast_to(np.asarray(hidden, bool), ids.shape)
         k = len(ids)
+        if len(self.layouts) > 1:  # the episode's room first: everything below is drawn in it
+            self.env_layout[ids] = self.rng.integers(len(self.layouts), size=k)
+            self._show_layouts(ids)
         rnd = self.randomizer
         self.light[ids] = rnd.light(self.rng, k)
         edges = rnd.target_edge(self.rng, k)
         yaws = rnd.target_yaw(self.rng, k)
-        pos, yaw = rnd.start(self.rng, self.nominal_start, self.layout.start_yaw, k)
+        pos, yaw = rnd.start(self.rng, self.nominal_start, float(self._start_yaws[0]), k)
+        if len(self.layouts) > 1:  # the same noise about each layout's own start area
+            p = self.env_layout[ids]
+            pos = pos + (self._starts[p] - self._starts[0])
+            yaw = yaw + (self._start_yaws[p] - self._start_yaws[0])[:, None]
         self.start_pos[ids], self.start_yaw[ids] = pos, yaw
         mask = np.zeros((self.E, self.N), dtype=bool)
         mask[ids] = True
@@ -254,7 +332,7 @@ class World:
         # the paper's draw uses no extra random numbers: the stream is the same with near_spot = 0
         near = (self.rng.random(k) < self.cfg.near_spot) & ~hidden if self.cfg.near_spot > 0 else np.zeros(k, bool)
         for j, e in enumerate(ids):
-            p, spot = self.sample_target(bool(hidden[j]), float(edges[j]), float(yaws[j]), near=bool(near[j]))
+            p, spot = self.sample_target(bool(hidden[j]), float(edges[j]), float(yaws[j]), near=bool(near[j]), e=int(e))
             self.set_target(int(e), p, float(yaws[j]), float(edges[j]), spot)
         self.start_near[ids] = False
         if self.cfg.start_near > 0:  # drawn after the paper's numbers: its stream is the same with start_near = 0
@@ -288,12 +366,12 @@ class World:
         dz = np.clip(self.rng.uniform(*cfg.start_near_height, candidates), -0.9 * d, 0.9 * d)
         h = np.sqrt(d * d - dz * dz)
         p = t + np.stack([h * np.cos(a), h * np.sin(a), dz], -1)
-        p[:, 2] = np.clip(p[:, 2], 0.3, self.layout.size[2] - 0.3)
+        p[:, 2] = np.clip(p[:, 2], 0.3, self.room_size[2] - 0.3)
         dist = np.linalg.norm(p - t, axis=1)  # the clamp to the room's height may have moved them
         r = cfg.collision_radius
         clear = 0.5 * math.sqrt(3.0) * self.target_edge[e] + r + 0.05  # never touching the target
-        ok = (np.abs(p[:, :2]) <= np.asarray(self.layout.size[:2]) / 2 - 0.3).all(1)
-        ok &= (dist >= max(lo, clear)) & (dist <= hi) & ~self.near_static(p)
+        ok = (np.abs(p[:, :2]) <= np.asarray(self.room_size[:2]) / 2 - 0.3).all(1)
+        ok &= (dist >= max(lo, clear)) & (dist <= hi) & ~self.near_static(p, self.env_layout[e])
         free = p[ok]
         pos = np.zeros((N, 3))
         placed = 0
@@ -324,29 +402,35 @@ class World:
         self._sync(ids)
 
     def sample_target(self, hidden: bool, edge: float, yaw: float, max_tries: int = 1000,
-                      near: bool = False) -> tuple[np.ndarray, int]:
-        """A target centre that overlaps nothing: uniform in B(ct, rd), or a uniform spot of C, or
-        (``near``) beside a uniform spot of C, in the open (see ``SimConfig.near_spot``).
+                      near: bool = False, e: int = 0) -> tuple[np.ndarray, int]:
+        """A target centre that overlaps nothing in environment ``e``'s room: uniform in B(ct, rd),
+        or a uniform spot of C, or (``near``) beside a uniform spot of C, in the open (see
+        ``SimConfig.near_spot``).
 
         Returns (position, spot number: 0 for B, k for spot k of C, -k beside it). Raises
         RuntimeError if nothing fits.
         """
-        near_spot = self._near_spot_choice() if near and not hidden else None
+        lay = self.layout_of(e)
+        overlaps = lay.cube_overlaps
+        near_spot = self._near_spot_choice(e) if near and not hidden else None
         if near_spot is None:
-            return draw_target(self.layout, self.rng, hidden, edge, yaw, self.target_overlaps, max_tries)
+            return draw_target(lay, self.rng, hidden, edge, yaw, overlaps, max_tries)
         for _ in range(max_tries):
             p, number = self._near_spot_draw(near_spot, edge)
-            if self._clear_of_walls(p, edge) and not self.target_overlaps(p, yaw, edge):
+            if self._clear_of_walls(p, edge) and not overlaps(p, yaw, edge):
                 return p, number
         raise RuntimeError(f"no valid target position after {max_tries} draws (hidden={hidden}, edge={edge:.3f})")
 
-    def _near_spot_choice(self):
-        """A uniform (spot, piece) pair of C (for ``SimConfig.near_spot``)."""
-        if self._spot_pieces is None:
-            if not self.layout.hidden:
-                raise RuntimeError(f"layout {self.layout.name} has no hidden locations")
-            self._spot_pieces = self.layout.spot_pieces()
-        return self._spot_pieces[int(self.rng.integers(len(self._spot_pieces)))]
+    def _near_spot_choice(self, e: int = 0):
+        """A uniform (spot, piece) pair of C of environment ``e``'s room (for ``SimConfig.near_spot``)."""
+        p = int(self.env_layout[e])
+        if p not in self._spot_pieces:
+            lay = self.layouts[p]
+            if not lay.hidden:
+                raise RuntimeError(f"layout {lay.name} has no hidden locations")
+            self._spot_pieces[p] = lay.spot_pieces()
+        pairs = self._spot_pieces[p]
+        return pairs[int(self.rng.integers(len(pairs)))]
 
     def _near_spot_draw(self, spot_piece, edge: float) -> tuple[np.ndarray, int]:
         """One candidate beside a spot of C, at the height a target resting on the spot would have:
@@ -377,11 +461,14 @@ class World:
     def _clear_of_walls(self, p, edge: float) -> bool:
         """Part of the near-spot set's definition (as its arms were trained): the box keeps half its
         diagonal from the walls, whatever its yaw (``target_overlaps`` alone allows less at yaw 0)."""
-        return bool((np.abs(np.asarray(p)[:2]) <= np.asarray(self.layout.size[:2]) / 2 - edge * math.sqrt(0.5)).all())
+        return bool((np.abs(np.asarray(p)[:2]) <= np.asarray(self.room_size[:2]) / 2 - edge * math.sqrt(0.5)).all())
 
-    def target_overlaps(self, pos, yaw: float, edge: float) -> bool:
-        """Would a target cube at ``pos`` overlap furniture, walls, floor or ceiling, or leave the room?"""
-        return self.layout.cube_overlaps(pos, yaw, edge)
+    def target_overlaps(self, pos, yaw: float, edge: float, e: int | None = None) -> bool:
+        """Would a target cube at ``pos`` overlap furniture, walls, floor or ceiling, or leave the
+        room (environment ``e``'s; needed with a pool of layouts)?"""
+        if e is None and len(self.layouts) > 1:
+            raise ValueError("target_overlaps: this world has a pool of layouts; name the environment")
+        return self.layouts[0 if e is None else int(self.env_layout[e])].cube_overlaps(pos, yaw, edge)
 
     def set_target(self, e: int, pos, yaw: float, edge: float, spot: int = 0) -> None:
         """Place environment ``e``'s target (centre, yaw about z, cube edge) and resize its geom."""
@@ -504,6 +591,7 @@ class World:
             "start_near": self.start_near.copy(),
             "start_low": self.start_low.copy(),
             "time": self.time.copy(),
+            "env_layout": self.env_layout.copy(),
             "rng": self.rng.bit_generator.state,
         }
 
@@ -517,6 +605,8 @@ class World:
         self.light[...] = state["light"]
         self.time[...] = state["time"]
         self.rng.bit_generator.state = state["rng"]
+        self.env_layout[...] = state.get("env_layout", 0)  # absent from snapshots before layout pools
+        self._show_layouts(range(self.E))
         for e in range(self.E):
             self.set_target(e, state["target_pos"][e], float(state["target_yaw"][e]), float(state["target_edge"][e]),
                             int(state["target_spot"][e]))
