@@ -239,6 +239,28 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_generalisation(args: argparse.Namespace) -> int:
+    import shlex
+    import time
+
+    from acemsl.generalisation import HELD_OUT, generalisation, markdown_generalisation, write_generalisation
+
+    t0 = time.perf_counter()
+    say = None if args.quiet else (lambda r: print(f"  {r['name']} {r['room']} eps {r['tdl']:g} {r['layouts']}: "
+                                                   f"SR {r['sr']:.1f} %", flush=True))
+    try:
+        rows = generalisation(args.model, args.drones, args.room, args.tdl, tuple(args.held_out or HELD_OUT),
+                              args.episodes, args.base_episodes, args.teacher_drones, args.seed, args.envs,
+                              args.t_max or 1000, progress=say, deterministic=args.deterministic)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    command = "acemsl generalisation " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else None
+    paths = write_generalisation(rows, args.out, command)
+    print(markdown_generalisation(rows))
+    print(f"wrote {', '.join(str(p) for p in paths.values())} in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     from acemsl.demo import model_flight
 
@@ -487,6 +509,18 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--room", type=_room, default="5x5x3")
     _eval_options(rb, "out/robustness")
     rb.set_defaults(func=cmd_robustness)
+    ge = sub.add_parser("generalisation", help="SR, plain-view and hidden SR in the base room and on held-out furniture layouts")
+    ge.add_argument("model", nargs="*", help="models (ONNX, checkpoint or run directory); none: the teacher only")
+    ge.add_argument("--drones", nargs="+", type=_positive_int, default=[1], help="swarm size per model (one for all)")
+    ge.add_argument("--teacher-drones", type=_positive_int, default=None, help="add the scripted search teacher with N drones")
+    ge.add_argument("--room", type=_room, nargs="+", default=["5x5x3", "8x8x3"])
+    ge.add_argument("--tdl", type=float, nargs="+", default=[0.3, 0.7])
+    ge.add_argument("--held-out", type=_layout_seed, nargs="+", default=None, metavar="K",
+                    help="held-out layout seeds (default: acemsl.generalisation.HELD_OUT, 1001-1010)")
+    ge.add_argument("--episodes", type=_positive_int, default=10, help="episodes per held-out layout")
+    ge.add_argument("--base-episodes", type=_positive_int, default=100, help="episodes in the base layout")
+    _eval_options(ge, "out/generalisation")
+    ge.set_defaults(func=cmd_generalisation)
     rp = sub.add_parser("replay", help="fly any model (run directory, checkpoint or ONNX) and write MP4 + PNG")
     rp.add_argument("model")
     rp.add_argument("--episodes", type=int, default=8)

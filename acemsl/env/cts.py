@@ -161,6 +161,10 @@ class CTSVecEnv:
         self._started = True
         return self._observe(), {"epsilon": self.epsilon.copy(), "hidden": self.hidden.copy()}
 
+    def observation(self) -> dict[str, np.ndarray]:
+        """The whole batch's current observation (what the last ``reset``/``step`` returned)."""
+        return self._observe()
+
     def reset_envs(self, env_ids) -> dict[str, np.ndarray]:
         """Start new episodes in ``env_ids`` only; returns the whole batch's observation."""
         ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))

@@ -1,0 +1,48 @@
+"""The generalisation table: models and the scripted teacher in the base room and on held-out layouts."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from acemsl.generalisation import FIRST_HELD_OUT, HELD_OUT, generalisation, markdown_generalisation, write_generalisation
+
+MODEL = Path(__file__).resolve().parents[1] / "acemsl" / "models" / "acemsl-stage1-1drone.onnx"
+
+
+def test_held_out_seeds_are_outside_every_training_pool():
+    import re
+
+    assert min(HELD_OUT) >= FIRST_HELD_OUT and len(HELD_OUT) >= 10
+    root = Path(__file__).resolve().parents[1] / "configs"
+    pools = [(path, m) for path in root.rglob("*.yaml")
+             for m in re.findall(r"layout_pool\W+(\d+)\W+(\d+)", path.read_text())]
+    for path, (first, last) in pools:
+        assert int(first) <= int(last) < FIRST_HELD_OUT, path
+
+
+def test_rows_pool_their_layouts_and_the_teacher_searches(tmp_path):
+    rows = generalisation([MODEL], [1], rooms=("5x5x3",), tdls=(1.0,), held_out=(1001, 1002), episodes=2,
+                          base_episodes=2, teacher_drones=1, n_envs=2, t_max=300)
+    assert [(r["name"], r["layouts"]) for r in rows] == [
+        ("acemsl-stage1-1drone", "base"), ("acemsl-stage1-1drone", "held-out"),
+        ("search-teacher", "base"), ("search-teacher", "held-out")]
+    for r in rows:
+        assert [c["layout_seed"] for c in r["cells"]] == r["layout_seeds"]
+        assert r["episodes"] == sum(c["episodes"] for c in r["cells"]) == 2 * len(r["layout_seeds"])
+        assert r["successes"] == sum(c["successes"] for c in r["cells"])
+        assert r["hidden_episodes"] == r["episodes"]  # eps 1: every target hidden
+        assert r["sr_ci"][0] <= r["sr"] <= r["sr_ci"][1]
+    teacher = [r for r in rows if r["name"] == "search-teacher"]
+    assert all(r["sr"] >= 50.0 for r in teacher)  # the map-aware search finds hidden targets in any room
+    paths = write_generalisation(rows, tmp_path, "acemsl generalisation test")
+    assert json.loads(paths["json"].read_text())[0]["layouts"] == "base"
+    md = markdown_generalisation(rows)
+    assert "1001, 1002" in md and md.count("| search-teacher |") == 2
+
+
+def test_training_seeds_are_refused_as_held_out():
+    with pytest.raises(ValueError, match="held-out layout seeds start at"):
+        generalisation([MODEL], [1], held_out=(3,), episodes=1, base_episodes=1)
