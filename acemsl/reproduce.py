@@ -23,7 +23,8 @@ CONFIG (e.g. ``configs/experiments/paper.yaml``)::
   resumed arm trains with the configuration it started with, whatever the code's defaults are now.
 * Evaluation (``evaluation``): for every finished arm, Table performance (``tdls`` x the arm's
   last-stage swarm size, 5x5x3) and, for arms with ``tests: true``, Table tests (``tests_drones`` x
-  ``tests_rooms`` at ``tests_tdl``); ``episodes`` per cell. Results of an arm are written once, to
+  ``tests_rooms`` at ``tests_tdl``); ``episodes`` per cell; with ``held_out_layouts``, the rooms
+  never seen (:mod:`acemsl.generalisation`: base and held-out layouts of ``held_out_rooms``). Results of an arm are written once, to
   ``RUN/eval/*.json``; ``--plan`` shows what is done.
 """
 
@@ -69,6 +70,12 @@ class EvaluationConfig(_Strict):
     tests_rooms: list[str] = ["5x5x3", "8x8x3", "10x10x3"]
     n_envs: int = Field(16, ge=1)
     seed: int = 0
+    # rooms never seen (acemsl.generalisation): every finished arm also runs ``tdls`` in each of
+    # ``held_out_rooms``, in the base layout (``episodes``) and in every held-out layout seed
+    # (``held_out_episodes`` each; seeds from acemsl.generalisation.FIRST_HELD_OUT on); none: skipped
+    held_out_layouts: list[int] = []
+    held_out_episodes: int = Field(20, ge=1)
+    held_out_rooms: list[str] = ["5x5x3"]
 
 
 class ExperimentConfig(_Strict):
@@ -89,7 +96,13 @@ def load_experiment(path: str | Path) -> ExperimentConfig:
     stages that name an earlier arm's stage of the same method's stage list."""
     from acemsl.registry import METHODS, PRESETS
 
+    from acemsl.generalisation import FIRST_HELD_OUT
+
     exp = load_config(path, ExperimentConfig)
+    low = [k for k in exp.evaluation.held_out_layouts if k < FIRST_HELD_OUT]
+    if low:
+        raise ConfigError(f"{path}: evaluation.held_out_layouts: seeds from {FIRST_HELD_OUT} on (below it training "
+                          f"pools may draw them), got {low}")
     names = [a.name for a in exp.arms]
     if len(set(names)) != len(names):
         raise ConfigError(f"{path}: arms: names must be unique, got {names}")
@@ -225,16 +238,28 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
     tables = {"performance": dict(tdls=ev.tdls, drones=(cfg.stages[-1].n_drones,), rooms=("5x5x3",))}
     if arm.tests:
         tables["tests"] = dict(tdls=(ev.tests_tdl,), drones=tuple(ev.tests_drones), rooms=tuple(ev.tests_rooms))
+    if ev.held_out_layouts:
+        tables["generalisation"] = {}
     for table, grid in tables.items():
         path = run / "eval" / f"{table}.json"
         if path.exists():
             continue
         t0 = time.time()
-        log(f"{arm.name}: evaluating Table {table} ({ev.episodes} episodes per cell)")
-        cells = evaluate_grid(model, episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs, quiet=True, **grid)
+        if table == "generalisation":
+            from acemsl.generalisation import generalisation
+
+            log(f"{arm.name}: evaluating rooms never seen ({len(ev.held_out_layouts)} held-out layouts)")
+            rows = generalisation([model], [cfg.stages[-1].n_drones], rooms=tuple(ev.held_out_rooms), tdls=tuple(ev.tdls),
+                                  held_out=tuple(ev.held_out_layouts), episodes=ev.held_out_episodes,
+                                  base_episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs)
+            cells = [c for r in rows for c in r.pop("cells")]
+            record = {"model": str(model), "wall_s": time.time() - t0, "cells": cells, "rows": rows}
+        else:
+            log(f"{arm.name}: evaluating Table {table} ({ev.episodes} episodes per cell)")
+            cells = evaluate_grid(model, episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs, quiet=True, **grid)
+            record = {"model": str(model), "wall_s": time.time() - t0, "cells": [cell_dict(c) for c in cells]}
         path.parent.mkdir(parents=True, exist_ok=True)
-        text = json.dumps({"model": str(model), "wall_s": time.time() - t0, "cells": [cell_dict(c) for c in cells]},
-                          indent=1)
+        text = json.dumps(record, indent=1)
         tmp = path.with_suffix(".tmp")
         tmp.write_text(text)
         tmp.replace(path)

@@ -80,6 +80,7 @@ def _cell(c: dict) -> dict:
         "ttr_decisions": c["ttr_steps_mean"], "ttr_paper_steps": c.get("ttr_paper_steps_mean"),
         "plain_view": {"episodes": c["visible_episodes"], "sr": c["visible_sr"], "ttr_decisions": c["visible_ttr_steps_mean"]},
         "hidden": {"episodes": c["hidden_episodes"], "sr": c["hidden_sr"], "ttr_decisions": c["hidden_ttr_steps_mean"]},
+        "layout_seed": c.get("layout_seed", 0),
     }
 
 
@@ -195,6 +196,53 @@ def _tests_rows(arms: list[dict]) -> list[str]:
     return lines
 
 
+def _generalisation_rows(arms: list[dict]) -> list[str]:
+    """Per evaluated arm, room and TDL: SR, plain-view and hidden SR (95 % Wilson intervals) in the
+    base layout and pooled over the held-out layouts."""
+    lines = ["| arm | drones | room | eps | layouts | SR (episodes) | plain-view SR (episodes) | hidden SR (episodes) |",
+             "|---|---|---|---|---|---|---|---|"]
+
+    def rate(cs, part=None):
+        if part is None:
+            s, n = sum(c["successes"] for c in cs), sum(c["episodes"] for c in cs)
+        else:
+            n = sum(c[part]["episodes"] for c in cs)
+            s = sum(round((c[part]["sr"] or 0.0) * c[part]["episodes"] / 100) for c in cs)
+        if not n:
+            return "- (0)"
+        lo, hi = wilson_interval(s, n)
+        return f"{100 * s / n:.1f} [{100 * lo:.0f}, {100 * hi:.0f}] ({n})"
+
+    for a in arms:
+        cells = a["tables"].get("generalisation", [])
+        keys = dict.fromkeys((c["room"], c["tdl"], c["drones"]) for c in cells)
+        for room, tdl, n in keys:
+            for kind, pick in (("base", lambda c: c["layout_seed"] == 0), ("held-out", lambda c: c["layout_seed"] != 0)):
+                cs = [c for c in cells if (c["room"], c["tdl"], c["drones"]) == (room, tdl, n) and pick(c)]
+                if cs:
+                    lines.append(f"| {a['name']} | {n} | {room} | {tdl:g} | {kind} | {rate(cs)} | "
+                                 f"{rate(cs, 'plain_view')} | {rate(cs, 'hidden')} |")
+    return lines if len(lines) > 2 else []
+
+
+#: tables of standalone experiments that the results page shows when their files exist (paths from
+#: the repository's root): title, file
+STANDALONE = (
+    ("Rooms never seen: the shipped models and the scripted teacher", "experiments/generalisation/shipped/generalisation.md"),
+    ("Camera robustness: the shipped 2-drone model", "experiments/camera-robustness/2drones-48s0/robustness.md"),
+)
+
+
+def _standalone_sections() -> list[str]:
+    out = []
+    for title, rel in STANDALONE:
+        path = Path(rel)
+        if path.is_file():
+            out += [f"## {title}", "", f"From [{rel}](../{rel}); the command is its first line.", "",
+                    path.read_text().rstrip(), ""]
+    return out
+
+
 def _runtime_rows(arms: list[dict]) -> list[str]:
     lines = ["| method | arm | state | agent steps | wall (h) | s per million steps | paper: s per million steps |",
              "|---|---|---|---|---|---|---|"]
@@ -249,5 +297,12 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
         *_runtime_rows(arms),
         "",
     ]
+    gen = _generalisation_rows(arms)
+    if gen:
+        md += ["## Rooms never seen (held-out furniture layouts)", "",
+               f"Held-out layout seeds {', '.join(map(str, exp.evaluation.held_out_layouts))}, "
+               f"{exp.evaluation.held_out_episodes} episodes each; base: layout 0, {exp.evaluation.episodes} episodes.", "",
+               *gen, ""]
+    md += _standalone_sections()
     out_md.write_text("\n".join(md))
     return data

@@ -46,3 +46,17 @@ def test_rows_pool_their_layouts_and_the_teacher_searches(tmp_path):
 def test_training_seeds_are_refused_as_held_out():
     with pytest.raises(ValueError, match="held-out layout seeds start at"):
         generalisation([MODEL], [1], held_out=(3,), episodes=1, base_episodes=1)
+
+
+def test_results_page_pools_the_held_out_layouts_of_an_arm():
+    from acemsl.results import _generalisation_rows
+
+    def cell(layout, successes, hidden_sr):
+        return {"room": "5x5x3", "tdl": 0.3, "drones": 2, "layout_seed": layout, "episodes": 10, "successes": successes,
+                "plain_view": {"episodes": 5, "sr": 100.0}, "hidden": {"episodes": 5, "sr": hidden_sr}}
+
+    arm = {"name": "rooms-s0", "tables": {"generalisation": [cell(0, 9, 80.0), cell(1001, 5, 0.0), cell(1002, 7, 40.0)]}}
+    base, held = _generalisation_rows([arm])[2:]
+    assert "| base | 90.0 [60, 98] (10) |" in base and "| 80.0 [38, 96] (5) |" in base
+    assert "| held-out | 60.0 [39, 78] (20) |" in held and "| 20.0 [6, 51] (10) |" in held
+    assert _generalisation_rows([{"name": "x", "tables": {}}]) == []
