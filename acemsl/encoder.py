@@ -57,16 +57,18 @@ def near_poses(world, rng: np.random.Generator, free: np.ndarray, tries: int = 6
 
 
 def render_dataset(frames: int, size: int, epsilon: float, seed: int, envs: int = 16, face: float = 0.5,
-                   near: float = 0.0, room: str = "5x5x3", layout_seed: int = 0):
+                   near: float = 0.0, room: str = "5x5x3", layout_seed: int = 0, randomise: dict | None = None):
     """-> images [M, 3, S, S] uint8, the target's pixels in the segmentation [M], their centroid
     [M, 2] (column, row in [-1, 1]; 0 where none), labels [M, 4] (the camera-frame unit direction:
     forward, left, up; distance / 5 m), scene [M] (frames of one scene share the targets), hidden
     [M] (the target is on a spot of C). A share ``near`` of the poses is 0.5-2 m from the target
-    (:func:`near_poses`), the others anywhere free; ``face`` of all of them turn toward it."""
+    (:func:`near_poses`), the others anywhere free; ``face`` of all of them turn toward it.
+    ``randomise``: a ``SimConfig.randomise`` (the room's appearance, the camera's effects on the
+    frames; still poses: no motion blur)."""
     from acemsl.env.cts import CTSVecEnv
 
     cfg = EnvConfig(epsilon=epsilon, sim=SimConfig(n_envs=envs, n_drones=1, image_size=size, room=room,
-                                                   layout_seed=layout_seed))
+                                                   layout_seed=layout_seed, randomise=randomise or {}))
     env = CTSVecEnv(cfg, seed=seed)
     env.reset(seed=seed)
     w, rng = env.world, np.random.default_rng(seed)
@@ -84,7 +86,7 @@ def render_dataset(frames: int, size: int, epsilon: float, seed: int, envs: int 
         yaw = np.where(rng.random(envs) < face, toward, rng.uniform(-np.pi, np.pi, envs))
         w.place_drones(pos[:, None], yaw[:, None])
         views = w.render(segmentation=True, channels_first=True)
-        images.append(views["rgb"][:, 0])
+        images.append(env._frames(views["rgb"], np.arange(envs))[:, 0])  # as the policy would see them
         mask = views["segmentation"][:, 0] == tg
         n = mask.sum((1, 2))
         pixels.append(n)
@@ -165,15 +167,17 @@ class EncoderReport:
 
 def pretrain_encoder(size: int = 64, frames: int = 64000, epochs: int = 20, seed: int = 1, epsilon: float = 0.5,
                      face: float = 0.8, near: float = 0.0, min_pixels: int = 6, room: str = "5x5x3",
-                     layout_seeds: tuple[int, ...] = (0,), log=print) -> tuple[NatureCNN, EncoderReport]:
-    """Render, label and train (see the module docstring); ``frames`` split evenly over ``layout_seeds``."""
+                     layout_seeds: tuple[int, ...] = (0,), log=print, randomise: dict | None = None) -> tuple[NatureCNN, EncoderReport]:
+    """Render, label and train (see the module docstring); ``frames`` split evenly over ``layout_seeds``;
+    ``randomise``: see :func:`render_dataset`."""
     if frames < 160 * len(layout_seeds):
         raise ValueError(f"frames: at least 160 per layout (10 batches of 16 poses), got {frames}")
     t0 = time.time()
     parts = []
     for i, ls in enumerate(layout_seeds):
         n = frames // len(layout_seeds) + (1 if i < frames % len(layout_seeds) else 0)
-        parts.append(render_dataset(n, size, epsilon, seed + 1000 * i, face=face, near=near, room=room, layout_seed=ls))
+        parts.append(render_dataset(n, size, epsilon, seed + 1000 * i, face=face, near=near, room=room, layout_seed=ls,
+                                    randomise=randomise))
         log(f"rendered {n} frames of layout {ls} ({time.time() - t0:.0f} s)")
     scene_offset, scenes = 0, []
     for p in parts:  # scenes numbered across layouts; the held-out 20 % are the last of each layout

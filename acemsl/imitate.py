@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -66,10 +66,6 @@ class CloneConfig:
     speed: float = 0.6  # m/s: the teacher's top speed
     lookahead: int = 6  # voxels ahead on its path that the teacher steers at
     teammate_clearance: float = 0.0  # m: the teacher steers away from a nearer teammate (0 = off)
-    # rooms: each round is collected in ``layout_chunks`` parts, each in a furniture layout drawn
-    # uniformly from the layout seeds first..last of ``layout_pool`` (None: the stage's own room)
-    layout_pool: tuple[int, int] | None = None
-    layout_chunks: int = 1
 
     def __post_init__(self):
         checks = {"rounds": (1, 100), "round_steps": (16, 100000), "epochs": (1, 100), "seq_len": (2, 1024),
@@ -81,15 +77,8 @@ class CloneConfig:
             v = getattr(self, name)
             if not lo <= v <= hi:
                 raise ConfigError(f"imitate.{name}: {v} is outside [{lo}, {hi}]")
-        if not 1 <= self.layout_chunks <= 64:
-            raise ConfigError(f"imitate.layout_chunks: {self.layout_chunks} is outside [1, 64]")
-        if self.round_steps % (self.seq_len * self.layout_chunks):
-            raise ConfigError(f"imitate.round_steps: {self.round_steps} must be a multiple of seq_len x layout_chunks "
-                              f"({self.seq_len} x {self.layout_chunks})")
-        if self.layout_pool is not None:
-            first, last = self.layout_pool
-            if not 0 <= first <= last:
-                raise ConfigError(f"imitate.layout_pool: (first, last) layout seeds with 0 <= first <= last, got {self.layout_pool}")
+        if self.round_steps % self.seq_len:
+            raise ConfigError(f"imitate.round_steps: {self.round_steps} must be a multiple of seq_len ({self.seq_len})")
 
 
 def clone_record(cc: CloneConfig, init_from, method: str, preset: str, seed: int, overrides,
@@ -97,8 +86,7 @@ def clone_record(cc: CloneConfig, init_from, method: str, preset: str, seed: int
     """What a cloning run was (stored in its ``final.pt`` as ``"imitate"``, read by ``train.lineage``),
     with the command that repeats it (``stage``: named when it is not the method's last)."""
     d = CloneConfig()
-    args = [f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, (tuple, list)) else v}"
-            for k, v in asdict(cc).items() if v != getattr(d, k)]
+    args = [f"--{k.replace('_', '-')} {v}" for k, v in asdict(cc).items() if v != getattr(d, k)]
     sets = [f"--set {o}" for o in overrides or []]
     cmd = " ".join(["scripts/imitate.py RUN", f"--init-from {init_from}", f"--method {method}", f"--preset {preset}",
                     f"--seed {seed}", *([f"--stage {stage}"] if stage else []), *sets, *args])
@@ -245,19 +233,11 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
         if not rec.exists():
             text = json.dumps(onnx_lineage(init_from), indent=1).encode()
             atomic_write(rec, lambda f: f.write(text))
-    def room(layout_seed: int | None):
-        """The env and its teacher in a layout (None: the stage's own)."""
-        ecfg = env_cfg if layout_seed is None else env_cfg.model_copy(
-            update={"sim": env_cfg.sim.model_copy(update={"layout_seed": int(layout_seed)})})
-        e = CTSVecEnv(ecfg, seed=seed)
-        t = time.time()
-        tch = SearchTeacher(e, voxel=cc.voxel, margin=cc.margin, speed=cc.speed, lookahead=cc.lookahead,
+    env = CTSVecEnv(env_cfg, seed=seed)
+    t0 = time.time()
+    teacher = SearchTeacher(env, voxel=cc.voxel, margin=cc.margin, speed=cc.speed, lookahead=cc.lookahead,
                             teammate_clearance=cc.teammate_clearance)
-        log(f"teacher of layout {ecfg.sim.layout_seed} ready in {time.time() - t:.0f} s "
-            f"(spots without a reach point: {tch.skipped or 'none'})")
-        return e, tch
-
-    env, teacher = room(None) if cc.layout_pool is None else (None, None)
+    log(f"teacher ready in {time.time() - t0:.0f} s (spots without a reach point: {teacher.skipped or 'none'})")
     params = [p for p in net.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cc.learning_rate)
     gen = torch.Generator().manual_seed(seed)
@@ -277,18 +257,7 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
             beta = cc.beta0 * cc.beta_decay ** r
             t1 = time.time()
             rng = np.random.default_rng(np.random.SeedSequence([seed, r]))  # the same with or without a resume
-            if cc.layout_pool is None:
-                d, eps = _collect(env, net, teacher, cc, beta, rng, net.log_std.detach().clone(), gen)
-            else:  # the round in parts, each in a room of the pool, joined along the batch
-                part = replace(cc, round_steps=cc.round_steps // cc.layout_chunks, layout_chunks=1, layout_pool=None)
-                parts, eps = [], []
-                for _ in range(cc.layout_chunks):
-                    env, teacher = room(int(rng.integers(cc.layout_pool[0], cc.layout_pool[1] + 1)))
-                    dp, ep = _collect(env, net, teacher, part, beta, rng, net.log_std.detach().clone(), gen)
-                    env.close()
-                    parts.append(dp)
-                    eps += ep
-                d = {k: torch.cat([p[k] for p in parts], 2 if k == "h0" else 1) for k in parts[0]}
+            d, eps = _collect(env, net, teacher, cc, beta, rng, net.log_std.detach().clone(), gen)
             data.append(d)
             agent_steps += int(d["valid"].sum())
             t2 = time.time()
@@ -297,7 +266,8 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
                 net.log_std.copy_(rms.clamp(min=1e-6).log().clamp(cc.log_std_min, 0.0))
             by = {k: [e for e in eps if e["student"] == k] for k in (False, True)}
             row = {"round": r, "beta": beta, "collect_s": round(t2 - t1, 1), "fit_s": round(time.time() - t2, 1),
-                   "agent_steps": agent_steps, "loss": loss, "rms": rms.tolist(), "log_std": net.log_std.tolist()}
+                   "agent_steps": agent_steps, "loss": loss, "rms": rms.tolist(), "log_std": net.log_std.tolist(),
+                   "layouts": sorted({int(x.get("layout_seed", 0)) for x in eps})}  # the rooms the round's episodes took place in
             for k, name in ((False, "teacher"), (True, "student")):
                 e = by[k]
                 row[f"{name}_episodes"] = len(e)
@@ -312,8 +282,7 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
             rec.write(json.dumps(row) + "\n")
             rec.flush()
             log(json.dumps(row))
-    if env is not None:
-        env.close()
+    env.close()
     final = run_dir / stage.name / "final.pt"
     final.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(final, {"format": CKPT_FORMAT, "method": cfg.method, "stage": stage.name,

@@ -127,11 +127,12 @@ def segments_hit_boxes(p0: np.ndarray, p1: np.ndarray, centers, halves, yaws) ->
 _MAPS: dict = {}
 
 
-def _geometry_key(model) -> str:
-    """A digest of the static collision geometry of a MuJoCo model (what the map is built from)."""
+def _geometry_key(model, geoms=None) -> str:
+    """A digest of the static collision geometry of a MuJoCo model (what the map is built from):
+    ``geoms``, by default every static geom that collides."""
     from acemsl.sim.world import _static_collision_geoms
 
-    g = _static_collision_geoms(model)
+    g = _static_collision_geoms(model) if geoms is None else np.asarray(geoms)
     geo = np.concatenate([model.geom_pos[g], model.geom_quat[g], model.geom_size[g], model.geom_type[g, None]], 1)
     return hashlib.sha1(np.ascontiguousarray(geo).tobytes()).hexdigest()
 
@@ -186,58 +187,74 @@ class SearchTeacher:
                  teammate_clearance: float = 0.0):
         self.env = env
         w = self.world = env.world
-        if len(getattr(w, "layouts", ())) > 1:
-            raise ValueError("SearchTeacher: the teacher maps one room, and sim.layout_pool draws a room per episode; "
-                             "give the teacher's env one layout (sim.layout_seed)")
-        lay = w.layout
         self.E, self.N = env.E, env.N
         self.speed, self.voxel, self.lookahead, self.arrive = speed, voxel, lookahead, arrive
         self.view_distance = view_distance
         self.teammate_clearance = teammate_clearance
         self.half_fov = math.radians(TELLO_FOVY_DEG / 2 - fov_margin_deg)
-        self.boxes = boxes_to_arrays(lay.furniture_boxes())
-        self.spot_centres = np.array([[x, y, z + 0.125] for x, y, z in (s.position for s in lay.hidden)]).reshape(-1, 3)
+        # one map per layout of the world (a pool of layouts: SimConfig.layout_pool)
+        layouts = list(getattr(w, "layouts", None) or [w.layout])
+        index = getattr(w, "index", None)
+        colliders = list(index.layout_colliders) if index is not None and len(layouts) > 1 else [None]
+        starts = getattr(w, "_starts", None)
+        self.maps = []
+        for p, lay in enumerate(layouts):
+            self.maps.append(self._room_map(w, lay, colliders[p] if len(layouts) > 1 else None,
+                                            w.nominal_start if starts is None else starts[p], margin, voxel,
+                                            env.cfg.reach_distance))
+        self._use(self.maps[0])  # the public attributes: the first (without a pool: the only) room's
+        self.step_i = np.zeros((self.E, self.N), dtype=np.int64)
+        self.diverted = np.zeros((self.E, self.N), dtype=bool)
+
+    def _room_map(self, w, lay, colliders, starts, margin, voxel, reach) -> dict:
+        """Everything the teacher knows of one room: its map (shared through ``_MAPS``), the
+        furniture for lines of sight, the hiding spots it goes to and every drone's route."""
+        spot_centres = np.array([[x, y, z + 0.125] for x, y, z in (s.position for s in lay.hidden)]).reshape(-1, 3)
         # goals: the pass through B of each drone, then the reach point of every hiding spot
         ct = np.asarray(lay.sphere_center, dtype=np.float64)
-        starts = w.nominal_start
         spread = min(0.3, lay.sphere_radius * 0.6)
         side = np.sign(starts[:, 1] - starts[:, 1].mean())
         passes = ct[None] + np.stack([np.zeros(self.N), side * spread * (self.N > 1), np.zeros(self.N)], -1)
-        reach = env.cfg.reach_distance
-        key = (_geometry_key(w.model), tuple(lay.size), float(w.cfg.collision_radius + margin), float(voxel),
-               np.round(starts, 9).tobytes(), np.round(passes, 9).tobytes(), np.round(self.spot_centres, 9).tobytes(),
+        key = (_geometry_key(w.model, colliders), tuple(lay.size), float(w.cfg.collision_radius + margin), float(voxel),
+               np.round(starts, 9).tobytes(), np.round(passes, 9).tobytes(), np.round(spot_centres, 9).tobytes(),
                float(reach))
+        self.spot_centres = spot_centres
         if key not in _MAPS:
-            _MAPS[key] = self._build_map(w, lay, margin, voxel, starts, passes, reach)
+            _MAPS[key] = self._build_map(w, lay, margin, voxel, starts, passes, reach, colliders)
         m = _MAPS[key]
-        self.free, self.lo, self.shape = m["free"], m["lo"], np.array(m["free"].shape)
-        self.skipped = list(m["skipped"])  # hiding spots with no free voxel within reach (too coarse a grid)
         keep = m["keep"]
-        self.spot_numbers = np.array([s.number for s in lay.hidden], dtype=np.int64)[keep]
-        self.spot_centres = self.spot_centres[keep]
-        self.goal_points, self.fields, self.next = m["goal_points"], m["fields"], m["next"]
-        fields, goals = self.fields, m["goals"]
+        room = {"free": m["free"], "lo": m["lo"], "shape": np.array(m["free"].shape),
+                "skipped": list(m["skipped"]),  # hiding spots with no free voxel within reach (too coarse a grid)
+                "spot_numbers": np.array([s.number for s in lay.hidden], dtype=np.int64)[keep],
+                "spot_centres": spot_centres[keep], "goal_points": m["goal_points"], "fields": m["fields"],
+                "next": m["next"], "boxes": boxes_to_arrays(lay.furniture_boxes())}
+        fields, goals = room["fields"], m["goals"]
         G = len(goals)
         # routes: own pass through B, own side's spots, then the rest, each in the shortest order
-        K = len(self.spot_centres)
-        flat_goals = np.array([np.ravel_multi_index(tuple(g), self.free.shape) for g in goals])
+        K = len(room["spot_centres"])
+        flat_goals = np.array([np.ravel_multi_index(tuple(g), room["free"].shape) for g in goals])
         cost = fields.reshape(G, -1)[:, flat_goals]  # cost[i, j]: from goal j to goal i
         routes = []
         for n in range(self.N):
-            mine = [k for k in range(K) if self.N == 1 or np.sign(self.spot_centres[k, 1] - starts[:, 1].mean()) == side[n]
+            mine = [k for k in range(K) if self.N == 1 or np.sign(room["spot_centres"][k, 1] - starts[:, 1].mean()) == side[n]
                     or (side[n] == 0)]
             rest = [k for k in range(K) if k not in mine]
             order = self._order(cost, self.N + np.array(mine, dtype=np.int64), n)
             last = order[-1] if order else n
             order += self._order(cost, self.N + np.array(rest, dtype=np.int64), last)
             routes.append([n] + order + [n])  # and back to its pass through B, clear of the teammate
-        self.routes = np.array(routes, dtype=np.int64)  # [N, K + 2] goal ids
-        self.step_i = np.zeros((self.E, self.N), dtype=np.int64)
-        self.diverted = np.zeros((self.E, self.N), dtype=bool)
+        room["routes"] = np.array(routes, dtype=np.int64)  # [N, K + 2] goal ids
+        return room
 
-    def _build_map(self, w, lay, margin, voxel, starts, passes, reach) -> dict:
-        """The map of a layout (shared through ``_MAPS`` by every teacher of the same geometry)."""
-        near, self.lo = _near_grid(w.model, lay.size, w.cfg.collision_radius + margin, voxel)
+    def _use(self, room: dict) -> None:
+        """Make ``room`` the map the teacher's helpers read (``free``, ``lo``, ``routes``, ...)."""
+        for k, v in room.items():
+            setattr(self, k, v)
+
+    def _build_map(self, w, lay, margin, voxel, starts, passes, reach, colliders=None) -> dict:
+        """The map of a layout (shared through ``_MAPS`` by every teacher of the same geometry);
+        ``colliders``: the layout's static geoms in a model of several layouts."""
+        near, self.lo = _near_grid(w.model, lay.size, w.cfg.collision_radius + margin, voxel, geoms=colliders)
         self.free = ~near
         goals = [self._nearest_free(p) for p in passes]
         from_start = distance_field(self.free, tuple(self._nearest_free(starts.mean(0))))
@@ -324,25 +341,40 @@ class SearchTeacher:
         if ended.any():
             self.reset_envs(np.flatnonzero(ended))
 
+    def _groups(self):
+        """(map, environment ids) for every room the environments are in now."""
+        lay = np.asarray(getattr(self.world, "env_layout", np.zeros(self.E, np.int64)))
+        if len(self.maps) == 1:
+            return [(self.maps[0], np.arange(self.E))]
+        return [(self.maps[int(p)], np.flatnonzero(lay == p)) for p in np.unique(lay)]
+
     def target_in_view(self) -> np.ndarray:
         """``[E, N]`` bool: the target's centre is within the camera's field of view (less a margin),
-        nearer than ``view_distance`` and not behind furniture. Privileged."""
+        nearer than ``view_distance`` and not behind furniture (each environment's own). Privileged."""
+        out = np.zeros((self.E, self.N), dtype=bool)
+        for room, ids in self._groups():
+            self._use(room)
+            out[ids] = self._in_view(ids)
+        return out
+
+    def _in_view(self, ids: np.ndarray) -> np.ndarray:
+        """``target_in_view`` of environments ``ids`` in the room of the current map."""
         w = self.world
-        pos = np.asarray(w.drone_pos)
-        tgt = np.asarray(w.target_pos)[:, None].repeat(self.N, 1)
+        pos = np.asarray(w.drone_pos)[ids]
+        tgt = np.asarray(w.target_pos)[ids][:, None].repeat(self.N, 1)
         rel = tgt - pos
         dist = np.linalg.norm(rel, axis=-1)
-        fwd = np.asarray(w.camera_forward)
+        fwd = np.asarray(w.camera_forward)[ids]
         cosang = np.einsum("enk,enk->en", rel, fwd) / np.maximum(dist, 1e-9)
         # the square image's half angle holds horizontally and vertically: check both planes
-        yaw = np.asarray(w.drone_yaw)
+        yaw = np.asarray(w.drone_yaw)[ids]
         c, s = np.cos(yaw), np.sin(yaw)
         bx = c * rel[..., 0] + s * rel[..., 1]
         by = -s * rel[..., 0] + c * rel[..., 1]
         ahead = (bx > 0) & (cosang > 0)
         in_fov = ahead & (np.abs(np.arctan2(by, bx)) < self.half_fov) & (np.abs(np.arctan2(rel[..., 2], np.hypot(bx, by))) < self.half_fov)
-        cand = in_fov & (dist < self.view_distance) & np.asarray(w.active)
-        out = np.zeros((self.E, self.N), dtype=bool)
+        cand = in_fov & (dist < self.view_distance) & np.asarray(w.active)[ids]
+        out = np.zeros((len(ids), self.N), dtype=bool)
         if cand.any():
             p0, p1 = pos[cand], tgt[cand]
             out[cand] = ~segments_hit_boxes(p0, p1, *self.boxes)
@@ -365,35 +397,50 @@ class SearchTeacher:
         return np.where(np.isfinite(d)[..., None], u * push[..., None], 0.0)
 
     def act(self) -> np.ndarray:
-        """Normalised actions ``[E, N, 4]`` (body-frame velocity / v_max, yaw rate / limit)."""
+        """Normalised actions ``[E, N, 4]`` (body-frame velocity / v_max, yaw rate / limit), each
+        environment's from the map of its own room."""
+        push = self._away_from_teammates(np.asarray(self.world.drone_pos))
+        out = np.zeros((self.E, self.N, 4), dtype=np.float32)
+        for room, ids in self._groups():
+            self._use(room)
+            out[ids] = self._act(ids, push[ids])
+        return out
+
+    def _act(self, ids: np.ndarray, push: np.ndarray) -> np.ndarray:
+        """``act`` of environments ``ids`` in the room of the current map (``push``: their drones'
+        velocity away from teammates)."""
         w = self.world
-        E, N = self.E, self.N
-        pos = np.asarray(w.drone_pos)
-        yaw = np.asarray(w.drone_yaw)
+        E, N = len(ids), self.N
+        pos = np.asarray(w.drone_pos)[ids]
+        yaw = np.asarray(w.drone_yaw)[ids]
+        tpos = np.asarray(w.target_pos)[ids]
+        active = np.asarray(w.active)[ids]
+        step_i, diverted = self.step_i[ids], self.diverted[ids]
         # route progress: a drone at its current goal moves on to the next (it stays at the last)
         last = self.routes.shape[1] - 1
-        arrive = np.broadcast_to(np.asarray(self.arrive, dtype=np.float64), (E,))[:, None]
+        arrive = np.broadcast_to(np.asarray(self.arrive, dtype=np.float64), (self.E,))[ids][:, None]
         for _ in range(2):
-            goal = self.routes[np.arange(N)[None], np.minimum(self.step_i, last)]
+            goal = self.routes[np.arange(N)[None], np.minimum(step_i, last)]
             at = np.linalg.norm(pos - self.goal_points[goal], axis=-1) < arrive
-            self.step_i = np.where(at & ~self.diverted, np.minimum(self.step_i + 1, last + 1), self.step_i)
+            step_i = np.where(at & ~diverted, np.minimum(step_i + 1, last + 1), step_i)
         # a target in view takes the drone off its route: to the reach point of its spot, or
         # straight at it in the open
-        self.diverted |= self.target_in_view()
+        diverted |= self._in_view(ids)
         # one drone of a team goes for the target, the nearest of those that have seen it; the
         # others keep to their routes (two drones flying at one target collide)
-        tdist = np.linalg.norm(np.asarray(w.target_pos)[:, None] - pos, axis=-1)
-        cand = np.where(self.diverted & np.asarray(w.active), tdist, np.inf)
-        self.diverted &= np.arange(N)[None] == np.argmin(cand, axis=1)[:, None]
-        spot = np.asarray(w.target_spot)
+        tdist = np.linalg.norm(tpos[:, None] - pos, axis=-1)
+        cand = np.where(diverted & active, tdist, np.inf)
+        diverted &= np.arange(N)[None] == np.argmin(cand, axis=1)[:, None]
+        self.step_i[ids], self.diverted[ids] = step_i, diverted
+        spot = np.asarray(w.target_spot)[ids]
         hidden_goal = np.full(E, -1, dtype=np.int64)  # the reach point of the target's spot (-1: none)
         if len(self.spot_numbers):
             k = np.clip(np.searchsorted(self.spot_numbers, spot), 0, len(self.spot_numbers) - 1)
             hidden_goal = np.where((spot > 0) & (self.spot_numbers[k] == spot), N + k, -1)
-        goal = self.routes[np.arange(N)[None], np.minimum(self.step_i, last)]
-        done_route = self.step_i > last
-        goal = np.where(self.diverted & (hidden_goal[:, None] >= 0), hidden_goal[:, None], goal)
-        straight = self.diverted & (hidden_goal[:, None] < 0)
+        goal = self.routes[np.arange(N)[None], np.minimum(step_i, last)]
+        done_route = step_i > last
+        goal = np.where(diverted & (hidden_goal[:, None] >= 0), hidden_goal[:, None], goal)
+        straight = diverted & (hidden_goal[:, None] < 0)
         # steer at a point `lookahead` voxels ahead on the path to the goal
         flat = np.ravel_multi_index(tuple(np.moveaxis(self._index(pos), -1, 0)), self.free.shape)
         flat = self.next[goal, flat]
@@ -406,15 +453,15 @@ class SearchTeacher:
             aim = np.where(ok[..., None], aim2, aim)
         at_goal_voxel = flat == np.ravel_multi_index(tuple(np.moveaxis(self._index(self.goal_points[goal]), -1, 0)), self.free.shape)
         aim = np.where(at_goal_voxel[..., None], self.goal_points[goal], aim)
-        aim = np.where(straight[..., None], np.asarray(w.target_pos)[:, None], aim)
+        aim = np.where(straight[..., None], tpos[:, None], aim)
         d = aim - pos
         dist = np.linalg.norm(d, axis=-1, keepdims=True)
         v = d / np.maximum(dist, 1e-6) * np.minimum(self.speed, 2.0 * dist)
-        v = np.where(done_route[..., None] & ~self.diverted[..., None], 0.0, v)
-        v = v + self._away_from_teammates(pos)
+        v = np.where(done_route[..., None] & ~diverted[..., None], 0.0, v)
+        v = v + push
         # look at the spot of the current goal (or the target once diverted)
         look = np.where((goal >= N)[..., None], self.spot_centres[np.clip(goal - N, 0, None)], aim)
-        look = np.where(self.diverted[..., None], np.asarray(w.target_pos)[:, None], look)
+        look = np.where(diverted[..., None], tpos[:, None], look)
         rel = look - pos
         want = np.arctan2(rel[..., 1], rel[..., 0])
         err = (want - yaw + np.pi) % (2 * np.pi) - np.pi

@@ -2,7 +2,6 @@
 
 Usage: .venv/bin/python scripts/imitate.py RUN --init-from MODEL [--method acemsl] [--preset cpu]
        [--seed 0] [--set key.path=value ...] [--rounds 4] [--round-steps 1024] [--epochs 4] [--tdl 0.6]
-       [--layout-pool FIRST LAST --layout-chunks K]
 
 Clones into the method's last stage (``--stage`` another: ``--method ppo-aec --stage stage1`` for
 one drone). Writes RUN/STAGE/final.pt (evaluate with ``acemsl eval RUN``, fine-tune with ``acemsl
@@ -34,12 +33,7 @@ def main() -> None:
     for name in ("learning_rate", "tdl", "beta0", "beta_decay", "action_noise", "voxel", "margin",
                  "teacher_arrive", "student_arrive", "speed", "teammate_clearance"):
         ap.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
-    ap.add_argument("--layout-chunks", type=int, default=d.layout_chunks, help="parts of a round, each in a room of --layout-pool")
-    ap.add_argument("--layout-pool", type=int, nargs=2, default=None, metavar=("FIRST", "LAST"),
-                    help="collect in furniture layouts drawn from these layout seeds (default: the stage's room)")
     a = ap.parse_args()
-    if a.layout_pool is not None:
-        a.layout_pool = tuple(a.layout_pool)
     cc = CloneConfig(**{k: getattr(a, k) for k in d.__dataclass_fields__ if hasattr(a, k)})
     clone(a.run_dir, a.init_from, a.method, a.preset, a.seed, a.overrides, cc, stage=a.stage)
 

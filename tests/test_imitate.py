@@ -90,18 +90,15 @@ def test_clone_into_a_one_drone_stage(tmp_path):
     assert "--stage stage1" in phase["command"]
 
 
-def test_clone_across_rooms_collects_each_round_in_several_layouts(tmp_path):
-    """With a layout pool, a round's parts fly in rooms of the pool, joined along the batch."""
-    cc = CloneConfig(rounds=1, **{**TINY, "epochs": 1, "round_steps": 32}, layout_pool=(1, 2), layout_chunks=2)
+def test_clone_across_rooms_flies_every_episode_in_a_layout_of_the_pool(tmp_path):
+    """With env.sim.layout_pool the teacher maps every room of the pool and the episodes of a
+    round take place in several of them."""
+    cc = CloneConfig(rounds=1, **{**TINY, "epochs": 1, "round_steps": 96})
     run = tmp_path / "rooms"
     logs = []
-    clone(run, None, method="ppo-aec", preset="smoke", overrides=["env.t_max=200"], cc=cc, log=logs.append)
-    d = torch.load(run / "imitate" / "round_00.pt", weights_only=True)["data"]
-    E = 2  # the smoke preset's environments, one drone each
-    assert d["feat"].shape[:2] == (16, 2 * E) and d["h0"].shape[:3] == (1, 2, 2 * E)
-    assert sum("teacher of layout" in m for m in logs) == 2
-    assert {m.split("teacher of layout ")[1].split()[0] for m in logs if "teacher of layout" in m} <= {"1", "2"}
+    clone(run, None, method="ppo-aec", preset="smoke", overrides=["env.t_max=30", "env.sim.layout_pool=[1, 3]"], cc=cc,
+          log=logs.append)
+    row = json.loads((run / "imitate" / "rounds.jsonl").read_text().splitlines()[0])
+    assert row["teacher_episodes"] >= 4 and len(row["layouts"]) >= 2 and set(row["layouts"]) <= {1, 2, 3}
     rec = json.loads((run / "imitate" / "clone_config.json").read_text())
-    assert "--layout-pool 1 2" in rec["command"] and "--layout-chunks 2" in rec["command"]
-    with pytest.raises(ConfigError, match="seq_len x layout_chunks"):
-        CloneConfig(round_steps=64, seq_len=16, layout_chunks=3)
+    assert "--set env.sim.layout_pool=[1, 3]" in rec["command"]

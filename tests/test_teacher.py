@@ -120,3 +120,39 @@ def test_a_faster_teacher_reaches_plain_targets_sooner(teacher_env):
     finally:  # the module's teacher goes back to its defaults for the other tests
         teacher.speed, teacher.lookahead, teacher.teammate_clearance = 0.6, 6, 0.0
     assert ttr[1.0] < 0.8 * ttr[0.6], ttr
+
+
+def test_the_teacher_of_a_layout_pool_flies_each_environment_by_its_own_rooms_map():
+    """In a world of several layouts, the teacher's action in each environment is the one the
+    teacher of that layout alone gives in the same state."""
+    from acemsl.config import EnvConfig, validate
+    from acemsl.env.cts import CTSVecEnv
+
+    def env_of(E, **sim):
+        cfg = validate(EnvConfig, {"sim": {"n_envs": E, "n_drones": 2, "image_size": 32, **sim}, "epsilon": 1.0})
+        return CTSVecEnv(cfg, seed=0)
+
+    pool = env_of(4, layout_pool=[3, 5])
+    pool.reset(seed=1)
+    teacher = SearchTeacher(pool, voxel=0.1)
+    assert len(teacher.maps) == 3
+    for _ in range(15):
+        _, _, te, tr, info = pool.step(teacher.act())
+        teacher.observe_step(te, tr, info)
+    w = pool.world
+    step_i, diverted = teacher.step_i.copy(), teacher.diverted.copy()
+    acts = teacher.act()
+    assert len(set(w.layout_seeds.tolist())) > 1
+    for e in range(4):
+        one = env_of(1, layout_seed=int(w.layout_seeds[e]))
+        one.reset(seed=0)
+        ow = one.world
+        ow.set_target(0, w.target_pos[e], float(w.target_yaw[e]), float(w.target_edge[e]), int(w.target_spot[e]))
+        ow.place_drones(w.dynamics.pos[e][None], w.dynamics.yaw[e][None], [0])
+        ow.active[0] = w.active[e]
+        ow._sync([0])
+        alone = SearchTeacher(one, voxel=0.1)
+        alone.step_i[0], alone.diverted[0] = step_i[e], diverted[e]
+        np.testing.assert_allclose(alone.act()[0], acts[e], atol=1e-6)
+        one.close()
+    pool.close()
