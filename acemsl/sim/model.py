@@ -91,6 +91,14 @@ class SceneIndex:
     n_static_collision: int
     n_visual_meshes: int
     target_face_geom: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [6] or []
+    # the static scene's visual geoms by surface (a colour group of one kind: CATEGORY's wall, floor,
+    # ceiling or furniture), for recolouring per environment: the geoms, the surface of each, and the
+    # kind and base colour of each surface (surfaces are keyed by kind and colour, not geom order)
+    surface_geom: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [M]
+    surface_of_geom: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [M] index into surfaces
+    surface_kind: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [S] CATEGORY code
+    surface_rgba: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # [S, 4]
+    texture_material: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [T] build_model(textures=)
 
 
 def _fmt(values) -> str:
@@ -142,6 +150,32 @@ def merged_mesh(boxes: list[Box], uv: list[tuple[float, float]] | None = None):
     return out + (np.asarray(tex),) if uv is not None else out
 
 
+def planar_texcoords(boxes: list[Box]) -> np.ndarray:
+    """Texture coordinates ``[V, 2]`` in metres for the vertices of ``merged_mesh(boxes)`` (same
+    order): each face is mapped along two of its box's axes in the world frame (vertical faces:
+    horizontal, then up), so a material's ``texrepeat`` gives repeats per metre on every face."""
+    axes = {0: (1, 2), 1: (0, 2), 2: (0, 1)}  # face normal's local axis -> the face's two local axes
+    tex = []
+    for b in boxes:
+        corners, rot = _box_corners(b)
+        for idx, n in _FACES:
+            a, c = axes[int(np.flatnonzero(n)[0])]
+            tex.extend(corners[list(idx)] @ rot[:, [a, c]])
+    return np.asarray(tex)
+
+
+def _kind(label: str) -> str:
+    return label if label in ("floor", "ceiling", "wall") else "furniture"
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb, dtype=np.uint8), cv2.COLOR_RGB2BGR))
+    assert ok
+    return buf.tobytes()
+
+
 def colour_atlas(colours: list[tuple]) -> tuple[bytes, list[tuple[float, float]]]:
     """PNG of a row of flat colour swatches and the texture coordinate of each swatch's centre."""
     import cv2
@@ -165,6 +199,7 @@ def build_model(
     fovy_deg: float = 55.6,
     target_faces: bool = False,
     draw_boxes: bool = False,
+    textures: dict[str, np.ndarray] | None = None,
 ) -> tuple[mujoco.MjModel, SceneIndex]:
     """The MJCF of the room; ``merge_static``: "colour" (default: one flat-coloured mesh per colour,
     ~11 draw calls), "atlas" (one mesh textured from a colour atlas plus the ceiling: 2 draw
@@ -172,7 +207,10 @@ def build_model(
     40 % at 224x224) or "none" (a geom per box, the plain baseline). ``draw_boxes`` shows the
     collision boxes in their colours and hides the merged meshes (group 3) instead, with the same
     geom ids: a ray caster (MuJoCo Warp) intersects boxes faster than meshes. ``target_faces``: see
-    the module docstring."""
+    the module docstring. ``textures`` (name -> RGB uint8 image): 2-D textures compiled into the
+    model, each with a material of the same name (``SceneIndex.texture_material``, ``texrepeat`` 1
+    per metre), and texture coordinates in metres on the merged meshes (``planar_texcoords``), for
+    per-environment materials (``acemsl.sim.appearance``); none are used by any geom."""
     if merge_static is True:
         merge_static = "colour"
     if merge_static is False:
@@ -208,15 +246,23 @@ def build_model(
     assets = dict(cube_texture_assets())
     if target_faces:
         assets.update(_face_texture_assets())
+    for name, img in (textures or {}).items():
+        assets[f"{name}.png"] = _png(img)
+        add(f'<texture name="{name}" type="2d" file="{name}.png"/>')
+        add(f'<material name="{name}" texture="{name}" specular="0" shininess="0" reflectance="0"/>')
     visual: list[tuple[str, str, int]] = []  # (mesh name, geom attributes, group)
+    surface_keys: list[tuple] = []  # (kind, rgba) of each visual mesh
     if merge_static == "colour":
         for b in static:
             groups.setdefault(tuple(round(c, 4) for c in b.rgba), []).append(b)
         for gi, (rgba, boxes) in enumerate(groups.items()):
             v, n, f = merged_mesh(boxes)
-            add(f'<mesh name="static{gi}" vertex="{_fmt(v)}" normal="{_fmt(n)}" face="{_fmt(f)}" inertia="shell"/>')
+            uv = f' texcoord="{_fmt(planar_texcoords(boxes))}"' if textures else ""
+            add(f'<mesh name="static{gi}" vertex="{_fmt(v)}" normal="{_fmt(n)}"{uv} face="{_fmt(f)}" inertia="shell"/>')
             grp = 2 if all(b.label == "ceiling" for b in boxes) else 0  # top views hide group 2
             visual.append((f"static{gi}", f'rgba="{_fmt(rgba)}"', grp))
+            kinds = {_kind(b.label) for b in boxes}
+            surface_keys.append((kinds.pop() if len(kinds) == 1 else "furniture", rgba))
     elif merge_static == "atlas":
         colours = sorted({tuple(round(c, 4) for c in b.rgba) for b in static})
         png, uvs = colour_atlas(colours)
@@ -261,6 +307,15 @@ def build_model(
             cat,
         )
     n_static = len(static)
+    # the geoms that draw the static scene and the surface (kind, colour) of each
+    if merge_static == "colour" and not draw_boxes:
+        surf_geom, surf_key = [len(labels) + i for i in range(len(visual))], surface_keys
+    elif merge_static == "none" or draw_boxes:
+        surf_geom = list(range(len(labels) - n_static, len(labels)))
+        surf_key = [(_kind(b.label), tuple(round(c, 4) for c in b.rgba)) for b in static]
+    else:  # the atlas bakes the colours into one texture
+        surf_geom, surf_key = [], []
+    surfaces = list(dict.fromkeys(surf_key))
     for mesh, attrs, grp in visual:
         grp = 3 if draw_boxes else grp
         geom(f'<geom type="mesh" mesh="{mesh}" {attrs} contype="0" conaffinity="0" group="{grp}"/>', "static mesh", "none")
@@ -311,6 +366,11 @@ def build_model(
         n_static_collision=n_static,
         n_visual_meshes=len(visual),
         target_face_geom=np.array([model.geom(f"target_{f}").id for f in CUBE_FACES] if target_faces else [], dtype=np.int64),
+        surface_geom=np.asarray(surf_geom, dtype=np.int64),
+        surface_of_geom=np.array([surfaces.index(k) for k in surf_key], dtype=np.int64),
+        surface_kind=np.array([CATEGORY[k] for k, _ in surfaces], dtype=np.int64),
+        surface_rgba=np.array([rgba for _, rgba in surfaces], dtype=np.float64).reshape(-1, 4),
+        texture_material=np.array([model.material(name).id for name in (textures or {})], dtype=np.int64),
     )
     assert model.ngeom == len(labels), (model.ngeom, len(labels))
     return model, index
