@@ -22,6 +22,7 @@ __all__ = [
     "ConfigError",
     "SimConfig",
     "CameraRandomiseConfig",
+    "AppearanceRandomiseConfig",
     "RandomiseConfig",
     "RewardConfig",
     "EnvConfig",
@@ -152,10 +153,104 @@ class CameraRandomiseConfig(_Strict):
         return v is not None and max(v) > 0
 
 
+TextureFamily = Literal["wood", "fabric", "paint", "tiles", "brick", "marble", "stripes", "terrazzo"]
+SurfaceKind = Literal["wall", "floor", "ceiling", "furniture"]
+
+
+class AppearanceRandomiseConfig(_Strict):
+    """Appearance randomisation, an extension (not in the paper): the room's colours, textures and lights.
+
+    Drawn per episode and environment by :mod:`acemsl.sim.appearance` from the world's generator,
+    after every draw of the paper's Table domainR (so the paper's stream is the same with this off).
+    Every setting is off by default (the frames are then the paper's, byte for byte). A surface is
+    one colour group of the static scene: the walls, the floor, the ceiling, and each colour of the
+    furniture (all its pieces of that colour together).
+
+    Bands ``(lo, hi)`` are magnitudes with a random sign, as in :class:`CameraRandomiseConfig`: the
+    change is ``s * m``, ``m ~ U(lo, hi)``, ``s = +-1``; ``*_stops`` bands are factors ``2 ** (s * m)``.
+    A held-out set draws beyond the training bands only (``acemsl.sim.appearance.HELD_OUT_APPEARANCE``).
+    """
+
+    surfaces: tuple[SurfaceKind, ...] = ("wall", "floor", "ceiling", "furniture")  # the kinds randomised
+    # colour of each surface: hue shift (degrees), saturation and value factors of its own colour...
+    hue_shift_deg: tuple[float, float] = (0.0, 0.0)
+    saturation_stops: tuple[float, float] = (0.0, 0.0)
+    value_stops: tuple[float, float] = (0.0, 0.0)
+    # ... or, for this share of the surfaces, a random colour: hue uniform, saturation and value from these ranges
+    random_colour: float = Field(0.0, **_range(0.0, 1.0))
+    random_saturation: tuple[float, float] = (0.0, 0.7)
+    random_value: tuple[float, float] = (0.25, 0.95)
+    # the share of the surfaces given a texture of the bank (multiplied by the surface's colour),
+    # uniformly among the variants of ``texture_families``; the texture's period in metres is
+    # scaled per episode by ``2 ** (s * m)``, m from ``texture_scale_stops``
+    texture: float = Field(0.0, **_range(0.0, 1.0))
+    texture_families: tuple[TextureFamily, ...] = Field(("wood", "fabric", "paint", "tiles"), min_length=1)
+    texture_scale_stops: tuple[float, float] = (0.0, 0.0)
+    # the target's tint (its tags' white: a tag printed on coloured paper; the black cells stay
+    # black): hue uniform, saturation and value from these ranges; (0, 0) and (1, 1): white
+    target_saturation: tuple[float, float] = (0.0, 0.0)
+    target_value: tuple[float, float] = (1.0, 1.0)
+    # each light (a key and a fill light, both directional): its azimuth and elevation change in
+    # degrees (the elevation is kept within 10-90 degrees below the horizon), its colour
+    # (warm: red up, blue down by half the stops each, at the same luminance; cool: the reverse) and
+    # its intensity (a factor on top of the paper's light intensity I_v, which scales every light)
+    light_yaw_deg: tuple[float, float] = (0.0, 0.0)
+    light_elevation_deg: tuple[float, float] = (0.0, 0.0)
+    light_warmth_stops: tuple[float, float] = (0.0, 0.0)
+    light_intensity_stops: tuple[float, float] = (0.0, 0.0)
+
+    _INTERVALS: ClassVar[dict[str, tuple[float, float]]] = {
+        "hue_shift_deg": (0.0, 180.0), "saturation_stops": (0.0, 4.0), "value_stops": (0.0, 4.0),
+        "random_saturation": (0.0, 1.0), "random_value": (0.0, 1.0), "texture_scale_stops": (0.0, 3.0),
+        "target_saturation": (0.0, 1.0), "target_value": (0.2, 1.0), "light_yaw_deg": (0.0, 180.0),
+        "light_elevation_deg": (0.0, 80.0), "light_warmth_stops": (0.0, 2.0), "light_intensity_stops": (0.0, 3.0),
+    }
+
+    @field_validator(*_INTERVALS)
+    @classmethod
+    def _interval(cls, v, info: ValidationInfo):
+        return _check_interval(info.field_name, v, *cls._INTERVALS[info.field_name])
+
+    @field_validator("surfaces", "texture_families")
+    @classmethod
+    def _distinct(cls, v, info: ValidationInfo):
+        if len(set(v)) != len(v):
+            raise ValueError(f"{info.field_name} must not repeat a name, got {list(v)}")
+        return v
+
+    @property
+    def colours(self) -> bool:
+        """True when the surfaces' colours change."""
+        return self.random_colour > 0 or any(max(getattr(self, k)) > 0 for k in ("hue_shift_deg", "saturation_stops", "value_stops"))
+
+    @property
+    def textures(self) -> bool:
+        """True when surfaces get textures (the model then holds the texture bank)."""
+        return self.texture > 0
+
+    @property
+    def target(self) -> bool:
+        """True when the target is tinted."""
+        return max(self.target_saturation) > 0 or min(self.target_value) < 1
+
+    @property
+    def lights(self) -> bool:
+        """True when the lights' direction, colour or intensity change."""
+        return any(max(getattr(self, k)) > 0 for k in ("light_yaw_deg", "light_elevation_deg", "light_warmth_stops",
+                                                       "light_intensity_stops"))
+
+    @property
+    def enabled(self) -> bool:
+        """True when anything changes the frames (``surfaces`` empty: only the target and the lights)."""
+        return (bool(self.surfaces) and (self.colours or self.textures)) or self.target or self.lights
+
+
 class RandomiseConfig(_Strict):
-    """Randomisation beyond the paper's Table domainR (which ``SimConfig`` keeps): the camera."""
+    """Randomisation beyond the paper's Table domainR (which ``SimConfig`` keeps): the camera and the
+    room's appearance."""
 
     camera: CameraRandomiseConfig = CameraRandomiseConfig()
+    appearance: AppearanceRandomiseConfig = AppearanceRandomiseConfig()
 
 
 class SimConfig(_Strict):
@@ -215,7 +310,8 @@ class SimConfig(_Strict):
     # present, else the CPU), images as torch tensors on that device (acemsl.sim.warp;
     # pip install -e ".[gpu]"). render_workers applies to "mujoco" only.
     backend: Literal["mujoco", "warp"] = "mujoco"
-    # extensions, off by default: the camera's effects on the frames (acemsl.sim.camera_effects)
+    # extensions, off by default: the camera's effects on the frames (acemsl.sim.camera_effects) and
+    # the room's appearance (acemsl.sim.appearance)
     randomise: RandomiseConfig = RandomiseConfig()
 
     @field_validator("room")
@@ -242,6 +338,8 @@ class SimConfig(_Strict):
             raise ValueError(
                 f"render_workers ({self.render_workers}) must be in [1, n_envs={self.n_envs}]"
             )
+        if self.backend == "warp" and self.randomise.appearance.enabled:
+            raise ValueError("randomise.appearance: the appearance randomisation needs backend 'mujoco' (not 'warp')")
         return self
 
     @property

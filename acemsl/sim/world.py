@@ -1,8 +1,9 @@
 """The batched world: E furnished rooms with N drones and a target each. No RL words here.
 
 ``World`` owns, per environment, a copy of the MuJoCo model (they differ only in the target's
-size) and its ``MjData``; the drones' dynamics for all ``E x N`` drones at once
-(``dynamics.py``); the domain randomisation (``randomize.py``); and one batched renderer.
+size, and in the appearance of ``SimConfig.randomise.appearance``, ``appearance.py``) and its
+``MjData``; the drones' dynamics for all ``E x N`` drones at once (``dynamics.py``); the domain
+randomisation (``randomize.py``); and one batched renderer.
 
 Per physics step the dynamics advance in numpy, drone poses are written into ``qpos``, and
 MuJoCo's kinematics and collision detection report which drones touch furniture, walls, floor,
@@ -33,6 +34,7 @@ import mujoco
 import numpy as np
 
 from acemsl.config import SimConfig
+from acemsl.sim.appearance import make_appearance, texture_images
 from acemsl.sim.dynamics import make_dynamics, quat_to_rotmat
 from acemsl.sim.model import CATEGORY_NAMES, build_model
 from acemsl.sim.randomize import DomainRandomizer, uniform_in_ball
@@ -127,6 +129,8 @@ class World:
         self.E, self.N = cfg.n_envs, cfg.n_drones
         self.layout = layout or make_layout(cfg.room, cfg.layout_seed, cfg.sphere_radius)
         self._build_models()
+        # the room's appearance per episode (SimConfig.randomise.appearance, acemsl.sim.appearance); None when off
+        self.appearance = make_appearance(cfg.randomise.appearance, self.model, self.index, self.E)
         params = (cfg.velocity if cfg.dynamics == "velocity" else cfg.quadrotor).model_dump()
         self.dynamics = make_dynamics(cfg.dynamics, params, (self.E, self.N))
         self.randomizer = DomainRandomizer(cfg)
@@ -164,7 +168,8 @@ class World:
 
         cfg = self.cfg
         self.model, self.index = build_model(
-            self.layout, self.N, collision_radius=cfg.collision_radius, physics_dt=cfg.physics_dt, fovy_deg=TELLO_FOVY_DEG
+            self.layout, self.N, collision_radius=cfg.collision_radius, physics_dt=cfg.physics_dt, fovy_deg=TELLO_FOVY_DEG,
+            textures=texture_images(cfg.randomise.appearance),
         )
         self.models = [copy.copy(self.model) for _ in range(self.E)]
         self.datas = [mujoco.MjData(m) for m in self.models]
@@ -273,6 +278,9 @@ class World:
                 full_pos[low, :, 2] = z
                 self.start_pos[low, :, 2] = z
                 self.start_low[low] = True
+        if self.appearance is not None:  # drawn after everything above: the paper's stream is the same without it
+            self.appearance.draw(self.rng, ids)
+            self.appearance.apply(self.models, ids)
         self.dynamics.reset(full_pos, full_yaw, mask)  # once, where the drones finally start
         self._sync(ids)
 
@@ -505,6 +513,7 @@ class World:
             "start_low": self.start_low.copy(),
             "time": self.time.copy(),
             "rng": self.rng.bit_generator.state,
+            **({"appearance": self.appearance.get_state()} if self.appearance is not None else {}),
         }
 
     def set_state(self, state: dict) -> None:
@@ -517,6 +526,8 @@ class World:
         self.light[...] = state["light"]
         self.time[...] = state["time"]
         self.rng.bit_generator.state = state["rng"]
+        if self.appearance is not None and "appearance" in state:
+            self.appearance.set_state(state["appearance"], self.models)
         for e in range(self.E):
             self.set_target(e, state["target_pos"][e], float(state["target_yaw"][e]), float(state["target_edge"][e]),
                             int(state["target_spot"][e]))
