@@ -1,7 +1,9 @@
-"""Robustness of trained policies to the camera: success rates under named perturbation sets.
+"""Robustness of trained policies to the camera and the room's look: success rates under named perturbation sets.
 
 Every set is a ``SimConfig.randomise.camera`` (:mod:`acemsl.sim.camera_effects`) applied to the
-frames the policy sees; each model runs the same episodes under every set: the targets come from
+frames the policy sees, or a ``SimConfig.randomise.appearance`` (:mod:`acemsl.sim.appearance`):
+the room's colours, textures, the target's tint and the lights; each model runs the same episodes
+under every set: the targets come from
 :func:`acemsl.evaluate.paired_targets` (``evaluate_cell(..., paired=True)``), so that a set's
 difference from ``none`` is the perturbation's, not a different draw of targets (the check
 ``same_targets`` compares the episodes' targets across sets). Reported per model and set: SR,
@@ -15,6 +17,12 @@ from beyond those ranges only (stronger colour casts, exposures, noise, blur, lo
 qualities), so a model trained with the training ranges has never seen them; ``pipeline`` renders
 at 4x the policy's size, compresses there (JPEG quality 70-90) and resizes to the policy's input
 as ``acemsl.deploy.fly`` does.
+
+Appearance sets (:data:`APPEARANCE_SETS`): ``appearance`` draws the training ranges
+:data:`acemsl.sim.appearance.TRAINING_APPEARANCE`; ``textures-held-out`` textures every surface
+with the texture families training never draws; ``colours-held-out``, ``light-held-out`` and
+``appearance-held-out`` draw from beyond the training ranges only
+(:data:`acemsl.sim.appearance.HELD_OUT_APPEARANCE`).
 """
 
 from __future__ import annotations
@@ -24,9 +32,10 @@ import json
 from pathlib import Path
 
 from acemsl.evaluate import cell_dict, evaluate_cell, load_eval_policy, one_torch_thread, wilson_interval
+from acemsl.sim.appearance import HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES, TRAINING_APPEARANCE
 from acemsl.sim.camera_effects import TRAINING_CAMERA
 
-__all__ = ["SETS", "DEFAULT_SETS", "robustness", "markdown_robustness", "write_robustness"]
+__all__ = ["SETS", "APPEARANCE_SETS", "DEFAULT_SETS", "robustness", "markdown_robustness", "write_robustness"]
 
 _T = TRAINING_CAMERA
 _COLOUR = ("exposure_stops", "exposure_jitter_stops", "white_balance_stops", "gamma_stops", "brightness")
@@ -49,7 +58,32 @@ SETS: dict[str, tuple[dict, bool, str]] = {
     "all-held-out": ({**_COLOUR_OUT, **_NOISE_BLUR_OUT, **_CODEC_OUT}, True, "all held-out sets together"),
     "pipeline": ({"render_scale": 4, "jpeg_quality": (70, 90)}, False, "rendered at 4x, JPEG 70-90 there, resized as acemsl fly does"),
 }
-DEFAULT_SETS = tuple(SETS)
+_H = HELD_OUT_APPEARANCE
+_SURFACE_COLOUR = ("hue_shift_deg", "saturation_stops", "value_stops", "target_saturation", "target_value")
+_LIGHT = ("light_yaw_deg", "light_elevation_deg", "light_warmth_stops", "light_intensity_stops")
+
+#: name -> (appearance config, held out of the training ranges, description)
+APPEARANCE_SETS: dict[str, tuple[dict, bool, str]] = {
+    "appearance": (dict(TRAINING_APPEARANCE), False, "surface colours (hue +-25 deg, saturation +-0.5 stop, value +-0.4 stop), "
+                   "half the surfaces textured (wood, fabric, paint, tiles), target tint, light direction, colour and intensity"),
+    "textures-held-out": ({"texture": 1.0, "texture_families": HELD_OUT_TEXTURE_FAMILIES}, True,
+                          "every surface textured with families training never draws: " + ", ".join(HELD_OUT_TEXTURE_FAMILIES)),
+    "colours-held-out": ({k: _H[k] for k in _SURFACE_COLOUR}, True, "hue 25-90 deg, saturation 0.5-1 stop, value 0.4-0.8 stop "
+                         "(either sign), a stronger and darker target tint"),
+    "light-held-out": ({k: _H[k] for k in _LIGHT}, True, "light azimuth 45-180 deg, elevation 15-30 deg, warmth 0.4-0.8 stop, "
+                       "intensity 0.3-0.6 stop (either sign)"),
+    "appearance-held-out": (dict(_H), True, "all held-out appearance sets together"),
+}
+DEFAULT_SETS = tuple(SETS) + tuple(APPEARANCE_SETS)
+
+
+def _perturbation(name: str) -> tuple[dict, dict, bool, str]:
+    """(camera config, appearance config, held out, description) of a set of either kind."""
+    if name in SETS:
+        camera, held_out, about = SETS[name]
+        return camera, {}, held_out, about
+    appearance, held_out, about = APPEARANCE_SETS[name]
+    return {}, appearance, held_out, about
 
 
 def _ci(successes: int, n: int) -> tuple[float, float]:
@@ -75,25 +109,25 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
         drones = drones * len(models)
     if len(drones) != len(models):
         raise ValueError(f"robustness: {len(models)} models but {len(drones)} swarm sizes")
-    unknown = [s for s in sets if s not in SETS]
+    unknown = [s for s in sets if s not in DEFAULT_SETS]
     if unknown:
-        raise ValueError(f"robustness: unknown sets {unknown}; known: {', '.join(SETS)}")
+        raise ValueError(f"robustness: unknown sets {unknown}; known: {', '.join(DEFAULT_SETS)}")
     rows = []
     with one_torch_thread():
         for model, n in zip(models, drones):
             first, base = None, None
             for name in sets:
-                camera, held_out, about = SETS[name]
+                camera, appearance, held_out, about = _perturbation(name)
                 policy = load_eval_policy(model, seed=seed)
                 record: list[dict] = []
                 c = evaluate_cell(policy, tdl, n, room, episodes, seed, n_envs, t_max, paired=True, record=record,
-                                  sim={"randomise": {"camera": camera}})
+                                  sim={"randomise": {"camera": camera, "appearance": appearance}})
                 digest = _digest(record)
                 first = first or digest
                 vis = round((c.visible_sr or 0.0) * c.visible_episodes / 100)
                 hid = round((c.hidden_sr or 0.0) * c.hidden_episodes / 100)
                 row = {"model": model, "name": Path(model).stem, "drones": n, "set": name, "held_out": held_out,
-                       "about": about, "camera": camera, "episodes": c.episodes, "tdl": tdl, "seed": seed,
+                       "about": about, "camera": camera, "appearance": appearance, "episodes": c.episodes, "tdl": tdl, "seed": seed,
                        "sr": c.sr, "sr_ci": [c.sr_low, c.sr_high],
                        "visible_episodes": c.visible_episodes, "visible_sr": c.visible_sr, "visible_sr_ci": list(_ci(vis, c.visible_episodes)),
                        "hidden_episodes": c.hidden_episodes, "hidden_sr": c.hidden_sr, "hidden_sr_ci": list(_ci(hid, c.hidden_episodes)),
@@ -124,7 +158,7 @@ def markdown_robustness(rows: list[dict]) -> str:
         lines += [f"### {r0['name']}: {r0['drones']} drone(s), eps={r0['tdl']:g}, {r0['episodes']} episodes per set, seed {r0['seed']}",
                   "SR in % with 95 % Wilson interval; every set runs the same episodes (targets)"
                   + ("" if all(r["same_targets"] for r in rs) else " - NOT the same targets in every set") + ".", "",
-                  "| set | held out | SR | change of SR | plain-view SR (episodes) | hidden SR (episodes) | camera |",
+                  "| set | held out | SR | change of SR | plain-view SR (episodes) | hidden SR (episodes) | perturbation |",
                   "|---|---|---|---|---|---|---|"]
         for r in rs:
             d = "-" if r["delta_sr"] is None or r["set"] == "none" else f"{r['delta_sr']:+.1f}"

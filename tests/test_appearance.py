@@ -363,3 +363,39 @@ def test_enabled_flags():
     assert not AppearanceRandomiseConfig(surfaces=(), hue_shift_deg=(0.0, 10.0)).enabled
     assert not AppearanceRandomiseConfig(texture_families=HELD_OUT_TEXTURE_FAMILIES).enabled
     assert math.isclose(float(_LUMA.sum()), 1.0)
+
+
+# ------------------------------------------------------------------ the robustness table
+
+
+def test_appearance_sets_are_valid_and_held_out_ones_lie_beyond_training():
+    from acemsl.robustness import APPEARANCE_SETS, DEFAULT_SETS, SETS
+
+    assert set(SETS) <= set(DEFAULT_SETS) and set(APPEARANCE_SETS) <= set(DEFAULT_SETS)
+    assert not set(SETS) & set(APPEARANCE_SETS)
+    for name, (appearance, held_out, _) in APPEARANCE_SETS.items():
+        cfg = AppearanceRandomiseConfig(**appearance)
+        assert cfg.enabled, name
+        if held_out:
+            if cfg.textures:
+                assert not set(cfg.texture_families) & set(TRAINING_TEXTURE_FAMILIES), name
+            for k, v in appearance.items():
+                if k in TRAINING_APPEARANCE and isinstance(v, tuple) and isinstance(v[0], float):
+                    train = TRAINING_APPEARANCE[k]
+                    assert (v[1] <= train[0]) if k == "target_value" else (v[0] >= train[1]), (name, k)
+
+
+def test_robustness_command_runs_appearance_sets_on_the_same_episodes(tmp_path):
+    import json
+
+    from acemsl.cli import main
+
+    out = tmp_path / "rb"
+    rc = main(["robustness", "acemsl/models/acemsl-2drones.onnx", "--drones", "2", "--episodes", "2", "--envs", "2",
+               "--t-max", "10", "--sets", "none", "textures-held-out", "--out", str(out), "--quiet"])
+    assert rc == 0
+    rows = json.loads((out / "robustness.json").read_text())
+    assert [r["set"] for r in rows] == ["none", "textures-held-out"]
+    assert all(r["same_targets"] for r in rows)
+    assert rows[1]["appearance"]["texture_families"] == list(HELD_OUT_TEXTURE_FAMILIES) and rows[1]["held_out"]
+    assert "| textures-held-out | yes |" in (out / "robustness.md").read_text()
