@@ -1,15 +1,20 @@
 """Environment steps per second of the CTS MDP against the bare world, E = 16, N = 2, and of the
 MDP with the camera's effects on (``SimConfig.randomise.camera`` = the training ranges
 ``acemsl.sim.camera_effects.TRAINING_CAMERA``: exposure, white balance, gamma, brightness,
-flicker, noise, motion blur, defocus, JPEG), as a training run collects: one torch thread.
+flicker, noise, motion blur, defocus, JPEG) and of the MDP with the room's appearance randomised
+(``SimConfig.randomise.appearance`` = the training ranges ``acemsl.sim.appearance.TRAINING_APPEARANCE``:
+surface colours, half the surfaces textured, the target's tint, the lights), as a training run
+collects: one torch thread.
 
 Both run random actions in [-1, 1] (the drones crash often, so both reset environments often);
 the env includes action checks, rewards, observation assembly (vector + channels-first images)
 and its own resets. Methods are interleaved in rounds; medians are printed with the overhead of
 the MDP layer relative to ``World.step_render`` in the same run, and the cost of the camera's
-effects relative to the plain MDP (``camera / env``: 0.87x means 13 % fewer steps per second).
+effects relative to the plain MDP (``camera / env``: 0.87x means 13 % fewer steps per second), and the
+same for the appearance (``appearance / env``).
 
-Usage: ``.venv/bin/python bench/env.py [--sizes 64 224] [--rounds 5] [--seconds 1.5] [--workers 1]``
+Usage: ``.venv/bin/python bench/env.py [--sizes 64 224] [--rounds 5] [--seconds 1.5] [--workers 1]
+[--no-camera] [--no-appearance]``
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import torch  # noqa: E402
 
 import acemsl  # noqa: E402
 from acemsl.config import EnvConfig, validate  # noqa: E402
+from acemsl.sim.appearance import TRAINING_APPEARANCE  # noqa: E402
 from acemsl.sim.camera_effects import TRAINING_CAMERA  # noqa: E402
 from acemsl.sim.sharded import make_world  # noqa: E402
 
@@ -58,42 +64,55 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=1.5)
     ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--no-camera", action="store_true", help="skip the row with the camera's effects")
+    ap.add_argument("--no-camera", action="store_true", help="skip the column with the camera's effects")
+    ap.add_argument("--no-appearance", action="store_true", help="skip the column with the appearance randomised")
     args = ap.parse_args()
     torch.set_num_threads(1)  # as TrainConfig.collect_threads while collecting
     print(f"# bench/env.py: E x N = {args.envs} x {args.drones}, render_workers={args.workers}, "
           f"medians of {args.rounds} interleaved rounds of {args.seconds} s")
     print(f"{'size':>5} {'World.step_render agent-steps/s':>32} {'CTSVecEnv.step agent-steps/s':>29} {'env / world':>12}"
-          + ("" if args.no_camera else f" {'with camera effects':>20} {'camera / env':>13}"))
+          + ("" if args.no_camera else f" {'with camera effects':>20} {'camera / env':>13}")
+          + ("" if args.no_appearance else f" {'with appearance':>16} {'appearance / env':>17}"))
     for size in args.sizes:
         cfg = validate(EnvConfig, {"sim": {"n_envs": args.envs, "n_drones": args.drones, "image_size": size,
                                            "render_workers": args.workers}})
         env = acemsl.make_env(cfg, seed=0)
         env.reset(seed=0)
-        cam = None
-        if not args.no_camera:
-            cam = acemsl.make_env(validate(EnvConfig, cfg.model_dump(), sim={**cfg.sim.model_dump(), "randomise": {"camera": TRAINING_CAMERA}}), seed=0)
-            cam.reset(seed=0)
+
+        def variant(randomise):
+            v = acemsl.make_env(validate(EnvConfig, cfg.model_dump(), sim={**cfg.sim.model_dump(), "randomise": randomise}), seed=0)
+            v.reset(seed=0)
+            return v
+
+        cam = None if args.no_camera else variant({"camera": TRAINING_CAMERA})
+        app = None if args.no_appearance else variant({"appearance": TRAINING_APPEARANCE})
         world = make_world(cfg.sim, seed=1)
         world.reset()
         scale = env.action_scale
         rng = np.random.default_rng(0)
         run_world(world, 0.3, rng, scale)
         run_env(env, 0.3, rng)
-        if cam is not None:
-            run_env(cam, 0.3, rng)
-        w_rates, e_rates, c_rates = [], [], []
+        for v in (cam, app):
+            if v is not None:
+                run_env(v, 0.3, rng)
+        w_rates, e_rates, c_rates, a_rates = [], [], [], []
         for _ in range(args.rounds):
             w_rates.append(run_world(world, args.seconds, rng, scale))
             e_rates.append(run_env(env, args.seconds, rng))
             if cam is not None:
                 c_rates.append(run_env(cam, args.seconds, rng))
+            if app is not None:
+                a_rates.append(run_env(app, args.seconds, rng))
         w, e = float(np.median(w_rates)), float(np.median(e_rates))
         row = f"{size:>5} {w:>32.0f} {e:>29.0f} {e / w:>11.2f}x"
         if cam is not None:
             c = float(np.median(c_rates))
             row += f" {c:>20.0f} {c / e:>12.2f}x"
             cam.close()
+        if app is not None:
+            a = float(np.median(a_rates))
+            row += f" {a:>16.0f} {a / e:>16.2f}x"
+            app.close()
         print(row, flush=True)
         env.close()
         world.close()
