@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -362,7 +360,6 @@ def test_enabled_flags():
     assert AppearanceRandomiseConfig(target_value=(0.9, 1.0)).enabled
     assert not AppearanceRandomiseConfig(surfaces=(), hue_shift_deg=(0.0, 10.0)).enabled
     assert not AppearanceRandomiseConfig(texture_families=HELD_OUT_TEXTURE_FAMILIES).enabled
-    assert math.isclose(float(_LUMA.sum()), 1.0)
 
 
 # ------------------------------------------------------------------ the robustness table

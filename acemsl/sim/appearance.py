@@ -317,7 +317,7 @@ class Appearance:
         self.allowed = np.array([i for i, t in enumerate(bank) if t.family in cfg.texture_families], dtype=np.int64)
         self.target_geoms = np.concatenate([[ix.target_geom], ix.target_face_geom]).astype(np.int64)
         self.base_light = (model.light_dir.copy(), model.light_diffuse.copy(), model.light_ambient.copy())
-        E, S, L = self.E, len(self.base_rgba), model.nlight
+        E, S = self.E, len(self.base_rgba)
         self.params: dict[str, np.ndarray] = {
             "surface_rgba": np.tile(self.base_rgba, (E, 1, 1)),
             "surface_material": np.full((E, S), -1, dtype=np.int64),
