@@ -154,3 +154,17 @@ def test_pool_config_is_validated(sim, words):
 
     with pytest.raises(ConfigError, match=words):
         validate(SimConfig, sim)
+
+
+def test_the_appearance_randomisation_recolours_every_room_of_a_pool():
+    from acemsl.sim.appearance import TRAINING_APPEARANCE
+
+    cfg = SimConfig(n_envs=4, n_drones=1, image_size=32, layout_pool=POOL, randomise={"appearance": TRAINING_APPEARANCE})
+    a, b = World(cfg, seed=7), World(cfg, seed=7)
+    plain = _pool_world(E=4, size=32, seed=7)
+    for w in (a, b, plain):
+        w.reset()
+    np.testing.assert_array_equal(a.env_layout, plain.env_layout)  # appearance draws come after the room's
+    fa, fp = a.render()["rgb"], plain.render()["rgb"]
+    np.testing.assert_array_equal(fa, b.render()["rgb"])
+    assert all(np.abs(fa[e].astype(int) - fp[e]).mean() > 2 for e in range(4))

@@ -105,6 +105,14 @@ class SceneIndex:
     layout_shown: list = field(default_factory=list)
     shown_group: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [ngeom] group when shown, else -1
     target_face_geom: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [6] or []
+    # the static scene's visual geoms by surface (a colour group of one kind: CATEGORY's wall, floor,
+    # ceiling or furniture), for recolouring per environment: the geoms, the surface of each, and the
+    # kind and base colour of each surface (surfaces are keyed by kind and colour, not geom order)
+    surface_geom: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [M]
+    surface_of_geom: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [M] index into surfaces
+    surface_kind: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [S] CATEGORY code
+    surface_rgba: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # [S, 4]
+    texture_material: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # [T] build_model(textures=)
 
 
 def _fmt(values) -> str:
@@ -156,6 +164,32 @@ def merged_mesh(boxes: list[Box], uv: list[tuple[float, float]] | None = None):
     return out + (np.asarray(tex),) if uv is not None else out
 
 
+def planar_texcoords(boxes: list[Box]) -> np.ndarray:
+    """Texture coordinates ``[V, 2]`` in metres for the vertices of ``merged_mesh(boxes)`` (same
+    order): each face is mapped along two of its box's axes in the world frame (vertical faces:
+    horizontal, then up), so a material's ``texrepeat`` gives repeats per metre on every face."""
+    axes = {0: (1, 2), 1: (0, 2), 2: (0, 1)}  # face normal's local axis -> the face's two local axes
+    tex = []
+    for b in boxes:
+        corners, rot = _box_corners(b)
+        for idx, n in _FACES:
+            a, c = axes[int(np.flatnonzero(n)[0])]
+            tex.extend(corners[list(idx)] @ rot[:, [a, c]])
+    return np.asarray(tex)
+
+
+def _kind(label: str) -> str:
+    return label if label in ("floor", "ceiling", "wall") else "furniture"
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb, dtype=np.uint8), cv2.COLOR_RGB2BGR))
+    assert ok
+    return buf.tobytes()
+
+
 def colour_atlas(colours: list[tuple]) -> tuple[bytes, list[tuple[float, float]]]:
     """PNG of a row of flat colour swatches and the texture coordinate of each swatch's centre."""
     import cv2
@@ -179,6 +213,7 @@ def build_model(
     fovy_deg: float = 55.6,
     target_faces: bool = False,
     draw_boxes: bool = False,
+    textures: dict[str, np.ndarray] | None = None,
 ) -> tuple[mujoco.MjModel, SceneIndex]:
     """The MJCF of the room; ``merge_static``: "colour" (default: one flat-coloured mesh per colour,
     ~11 draw calls), "atlas" (one mesh textured from a colour atlas plus the ceiling: 2 draw
@@ -187,7 +222,11 @@ def build_model(
     collision boxes in their colours and hides the merged meshes (group 3) instead, with the same
     geom ids: a ray caster (MuJoCo Warp) intersects boxes faster than meshes. ``target_faces``: see
     the module docstring. ``layout``: one layout, or a pool of layouts of one room size (see the
-    module docstring), the first shown."""
+    module docstring), the first shown. ``textures`` (name -> RGB uint8 image): 2-D textures compiled
+    into the model, each with a material of the same name (``SceneIndex.texture_material``,
+    ``texrepeat`` 1 per metre), and texture coordinates in metres on the merged meshes
+    (``planar_texcoords``), for per-environment materials (``acemsl.sim.appearance``); none are used
+    by any geom."""
     layouts = [layout] if isinstance(layout, Layout) else list(layout)
     if not layouts:
         raise ValueError("build_model: an empty layout pool")
@@ -227,7 +266,12 @@ def build_model(
     assets = dict(cube_texture_assets())
     if target_faces:
         assets.update(_face_texture_assets())
+    for name, img in (textures or {}).items():
+        assets[f"{name}.png"] = _png(img)
+        add(f'<texture name="{name}" type="2d" file="{name}.png"/>')
+        add(f'<material name="{name}" texture="{name}" specular="0" shininess="0" reflectance="0"/>')
     visual: list[tuple[str, str, int, int]] = []  # (mesh name, geom attributes, group when shown, layout)
+    surface_keys: list[tuple] = []  # (kind, rgba) of each visual mesh
     for li, lay in enumerate(layouts):
         static = lay.static_boxes()
         pre = f"l{li}_" if li else ""  # the first layout's names are those of a one-layout model
@@ -237,9 +281,12 @@ def build_model(
                 groups.setdefault(tuple(round(c, 4) for c in b.rgba), []).append(b)
             for gi, (rgba, boxes) in enumerate(groups.items()):
                 v, n, f = merged_mesh(boxes)
-                add(f'<mesh name="{pre}static{gi}" vertex="{_fmt(v)}" normal="{_fmt(n)}" face="{_fmt(f)}" inertia="shell"/>')
+                uv = f' texcoord="{_fmt(planar_texcoords(boxes))}"' if textures else ""
+                add(f'<mesh name="{pre}static{gi}" vertex="{_fmt(v)}" normal="{_fmt(n)}"{uv} face="{_fmt(f)}" inertia="shell"/>')
                 grp = 2 if all(b.label == "ceiling" for b in boxes) else 0  # top views hide group 2
                 visual.append((f"{pre}static{gi}", f'rgba="{_fmt(rgba)}"', grp, li))
+                kinds = {_kind(b.label) for b in boxes}
+                surface_keys.append((kinds.pop() if len(kinds) == 1 else "furniture", rgba))
         elif merge_static == "atlas":
             colours = sorted({tuple(round(c, 4) for c in b.rgba) for b in static})
             png, uvs = colour_atlas(colours)
@@ -276,6 +323,7 @@ def build_model(
     colliders: list[list[int]] = [[] for _ in layouts]
     shown: list[list[int]] = [[] for _ in layouts]  # what a camera draws of each layout when it is shown
     shown_group: dict[int, int] = {}
+    box_keys: list[tuple] = []  # (kind, rgba) of each collision box
     for li, lay in enumerate(layouts):
         on = "1" if li == 0 else "0"  # the template collides with its first layout only
         for b in lay.static_boxes():
@@ -284,6 +332,7 @@ def build_model(
             vis = f' rgba="{_fmt(b.rgba)}" group="{grp}"'
             hide = ' rgba="0 0 0 0" group="3"' if merge_static != "none" and not draw_boxes else vis
             colliders[li].append(len(labels))
+            box_keys.append((_kind(b.label), tuple(round(c, 4) for c in b.rgba)))
             if hide == vis:
                 shown[li].append(len(labels))
                 shown_group[len(labels)] = 2 if b.label == "ceiling" else 0
@@ -295,6 +344,14 @@ def build_model(
             )
     n_static = len(colliders[0])
     n_meshes = sum(v[3] == 0 for v in visual)
+    # the geoms that draw the static scene (of every layout) and the surface (kind, colour) of each
+    if merge_static == "colour" and not draw_boxes:
+        surf_geom, surf_key = [len(labels) + i for i in range(len(visual))], surface_keys
+    elif merge_static == "none" or draw_boxes:
+        surf_geom, surf_key = [g for c in colliders for g in c], box_keys
+    else:  # the atlas bakes the colours into one texture
+        surf_geom, surf_key = [], []
+    surfaces = list(dict.fromkeys(surf_key))
     for mesh, attrs, grp, li in visual:
         grp = 3 if draw_boxes else grp
         shown[li].append(len(labels))
@@ -351,6 +408,11 @@ def build_model(
         layout_shown=[np.asarray(m, dtype=np.int64) for m in shown],
         shown_group=np.array([shown_group.get(g, -1) for g in range(len(labels))], dtype=np.int64),
         target_face_geom=np.array([model.geom(f"target_{f}").id for f in CUBE_FACES] if target_faces else [], dtype=np.int64),
+        surface_geom=np.asarray(surf_geom, dtype=np.int64),
+        surface_of_geom=np.array([surfaces.index(k) for k in surf_key], dtype=np.int64),
+        surface_kind=np.array([CATEGORY[k] for k, _ in surfaces], dtype=np.int64),
+        surface_rgba=np.array([rgba for _, rgba in surfaces], dtype=np.float64).reshape(-1, 4),
+        texture_material=np.array([model.material(name).id for name in (textures or {})], dtype=np.int64),
     )
     assert model.ngeom == len(labels), (model.ngeom, len(labels))
     return model, index

@@ -1,7 +1,8 @@
 """The batched world: E furnished rooms with N drones and a target each. No RL words here.
 
 ``World`` owns, per environment, a copy of the MuJoCo model (they differ only in the target's
-size and, with a pool of layouts, in which layout they show) and its ``MjData``; the drones' dynamics for all ``E x N`` drones at once
+size, in which layout of a pool they show, and in the appearance of ``SimConfig.randomise.appearance``,
+``appearance.py``) and its ``MjData``; the drones' dynamics for all ``E x N`` drones at once
 (``dynamics.py``); the domain randomisation (``randomize.py``); and one batched renderer.
 
 Per physics step the dynamics advance in numpy, drone poses are written into ``qpos``, and
@@ -40,6 +41,7 @@ import mujoco
 import numpy as np
 
 from acemsl.config import SimConfig
+from acemsl.sim.appearance import make_appearance, texture_images
 from acemsl.sim.dynamics import make_dynamics, quat_to_rotmat
 from acemsl.sim.model import CATEGORY_NAMES, HIDDEN_GROUP, build_model
 from acemsl.sim.randomize import DomainRandomizer, uniform_in_ball
@@ -145,6 +147,8 @@ class World:
         self.layouts: list[Layout] = [layout] if layout is not None else pool_layouts(cfg)
         self.env_layout = np.zeros(self.E, dtype=np.int64)  # index into self.layouts of each environment's room
         self._build_models()
+        # the room's appearance per episode (SimConfig.randomise.appearance, acemsl.sim.appearance); None when off
+        self.appearance = make_appearance(cfg.randomise.appearance, self.model, self.index, self.E)
         params = (cfg.velocity if cfg.dynamics == "velocity" else cfg.quadrotor).model_dump()
         self.dynamics = make_dynamics(cfg.dynamics, params, (self.E, self.N))
         self.randomizer = DomainRandomizer(cfg)
@@ -184,7 +188,8 @@ class World:
 
         cfg = self.cfg
         self.model, self.index = build_model(
-            self.layouts, self.N, collision_radius=cfg.collision_radius, physics_dt=cfg.physics_dt, fovy_deg=TELLO_FOVY_DEG
+            self.layouts, self.N, collision_radius=cfg.collision_radius, physics_dt=cfg.physics_dt, fovy_deg=TELLO_FOVY_DEG,
+            textures=texture_images(cfg.randomise.appearance),
         )
         self.models = [copy.copy(self.model) for _ in range(self.E)]
         self.datas = [mujoco.MjData(m) for m in self.models]
@@ -351,6 +356,9 @@ class World:
                 full_pos[low, :, 2] = z
                 self.start_pos[low, :, 2] = z
                 self.start_low[low] = True
+        if self.appearance is not None:  # drawn after everything above: the paper's stream is the same without it
+            self.appearance.draw(self.rng, ids)
+            self.appearance.apply(self.models, ids)
         self.dynamics.reset(full_pos, full_yaw, mask)  # once, where the drones finally start
         self._sync(ids)
 
@@ -593,6 +601,7 @@ class World:
             "time": self.time.copy(),
             "env_layout": self.env_layout.copy(),
             "rng": self.rng.bit_generator.state,
+            **({"appearance": self.appearance.get_state()} if self.appearance is not None else {}),
         }
 
     def set_state(self, state: dict) -> None:
@@ -607,6 +616,8 @@ class World:
         self.rng.bit_generator.state = state["rng"]
         self.env_layout[...] = state.get("env_layout", 0)  # absent from snapshots before layout pools
         self._show_layouts(range(self.E))
+        if self.appearance is not None and "appearance" in state:
+            self.appearance.set_state(state["appearance"], self.models)
         for e in range(self.E):
             self.set_target(e, state["target_pos"][e], float(state["target_yaw"][e]), float(state["target_edge"][e]),
                             int(state["target_spot"][e]))
