@@ -3,7 +3,9 @@ MDP with the camera's effects on (``SimConfig.randomise.camera`` = the training 
 ``acemsl.sim.camera_effects.TRAINING_CAMERA``: exposure, white balance, gamma, brightness,
 flicker, noise, motion blur, defocus, JPEG) and of the MDP with the room's appearance randomised
 (``SimConfig.randomise.appearance`` = the training ranges ``acemsl.sim.appearance.TRAINING_APPEARANCE``:
-surface colours, half the surfaces textured, the target's tint, the lights), as a training run
+surface colours, half the surfaces textured, the target's tint, the lights), of the MDP with a room
+drawn per episode from a pool of 16 furniture layouts (``SimConfig.layout_pool``), and of all three
+together (the training environment of ``configs/experiments/rooms.yaml``), as a training run
 collects: one torch thread.
 
 Both run random actions in [-1, 1] (the drones crash often, so both reset environments often);
@@ -11,10 +13,10 @@ the env includes action checks, rewards, observation assembly (vector + channels
 and its own resets. Methods are interleaved in rounds; medians are printed with the overhead of
 the MDP layer relative to ``World.step_render`` in the same run, and the cost of the camera's
 effects relative to the plain MDP (``camera / env``: 0.87x means 13 % fewer steps per second), and the
-same for the appearance (``appearance / env``).
+same for the appearance, the layout pool and all of them (``appearance / env``, ...).
 
 Usage: ``.venv/bin/python bench/env.py [--sizes 64 224] [--rounds 5] [--seconds 1.5] [--workers 1]
-[--no-camera] [--no-appearance]``
+[--variants camera appearance rooms all]``
 """
 
 from __future__ import annotations
@@ -56,6 +58,15 @@ def run_env(env, seconds, rng):
     return agent_steps / (time.perf_counter() - t0)
 
 
+#: the variants beside the plain MDP: name -> SimConfig fields
+VARIANTS = {
+    "camera": {"randomise": {"camera": TRAINING_CAMERA}},
+    "appearance": {"randomise": {"appearance": TRAINING_APPEARANCE}},
+    "rooms": {"layout_pool": (1, 16)},
+    "all": {"layout_pool": (1, 16), "randomise": {"camera": TRAINING_CAMERA, "appearance": TRAINING_APPEARANCE}},
+}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", nargs="+", type=int, default=[64, 224])
@@ -64,55 +75,45 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=1.5)
     ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--no-camera", action="store_true", help="skip the column with the camera's effects")
-    ap.add_argument("--no-appearance", action="store_true", help="skip the column with the appearance randomised")
+    ap.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS),
+                    help="columns beside the plain MDP (default: all)")
     args = ap.parse_args()
     torch.set_num_threads(1)  # as TrainConfig.collect_threads while collecting
     print(f"# bench/env.py: E x N = {args.envs} x {args.drones}, render_workers={args.workers}, "
-          f"medians of {args.rounds} interleaved rounds of {args.seconds} s")
+          f"medians of {args.rounds} interleaved rounds of {args.seconds} s; rooms: layout pool 1-16")
     print(f"{'size':>5} {'World.step_render agent-steps/s':>32} {'CTSVecEnv.step agent-steps/s':>29} {'env / world':>12}"
-          + ("" if args.no_camera else f" {'with camera effects':>20} {'camera / env':>13}")
-          + ("" if args.no_appearance else f" {'with appearance':>16} {'appearance / env':>17}"))
+          + "".join(f" {'with ' + v:>16} {v + ' / env':>16}" for v in args.variants))
     for size in args.sizes:
         cfg = validate(EnvConfig, {"sim": {"n_envs": args.envs, "n_drones": args.drones, "image_size": size,
                                            "render_workers": args.workers}})
         env = acemsl.make_env(cfg, seed=0)
         env.reset(seed=0)
 
-        def variant(randomise):
-            v = acemsl.make_env(validate(EnvConfig, cfg.model_dump(), sim={**cfg.sim.model_dump(), "randomise": randomise}), seed=0)
+        def variant(sim):
+            v = acemsl.make_env(validate(EnvConfig, cfg.model_dump(), sim={**cfg.sim.model_dump(), **sim}), seed=0)
             v.reset(seed=0)
             return v
 
-        cam = None if args.no_camera else variant({"camera": TRAINING_CAMERA})
-        app = None if args.no_appearance else variant({"appearance": TRAINING_APPEARANCE})
+        variants = {name: variant(VARIANTS[name]) for name in args.variants}
         world = make_world(cfg.sim, seed=1)
         world.reset()
         scale = env.action_scale
         rng = np.random.default_rng(0)
         run_world(world, 0.3, rng, scale)
-        run_env(env, 0.3, rng)
-        for v in (cam, app):
-            if v is not None:
-                run_env(v, 0.3, rng)
-        w_rates, e_rates, c_rates, a_rates = [], [], [], []
+        for v in (env, *variants.values()):
+            run_env(v, 0.3, rng)
+        w_rates, e_rates, v_rates = [], [], {name: [] for name in variants}
         for _ in range(args.rounds):
             w_rates.append(run_world(world, args.seconds, rng, scale))
             e_rates.append(run_env(env, args.seconds, rng))
-            if cam is not None:
-                c_rates.append(run_env(cam, args.seconds, rng))
-            if app is not None:
-                a_rates.append(run_env(app, args.seconds, rng))
+            for name, v in variants.items():
+                v_rates[name].append(run_env(v, args.seconds, rng))
         w, e = float(np.median(w_rates)), float(np.median(e_rates))
         row = f"{size:>5} {w:>32.0f} {e:>29.0f} {e / w:>11.2f}x"
-        if cam is not None:
-            c = float(np.median(c_rates))
-            row += f" {c:>20.0f} {c / e:>12.2f}x"
-            cam.close()
-        if app is not None:
-            a = float(np.median(a_rates))
-            row += f" {a:>16.0f} {a / e:>16.2f}x"
-            app.close()
+        for name, v in variants.items():
+            r = float(np.median(v_rates[name]))
+            row += f" {r:>16.0f} {r / e:>15.2f}x"
+            v.close()
         print(row, flush=True)
         env.close()
         world.close()
