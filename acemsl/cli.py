@@ -133,10 +133,11 @@ def cmd_pretrain_encoder(args: argparse.Namespace) -> int:
     layouts = tuple(args.layout_seed)
     enc, report = pretrain_encoder(size=args.size, frames=args.frames, epochs=args.epochs, seed=args.seed,
                                    epsilon=args.epsilon, face=args.face, near=args.near, room=args.room,
-                                   layout_seeds=layouts)
+                                   layout_seeds=layouts,
+                                   randomise={"camera": "training", "appearance": "training"} if args.randomise == "training" else None)
     command = (f"acemsl pretrain-encoder --out {args.out} --size {args.size} --frames {args.frames} --epochs {args.epochs}"
                f" --seed {args.seed} --epsilon {args.epsilon:g} --face {args.face:g} --near {args.near:g} --room {args.room}"
-               f" --layout-seed {' '.join(str(x) for x in layouts)}")
+               f" --layout-seed {' '.join(str(x) for x in layouts)}" + (" --randomise training" if args.randomise == "training" else ""))
     save_encoder(args.out, enc, args.size, note=command + "\n" + "\n".join(report.lines()))
     for line in report.lines():
         print(line)
@@ -451,6 +452,8 @@ def build_parser() -> argparse.ArgumentParser:
     pe.add_argument("--face", type=float, default=0.8, help="share of the poses turned toward the target")
     pe.add_argument("--near", type=float, default=0.0, help="share of the poses 0.5-2 m from the target")
     pe.add_argument("--room", type=_room, default="5x5x3")
+    pe.add_argument("--randomise", choices=("none", "training"), default="none",
+                    help="training: the frames through the camera's effects and the room's appearance at their training ranges")
     pe.add_argument("--layout-seed", type=_layout_seed, nargs="+", default=[0], metavar="K",
                     help="furniture layouts the frames are split over (0: the base room)")
     pe.set_defaults(func=cmd_pretrain_encoder)

@@ -96,6 +96,21 @@ class QuadrotorConfig(_Strict):
     substep: float = Field(0.002, **_range(0.0005, 0.01))
 
 
+#: The camera ranges meant for training (``SimConfig.randomise.camera``); the robustness table's
+#: held-out sets (:mod:`acemsl.robustness`); ``SimConfig.randomise.camera="training"`` names them draw from beyond them only.
+TRAINING_CAMERA: dict = {
+    "exposure_stops": (0.0, 0.5),  # gain 0.71-1.41
+    "exposure_jitter_stops": 0.03,
+    "white_balance_stops": (0.0, 0.3),  # per channel 0.81-1.23
+    "gamma_stops": (0.0, 0.3),  # gamma 0.81-1.23
+    "brightness": (0.0, 15.0),
+    "noise_sigma": (0.0, 6.0),
+    "exposure_time": (0.0, 0.02),
+    "defocus_sigma": (0.0, 0.7),
+    "jpeg_quality": (40, 95),
+}
+
+
 class CameraRandomiseConfig(_Strict):
     """Camera randomisation, an extension (not in the paper): what a real camera does to the frames.
 
@@ -111,6 +126,16 @@ class CameraRandomiseConfig(_Strict):
     which is how held-out sets are built. ``brightness`` is the same kind of band, in 8-bit levels.
     Pixel lengths (defocus) are in pixels of the policy's image.
     """
+
+    @model_validator(mode="before")
+    @classmethod
+    def _named(cls, v):
+        """``"training"`` names the training ranges (:data:`TRAINING_CAMERA`)."""
+        if isinstance(v, str):
+            if v != "training":
+                raise ValueError("expected a mapping of settings or 'training'")
+            return dict(TRAINING_CAMERA)
+        return v
 
     exposure_stops: tuple[float, float] = (0.0, 0.0)  # global gain (exposure, ISO), per episode
     exposure_jitter_stops: float = Field(0.0, **_range(0.0, 1.0))  # per-frame std of the gain (auto-exposure flicker)
@@ -157,6 +182,26 @@ TextureFamily = Literal["wood", "fabric", "paint", "tiles", "brick", "marble", "
 SurfaceKind = Literal["wall", "floor", "ceiling", "furniture"]
 
 
+TRAINING_TEXTURE_FAMILIES = ("wood", "fabric", "paint", "tiles")
+
+#: The appearance ranges meant for training (``SimConfig.randomise.appearance``); the robustness
+#: table's held-out sets (:data:`HELD_OUT_APPEARANCE`, :mod:`acemsl.robustness`) draw beyond them; ``SimConfig.randomise.appearance="training"`` names them.
+TRAINING_APPEARANCE: dict = {
+    "hue_shift_deg": (0.0, 25.0),
+    "saturation_stops": (0.0, 0.5),
+    "value_stops": (0.0, 0.4),
+    "texture": 0.5,
+    "texture_families": TRAINING_TEXTURE_FAMILIES,
+    "texture_scale_stops": (0.0, 0.5),
+    "target_saturation": (0.0, 0.25),
+    "target_value": (0.85, 1.0),
+    "light_yaw_deg": (0.0, 45.0),
+    "light_elevation_deg": (0.0, 15.0),
+    "light_warmth_stops": (0.0, 0.4),
+    "light_intensity_stops": (0.0, 0.3),
+}
+
+
 class AppearanceRandomiseConfig(_Strict):
     """Appearance randomisation, an extension (not in the paper): the room's colours, textures and lights.
 
@@ -170,6 +215,16 @@ class AppearanceRandomiseConfig(_Strict):
     change is ``s * m``, ``m ~ U(lo, hi)``, ``s = +-1``; ``*_stops`` bands are factors ``2 ** (s * m)``.
     A held-out set draws beyond the training bands only (``acemsl.sim.appearance.HELD_OUT_APPEARANCE``).
     """
+
+    @model_validator(mode="before")
+    @classmethod
+    def _named(cls, v):
+        """``"training"`` names the training ranges (:data:`TRAINING_APPEARANCE`)."""
+        if isinstance(v, str):
+            if v != "training":
+                raise ValueError("expected a mapping of settings or 'training'")
+            return dict(TRAINING_APPEARANCE)
+        return v
 
     surfaces: tuple[SurfaceKind, ...] = ("wall", "floor", "ceiling", "furniture")  # the kinds randomised
     # colour of each surface: hue shift (degrees), saturation and value factors of its own colour...

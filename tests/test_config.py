@@ -59,3 +59,14 @@ def test_yaml_round_trip_and_file_errors(tmp_path):
 def test_parse_room():
     assert parse_room("10x10x3") == (10.0, 10.0, 3.0)
     assert parse_room(" 6.5 x 4 x 2.5 ") == (6.5, 4.0, 2.5)
+
+
+def test_randomise_training_names_the_training_ranges():
+    from acemsl.config import TRAINING_APPEARANCE, TRAINING_CAMERA, ConfigError, SimConfig, validate
+
+    s = validate(SimConfig, {"randomise": {"camera": "training", "appearance": "training"}})
+    assert s.randomise.camera == validate(SimConfig, {"randomise": {"camera": TRAINING_CAMERA}}).randomise.camera
+    assert s.randomise.appearance.texture == TRAINING_APPEARANCE["texture"] > 0
+    assert s.randomise.camera.exposure_stops == tuple(TRAINING_CAMERA["exposure_stops"])
+    with pytest.raises(ConfigError, match="randomise.camera: expected a mapping of settings or 'training'"):
+        validate(SimConfig, {"randomise": {"camera": "train"}})

@@ -99,3 +99,15 @@ def test_the_encoder_probe_can_put_the_camera_near_hidden_targets():
     assert np.mean((dist >= 0.5) & (dist <= np.hypot(2.0, 0.8) + 1e-6)) > 0.9
     # facing the target: it is ahead of the camera (forward component) in nearly every frame
     assert np.mean(labels[:, 0] > 0.35) > 0.9
+
+
+def test_the_encoders_frames_can_be_randomised_as_training_sees_them():
+    from acemsl.encoder import render_dataset
+
+    plain = render_dataset(frames=32, size=32, epsilon=0.0, seed=5, envs=16)
+    rand = render_dataset(frames=32, size=32, epsilon=0.0, seed=5, envs=16,
+                          randomise={"camera": "training", "appearance": "training"})
+    assert rand[0].shape == plain[0].shape and rand[3].shape == plain[3].shape
+    # textures, sensor noise and the codec: many more distinct colours in a frame than the flat-shaded room's
+    colours = lambda images: np.mean([len(np.unique(im.reshape(3, -1), axis=1).T) for im in images])  # noqa: E731
+    assert colours(rand[0]) > 2 * colours(plain[0])

@@ -37,7 +37,7 @@ from typing import get_args
 import mujoco
 import numpy as np
 
-from acemsl.config import AppearanceRandomiseConfig, TextureFamily
+from acemsl.config import TRAINING_APPEARANCE, TRAINING_TEXTURE_FAMILIES, AppearanceRandomiseConfig, TextureFamily
 from acemsl.sim.model import CATEGORY, SceneIndex
 
 __all__ = ["Appearance", "Texture", "texture_bank", "texture_images", "make_appearance", "TEXTURE_SIZE", "VARIANTS",
@@ -47,28 +47,11 @@ __all__ = ["Appearance", "Texture", "texture_bank", "texture_images", "make_appe
 TEXTURE_SIZE = 128  # px, square
 VARIANTS = 3  # textures per family
 TEXTURE_SEED = 0x61707065  # the bank's fixed seed
-TRAINING_TEXTURE_FAMILIES = ("wood", "fabric", "paint", "tiles")
 HELD_OUT_TEXTURE_FAMILIES = ("brick", "marble", "stripes", "terrazzo")
 ALL_FAMILIES: tuple[str, ...] = get_args(TextureFamily)
 assert set(ALL_FAMILIES) == set(TRAINING_TEXTURE_FAMILIES) | set(HELD_OUT_TEXTURE_FAMILIES)
 N_TEXTURES = VARIANTS * len(ALL_FAMILIES)
 
-#: The appearance ranges meant for training (``SimConfig.randomise.appearance``); the robustness
-#: table's held-out sets (:data:`HELD_OUT_APPEARANCE`, :mod:`acemsl.robustness`) draw beyond them.
-TRAINING_APPEARANCE: dict = {
-    "hue_shift_deg": (0.0, 25.0),
-    "saturation_stops": (0.0, 0.5),
-    "value_stops": (0.0, 0.4),
-    "texture": 0.5,
-    "texture_families": TRAINING_TEXTURE_FAMILIES,
-    "texture_scale_stops": (0.0, 0.5),
-    "target_saturation": (0.0, 0.25),
-    "target_value": (0.85, 1.0),
-    "light_yaw_deg": (0.0, 45.0),
-    "light_elevation_deg": (0.0, 15.0),
-    "light_warmth_stops": (0.0, 0.4),
-    "light_intensity_stops": (0.0, 0.3),
-}
 
 #: Beyond :data:`TRAINING_APPEARANCE`: every band starts where the training band ends, the
 #: textures come from families training never draws, every surface is textured.

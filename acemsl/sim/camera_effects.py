@@ -56,24 +56,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from acemsl.config import CameraRandomiseConfig
+from acemsl.config import TRAINING_CAMERA, CameraRandomiseConfig
 from acemsl.sim.dynamics import quat_to_rotmat
 
 __all__ = ["CameraEffects", "image_motion", "focal_px", "jpeg_round_trip", "jpeg_tables", "TRAINING_CAMERA"]
 
-#: The camera ranges meant for training (``SimConfig.randomise.camera``); the robustness table's
-#: held-out sets (:mod:`acemsl.robustness`) draw from beyond them only.
-TRAINING_CAMERA: dict = {
-    "exposure_stops": (0.0, 0.5),  # gain 0.71-1.41
-    "exposure_jitter_stops": 0.03,
-    "white_balance_stops": (0.0, 0.3),  # per channel 0.81-1.23
-    "gamma_stops": (0.0, 0.3),  # gamma 0.81-1.23
-    "brightness": (0.0, 15.0),
-    "noise_sigma": (0.0, 6.0),
-    "exposure_time": (0.0, 0.02),
-    "defocus_sigma": (0.0, 0.7),
-    "jpeg_quality": (40, 95),
-}
 
 _LUMA = np.array([
     16, 11, 10, 16, 24, 40, 51, 61, 12, 12, 14, 19, 26, 58, 60, 55, 14, 13, 16, 24, 40, 57, 69, 56,
