@@ -157,7 +157,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     def results() -> None:
         from acemsl.results import write_results
 
-        md, js = Path(args.results_dir) / "results.md", Path(args.results_dir) / "results" / "results.json"
+        out = Path(args.results_dir or exp.results_dir)
+        md, js = out / "results.md", out / "results" / "results.json"
         write_results(exp, root, md, js, args.config)
         print(f"wrote {md} and {js}")
 
@@ -466,7 +467,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp_.add_argument("--no-eval", action="store_true", help="train only")
     rp_.add_argument("--results", action="store_true",
                      help="only regenerate the results page (RESULTS_DIR/results.md, RESULTS_DIR/results/results.json)")
-    rp_.add_argument("--results-dir", default="docs", metavar="RESULTS_DIR")
+    rp_.add_argument("--results-dir", default=None, metavar="RESULTS_DIR", help="default: the experiment's results_dir")
     rp_.set_defaults(func=cmd_reproduce)
     pl = sub.add_parser("plot", help="the paper's four-panel learning-curve figure from run directories")
     pl.add_argument("runs", nargs="+")

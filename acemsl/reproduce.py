@@ -80,6 +80,7 @@ class EvaluationConfig(_Strict):
 
 class ExperimentConfig(_Strict):
     name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    results_dir: str = "docs"  # where --results writes results.md and results/results.json
     defaults: ArmDefaults = ArmDefaults()
     evaluation: EvaluationConfig = EvaluationConfig()
     arms: list[ArmConfig]

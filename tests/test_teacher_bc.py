@@ -103,3 +103,19 @@ def test_teacher_bc_is_refused_where_it_cannot_run(tmp_path):
         resolve_config("direct", "smoke", overrides=["ppo.teacher_bc=-1"])
     with pytest.raises(ConfigError, match="ppo.teacher_bc_schedule"):
         resolve_config("direct", "smoke", overrides=["ppo.teacher_bc_schedule=cosine"])
+
+
+def test_training_across_rooms_with_the_teacher_and_randomisation_resumes_exactly(tmp_path):
+    """The rooms experiment's environment (a room per episode, camera and appearance randomised)
+    trains with the teacher's loss, and an interrupted run resumes to the same weights."""
+    over = SMOKE + ["env.sim.layout_pool=[1, 3]", "env.sim.randomise.camera=training", "env.sim.randomise.appearance=training"]
+    cfg = resolve_config("direct", "smoke", seed=2, overrides=over)
+    assert cfg.env.sim.layout_pool == (1, 3)
+    ref = train(cfg, tmp_path / "ref", quiet=True)
+    run = tmp_path / "run"
+    train(cfg, run, quiet=True, until=256)
+    train(cfg, run, resume=True, quiet=True)
+    stage = cfg.stages[-1].name
+    a = load_checkpoint(ref / stage / "final.pt")["net"]
+    b = load_checkpoint(run / stage / "final.pt")["net"]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
