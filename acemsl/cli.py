@@ -347,10 +347,18 @@ def cmd_fly(args: argparse.Namespace) -> int:
             print(f"{c.name}: battery {c.battery()} %")
             c.streamon()
             links.append(DroneLink(c, name or f"tello{i}"))
-        for d in links:
-            d.client.takeoff()
-        flight = Flight(policy, links, poses, target=args.target, safety=Safety(bounds=parse_room(args.room)),
-                        reach_distance=args.reach, brake_time=args.brake_time)
+        # everything that can refuse the flight is checked on the ground
+        try:
+            flight = Flight(policy, links, poses, target=args.target, safety=Safety(bounds=parse_room(args.room)),
+                            reach_distance=args.reach, brake_time=args.brake_time)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
+        try:
+            for d in links:
+                d.client.takeoff()
+        except BaseException:  # one drone failed to take off (or Ctrl-C): the others land
+            flight.land_all()
+            raise
         res = flight.run(timeout=args.timeout)
         rest = [f"{d:.2f}" if d is not None else "-" for d in res.get("rest_distance", [])]
         print(f"fly: {'reached the target' if res['reached'] else 'did not reach the target'} in {res['seconds']:.1f} s; "

@@ -337,3 +337,25 @@ def test_landing_waits_for_a_confirmed_stop_when_packets_are_lost():
     for d in drones:
         assert d.client.landed_moving is False and d.landed, d.client.calls
         assert d.client.calls.index("stop") < d.client.calls.index("land")
+
+
+def test_fly_refuses_a_bad_setting_before_anything_takes_off(capsys):
+    """``--brake-time`` outside its range stops the command with one line while the drone is still
+    on the pad (the flight is built before take-off)."""
+    from acemsl.cli import main
+    from acemsl.demo import shipped_models
+    from acemsl.deploy.emulator import TelloEmulator
+    from acemsl.deploy.mocap import UdpPoseServer
+
+    emu = TelloEmulator(1, first_host="127.0.0.72", fps=15, seed=6)
+    emu.start()
+    server = UdpPoseServer(emu, "127.0.0.1", 0)
+    try:
+        rc = main(["fly", "--model", str(shipped_models()[1]), "--drone", f"tello://127.0.0.72?bind=127.0.0.172&name={emu.names[0]}",
+                   "--mocap", f"emulator://127.0.0.1:{server.address[1]}", "--brake-time", "5", "--timeout", "5"])
+        err = capsys.readouterr().err
+        assert rc == 2 and "brake_time: 5.0 s is outside [0, 2]" in err and "Traceback" not in err
+        assert emu.mode(0) == "landed"
+    finally:
+        server.close()
+        emu.close()
