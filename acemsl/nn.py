@@ -23,10 +23,12 @@ recurrent state a tuple of tensors ``[B, hidden]`` (policy h, c; critic h, c).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import torch
 from torch import nn
+
+from acemsl.config import NetworkConfig
 
 __all__ = ["NetConfig", "NatureCNN", "Normalizer", "Trunk", "ActorCritic", "squash_action", "cloning_error", "gaussian_log_prob",
            "gaussian_log_prob_per_dim", "gaussian_entropy", "copy_leading_columns"]
@@ -34,19 +36,32 @@ __all__ = ["NetConfig", "NatureCNN", "Normalizer", "Trunk", "ActorCritic", "squa
 LOG_2PI = math.log(2 * math.pi)
 
 
+_NET = NetworkConfig()  # the paper's architecture: NetConfig's defaults
+
+
 @dataclass(frozen=True)
 class NetConfig:
+    """The shape of a built network: the architecture of a :class:`~acemsl.config.NetworkConfig`
+    (its fields, with its defaults: :meth:`of` copies them) and what the environment and the losses
+    fix (image and vector sizes, the auxiliary head, the critic's privileged inputs)."""
+
     image_size: int = 64
     vector_size: int = 17
     action_dim: int = 4
-    hidden_units: int = 512
-    num_layers: int = 2
-    memory_size: int = 256  # LSTM hidden + cell
-    use_lstm: bool = True
-    shared_encoder: bool = False
-    normalize: bool = True
+    hidden_units: int = _NET.hidden_units
+    num_layers: int = _NET.num_layers
+    memory_size: int = _NET.memory_size  # LSTM hidden + cell
+    use_lstm: bool = _NET.use_lstm
+    shared_encoder: bool = _NET.shared_encoder
+    normalize: bool = _NET.normalize
     aux_dim: int = 0  # outputs of the auxiliary head on the policy trunk (0: none; PPOConfig.aux_target)
     critic_extra: int = 0  # privileged inputs of the critic only (0: none; NetworkConfig.critic_target)
+
+    @classmethod
+    def of(cls, net: NetworkConfig, **shape) -> "NetConfig":
+        """The network of ``net``'s architecture with the sizes ``shape`` (image_size, vector_size, ...)."""
+        arch = {f.name: getattr(net, f.name) for f in fields(cls) if f.name in NetworkConfig.model_fields}
+        return cls(**arch, **shape)
 
     @property
     def lstm_hidden(self) -> int:

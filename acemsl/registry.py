@@ -152,11 +152,9 @@ def build_net(cfg: TrainConfig, stage: StageConfig, env_cfg: EnvConfig):
     from acemsl.nn import ActorCritic, NetConfig
 
     n = cfg.net
-    return ActorCritic(NetConfig(
-        image_size=env_cfg.sim.image_size, vector_size=env_cfg.vector_size, hidden_units=n.hidden_units,
-        num_layers=n.num_layers, memory_size=n.memory_size, use_lstm=n.use_lstm, shared_encoder=n.shared_encoder,
-        normalize=n.normalize, aux_dim=TARGET_LABEL_SIZE if cfg.ppo.aux_target > 0.0 else 0,
-        critic_extra=TARGET_LABEL_SIZE if n.critic_target else 0,
+    return ActorCritic(NetConfig.of(
+        n, image_size=env_cfg.sim.image_size, vector_size=env_cfg.vector_size,
+        aux_dim=TARGET_LABEL_SIZE if cfg.ppo.aux_target > 0.0 else 0, critic_extra=TARGET_LABEL_SIZE if n.critic_target else 0,
     ))
 
 

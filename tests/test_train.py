@@ -479,3 +479,19 @@ def test_an_asymmetric_critic_reads_the_target_and_the_policy_does_not(tmp_path)
 
     ow = onnx_init_weights(onnx_cfg, onnx_cfg.stages[0], tmp_path / "plain.onnx")
     assert torch.equal(ow[CRITIC_INPUT][:, :base], ow["pi.mlp.0.weight"]) and not ow[CRITIC_INPUT][:, base:].any()
+
+
+def test_the_built_networks_architecture_is_the_configs():
+    """NetConfig takes the architecture from NetworkConfig (the same fields, the same defaults)."""
+    from dataclasses import fields
+
+    from acemsl.config import NetworkConfig
+    from acemsl.nn import NetConfig
+
+    shared = [f for f in fields(NetConfig) if f.name in NetworkConfig.model_fields]
+    assert {f.name for f in shared} == {"hidden_units", "num_layers", "memory_size", "use_lstm", "shared_encoder", "normalize"}
+    assert all(f.default == NetworkConfig.model_fields[f.name].default for f in shared)
+    net = NetworkConfig(hidden_units=64, num_layers=1, memory_size=32, shared_encoder=True, normalize=False)
+    got = NetConfig.of(net, image_size=36, vector_size=14)
+    assert (got.hidden_units, got.num_layers, got.memory_size, got.shared_encoder, got.normalize) == (64, 1, 32, True, False)
+    assert (got.image_size, got.vector_size, got.lstm_hidden) == (36, 14, 16)
