@@ -243,6 +243,37 @@ def _standalone_sections() -> list[str]:
     return out
 
 
+#: the paper's learning-curve figures: name -> (title, methods, stage)
+FIGURES = {
+    "single-train": ("Fig. single-train: one drone", ("ppo-aec", "ppo-aec-sw", "ppo-no-aec", "td-a3c", "sac-aec"), "stage1"),
+    "stage1-train": ("Fig. stage1-train: ACEMSL's stage 1", ("acemsl",), "stage1"),
+    "multi-train": ("Fig. multi-train: two drones", ("acemsl", "cm3", "direct"), "stage2"),
+}
+
+
+def _curves(exp, root: Path, out_dir: Path, md_dir: Path) -> list[str]:
+    """The paper's four-panel figures from the arms' metrics so far (mean and +-1 std over seeds;
+    arms still training included, to where they are); markdown lines embedding them."""
+    import re
+
+    from acemsl.plot import plot_runs
+
+    lines = []
+    for name, (title, methods, stage) in FIGURES.items():
+        runs, labels = [], []
+        for arm in exp.arms:
+            path = root / arm.name / stage / "metrics.csv"
+            if arm.method in methods and path.exists() and len(path.read_text().splitlines()) > 1:
+                runs.append(root / arm.name)
+                labels.append(re.sub(r"-s\d+$", "", arm.name))
+        if not runs:
+            continue
+        png = plot_runs(runs, out_dir / f"curves-{name}.png", stage=stage, labels=labels)
+        rel = png.relative_to(md_dir) if png.is_relative_to(md_dir) else png
+        lines += [f"### {title} ({stage}; {len(runs)} run(s): {', '.join(sorted(set(labels)))})", "", f"![{name}]({rel})", ""]
+    return lines
+
+
 def _runtime_rows(arms: list[dict]) -> list[str]:
     lines = ["| method | arm | state | agent steps | wall (h) | s per million steps | paper: s per million steps |",
              "|---|---|---|---|---|---|---|"]
@@ -297,6 +328,10 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
         *_runtime_rows(arms),
         "",
     ]
+    curves = _curves(exp, root, out_json.parent, out_md.parent)
+    if curves:
+        md += ["## Learning curves (the paper's four panels; arms still training included as far as they got)", "",
+               *curves]
     gen = _generalisation_rows(arms)
     if gen:
         md += ["## Rooms never seen (held-out furniture layouts)", "",

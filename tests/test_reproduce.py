@@ -52,6 +52,10 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
     md = (tmp_path / "docs" / "results.md").read_text()
     assert "| ACEMSL beats CM3 (AEC in stage 2 over a fixed TDL) |" in md
     assert "79.3 / 107" in md  # the paper's figure beside ours
+    # the paper's learning curves, ACEMSL's stage 1 and both arms' stage 2 (grouped by arm name less its seed)
+    assert "![stage1-train](results/curves-stage1-train.png)" in md and "1 run(s): a)" in md
+    assert "![multi-train](results/curves-multi-train.png)" in md and "2 run(s): a, c)" in md
+    assert (tmp_path / "docs" / "results" / "curves-multi-train.png").stat().st_size > 10_000
     stamps = {p: p.stat().st_mtime_ns for p in root.rglob("final.pt")}
     messages = []
     run(exp, root, log=messages.append)  # again: nothing is trained or evaluated twice
