@@ -49,6 +49,15 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
 
 
+def _named_ranges(v, training: dict):
+    """A randomisation's settings: a mapping as given, or ``"training"`` for its training ranges."""
+    if isinstance(v, str):
+        if v != "training":
+            raise ValueError("expected a mapping of settings or 'training'")
+        return dict(training)
+    return v
+
+
 def _range(lo: float, hi: float) -> dict[str, Any]:
     """Field bounds, also recorded in the schema so that error messages can quote them."""
     return {"ge": lo, "le": hi, "json_schema_extra": {"allowed": f"[{lo}, {hi}]"}}
@@ -131,11 +140,7 @@ class CameraRandomiseConfig(_Strict):
     @classmethod
     def _named(cls, v):
         """``"training"`` names the training ranges (:data:`TRAINING_CAMERA`)."""
-        if isinstance(v, str):
-            if v != "training":
-                raise ValueError("expected a mapping of settings or 'training'")
-            return dict(TRAINING_CAMERA)
-        return v
+        return _named_ranges(v, TRAINING_CAMERA)
 
     exposure_stops: tuple[float, float] = (0.0, 0.0)  # global gain (exposure, ISO), per episode
     exposure_jitter_stops: float = Field(0.0, **_range(0.0, 1.0))  # per-frame std of the gain (auto-exposure flicker)
@@ -220,11 +225,7 @@ class AppearanceRandomiseConfig(_Strict):
     @classmethod
     def _named(cls, v):
         """``"training"`` names the training ranges (:data:`TRAINING_APPEARANCE`)."""
-        if isinstance(v, str):
-            if v != "training":
-                raise ValueError("expected a mapping of settings or 'training'")
-            return dict(TRAINING_APPEARANCE)
-        return v
+        return _named_ranges(v, TRAINING_APPEARANCE)
 
     surfaces: tuple[SurfaceKind, ...] = ("wall", "floor", "ceiling", "furniture")  # the kinds randomised
     # colour of each surface: hue shift (degrees), saturation and value factors of its own colour...

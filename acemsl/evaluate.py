@@ -416,3 +416,14 @@ def write_tables(cells: list[CellResult], out_dir: str | Path, name: str = "mode
             w.writerow(cell_dict(c))
     paths["md"].write_text(markdown_tables(cells, name) + "\n")
     return paths
+
+
+def write_table(rows: list[dict], out_dir, stem: str, markdown: str, command: str | None = None) -> dict[str, Path]:
+    """``OUT/STEM.md`` (``markdown``, the command that made it first) and ``OUT/STEM.json`` (``rows``)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"md": out / f"{stem}.md", "json": out / f"{stem}.json"}
+    paths["md"].write_text((f"`{command}`\n\n" if command else "") + markdown.rstrip() + "\n")
+    paths["json"].write_text(json.dumps(rows, indent=2))
+    return paths
+

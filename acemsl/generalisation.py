@@ -16,12 +16,11 @@ map and the hiding places, and sees the target when it is in view) runs as a pol
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from acemsl.evaluate import cell_dict, evaluate_cell, load_eval_policy, one_torch_thread, wilson_interval
+from acemsl.evaluate import cell_dict, evaluate_cell, load_eval_policy, one_torch_thread, wilson_interval, write_table
 
 __all__ = ["FIRST_HELD_OUT", "HELD_OUT", "TeacherPolicy", "generalisation", "markdown_generalisation",
            "write_generalisation"]
@@ -149,12 +148,4 @@ def markdown_generalisation(rows: list[dict]) -> str:
 
 
 def write_generalisation(rows: list[dict], out_dir, command: str | None = None) -> dict[str, Path]:
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {"md": out / "generalisation.md", "json": out / "generalisation.json"}
-    md = markdown_generalisation(rows)
-    if command:
-        md = f"`{command}`\n\n" + md
-    paths["md"].write_text(md)
-    paths["json"].write_text(json.dumps(rows, indent=2))
-    return paths
+    return write_table(rows, out_dir, "generalisation", markdown_generalisation(rows), command)

@@ -28,10 +28,9 @@ with the texture families training never draws; ``colours-held-out``, ``light-he
 from __future__ import annotations
 
 import hashlib
-import json
 from pathlib import Path
 
-from acemsl.evaluate import cell_dict, evaluate_cell, load_eval_policy, one_torch_thread, wilson_interval
+from acemsl.evaluate import cell_dict, evaluate_cell, load_eval_policy, one_torch_thread, wilson_interval, write_table
 from acemsl.sim.appearance import HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES, TRAINING_APPEARANCE
 from acemsl.sim.camera_effects import TRAINING_CAMERA
 
@@ -170,12 +169,4 @@ def markdown_robustness(rows: list[dict]) -> str:
 
 
 def write_robustness(rows: list[dict], out_dir, command: str | None = None) -> dict[str, Path]:
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {"md": out / "robustness.md", "json": out / "robustness.json"}
-    md = markdown_robustness(rows)
-    if command:
-        md = f"`{command}`\n\n" + md
-    paths["md"].write_text(md + "\n")
-    paths["json"].write_text(json.dumps(rows, indent=2))
-    return paths
+    return write_table(rows, out_dir, "robustness", markdown_robustness(rows), command)
