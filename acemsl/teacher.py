@@ -203,6 +203,8 @@ class SearchTeacher:
                                             w.nominal_start if starts is None else starts[p], margin, voxel,
                                             env.cfg.reach_distance))
         self._use(self.maps[0])  # the public attributes: the first (without a pool: the only) room's
+        if len(self.maps) > 1:  # every room's hiding spots without a reach point, named by room
+            self.skipped = [f"{lay.name} spot {n}" for lay, m in zip(layouts, self.maps) for n in m["skipped"]]
         self.step_i = np.zeros((self.E, self.N), dtype=np.int64)
         self.diverted = np.zeros((self.E, self.N), dtype=bool)
 
@@ -249,7 +251,8 @@ class SearchTeacher:
     def _use(self, room: dict) -> None:
         """Make ``room`` the map the teacher's helpers read (``free``, ``lo``, ``routes``, ...)."""
         for k, v in room.items():
-            setattr(self, k, v)
+            if k != "skipped" or len(self.maps) == 1:
+                setattr(self, k, v)
 
     def _build_map(self, w, lay, margin, voxel, starts, passes, reach, colliders=None) -> dict:
         """The map of a layout (shared through ``_MAPS`` by every teacher of the same geometry);

@@ -76,26 +76,45 @@ def test_a_pool_environment_renders_what_the_one_layout_world_renders():
     w.close()
 
 
-def test_collisions_are_those_of_the_environments_own_room():
+@pytest.mark.parametrize("order", [(0, 1), (1, 0), (3, 1), (2, 3)])
+def test_collisions_are_those_of_the_environments_own_room(order):
     """A drone inside a piece of furniture of one layout crashes there and flies on in a room
-    where that point is free."""
+    where that point is free, whichever layouts of the pool the two environments show; and the
+    floor of every layout stops a drone flying down."""
     w = _pool_world(E=2)
     w.reset()
-    w.env_layout[:] = [0, 1]
+    w.env_layout[:] = order
     w._show_layouts([0, 1])
-    a, b = w.layouts[0], w.layouts[1]
-    # a point inside a piece of layout a, 0.3 m clear of everything in layout b
+    a, b = w.layouts[order[0]], w.layouts[order[1]]
+    # a point inside a piece of layout a, 0.15 m clear of everything in layout b
     point = None
     for box in a.furniture_boxes():
-        c = np.array(box.center)
-        if c[2] > 0.2 and w.near_static(c, 0) and not w.near_static(c, 1) and not b.cube_overlaps(c, 0.0, 0.6):
-            point = c
+        for dx, dy in ((0, 0), (0.5, 0), (-0.5, 0), (0, 0.5), (0, -0.5)):  # the box's centre, then towards its sides
+            c = np.array(box.center) + np.array([dx * box.half[0], dy * box.half[1], 0.0])
+            if c[2] > 0.2 and w.near_static(c, order[0]) and not b.cube_overlaps(c, 0.0, 0.3):  # 0.15 m > the drone's radius
+                point = c
+                break
+        if point is not None:
             break
     assert point is not None
     w.place_drones(np.array([[point], [point]]), np.zeros((2, 1)))
     rep = w.step(np.zeros((2, 1, 4)))
     assert rep.collided[0, 0] and w.category_name(rep.contact_category[0, 0]) == "furniture"
     assert not rep.collided[1, 0] and w.active[1, 0]
+    # down through a free point of both rooms: each stops at its own floor
+    w.reset()
+    w.env_layout[:] = order
+    w._show_layouts([0, 1])
+    free = np.array([-1.9, 0.0, 0.5])
+    assert not w.near_static(free, order[0]) and not w.near_static(free, order[1])
+    w.place_drones(np.array([[free], [free]]), np.zeros((2, 1)))
+    hit = np.full(2, np.nan)  # the height of each crash's contact
+    for _ in range(20):
+        rep = w.step(np.tile([0.0, 0.0, -1.0, 0.0], (2, 1, 1)))
+        for e in np.flatnonzero(rep.collided[:, 0]):
+            assert w.category_name(rep.contact_category[e, 0]) == "floor"
+            hit[e] = rep.contact_pos[e, 0, 2]
+    np.testing.assert_allclose(hit, 0.0, atol=0.05)
 
 
 def test_snapshot_restores_each_environments_room():

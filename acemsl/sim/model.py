@@ -325,7 +325,6 @@ def build_model(
     shown_group: dict[int, int] = {}
     box_keys: list[tuple] = []  # (kind, rgba) of each collision box
     for li, lay in enumerate(layouts):
-        on = "1" if li == 0 else "0"  # the template collides with its first layout only
         for b in lay.static_boxes():
             cat = b.label if b.label in ("floor", "ceiling", "wall") else "furniture"
             grp = HIDDEN_GROUP if li else 2 if b.label == "ceiling" else 0
@@ -338,7 +337,7 @@ def build_model(
                 shown_group[len(labels)] = 2 if b.label == "ceiling" else 0
             geom(
                 f'<geom type="box" size="{_fmt(b.half)}" pos="{_fmt(b.center)}" euler="0 0 {b.yaw:.6g}"{hide}'
-                f' contype="{on}" conaffinity="{on}"/>',
+                ' contype="1" conaffinity="1"/>',
                 b.label,
                 cat,
             )
@@ -386,6 +385,12 @@ def build_model(
     add("</worldbody>")
     add("</mujoco>")
     model = mujoco.MjModel.from_xml_string("\n".join(xml), assets=assets)
+    # every layout's colliders are compiled as colliding, so that MuJoCo puts them in the world
+    # body's collision tree (a geom compiled with contype = conaffinity = 0 never enters it, and
+    # switching it on later collides with nothing); the template collides with its first layout only
+    for c in colliders[1:]:
+        model.geom_contype[c] = 0
+        model.geom_conaffinity[c] = 0
 
     def jadr(name: str) -> int:
         return int(model.jnt_qposadr[model.joint(name).id])
