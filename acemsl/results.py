@@ -230,6 +230,7 @@ def _generalisation_rows(arms: list[dict]) -> list[str]:
 STANDALONE = (
     ("Rooms never seen: the shipped models and the scripted teacher", "experiments/generalisation/shipped/generalisation.md"),
     ("Camera robustness: the shipped 2-drone model", "experiments/camera-robustness/2drones-48s0/robustness.md"),
+    ("Appearance robustness: the shipped 2-drone model", "experiments/appearance-robustness/2drones-48s0/robustness.md"),
 )
 
 
