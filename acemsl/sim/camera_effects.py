@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -82,7 +83,9 @@ _LUMA = np.array([
 _CHROMA = np.full(64, 99.0)
 _CHROMA[[0, 1, 2, 3, 8, 9, 10, 11, 16, 17, 18, 24, 25]] = [17, 18, 24, 47, 18, 21, 26, 66, 24, 26, 56, 47, 66]
 
-_NOISE_TABLE: dict[int, np.ndarray] = {}
+_NOISE_TABLE: dict[tuple[int, torch.device], torch.Tensor] = {}
+_NOISE_N = 1 << 21  # the noise table's length
+_CONSTS: dict[torch.device, dict[str, torch.Tensor]] = {}
 
 
 def jpeg_tables(quality: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -94,58 +97,154 @@ def jpeg_tables(quality: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return luma, chroma
 
 
-def _dct_kron() -> np.ndarray:
-    """The orthonormal 2-D 8x8 DCT-II as a 64 x 64 matrix on row-major blocks."""
+_RGB2YCC = np.array([[0.299, 0.587, 0.114], [-0.168736, -0.331264, 0.5], [0.5, -0.418688, -0.081312]])
+
+
+def _dct8() -> np.ndarray:
+    """The orthonormal 8-point DCT-II matrix ``[frequency, sample]``."""
     n = np.arange(8)
     d = np.cos((2 * n[None] + 1) * n[:, None] * np.pi / 16) * np.sqrt(2 / 8)
     d[0] /= np.sqrt(2)
-    return np.kron(d, d)
+    return d
 
 
-_K = _dct_kron()
-_RGB2YCC = np.array([[0.299, 0.587, 0.114], [-0.168736, -0.331264, 0.5], [0.5, -0.418688, -0.081312]])
-_YCC2RGB = np.linalg.inv(_RGB2YCC)
+def _consts(device: torch.device) -> dict[str, torch.Tensor]:
+    """The pipeline's constant tensors on ``device``, made once per device."""
+    c = _CONSTS.get(device)
+    if c is None:
+        f32 = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=device)  # noqa: E731
+        d = _dct8()
+        luma, chroma = jpeg_tables(np.arange(101))  # row q: the tables of quality q (row 0 unused)
+        # along a row, on runs of g blocks: the DCT of each block (luma); the DCT of each chroma block
+        # from the 2 x 16 full-resolution pixels it covers (their means in pairs; the rows' sum before
+        # makes the 2 x 2 mean); the inverse of a chroma block's row at full width (each column twice)
+        rows = {}
+        for g in (1, 2):
+            eye = np.eye(g)
+            rows[f"luma{g}"] = np.kron(eye, d.T)
+            rows[f"chroma{g}"] = np.kron(eye, 0.25 * np.repeat(d.T, 2, axis=0))
+            rows[f"up{g}"] = np.kron(eye, np.repeat(d, 2, axis=1))
+        with np.errstate(divide="ignore"):
+            log_v = np.log(np.arange(256) / 255.0)  # -inf at 0
+        c = {k: f32(v) for k, v in rows.items()}
+        c.update(dct=f32(d), idct=f32(d.T), luma_q=f32(luma), chroma_q=f32(chroma), log_v=f32(log_v),
+                 to_y=f32(_RGB2YCC[:1]), to_cbcr=f32(_RGB2YCC[1:]),
+                 from_cbcr=f32([[0.0, 1.402], [-0.344136, -0.714136], [1.772, 0.0]]))
+        _CONSTS[device] = c
+    return c
 
 
-def _blocks(t: torch.Tensor) -> torch.Tensor:
-    b, c, h, w = t.shape
-    return t.view(b, c, h // 8, 8, w // 8, 8).permute(0, 1, 2, 4, 3, 5).reshape(b, c, h // 8, w // 8, 64)
+class _Workspace:
+    """Work buffers by name, kept from call to call (a frame's temporaries reuse the last frame's
+    memory), and views of them built once per shape."""
+
+    def __init__(self):
+        self._bufs: dict[str, torch.Tensor] = {}
+        self._views: dict = {}
+
+    def buf(self, name: str, shape: tuple, device: torch.device, dtype=torch.float32) -> torch.Tensor:
+        n = math.prod(shape)
+        t = self._bufs.get(name)
+        if t is None or t.numel() < n or t.device != device or t.dtype != dtype:
+            t = self._bufs[name] = torch.empty(n, dtype=dtype, device=device)
+            self._views.clear()  # views of the old buffers
+        return t[:n].view(shape)
+
+    def views(self, key: tuple, build):
+        v = self._views.get(key)
+        if v is None:
+            v = self._views[key] = build()
+        return v
 
 
-def _unblocks(t: torch.Tensor, h: int, w: int) -> torch.Tensor:
-    b, c = t.shape[:2]
-    return t.view(b, c, h // 8, w // 8, 8, 8).permute(0, 1, 2, 4, 3, 5).reshape(b, c, h, w)
+def _to_uint8(t: torch.Tensor) -> torch.Tensor:
+    """Float images ``[..., H, W]`` rounded (half to even) and clipped to [0, 255], as a new uint8 tensor."""
+    if t.device.type == "cpu" and t.is_contiguous():  # one pass in OpenCV (saturate_cast)
+        a = t.numpy().reshape(-1, t.shape[-1])
+        return torch.from_numpy(cv2.add(a, 0.0, dtype=cv2.CV_8U).reshape(t.shape))
+    t = t.round().clamp_(0.0, 255.0)
+    return torch.from_numpy(t.numpy().astype(np.uint8)) if t.device.type == "cpu" else t.to(torch.uint8)
+
+
+def _quant_tables(quality: np.ndarray, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each image's luma and chroma tables at its DCT coefficients for frames ``w`` pixels wide:
+    ``[8, B, w]`` and ``[8, B, w / 2]`` (row u of a strip, column 8 j + v: entry (u, v))."""
+    c, qi = _consts(device), torch.from_numpy(np.asarray(quality, np.int64)).to(device)
+    tiled = lambda t, n: t.index_select(0, qi).view(-1, 8, 1, 8).expand(-1, 8, n // 8, 8).reshape(-1, 8, n).transpose(0, 1)  # noqa: E731
+    return tiled(c["luma_q"], w), tiled(c["chroma_q"], w // 2)
+
+
+def _put_rows(dst: torch.Tensor, dim: int, at: np.ndarray, src: torch.Tensor) -> torch.Tensor:
+    """``dst`` with its entries ``at`` along ``dim`` set to ``src`` (numpy's assignment on the CPU:
+    torch's indexed assignment there is an order of magnitude slower)."""
+    if dst.device.type == "cpu":
+        dst.numpy()[(slice(None),) * dim + (at,)] = src.numpy()
+    else:
+        dst.index_copy_(dim, torch.as_tensor(at, device=dst.device), src)
+    return dst
+
+
+def _jpeg(x: torch.Tensor, quality: np.ndarray, ws: _Workspace, tables: tuple | None = None) -> torch.Tensor:
+    """The JPEG round trip of integer-valued float images ``x [3, H, B, W]`` in [0, 255] (channel,
+    row, image, column) at IJG qualities ``[B]`` (or their ``tables``, :func:`_quant_tables`): float
+    ``[3, H, B, W]`` before the final rounding, in ``ws``'s memory. Each 2-D DCT is two matrix products: along the rows, on runs of blocks (the
+    chroma's with its 2 x 2 subsampling, its inverse with the repetition of its columns), and along
+    the columns, on the 8-row strips of all images at once; the rows' repetition is a broadcast."""
+    _, H, B, W = x.shape
+    dev = x.device
+    c = _consts(dev)
+    if H % 16 or W % 16:
+        x = F.pad(x.permute(0, 2, 1, 3), (0, -W % 16, 0, -H % 16), mode="replicate").permute(0, 2, 1, 3).contiguous()
+    h, w = x.shape[1], x.shape[3]
+    g = 2 if w % 32 == 0 else 1  # blocks per run along the rows
+
+    def build():
+        y, z, z2 = (ws.buf(k, (h, B, w), dev) for k in ("jpeg_y", "jpeg_z", "jpeg_z2"))
+        rows, ch = ws.buf("jpeg_rows", (3, h // 2, B, w), dev), ws.buf("jpeg_ch", (3, h // 2, B, w), dev)
+        cc, up = ws.buf("jpeg_cbcr", (2, h // 2, B, w), dev), ws.buf("jpeg_up", (2, h // 2, B, w), dev)
+        c1, c2 = ws.buf("jpeg_c1", (2, h // 2, B, w // 2), dev), ws.buf("jpeg_c2", (2, h // 2, B, w // 2), dev)
+        out = ws.buf("jpeg_out", (3, h, B, w), dev)
+        return dict(
+            y=y.view(1, -1), y_runs=y.view(-1, 8 * g), z_runs=z.view(-1, 8 * g), z_strips=z.view(h // 8, 8, B * w),
+            z2_strips=z2.view(h // 8, 8, B * w), z2_coef=z2.view(h // 8, 8, B, w), dc=z2.view(h // 8, 8, B, w // 8, 8)[:, 0, :, :, 0],
+            rows=rows, rows_flat=rows.view(3, -1), cc=cc.view(2, -1), cc_runs=cc.view(-1, 16 * g), c1_runs=c1.view(-1, 8 * g),
+            c1_strips=c1.view(h // 8, 8, B * w // 2), c2_strips=c2.view(h // 8, 8, B * w // 2),
+            c2_coef=c2.view(h // 8, 8, B, w // 2), up_runs=up.view(-1, 16 * g), up=up.view(2, -1), ch=ch.view(3, -1),
+            y_pairs=y.view(1, h // 2, 2, B, w), ch_pairs=ch.view(3, h // 2, 1, B, w), out=out,
+            out_pairs=out.view(3, h // 2, 2, B, w))
+
+    v = ws.views(("jpeg", h, B, w, dev), build)
+    q_luma, q_chroma = _quant_tables(quality, w, dev) if tables is None else tables
+    # luma: DCT, quantisation of the level-shifted coefficients (the DC basis is 1/8 on every pixel:
+    # - 128 on the pixels is - 1024 on the DC), dequantisation, inverse DCT
+    torch.matmul(c["to_y"], x.view(3, -1), out=v["y"])
+    torch.matmul(v["y_runs"], c[f"luma{g}"], out=v["z_runs"])
+    torch.matmul(c["dct"], v["z_strips"], out=v["z2_strips"])
+    v["dc"].sub_(1024.0)
+    v["z2_coef"].div_(q_luma).round_().mul_(q_luma)
+    v["dc"].add_(1024.0)
+    torch.matmul(c["idct"], v["z2_strips"], out=v["z_strips"])
+    torch.matmul(v["z_runs"], c[f"luma{g}"].T, out=v["y_runs"])
+    # chroma of the 2 x 2 means (4:2:0): the rows' sums here, the columns' in the first product
+    torch.add(x[:, 0::2], x[:, 1::2], out=v["rows"])
+    torch.matmul(c["to_cbcr"], v["rows_flat"], out=v["cc"])
+    torch.matmul(v["cc_runs"], c[f"chroma{g}"], out=v["c1_runs"])
+    torch.matmul(c["dct"], v["c1_strips"], out=v["c2_strips"])
+    v["c2_coef"].div_(q_chroma).round_().mul_(q_chroma)
+    torch.matmul(c["idct"], v["c2_strips"], out=v["c1_strips"])
+    torch.matmul(v["c1_runs"], c[f"up{g}"], out=v["up_runs"])
+    # back to R, G, B: luma plus the chroma's offsets, each chroma row on two pixel rows
+    torch.matmul(c["from_cbcr"], v["up"], out=v["ch"])
+    torch.add(v["y_pairs"], v["ch_pairs"], out=v["out_pairs"])
+    out = v["out"]
+    return out if (h, w) == (H, W) else out[:, :H, :, :W]
 
 
 def jpeg_round_trip(images: torch.Tensor, quality) -> torch.Tensor:
     """JPEG compression and decompression of uint8 images ``[B, 3, H, W]`` at IJG qualities ``[B]``
     (see the module docstring, stage 4); returns uint8 ``[B, 3, H, W]``."""
-    B, _, H, W = images.shape
-    dev = images.device
-    f32 = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=dev)  # noqa: E731
-    ph, pw = -H % 16, -W % 16
-    x = images.float()
-    if ph or pw:
-        x = F.pad(x, (0, pw, 0, ph), mode="replicate")
-    h, w = x.shape[-2:]
-    r, g, b = x[:, 0:1], x[:, 1:2], x[:, 2:3]
-    y = r * 0.299 + g * 0.587 + b * 0.114 - 128.0
-    cb = r * -0.168736 + g * -0.331264 + b * 0.5
-    cr = r * 0.5 + g * -0.418688 + b * -0.081312
-    cc = torch.cat([cb, cr], 1)
-    chroma = (cc[..., 0::2, 0::2] + cc[..., 1::2, 0::2] + cc[..., 0::2, 1::2] + cc[..., 1::2, 1::2]).mul_(0.25)
-    luma_q, chroma_q = jpeg_tables(np.asarray(quality))
-    K = f32(_K)
-    planes = []
-    for t, table in ((y, luma_q), (chroma, chroma_q)):
-        Q = f32(table)[:, None, None, None, :]
-        coef = (_blocks(t) @ K.T).div_(Q).round_().mul_(Q)
-        planes.append(_unblocks(coef @ K, *t.shape[-2:]))
-    y, cb, cr = planes[0].add_(128.0), planes[1][:, 0:1], planes[1][:, 1:2]
-    # the chroma's part of R, G, B at half resolution, repeated 2 x 2 onto the luma
-    ch = torch.cat([cr * 1.402, cb * -0.344136 + cr * -0.714136, cb * 1.772], 1)
-    rgb = ch.repeat_interleave(2, -1).repeat_interleave(2, -2).add_(y)
-    return rgb[..., :H, :W].round_().clamp_(0, 255).to(torch.uint8)
+    out = _jpeg(images.permute(1, 2, 0, 3).float().contiguous(), np.asarray(quality), _Workspace())
+    return _to_uint8(out).permute(2, 0, 1, 3).contiguous()
 
 
 def focal_px(size: int, fovy_deg: float) -> float:
@@ -169,30 +268,112 @@ def image_motion(pos0, quat0, pos1, quat1, dt: float, focal: float, depth: float
     return np.stack([du, dv], -1) / dt
 
 
-def _kernel_1d(extent: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+def _radius(extent: np.ndarray, sigma: np.ndarray) -> int:
+    """The half width of the kernels of :func:`_kernel_1d`: the box's half length, 1 for its
+    interpolation and 2 sigma, over all images, between 1 and 24."""
+    return min(max(int(np.ceil((extent / 2 + (extent > 0) + 2 * sigma).max() - 1e-9)), 1), 24)
+
+
+def _kernel_1d(extent: np.ndarray, sigma: np.ndarray, cache: dict | None = None, r: int | None = None) -> np.ndarray:
     """Per image ``[b, K]`` weights (sum 1, K = 2 r + 1 odd) of a box of length ``extent [b]`` px
-    (sampled every <= 0.5 px and interpolated linearly) convolved with a Gaussian of ``sigma [b]`` px."""
-    r = max(int(np.ceil((extent / 2 + (extent > 0) + 2 * sigma).max() - 1e-9)), 1)
-    r = min(r, 24)
+    (sampled every <= 0.5 px and interpolated linearly) convolved with a Gaussian of ``sigma [b]`` px;
+    ``extent`` may be ``[m, b]``: ``m`` kernels per image, ``[m, b, K]`` (``r``: their common
+    :func:`_radius`). ``cache``: a dict that keeps the Gaussian's taps from call to call (they
+    change with the grid and the sigmas only)."""
+    r = _radius(extent, sigma) if r is None else r
     g = np.arange(-r, r + 1, dtype=np.float64)
     # the box [-extent/2, extent/2] sampled every <= 0.5 px, each sample spread over its two
     # nearest pixels (linear interpolation): a delta when the extent is 0
-    n = int(np.ceil(2 * extent.max())) + 1
-    t = np.linspace(-0.5, 0.5, n)[None, :] * extent[:, None]  # [b, n]
-    box = np.maximum(0.0, 1.0 - np.abs(g[None, None, :] - t[..., None])).mean(1)  # [b, K]
-    sg = np.maximum(sigma, 1e-3)[:, None]
-    d = g[None, :, None] - g[None, None, :]
-    gauss = np.exp(-d**2 / (2 * sg[..., None] ** 2))  # [b, K, K]: Gaussian taps from each box tap
-    gauss /= gauss.sum(1, keepdims=True)
-    w = np.einsum("bij,bj->bi", gauss, box)
-    return w / w.sum(1, keepdims=True)
+    box = np.empty((*extent.shape, 2 * r + 1))
+    for e, out in zip(extent.reshape(-1, extent.shape[-1]), box.reshape(-1, *box.shape[-2:])):
+        n = int(np.ceil(2 * e.max())) + 1
+        t = np.linspace(-0.5, 0.5, n) * e[:, None]  # [b, n]
+        np.divide(np.maximum(0.0, 1.0 - np.abs(g - t[..., None])).sum(1), n, out=out)  # the mean over the samples
+    key = (r, sigma.tobytes())
+    gauss = None if cache is None else cache.get(key)
+    if gauss is None:
+        sg = np.maximum(sigma, 1e-3)[:, None, None]
+        gauss = np.exp(-((g[:, None] - g[None, :]) ** 2) / (2 * sg**2))  # [b, K, K]: Gaussian taps from each box tap
+        gauss /= gauss.sum(1, keepdims=True)
+        if cache is not None:
+            if len(cache) > 8:
+                cache.clear()
+            cache[key] = gauss
+    w = np.einsum("bij,...bj->...bi", gauss, box)
+    return w / w.sum(-1, keepdims=True)
 
 
-def _noise_table(n: int) -> np.ndarray:
-    """A fixed table of ``n`` standard normal float32 samples (one per size and process)."""
-    if n not in _NOISE_TABLE:
-        _NOISE_TABLE[n] = np.random.default_rng(0x6E6F697365).standard_normal(n, dtype=np.float32)
-    return _NOISE_TABLE[n]
+def _blur(x: torch.Tensor, w_rows: np.ndarray | None, w_cols: np.ndarray | None, ws: _Workspace) -> torch.Tensor:
+    """Frames ``x [b, 3, R, R]`` uint8 convolved along the rows with the per-image weights ``w_rows
+    [b, K]`` (tap ``k`` weighs the pixel ``k - K // 2`` columns away), then along the columns with
+    ``w_cols`` (None: no pass), edges replicated: float ``[b, 3, R, R]`` (possibly a strided view), in
+    ``ws``'s memory. Each pass is one product and ``K - 1`` multiply-adds of whole shifted batches:
+    along the rows on each image's three planes as one flat run, padded by ``K // 2`` replicated
+    columns, along the columns on the rows' result, its taps above the first and below the last row
+    added from the edge row."""
+    b, R = x.shape[0], x.shape[-1]
+    dev = x.device
+    cur = None
+    if w_rows is not None:
+        K = w_rows.shape[1]
+        r = K // 2
+        Rp = R + 2 * r
+
+        def build():
+            pad, L = ws.buf("blur_pad", (b, 3, R, Rp), dev), 3 * R * Rp
+            out, w = ws.buf("blur_rows", (b, L), dev), ws.buf("blur_w_rows", (b, K), dev)
+            src, wk = pad.view(b, L), [w[:, k:k + 1] for k in range(K)]
+            taps = [t for m in range(1, r + 1) for t in ((out[:, m:], src[:, :L - m], wk[r - m]),
+                                                          (out[:, :L - m], src[:, m:], wk[r + m]))]
+            return (w, pad[..., r:r + R], (pad[..., :r], pad[..., r:r + 1].expand(b, 3, R, r)),
+                    (pad[..., r + R:], pad[..., r + R - 1:r + R].expand(b, 3, R, r)), src, out, wk[r], taps,
+                    out.view(b, 3, R, Rp)[..., r:r + R])
+
+        w, mid, left, right, src, out, w0, taps, cur = ws.views(("rows", b, R, K, dev), build)
+        w.copy_(torch.from_numpy(w_rows.astype(np.float32)))
+        mid.copy_(x)
+        left[0].copy_(left[1])
+        right[0].copy_(right[1])
+        torch.mul(src, w0, out=out)
+        for o, s, wt in taps:
+            o.addcmul_(s, wt)
+    if w_cols is not None:
+        K = w_cols.shape[1]
+        r, n = K // 2, min(K // 2, R)
+
+        def build():
+            src = ws.buf("blur_in", (b, 3, R, R), dev) if cur is None else cur
+            out, w = ws.buf("blur_cols", (b, 3, R, R), dev), ws.buf("blur_w_cols", (b, K + 2 * n), dev)
+            wk = [w[:, k, None, None, None] for k in range(K)]
+            taps = [t for m in range(1, min(r, R - 1) + 1) for t in (
+                (out[:, :, m:], src[:, :, :R - m], wk[r - m]), (out[:, :, :R - m], src[:, :, m:], wk[r + m]))]
+            edges = ((out[:, :, :n], src[:, :, :1], w[:, None, K:K + n, None]),
+                     (out[:, :, R - n:], src[:, :, R - 1:], w[:, None, K + n:, None]))
+            return w, src, out, wk[r], taps, edges
+
+        w, src, out, w0, taps, edges = ws.views(("cols", b, R, K, None if w_rows is None else w_rows.shape[1], dev), build)
+        # output row i < r misses the taps k < r - i (rows above the first): they weigh the first row;
+        # row R - 1 - j misses the taps k > r + j, which weigh the last row
+        cs = np.cumsum(w_cols, 1)
+        w.copy_(torch.from_numpy(np.concatenate([w_cols, cs[:, r - 1 - np.arange(n)],
+                                                 cs[:, -1:] - cs[:, r + np.arange(n)[::-1]]], 1).astype(np.float32)))
+        if cur is None:
+            src.copy_(x)
+        torch.mul(src, w0, out=out)
+        for o, s, wt in taps:
+            o.addcmul_(s, wt)
+        for o, s, wt in edges:
+            o.addcmul_(s, wt)
+        cur = out
+    return cur
+
+
+def _noise_table(n: int, device: torch.device) -> torch.Tensor:
+    """A fixed table of ``n`` standard normal float32 samples (one per size, device and process)."""
+    key = (n, device)
+    if key not in _NOISE_TABLE:
+        _NOISE_TABLE[key] = torch.from_numpy(np.random.default_rng(0x6E6F697365).standard_normal(n, dtype=np.float32)).to(device)
+    return _NOISE_TABLE[key]
 
 
 class CameraEffects:
@@ -221,7 +402,9 @@ class CameraEffects:
             "brightness": np.zeros((E, N)), "noise_sigma": np.zeros((E, N)), "exposure_time": np.zeros((E, N)),
             "defocus_sigma": np.zeros((E, N)), "jpeg_quality": np.zeros((E, N), np.int64),
         }
-        self._table_n = max(1 << 20, 8 * 3 * self.render_size**2)
+        self._ws = _Workspace()
+        self._gauss: dict = {}  # the blur's Gaussian taps of the last sigmas (see _kernel_1d)
+        self._q_tables: tuple = (None, None)  # the codec's tables of every camera, and their key
 
     @property
     def needs_motion(self) -> bool:
@@ -258,9 +441,9 @@ class CameraEffects:
     def apply(self, images, env_ids=None, motion: np.ndarray | None = None, active: np.ndarray | None = None):
         """The frames ``[k, N, 3, R, R]`` uint8 (``R = render_size``) of environments ``env_ids``
         (all by default) as the camera delivers them, ``[k, N, 3, S, S]`` (``S = image_size``), numpy
-        or torch as given. ``motion [k, N, 2]``: the image-plane velocity of each camera in px/s at
-        ``R`` (:func:`image_motion`), None for still cameras; ``active [k, N]``: frames of drones
-        that are not active stay black."""
+        or torch as given (a new array). ``motion [k, N, 2]``: the image-plane velocity of each camera
+        in px/s at ``R`` (:func:`image_motion`), None for still cameras; ``active [k, N]``: frames of
+        drones that are not active stay black (and cost nothing)."""
         ids = np.arange(self.E) if env_ids is None else np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
         is_np = isinstance(images, np.ndarray)
         x = torch.from_numpy(np.ascontiguousarray(images)) if is_np else images
@@ -268,91 +451,124 @@ class CameraEffects:
         if R != self.render_size or k != len(ids):
             raise ValueError(f"apply: frames of shape {tuple(x.shape)} for {len(ids)} environments; expected "
                              f"[{len(ids)}, {self.N}, 3, {self.render_size}, {self.render_size}]")
-        B, dev = k * N, x.device
+        B, dev, S, c = k * N, x.device, self.size, self.cfg
         x = x.reshape(B, 3, R, R)
-        p = {key: v[ids].reshape(B, *v.shape[2:]) for key, v in self.params.items()}
-        t32 = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=dev)  # noqa: E731
-        c = self.cfg
+        # per-frame draws, in a fixed order: the flicker of every camera, then the noise's offsets
+        flicker = self.rng.normal(0.0, c.exposure_jitter_stops, B) if c.exposure_jitter_stops > 0 else None
+        live = np.arange(B) if active is None else np.flatnonzero(np.asarray(active, bool).reshape(B))
+        b = len(live)
+        if b == 0:
+            out = torch.zeros((B, 3, S, S), dtype=torch.uint8, device=dev)
+        else:
+            at = None if b == B else torch.from_numpy(live).to(dev)
+            # the parameters of the live cameras, [b, ...]
+            cams = (ids[:, None] * self.N + np.arange(N)).reshape(B)[live]
+            every = b == self.E * self.N and np.array_equal(cams, np.arange(b))
+            p = {key: (v.reshape(-1, *v.shape[2:]) if every else v.reshape(-1, *v.shape[2:])[cams]) for key, v in self.params.items()}
+            if motion is not None:
+                motion = np.asarray(motion, np.float64).reshape(B, 2)[live]
+            u = self._frames(x if at is None else x.index_select(0, at), p, motion, None if flicker is None else flicker[live],
+                             None if every else cams)
+            if at is None:
+                out = u
+            else:
+                out = _put_rows(torch.zeros((B, 3, S, S), dtype=torch.uint8, device=dev), 0, live, u)
+        out = out.reshape(k, N, 3, S, S)
+        if is_np:
+            out = out.numpy()
+            return out.copy() if np.shares_memory(out, images) else out
+        return out.clone() if out.data_ptr() == images.data_ptr() else out
 
-        # 1. blur: defocus and motion, one kernel per image
+    def _frames(self, x: torch.Tensor, p: dict, motion: np.ndarray | None, flicker: np.ndarray | None,
+                cams: np.ndarray | None) -> torch.Tensor:
+        """The pipeline on frames ``x [b, 3, R, R]`` uint8 of cameras ``cams`` (indices into the flat
+        ``[E * N]``, None: all) with their parameters ``p`` (arrays ``[b, ...]``): uint8 ``[b, 3, S, S]``. After the blur the frames are float ``[3, R, b, R]`` (channel, row,
+        image, column): every later stage then acts on all images' rows at once."""
+        b, R, dev, ws = x.shape[0], x.shape[-1], x.device, self._ws
+        y = None  # the frames as float once a stage has changed them: [b, 3, R, R], then [3, R, b, R]
+        # 1. blur: defocus and motion, one kernel per image and pass (a delta for the images that need none)
         sigma = p["defocus_sigma"] * self.scale
-        line = np.zeros((B, 2)) if motion is None else np.asarray(motion, np.float64).reshape(B, 2) * p["exposure_time"][:, None]
-        length = np.linalg.norm(line, axis=-1)
-        blur = (sigma > 0.05) | (length > 0.25)
-        xf = None
+        line = None if motion is None else np.abs(motion * p["exposure_time"][:, None])
+        blur = sigma > 0.05 if line is None else (sigma > 0.05) | (np.hypot(line[:, 0], line[:, 1]) > 0.25)
         if blur.any():
-            sel = np.flatnonzero(blur)
-            xf = x.float()
-            at = torch.as_tensor(sel, device=dev)
-            xf[at] = self._blur(xf[at], line[sel], sigma[sel])
+            if not blur.all():
+                sigma = np.where(blur, sigma, 0.0)
+                line = None if line is None else np.where(blur[:, None], line, 0.0)
+            line = np.zeros((b, 2)) if line is None else line
+            on = (line.max(0) > 0.25) | (sigma.max() > 0.05)  # the passes along the rows, the columns
+            passes = [None, None]
+            radii = [_radius(line[:, i], sigma) for i in (0, 1)]
+            if on[0] and on[1] and radii[0] == radii[1]:
+                passes = list(_kernel_1d(line.T, sigma, self._gauss, radii[0]))
+            else:
+                for i in (0, 1):
+                    if on[i]:
+                        passes[i] = _kernel_1d(line[:, i], sigma, self._gauss, radii[i])
+            y = _blur(x, *passes, ws)
         # 2. tone: gain, gamma, brightness through one lookup table per image and channel
         gain = p["exposure"][:, None] * p["white_balance"]
-        if c.exposure_jitter_stops > 0:
-            gain = gain * 2.0 ** (self.rng.normal(0.0, c.exposure_jitter_stops, B))[:, None]
-        tone = not (np.all(gain == 1.0) and np.all(p["gamma"] == 1.0) and np.all(p["brightness"] == 0.0))
-        noisy = bool(np.any(p["noise_sigma"] > 0))
+        if flicker is not None:
+            gain = gain * np.exp2(flicker)[:, None]
+        gamma, bright, noise = p["gamma"], p["brightness"], p["noise_sigma"]
+        tone = not ((gain == 1.0).all() and (gamma == 1.0).all() and (bright == 0.0).all())
+        noisy, q = bool(noise.max() > 0), p["jpeg_quality"]
+        codec = bool(q.max() > 0)
+        # per-image floats for the device: log gains [b, 3], gamma, brightness, noise
+        f = torch.from_numpy(np.concatenate([np.log(gain).ravel(), gamma, bright, noise]).astype(np.float32)).to(dev)
+        to_rows = lambda t: t.permute(1, 2, 0, 3)  # noqa: E731  [b, 3, R, R] -> [3, R, b, R]
         if tone:
-            v = np.arange(256.0) / 255.0
-            lut = 255.0 * np.clip(gain[..., None] * v, 0.0, 1.0) ** p["gamma"][:, None, None] + p["brightness"][:, None, None]
-            idx = (x if xf is None else xf.round_().clamp_(0, 255)).reshape(B * 3, R * R).long()
-            y = torch.gather(t32(lut.reshape(B * 3, 256)), 1, idx).view(B, 3, R, R)
-        else:
-            y = xf if xf is not None else (x.float() if noisy else x)
-        # 3. sensor noise: windows of a fixed table of normal samples at random offsets
+            # 255 * clip(g v, 0, 1) ** gamma + brightness = 255 * exp(min(gamma (log g + log v), 0)) + brightness
+            lut, idx, offsets, frames = ws.views(("tone", b, R, dev), lambda: (
+                ws.buf("lut", (b, 3, 256), dev), ws.buf("tone_index", (3, R, b, R), dev, torch.int32),
+                torch.arange(0, 256 * 3 * b, 256, dtype=torch.int32, device=dev).view(b, 3).T[:, None, :, None],
+                ws.buf("frames", (3, R, b, R), dev)))
+            torch.add(_consts(dev)["log_v"], f[:3 * b].view(b, 3, 1), out=lut)
+            lut.mul_(f[3 * b:4 * b].view(b, 1, 1)).clamp_(max=0.0).exp_().mul_(255.0).add_(f[4 * b:5 * b].view(b, 1, 1))
+            idx.copy_(to_rows(x if y is None else y.round_()))  # blurred frames: rounded to the table's entries
+            idx.add_(offsets)
+            y = torch.index_select(lut.view(-1), 0, idx.view(-1), out=frames.view(-1)).view(3, R, b, R)
+        elif noisy or codec:
+            y = ws.buf("frames", (3, R, b, R), dev).copy_(to_rows(x if y is None else y))
+        # 3. sensor noise: windows of a fixed table of normal samples at random offsets, each covering
+        # whole rows of the frames (every image's row r of one channel)
         if noisy:
-            n = 3 * R * R
-            table = _noise_table(self._table_n)
-            offsets = self.rng.integers(0, len(table) - n, B)
-            noise = np.stack([table[o:o + n] for o in offsets]).reshape(B, 3, R, R)
-            noise *= p["noise_sigma"].astype(np.float32)[:, None, None, None]
-            y = y.add_(t32(noise))
-        u = y.round().clamp_(0, 255).to(torch.uint8) if y.dtype != torch.uint8 else y
-        # 4. codec
-        q = p["jpeg_quality"]
-        if np.any(q > 0):
+            table, per = _noise_table(_NOISE_N, dev), (_NOISE_N // 2) // (b * R)
+            offsets = self.rng.integers(0, _NOISE_N - per * b * R + 1, -(-3 * R // per))
+            rows, sig = y.view(3 * R, b, R), f[5 * b:].view(b, 1)
+            for i, o in enumerate(offsets):
+                r0, r1 = i * per, min(3 * R, (i + 1) * per)
+                rows[r0:r1].addcmul_(table[o:o + (r1 - r0) * b * R].view(r1 - r0, b, R), sig)
+        # 4. codec, on the frames rounded to 8 bits
+        if codec:
+            y = y.round_().clamp_(0.0, 255.0)
             sel = np.flatnonzero(q > 0)
-            if len(sel) == B:
-                u = jpeg_round_trip(u, q)
+            if len(sel) == b:
+                y = _jpeg(y, q, ws, self._tables(cams, R + -R % 16, dev))
             else:
-                at = torch.as_tensor(sel, device=dev)
-                u = u.clone()
-                u[at] = jpeg_round_trip(u[at], q[sel])
+                y = _put_rows(y, 2, sel, _jpeg(y.index_select(2, torch.from_numpy(sel).to(dev)), q[sel], ws))
+        rows_first = tone or noisy or codec
         # 5. the deployment's resize
         if self.scale > 1:
-            u = F.interpolate(u.float(), size=(self.size, self.size), mode="bilinear", align_corners=False,
-                              antialias=False).round_().clamp_(0, 255).to(torch.uint8)
-        if active is not None:
-            off = ~np.asarray(active, bool).reshape(B)
-            if off.any():
-                u = u.clone() if u.data_ptr() == x.data_ptr() else u
-                u[torch.as_tensor(np.flatnonzero(off), device=dev)] = 0
-        u = u.reshape(k, N, 3, self.size, self.size)
-        if is_np:
-            out = u.numpy()
-            return out.copy() if np.shares_memory(out, images) else out
-        return u
+            y = x.float() if y is None else (y.permute(2, 0, 1, 3) if rows_first else y)
+            return _to_uint8(F.interpolate(y.round().clamp_(0.0, 255.0), size=(self.size, self.size), mode="bilinear",
+                                           align_corners=False, antialias=False))
+        if y is None:
+            return x
+        if rows_first:  # rounded where it lies, then moved to [b, 3, R, R]
+            return _to_uint8(y).permute(2, 0, 1, 3).contiguous()
+        return _to_uint8(y)
 
-    def _blur(self, x: torch.Tensor, line: np.ndarray, sigma: np.ndarray) -> torch.Tensor:
-        """Images ``x [b, 3, R, R]`` float blurred by the motion ``line [b, 2]`` px (columns, rows) and
-        a Gaussian of ``sigma [b]`` px, separably: along the rows by the line's horizontal extent
-        convolved with the Gaussian, then along the columns by its vertical extent (exact for motion
-        along an image axis, a box instead of a line for diagonal motion). Each pass is a sum of
-        shifted copies with per-image weights (edges replicated)."""
-        for axis, extent in ((-1, np.abs(line[:, 0])), (-2, np.abs(line[:, 1]))):
-            if not (np.any(extent > 0.25) or np.any(sigma > 0.05)):
-                continue
-            w = _kernel_1d(extent, sigma)  # [b, K]
-            r = (w.shape[1] - 1) // 2
-            R = x.shape[axis]
-            edge = [-1] * 4
-            edge[axis] = r
-            xp = torch.cat([x.narrow(axis, 0, 1).expand(*edge), x, x.narrow(axis, R - 1, 1).expand(*edge)], axis)
-            wt = torch.as_tensor(w.astype(np.float32), device=x.device)[:, :, None, None, None]
-            out = xp.narrow(axis, 0, R) * wt[:, 0]
-            for k in range(1, 2 * r + 1):
-                out.addcmul_(xp.narrow(axis, k, R), wt[:, k])
-            x = out
-        return x
+    def _tables(self, cams: np.ndarray | None, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+        """The quantisation tables (:func:`_quant_tables`) of cameras ``cams`` (None: all), made once per episode."""
+        q = self.params["jpeg_quality"]
+        key = (q.tobytes(), w, device)
+        if self._q_tables[0] != key:
+            self._q_tables = (key, _quant_tables(np.maximum(q.reshape(-1), 1), w, device))
+        tables = self._q_tables[1]
+        if cams is None:
+            return tables
+        at = torch.from_numpy(cams).to(device)
+        return tuple(t.index_select(1, at) for t in tables)
 
     # ------------------------------------------------------------------ snapshots
     def get_state(self) -> dict:
