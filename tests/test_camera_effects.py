@@ -121,6 +121,87 @@ def test_defocus_blurs_everywhere():
         assert np.abs(np.diff(out, axis=axis)).mean() < np.abs(np.diff(img.astype(float), axis=axis)).mean()
 
 
+def _reference_blur(img: np.ndarray, w_rows: np.ndarray, w_cols: np.ndarray) -> np.ndarray:
+    """Per image and plane, in float64: the 1-D kernels along the rows, then the columns, edges replicated."""
+    out = img.astype(np.float64)
+    for axis, w in ((-1, w_rows), (-2, w_cols)):
+        r = w.shape[1] // 2
+        n = out.shape[axis]
+        idx = np.clip(np.arange(n)[:, None] + np.arange(-r, r + 1)[None, :], 0, n - 1)  # [n, K]: clamped sources
+        taken = np.take(out, idx, axis=axis)  # [..., n, K] (or [..., n, K, n] along the columns)
+        if axis == -1:
+            out = np.einsum("bcynk,bk->bcyn", taken, w)
+        else:
+            out = np.einsum("bcnkx,bk->bcnx", taken, w)
+    return out
+
+
+@pytest.mark.parametrize("size, speed", [(32, 300.0), (16, 3000.0)])  # 16 px: kernels wider than the frame
+def test_blur_is_each_frames_own_kernel_with_replicated_edges(size, speed):
+    from acemsl.sim.camera_effects import _kernel_1d
+
+    E = 4
+    fx = _effects(E=E, size=size, defocus_sigma=(0.0, 1.5), exposure_time=(0.0, 0.02))
+    fx.params["defocus_sigma"][:, 0] = [0.0, 0.3, 1.5, 0.8]
+    fx.params["exposure_time"][:, 0] = [0.0, 0.02, 0.01, 0.02]
+    motion = np.array([[[0.0, 0.0]], [[speed, 0.0]], [[0.0, -speed / 2]], [[speed / 3, speed / 4]]])
+    img = _scene(E=E, size=size, seed=3)
+    out = fx.apply(img, motion=motion).reshape(E, 3, size, size).astype(float)
+    np.testing.assert_array_equal(out[0], img[0, 0])  # still and in focus: untouched
+    line = np.abs(motion[:, 0] * fx.params["exposure_time"]).copy()
+    sigma = fx.params["defocus_sigma"][:, 0].copy()
+    line[0], sigma[0] = 0.0, 0.0  # the frame that needs no blur gets a delta
+    ref = _reference_blur(img.reshape(E, 3, size, size), _kernel_1d(line[:, 0], sigma), _kernel_1d(line[:, 1], sigma))
+    diff = np.abs(out - np.round(ref))
+    assert diff.max() <= 1 and (diff > 0).mean() < 1e-3  # float32 against float64: ties only
+    assert np.abs(out[2] - img[2, 0]).mean() > 1  # the others did blur
+
+
+def test_per_camera_parameters_reach_their_own_frames():
+    E, N = 2, 3
+    fx = _effects(E=E, N=N, size=48, exposure_stops=(0.5, 0.5), noise_sigma=(1.0, 1.0))
+    gains = np.array([[0.5, 1.0, 1.5], [0.8, 1.2, 0.6]])
+    sigmas = np.array([[1.0, 4.0, 8.0], [12.0, 2.0, 6.0]])
+    fx.params["exposure"][:] = gains
+    fx.params["white_balance"][:] = 1.0
+    fx.params["noise_sigma"][:] = sigmas
+    active = np.array([[True, True, True], [True, False, True]])
+    out = fx.apply(_flat(E=E, N=N, size=48, value=100), active=active).astype(float)
+    for e in range(E):
+        for n in range(N):
+            if not active[e, n]:
+                assert out[e, n].max() == 0
+                continue
+            assert out[e, n].mean() == pytest.approx(100 * gains[e, n], abs=0.6), (e, n)
+            assert out[e, n].std() == pytest.approx(sigmas[e, n], rel=0.1), (e, n)
+    # noise independent between the frames of one step
+    a, b = out[0, 1] - out[0, 1].mean(), out[0, 2] - out[0, 2].mean()
+    assert abs(np.corrcoef(a.ravel(), b.ravel())[0, 1]) < 0.05
+
+
+def test_inactive_frames_leave_the_others_unchanged():
+    fx = _effects(E=3, N=2, size=32, exposure_stops=(0.0, 0.5), gamma_stops=(0.0, 0.3), defocus_sigma=(0.2, 0.7),
+                  exposure_time=(0.01, 0.02))
+    img, motion = _scene(E=3, N=2, size=32, seed=1), np.full((3, 2, 2), 80.0)
+    every = fx.apply(img, motion=motion)
+    active = np.array([[True, False], [False, False], [True, True]])
+    some = fx.apply(img, motion=motion, active=active)
+    np.testing.assert_array_equal(some[active], every[active])
+    assert some[~active].max() == 0
+
+
+def test_codec_per_image_quality_and_images_without_codec():
+    fx = _effects(E=2, N=2, size=32, jpeg_quality=(30, 90))
+    fx.params["jpeg_quality"][:] = [[30, 0], [90, 55]]  # 0: this camera has no codec
+    img = _scene(E=2, N=2, size=32, seed=2)
+    out = fx.apply(img)
+    np.testing.assert_array_equal(out[0, 1], img[0, 1])
+    for e, n in ((0, 0), (1, 0), (1, 1)):
+        alone = jpeg_round_trip(torch.from_numpy(img[e, n][None]), [fx.params["jpeg_quality"][e, n]]).numpy()[0]
+        assert np.abs(out[e, n].astype(int) - alone).max() <= 1, (e, n)
+        assert np.abs(out[e, n].astype(int) - img[e, n]).mean() > 0.2, (e, n)  # it did go through the codec
+
+
 def test_image_motion_of_yaw_and_sideways_flight():
     q0 = np.array([1.0, 0, 0, 0])
     yaw = 0.1

@@ -86,6 +86,7 @@ _CHROMA[[0, 1, 2, 3, 8, 9, 10, 11, 16, 17, 18, 24, 25]] = [17, 18, 24, 47, 18, 2
 _NOISE_TABLE: dict[tuple[int, torch.device], torch.Tensor] = {}
 _NOISE_N = 1 << 21  # the noise table's length
 _CONSTS: dict[torch.device, dict[str, torch.Tensor]] = {}
+_SAMPLES: dict[int, np.ndarray] = {}  # n -> the n positions in [-0.5, 0.5] at which the blur samples its box
 
 
 def jpeg_tables(quality: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -287,8 +288,10 @@ def _kernel_1d(extent: np.ndarray, sigma: np.ndarray, cache: dict | None = None,
     box = np.empty((*extent.shape, 2 * r + 1))
     for e, out in zip(extent.reshape(-1, extent.shape[-1]), box.reshape(-1, *box.shape[-2:])):
         n = int(np.ceil(2 * e.max())) + 1
-        t = np.linspace(-0.5, 0.5, n) * e[:, None]  # [b, n]
-        np.divide(np.maximum(0.0, 1.0 - np.abs(g - t[..., None])).sum(1), n, out=out)  # the mean over the samples
+        if n not in _SAMPLES:
+            _SAMPLES[n] = np.linspace(-0.5, 0.5, n)[:, None]
+        t = (_SAMPLES[n] * e)[..., None]  # [n, b, 1]
+        np.divide(np.maximum(0.0, 1.0 - np.abs(g - t)).sum(0), n, out=out)  # the mean over the samples
     key = (r, sigma.tobytes())
     gauss = None if cache is None else cache.get(key)
     if gauss is None:
