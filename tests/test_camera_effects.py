@@ -146,6 +146,7 @@ def test_blur_is_each_frames_own_kernel_with_replicated_edges(size, speed):
     fx.params["exposure_time"][:, 0] = [0.0, 0.02, 0.01, 0.02]
     motion = np.array([[[0.0, 0.0]], [[speed, 0.0]], [[0.0, -speed / 2]], [[speed / 3, speed / 4]]])
     img = _scene(E=E, size=size, seed=3)
+    fx.apply(255 - img, motion=motion)  # a frame before: nothing of it may remain in the next
     out = fx.apply(img, motion=motion).reshape(E, 3, size, size).astype(float)
     np.testing.assert_array_equal(out[0], img[0, 0])  # still and in focus: untouched
     line = np.abs(motion[:, 0] * fx.params["exposure_time"]).copy()
@@ -159,11 +160,16 @@ def test_blur_is_each_frames_own_kernel_with_replicated_edges(size, speed):
 
 def test_per_camera_parameters_reach_their_own_frames():
     E, N = 2, 3
-    fx = _effects(E=E, N=N, size=48, exposure_stops=(0.5, 0.5), noise_sigma=(1.0, 1.0))
+    fx = _effects(E=E, N=N, size=48, exposure_stops=(0.5, 0.5), gamma_stops=(0.3, 0.3), brightness=(5.0, 5.0),
+                  noise_sigma=(1.0, 1.0))
     gains = np.array([[0.5, 1.0, 1.5], [0.8, 1.2, 0.6]])
+    gammas = np.array([[1.0, 0.8, 1.2], [1.1, 0.9, 1.0]])
+    offsets = np.array([[0.0, 5.0, -5.0], [10.0, 0.0, -10.0]])
     sigmas = np.array([[1.0, 4.0, 8.0], [12.0, 2.0, 6.0]])
     fx.params["exposure"][:] = gains
     fx.params["white_balance"][:] = 1.0
+    fx.params["gamma"][:] = gammas
+    fx.params["brightness"][:] = offsets
     fx.params["noise_sigma"][:] = sigmas
     active = np.array([[True, True, True], [True, False, True]])
     out = fx.apply(_flat(E=E, N=N, size=48, value=100), active=active).astype(float)
@@ -172,7 +178,8 @@ def test_per_camera_parameters_reach_their_own_frames():
             if not active[e, n]:
                 assert out[e, n].max() == 0
                 continue
-            assert out[e, n].mean() == pytest.approx(100 * gains[e, n], abs=0.6), (e, n)
+            tone = 255 * min(gains[e, n] * 100 / 255, 1.0) ** gammas[e, n] + offsets[e, n]
+            assert out[e, n].mean() == pytest.approx(tone, abs=0.6), (e, n)
             assert out[e, n].std() == pytest.approx(sigmas[e, n], rel=0.1), (e, n)
     # noise independent between the frames of one step
     a, b = out[0, 1] - out[0, 1].mean(), out[0, 2] - out[0, 2].mean()
@@ -222,6 +229,8 @@ def test_jpeg_round_trip_lossy_but_close_to_libjpeg():
         assert 0 < err < 10
         assert err == pytest.approx(ref_err, abs=1.5)
         assert np.abs(ours - ref).mean() < 3.0
+    hi = jpeg_round_trip(torch.from_numpy(img), np.full(4, 95)).numpy().astype(float)
+    assert np.abs((hi - img).mean((2, 3))).max() < 0.2  # no bias: every plane keeps its mean
     low = np.abs(jpeg_round_trip(torch.from_numpy(img), np.full(4, 10)).numpy().astype(int) - img).mean()
     assert low > err  # lower quality, more loss
     odd = _scene(E=1, size=36).reshape(1, 3, 36, 36)  # sizes that are not multiples of 16
