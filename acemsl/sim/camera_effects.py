@@ -5,7 +5,11 @@ tensors on any device) into what a Tello-like camera would deliver, with paramet
 episode and per camera (:meth:`CameraEffects.draw`) and fresh randomness per frame
 (:meth:`CameraEffects.apply`), all from one ``numpy.random.Generator``. The ranges are
 :class:`acemsl.config.CameraRandomiseConfig` (every effect off by default). Whole batches go
-through torch tensor operations; nothing loops over pixels in Python.
+through torch tensor operations, nothing loops over pixels or images in Python: the blur is a few
+multiply-adds of whole shifted batches, then the frames are laid out channel, row, image, column,
+so that the lookup tables, the noise and the codec act on all images' rows at once (the codec's
+8x8 DCTs are matrix products over every image); the frames of drones that are not active are
+skipped.
 
 The stages, in the order a camera applies them:
 
@@ -26,14 +30,17 @@ The stages, in the order a camera applies them:
    ``g = exposure * white_balance[channel] * flicker``, where the flicker is drawn per frame
    (``exposure_jitter_stops``).
 3. **Sensor noise**: Gaussian, std ``noise_sigma`` 8-bit levels (per episode), fresh per frame:
-   each frame takes a window at a random offset of one fixed table of standard normal samples
-   (a per-frame draw of every sample would cost more than all the other stages together), then
-   rounding and clipping to 8 bits.
+   each frame takes windows at random offsets of one fixed table of 2^21 standard normal samples,
+   each window whole rows of the frames (every image's row of a channel; at 64 px one window holds
+   the frames of up to 85 cameras), so every pixel of a frame has its own sample (a per-frame draw
+   of every sample would cost more than all the other stages together); then rounding and clipping
+   to 8 bits.
 4. **Codec**: a JPEG round trip at the camera's quality (``jpeg_quality``, per episode),
    computed as the codec does it: YCbCr (JFIF), 4:2:0 chroma subsampling, 8x8 DCT, the IJG
    quantisation tables scaled by the quality, dequantisation and the inverse (entropy coding is
    lossless and left out; chroma is upsampled by repetition). It differs from libjpeg's output by
-   about one 8-bit level per pixel (libjpeg's integer DCT and rounding).
+   one to two 8-bit levels per pixel on average (libjpeg's integer DCT and rounding, its
+   interpolated chroma upsampling).
 5. **Deployment pipeline** (``render_scale`` > 1): the frame was rendered at ``render_scale``
    times the policy's size (the square centre crop of the 4:3 sensor: the renderer's field of view
    is the crop's, :data:`acemsl.sim.camera.TELLO_FOVY_DEG`), the stages above act at that
@@ -170,8 +177,11 @@ def _to_uint8(t: torch.Tensor) -> torch.Tensor:
 def _quant_tables(quality: np.ndarray, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
     """Each image's luma and chroma tables at its DCT coefficients for frames ``w`` pixels wide:
     ``[8, B, w]`` and ``[8, B, w / 2]`` (row u of a strip, column 8 j + v: entry (u, v))."""
-    c, qi = _consts(device), torch.from_numpy(np.asarray(quality, np.int64)).to(device)
-    tiled = lambda t, n: t.index_select(0, qi).view(-1, 8, 1, 8).expand(-1, 8, n // 8, 8).reshape(-1, 8, n).transpose(0, 1)  # noqa: E731
+    c, qi = _consts(device), torch.from_numpy(np.clip(np.asarray(quality, np.int64), 1, 100)).to(device)
+
+    def tiled(table: torch.Tensor, n: int) -> torch.Tensor:
+        return table.index_select(0, qi).view(-1, 8, 1, 8).expand(-1, 8, n // 8, 8).reshape(-1, 8, n).transpose(0, 1)
+
     return tiled(c["luma_q"], w), tiled(c["chroma_q"], w // 2)
 
 
@@ -188,9 +198,10 @@ def _put_rows(dst: torch.Tensor, dim: int, at: np.ndarray, src: torch.Tensor) ->
 def _jpeg(x: torch.Tensor, quality: np.ndarray, ws: _Workspace, tables: tuple | None = None) -> torch.Tensor:
     """The JPEG round trip of integer-valued float images ``x [3, H, B, W]`` in [0, 255] (channel,
     row, image, column) at IJG qualities ``[B]`` (or their ``tables``, :func:`_quant_tables`): float
-    ``[3, H, B, W]`` before the final rounding, in ``ws``'s memory. Each 2-D DCT is two matrix products: along the rows, on runs of blocks (the
-    chroma's with its 2 x 2 subsampling, its inverse with the repetition of its columns), and along
-    the columns, on the 8-row strips of all images at once; the rows' repetition is a broadcast."""
+    ``[3, H, B, W]`` before the final rounding, in ``ws``'s memory. Each 2-D DCT is two matrix
+    products: along the rows, on runs of blocks (the chroma's with its 2 x 2 subsampling, its
+    inverse with the repetition of its columns), and along the columns, on the 8-row strips of all
+    images at once; the repetition of the chroma's rows is a broadcast."""
     _, H, B, W = x.shape
     dev = x.device
     c = _consts(dev)
@@ -207,8 +218,9 @@ def _jpeg(x: torch.Tensor, quality: np.ndarray, ws: _Workspace, tables: tuple | 
         out = ws.buf("jpeg_out", (3, h, B, w), dev)
         return dict(
             y=y.view(1, -1), y_runs=y.view(-1, 8 * g), z_runs=z.view(-1, 8 * g), z_strips=z.view(h // 8, 8, B * w),
-            z2_strips=z2.view(h // 8, 8, B * w), z2_coef=z2.view(h // 8, 8, B, w), dc=z2.view(h // 8, 8, B, w // 8, 8)[:, 0, :, :, 0],
-            rows=rows, rows_flat=rows.view(3, -1), cc=cc.view(2, -1), cc_runs=cc.view(-1, 16 * g), c1_runs=c1.view(-1, 8 * g),
+            z2_strips=z2.view(h // 8, 8, B * w), z2_coef=z2.view(h // 8, 8, B, w),
+            dc=z2.view(h // 8, 8, B, w // 8, 8)[:, 0, :, :, 0], rows=rows, rows_flat=rows.view(3, -1), cc=cc.view(2, -1),
+            cc_runs=cc.view(-1, 16 * g), c1_runs=c1.view(-1, 8 * g),
             c1_strips=c1.view(h // 8, 8, B * w // 2), c2_strips=c2.view(h // 8, 8, B * w // 2),
             c2_coef=c2.view(h // 8, 8, B, w // 2), up_runs=up.view(-1, 16 * g), up=up.view(2, -1), ch=ch.view(3, -1),
             y_pairs=y.view(1, h // 2, 2, B, w), ch_pairs=ch.view(3, h // 2, 1, B, w), out=out,
@@ -375,7 +387,8 @@ def _noise_table(n: int, device: torch.device) -> torch.Tensor:
     """A fixed table of ``n`` standard normal float32 samples (one per size, device and process)."""
     key = (n, device)
     if key not in _NOISE_TABLE:
-        _NOISE_TABLE[key] = torch.from_numpy(np.random.default_rng(0x6E6F697365).standard_normal(n, dtype=np.float32)).to(device)
+        table = np.random.default_rng(0x6E6F697365).standard_normal(n, dtype=np.float32)
+        _NOISE_TABLE[key] = torch.from_numpy(table).to(device)
     return _NOISE_TABLE[key]
 
 
@@ -467,11 +480,13 @@ class CameraEffects:
             # the parameters of the live cameras, [b, ...]
             cams = (ids[:, None] * self.N + np.arange(N)).reshape(B)[live]
             every = b == self.E * self.N and np.array_equal(cams, np.arange(b))
-            p = {key: (v.reshape(-1, *v.shape[2:]) if every else v.reshape(-1, *v.shape[2:])[cams]) for key, v in self.params.items()}
+            p = {key: v.reshape(-1, *v.shape[2:]) for key, v in self.params.items()}
+            if not every:
+                p = {key: v[cams] for key, v in p.items()}
             if motion is not None:
                 motion = np.asarray(motion, np.float64).reshape(B, 2)[live]
-            u = self._frames(x if at is None else x.index_select(0, at), p, motion, None if flicker is None else flicker[live],
-                             None if every else cams)
+            u = self._frames(x if at is None else x.index_select(0, at), p, motion,
+                             None if flicker is None else flicker[live], None if every else cams)
             if at is None:
                 out = u
             else:
@@ -485,8 +500,9 @@ class CameraEffects:
     def _frames(self, x: torch.Tensor, p: dict, motion: np.ndarray | None, flicker: np.ndarray | None,
                 cams: np.ndarray | None) -> torch.Tensor:
         """The pipeline on frames ``x [b, 3, R, R]`` uint8 of cameras ``cams`` (indices into the flat
-        ``[E * N]``, None: all) with their parameters ``p`` (arrays ``[b, ...]``): uint8 ``[b, 3, S, S]``. After the blur the frames are float ``[3, R, b, R]`` (channel, row,
-        image, column): every later stage then acts on all images' rows at once."""
+        ``[E * N]``, None: all) with their parameters ``p`` (arrays ``[b, ...]``): uint8 ``[b, 3, S, S]``.
+        After the blur the frames are float ``[3, R, b, R]`` (channel, row, image, column): every
+        later stage then acts on all images' rows at once."""
         b, R, dev, ws = x.shape[0], x.shape[-1], x.device, self._ws
         y = None  # the frames as float once a stage has changed them: [b, 3, R, R], then [3, R, b, R]
         # 1. blur: defocus and motion, one kernel per image and pass (a delta for the images that need none)
@@ -517,7 +533,8 @@ class CameraEffects:
         noisy, q = bool(noise.max() > 0), p["jpeg_quality"]
         codec = bool(q.max() > 0)
         # per-image floats for the device: log gains [b, 3], gamma, brightness, noise
-        f = torch.from_numpy(np.concatenate([np.log(gain).ravel(), gamma, bright, noise]).astype(np.float32)).to(dev)
+        with np.errstate(divide="ignore"):  # a gain of 0: log -inf, a black table
+            f = torch.from_numpy(np.concatenate([np.log(gain).ravel(), gamma, bright, noise]).astype(np.float32)).to(dev)
         to_rows = lambda t: t.permute(1, 2, 0, 3)  # noqa: E731  [b, 3, R, R] -> [3, R, b, R]
         if tone:
             # 255 * clip(g v, 0, 1) ** gamma + brightness = 255 * exp(min(gamma (log g + log v), 0)) + brightness
@@ -566,7 +583,7 @@ class CameraEffects:
         q = self.params["jpeg_quality"]
         key = (q.tobytes(), w, device)
         if self._q_tables[0] != key:
-            self._q_tables = (key, _quant_tables(np.maximum(q.reshape(-1), 1), w, device))
+            self._q_tables = (key, _quant_tables(q.reshape(-1), w, device))
         tables = self._q_tables[1]
         if cams is None:
             return tables
