@@ -237,6 +237,19 @@ def test_jpeg_round_trip_lossy_but_close_to_libjpeg():
     assert jpeg_round_trip(torch.from_numpy(odd), [50]).shape == (1, 3, 36, 36)
 
 
+@pytest.mark.parametrize("size", [64, 40])
+def test_codec_rounding_paths_agree(size):
+    """The CPU's fused sum-and-round into uint8 gives what the device-generic float path gives."""
+    from acemsl.sim.camera_effects import _jpeg, _to_uint8, _Workspace
+
+    img = torch.from_numpy(_scene(E=3, size=size, seed=4).reshape(3, 3, size, size))
+    x = img.permute(1, 2, 0, 3).float().contiguous()
+    q = np.array([35, 60, 92])
+    fused = _jpeg(x, q, _Workspace(), into=torch.empty((3, size, 3, size), dtype=torch.uint8))
+    plain = _to_uint8(_jpeg(x, q, _Workspace()).clone())
+    assert fused.dtype == torch.uint8 and torch.equal(fused, plain)
+
+
 def test_parameters_stay_in_their_ranges():
     cfg = {"exposure_stops": (0.2, 0.5), "white_balance_stops": (0.1, 0.3), "gamma_stops": (0.0, 0.3),
            "brightness": (5.0, 10.0), "noise_sigma": (1.0, 4.0), "exposure_time": (0.0, 0.02),

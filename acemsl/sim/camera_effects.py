@@ -165,13 +165,18 @@ class _Workspace:
         return v
 
 
-def _to_uint8(t: torch.Tensor) -> torch.Tensor:
-    """Float images ``[..., H, W]`` rounded (half to even) and clipped to [0, 255], as a new uint8 tensor."""
+def _to_uint8(t: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+    """Float images ``[..., H, W]`` rounded (half to even) and clipped to [0, 255] as uint8: ``out``
+    (contiguous, of ``t``'s shape) or a new tensor."""
     if t.device.type == "cpu" and t.is_contiguous():  # one pass in OpenCV (saturate_cast)
-        a = t.numpy().reshape(-1, t.shape[-1])
-        return torch.from_numpy(cv2.add(a, 0.0, dtype=cv2.CV_8U).reshape(t.shape))
+        if out is None:
+            out = torch.empty(t.shape, dtype=torch.uint8)
+        cv2.add(t.numpy().reshape(-1, t.shape[-1]), 0.0, dst=out.numpy().reshape(-1, t.shape[-1]), dtype=cv2.CV_8U)
+        return out
     t = t.round().clamp_(0.0, 255.0)
-    return torch.from_numpy(t.numpy().astype(np.uint8)) if t.device.type == "cpu" else t.to(torch.uint8)
+    if out is None:
+        return torch.from_numpy(t.numpy().astype(np.uint8)) if t.device.type == "cpu" else t.to(torch.uint8)
+    return out.copy_(t)
 
 
 def _quant_tables(quality: np.ndarray, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
@@ -195,10 +200,12 @@ def _put_rows(dst: torch.Tensor, dim: int, at: np.ndarray, src: torch.Tensor) ->
     return dst
 
 
-def _jpeg(x: torch.Tensor, quality: np.ndarray, ws: _Workspace, tables: tuple | None = None) -> torch.Tensor:
+def _jpeg(x: torch.Tensor, quality: np.ndarray, ws: _Workspace, tables: tuple | None = None,
+          into: torch.Tensor | None = None) -> torch.Tensor:
     """The JPEG round trip of integer-valued float images ``x [3, H, B, W]`` in [0, 255] (channel,
     row, image, column) at IJG qualities ``[B]`` (or their ``tables``, :func:`_quant_tables`): float
-    ``[3, H, B, W]`` before the final rounding, in ``ws``'s memory. Each 2-D DCT is two matrix
+    ``[3, H, B, W]`` before the final rounding, in ``ws``'s memory, or rounded into the uint8 ``into``
+    (contiguous, ``[3, H, B, W]``); the CPU then sums and rounds in one pass (OpenCV). Each 2-D DCT is two matrix
     products: along the rows, on runs of blocks (the chroma's with its 2 x 2 subsampling, its
     inverse with the repetition of its columns), and along the columns, on the 8-row strips of all
     images at once; the repetition of the chroma's rows is a broadcast."""
@@ -248,16 +255,25 @@ def _jpeg(x: torch.Tensor, quality: np.ndarray, ws: _Workspace, tables: tuple | 
     torch.matmul(v["c1_runs"], c[f"up{g}"], out=v["up_runs"])
     # back to R, G, B: luma plus the chroma's offsets, each chroma row on two pixel rows
     torch.matmul(c["from_cbcr"], v["up"], out=v["ch"])
+    if into is not None and dev.type == "cpu" and (h, w) == (H, W):
+        y_rows, ch_rows = v["y_pairs"][0].numpy(), v["ch_pairs"][:, :, 0].numpy()
+        u8 = into.numpy().reshape(3, h // 2, 2, B, w)
+        for i in range(3):
+            for d in range(2):
+                cv2.add(y_rows[:, d], ch_rows[i], dst=u8[i, :, d], dtype=cv2.CV_8U)
+        return into
     torch.add(v["y_pairs"], v["ch_pairs"], out=v["out_pairs"])
-    out = v["out"]
-    return out if (h, w) == (H, W) else out[:, :H, :, :W]
+    out = v["out"] if (h, w) == (H, W) else v["out"][:, :H, :, :W]
+    return out if into is None else _to_uint8(out, into)
 
 
 def jpeg_round_trip(images: torch.Tensor, quality) -> torch.Tensor:
     """JPEG compression and decompression of uint8 images ``[B, 3, H, W]`` at IJG qualities ``[B]``
     (see the module docstring, stage 4); returns uint8 ``[B, 3, H, W]``."""
-    out = _jpeg(images.permute(1, 2, 0, 3).float().contiguous(), np.asarray(quality), _Workspace())
-    return _to_uint8(out).permute(2, 0, 1, 3).contiguous()
+    B, _, H, W = images.shape
+    out = torch.empty((3, H, B, W), dtype=torch.uint8, device=images.device)
+    out = _jpeg(images.permute(1, 2, 0, 3).float().contiguous(), np.asarray(quality), _Workspace(), into=out)
+    return out.permute(2, 0, 1, 3).contiguous()
 
 
 def focal_px(size: int, fovy_deg: float) -> float:
@@ -477,6 +493,7 @@ class CameraEffects:
             out = torch.zeros((B, 3, S, S), dtype=torch.uint8, device=dev)
         else:
             at = None if b == B else torch.from_numpy(live).to(dev)
+            ws = self._ws
             # the parameters of the live cameras, [b, ...]
             cams = (ids[:, None] * self.N + np.arange(N)).reshape(B)[live]
             every = b == self.E * self.N and np.array_equal(cams, np.arange(b))
@@ -485,24 +502,23 @@ class CameraEffects:
                 p = {key: v[cams] for key, v in p.items()}
             if motion is not None:
                 motion = np.asarray(motion, np.float64).reshape(B, 2)[live]
-            u = self._frames(x if at is None else x.index_select(0, at), p, motion,
-                             None if flicker is None else flicker[live], None if every else cams)
+            if at is not None:
+                x = torch.index_select(x, 0, at, out=ws.buf("live", (b, 3, R, R), dev, torch.uint8))
+            u = self._frames(x, p, motion, None if flicker is None else flicker[live], None if every else cams)
             if at is None:
-                out = u
+                out = torch.empty((B, 3, S, S), dtype=torch.uint8, device=dev).copy_(u)
             else:
                 out = _put_rows(torch.zeros((B, 3, S, S), dtype=torch.uint8, device=dev), 0, live, u)
         out = out.reshape(k, N, 3, S, S)
-        if is_np:
-            out = out.numpy()
-            return out.copy() if np.shares_memory(out, images) else out
-        return out.clone() if out.data_ptr() == images.data_ptr() else out
+        return out.numpy() if is_np else out
 
     def _frames(self, x: torch.Tensor, p: dict, motion: np.ndarray | None, flicker: np.ndarray | None,
                 cams: np.ndarray | None) -> torch.Tensor:
         """The pipeline on frames ``x [b, 3, R, R]`` uint8 of cameras ``cams`` (indices into the flat
-        ``[E * N]``, None: all) with their parameters ``p`` (arrays ``[b, ...]``): uint8 ``[b, 3, S, S]``.
-        After the blur the frames are float ``[3, R, b, R]`` (channel, row, image, column): every
-        later stage then acts on all images' rows at once."""
+        ``[E * N]``, None: all) with their parameters ``p`` (arrays ``[b, ...]``): uint8 ``[b, 3, S, S]``
+        (``x`` itself when nothing changes them, else a view of ``self._ws``'s memory). After the blur
+        the frames are float ``[3, R, b, R]`` (channel, row, image, column): every later stage then
+        acts on all images' rows at once."""
         b, R, dev, ws = x.shape[0], x.shape[-1], x.device, self._ws
         y = None  # the frames as float once a stage has changed them: [b, 3, R, R], then [3, R, b, R]
         # 1. blur: defocus and motion, one kernel per image and pass (a delta for the images that need none)
@@ -562,6 +578,9 @@ class CameraEffects:
         if codec:
             y = y.round_().clamp_(0.0, 255.0)
             sel = np.flatnonzero(q > 0)
+            if len(sel) == b and self.scale == 1:  # straight to 8 bits
+                u = _jpeg(y, q, ws, self._tables(cams, R + -R % 16, dev), ws.buf("delivered", (3, R, b, R), dev, torch.uint8))
+                return u.permute(2, 0, 1, 3)
             if len(sel) == b:
                 y = _jpeg(y, q, ws, self._tables(cams, R + -R % 16, dev))
             else:
@@ -574,9 +593,10 @@ class CameraEffects:
                                            align_corners=False, antialias=False))
         if y is None:
             return x
-        if rows_first:  # rounded where it lies, then moved to [b, 3, R, R]
-            return _to_uint8(y).permute(2, 0, 1, 3).contiguous()
-        return _to_uint8(y)
+        if not y.is_contiguous():
+            return _to_uint8(y)
+        u = _to_uint8(y, ws.buf("delivered", tuple(y.shape), dev, torch.uint8))
+        return u.permute(2, 0, 1, 3) if rows_first else u  # rounded where it lies: [b, 3, R, R], a view
 
     def _tables(self, cams: np.ndarray | None, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
         """The quantisation tables (:func:`_quant_tables`) of cameras ``cams`` (None: all), made once per episode."""
