@@ -237,7 +237,7 @@ def test_jpeg_round_trip_lossy_but_close_to_libjpeg():
     assert jpeg_round_trip(torch.from_numpy(odd), [50]).shape == (1, 3, 36, 36)
 
 
-@pytest.mark.parametrize("size", [64, 40])
+@pytest.mark.parametrize("size", [64, 40, 144])
 def test_codec_rounding_paths_agree(size):
     """The CPU's fused sum-and-round into uint8 gives what the device-generic float path gives."""
     from acemsl.sim.camera_effects import _jpeg, _to_uint8, _Workspace

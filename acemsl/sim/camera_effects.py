@@ -256,8 +256,8 @@ def _jpeg(x: torch.Tensor, quality: np.ndarray, ws: _Workspace, tables: tuple | 
     # back to R, G, B: luma plus the chroma's offsets, each chroma row on two pixel rows
     torch.matmul(c["from_cbcr"], v["up"], out=v["ch"])
     if into is not None and dev.type == "cpu" and (h, w) == (H, W):
-        y_rows, ch_rows = v["y_pairs"][0].numpy(), v["ch_pairs"][:, :, 0].numpy()
-        u8 = into.numpy().reshape(3, h // 2, 2, B, w)
+        y_rows, ch_rows = v["y"].view(h // 2, 2, B * w).numpy(), v["ch"].view(3, h // 2, B * w).numpy()
+        u8 = into.view(3, h // 2, 2, B * w).numpy()  # 2-D planes for OpenCV (a third axis would be its channels)
         for i in range(3):
             for d in range(2):
                 cv2.add(y_rows[:, d], ch_rows[i], dst=u8[i, :, d], dtype=cv2.CV_8U)
