@@ -227,12 +227,14 @@ def _jpeg(x: torch.Tensor, quality: np.ndarray, ws: _Workspace, tables: tuple | 
             y=y.view(1, -1), y_runs=y.view(-1, 8 * g), z_runs=z.view(-1, 8 * g), z_strips=z.view(h // 8, 8, B * w),
             z2_strips=z2.view(h // 8, 8, B * w), z2_coef=z2.view(h // 8, 8, B, w),
             dc=z2.view(h // 8, 8, B, w // 8, 8)[:, 0, :, :, 0], rows=rows, rows_flat=rows.view(3, -1), cc=cc.view(2, -1),
-            cc_runs=cc.view(-1, 16 * g), c1_runs=c1.view(-1, 8 * g),
+            cc_runs=cc.view(-1, 16 * g), c1_runs=c1.view(-1, 8 * g), y_rows_np=y.view(h // 2, 2, B * w).numpy() if cpu else None,
+            ch_rows_np=ch.view(3, h // 2, B * w).numpy() if cpu else None,
             c1_strips=c1.view(h // 8, 8, B * w // 2), c2_strips=c2.view(h // 8, 8, B * w // 2),
             c2_coef=c2.view(h // 8, 8, B, w // 2), up_runs=up.view(-1, 16 * g), up=up.view(2, -1), ch=ch.view(3, -1),
             y_pairs=y.view(1, h // 2, 2, B, w), ch_pairs=ch.view(3, h // 2, 1, B, w), out=out,
             out_pairs=out.view(3, h // 2, 2, B, w))
 
+    cpu = dev.type == "cpu"
     v = ws.views(("jpeg", h, B, w, dev), build)
     q_luma, q_chroma = _quant_tables(quality, w, dev) if tables is None else tables
     # luma: DCT, quantisation of the level-shifted coefficients (the DC basis is 1/8 on every pixel:
@@ -255,8 +257,8 @@ def _jpeg(x: torch.Tensor, quality: np.ndarray, ws: _Workspace, tables: tuple | 
     torch.matmul(v["c1_runs"], c[f"up{g}"], out=v["up_runs"])
     # back to R, G, B: luma plus the chroma's offsets, each chroma row on two pixel rows
     torch.matmul(c["from_cbcr"], v["up"], out=v["ch"])
-    if into is not None and dev.type == "cpu" and (h, w) == (H, W):
-        y_rows, ch_rows = v["y"].view(h // 2, 2, B * w).numpy(), v["ch"].view(3, h // 2, B * w).numpy()
+    if into is not None and cpu and (h, w) == (H, W):
+        y_rows, ch_rows = v["y_rows_np"], v["ch_rows_np"]
         u8 = into.view(3, h // 2, 2, B * w).numpy()  # 2-D planes for OpenCV (a third axis would be its channels)
         for i in range(3):
             for d in range(2):
@@ -532,7 +534,7 @@ class CameraEffects:
             line = np.zeros((b, 2)) if line is None else line
             on = (line.max(0) > 0.25) | (sigma.max() > 0.05)  # the passes along the rows, the columns
             passes = [None, None]
-            radii = [_radius(line[:, i], sigma) for i in (0, 1)]
+            radii = np.clip(np.ceil((line / 2 + (line > 0) + 2 * sigma[:, None]).max(0) - 1e-9), 1, 24).astype(int)  # _radius
             if on[0] and on[1] and radii[0] == radii[1]:
                 passes = list(_kernel_1d(line.T, sigma, self._gauss, radii[0]))
             else:
@@ -549,8 +551,9 @@ class CameraEffects:
         noisy, q = bool(noise.max() > 0), p["jpeg_quality"]
         codec = bool(q.max() > 0)
         # per-image floats for the device: log gains [b, 3], gamma, brightness, noise
+        log_gain, gam, bri, sig, f = ws.views(("floats", b, dev), lambda: self._floats(b, dev))
         with np.errstate(divide="ignore"):  # a gain of 0: log -inf, a black table
-            f = torch.from_numpy(np.concatenate([np.log(gain).ravel(), gamma, bright, noise]).astype(np.float32)).to(dev)
+            f.copy_(torch.from_numpy(np.concatenate([np.log(gain).ravel(), gamma, bright, noise]).astype(np.float32)))
         to_rows = lambda t: t.permute(1, 2, 0, 3)  # noqa: E731  [b, 3, R, R] -> [3, R, b, R]
         if tone:
             # 255 * clip(g v, 0, 1) ** gamma + brightness = 255 * exp(min(gamma (log g + log v), 0)) + brightness
@@ -558,8 +561,8 @@ class CameraEffects:
                 ws.buf("lut", (b, 3, 256), dev), ws.buf("tone_index", (3, R, b, R), dev, torch.int32),
                 torch.arange(0, 256 * 3 * b, 256, dtype=torch.int32, device=dev).view(b, 3).T[:, None, :, None],
                 ws.buf("frames", (3, R, b, R), dev)))
-            torch.add(_consts(dev)["log_v"], f[:3 * b].view(b, 3, 1), out=lut)
-            lut.mul_(f[3 * b:4 * b].view(b, 1, 1)).clamp_(max=0.0).exp_().mul_(255.0).add_(f[4 * b:5 * b].view(b, 1, 1))
+            torch.add(_consts(dev)["log_v"], log_gain, out=lut)
+            lut.mul_(gam).clamp_(max=0.0).exp_().mul_(255.0).add_(bri)
             idx.copy_(to_rows(x if y is None else y.round_()))  # blurred frames: rounded to the table's entries
             idx.add_(offsets)
             y = torch.index_select(lut.view(-1), 0, idx.view(-1), out=frames.view(-1)).view(3, R, b, R)
@@ -570,7 +573,7 @@ class CameraEffects:
         if noisy:
             table, per = _noise_table(_NOISE_N, dev), (_NOISE_N // 2) // (b * R)
             offsets = self.rng.integers(0, _NOISE_N - per * b * R + 1, -(-3 * R // per))
-            rows, sig = y.view(3 * R, b, R), f[5 * b:].view(b, 1)
+            rows = y.view(3 * R, b, R)
             for i, o in enumerate(offsets):
                 r0, r1 = i * per, min(3 * R, (i + 1) * per)
                 rows[r0:r1].addcmul_(table[o:o + (r1 - r0) * b * R].view(r1 - r0, b, R), sig)
@@ -597,6 +600,12 @@ class CameraEffects:
             return _to_uint8(y)
         u = _to_uint8(y, ws.buf("delivered", tuple(y.shape), dev, torch.uint8))
         return u.permute(2, 0, 1, 3) if rows_first else u  # rounded where it lies: [b, 3, R, R], a view
+
+    def _floats(self, b: int, device: torch.device) -> tuple:
+        """A buffer for the per-image floats of a frame on ``device`` (log gains, gamma, brightness,
+        noise) and its views as the stages broadcast them: ``[b, 3, 1]``, ``[b, 1, 1]`` twice, ``[b, 1]``."""
+        f = self._ws.buf("floats", (6 * b,), device)
+        return f[:3 * b].view(b, 3, 1), f[3 * b:4 * b].view(b, 1, 1), f[4 * b:5 * b].view(b, 1, 1), f[5 * b:].view(b, 1), f
 
     def _tables(self, cams: np.ndarray | None, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
         """The quantisation tables (:func:`_quant_tables`) of cameras ``cams`` (None: all), made once per episode."""
