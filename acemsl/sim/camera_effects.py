@@ -8,8 +8,8 @@ episode and per camera (:meth:`CameraEffects.draw`) and fresh randomness per fra
 through torch tensor operations, nothing loops over pixels or images in Python: the blur is a few
 multiply-adds of whole shifted batches, then the frames are laid out channel, row, image, column,
 so that the lookup tables, the noise and the codec act on all images' rows at once (the codec's
-8x8 DCTs are matrix products over every image); the frames of drones that are not active are
-skipped.
+8x8 DCTs are matrix products over every image; on the CPU, OpenCV rounds its last sum to 8 bits);
+the frames of drones that are not active are skipped.
 
 The stages, in the order a camera applies them:
 
