@@ -89,10 +89,12 @@ def generalisation(models, drones, rooms=("5x5x3", "8x8x3"), tdls=(0.3, 0.7), he
     episodes in each layout of ``held_out``, pooled). Each row keeps its cells (``cells``, one per
     layout seed). ``drones``: one swarm size per model, or one for all."""
     models = [str(m) for m in models]
+    if not models and not teacher_drones:
+        raise ValueError("generalisation: nothing to evaluate; give a model or --teacher-drones N")
     drones = list(drones) if hasattr(drones, "__len__") else [drones]
     if len(drones) == 1:
         drones = drones * len(models)
-    if len(drones) != len(models):
+    if models and len(drones) != len(models):
         raise ValueError(f"generalisation: {len(models)} models but {len(drones)} swarm sizes")
     if any(k < FIRST_HELD_OUT for k in held_out):
         raise ValueError(f"generalisation: held-out layout seeds start at {FIRST_HELD_OUT}, got {sorted(held_out)}")

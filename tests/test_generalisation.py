@@ -60,3 +60,12 @@ def test_results_page_pools_the_held_out_layouts_of_an_arm():
     assert "| base | 90.0 [60, 98] (10) |" in base and "| 80.0 [38, 96] (5) |" in base
     assert "| held-out | 60.0 [39, 78] (20) |" in held and "| 20.0 [6, 51] (10) |" in held
     assert _generalisation_rows([{"name": "x", "tables": {}}]) == []
+
+
+def test_nothing_to_evaluate_is_one_clear_line(capsys):
+    from acemsl.cli import main
+
+    assert main(["generalisation", "--room", "5x5x3"]) == 2
+    err = capsys.readouterr().err
+    assert "nothing to evaluate; give a model or --teacher-drones N" in err and "Traceback" not in err
+
