@@ -219,48 +219,46 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_robustness(args: argparse.Namespace) -> int:
+def _table_command(name: str, compute, write, markdown) -> int:
+    """Run ``compute()`` (its ValueError: one line), write its rows with the command line that made
+    them (``write(rows, command)``), print the table and where it went."""
     import shlex
     import time
 
-    from acemsl.robustness import markdown_robustness, robustness, write_robustness
-
     t0 = time.perf_counter()
-    say = None if args.quiet else (lambda r: print(f"  {r['name']} {r['set']}: SR {r['sr']:.1f} %", flush=True))
     try:
-        from acemsl.robustness import DEFAULT_SETS
-
-        rows = robustness(args.model, args.drones, args.sets or DEFAULT_SETS, args.episodes, args.tdl, args.seed, args.envs,
-                          args.t_max or 1000, args.room, progress=say)
+        rows = compute()
     except ValueError as err:
         raise ConfigError(str(err)) from None
-    command = "acemsl robustness " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else None
-    paths = write_robustness(rows, args.out, command)
-    print(markdown_robustness(rows))
+    command = f"acemsl {name} " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else None
+    paths = write(rows, command)
+    print(markdown(rows))
     print(f"wrote {', '.join(str(p) for p in paths.values())} in {time.perf_counter() - t0:.0f} s")
     return 0
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from acemsl.robustness import DEFAULT_SETS, markdown_robustness, robustness, write_robustness
+
+    say = None if args.quiet else (lambda r: print(f"  {r['name']} {r['set']}: SR {r['sr']:.1f} %", flush=True))
+    return _table_command(
+        "robustness",
+        lambda: robustness(args.model, args.drones, args.sets or DEFAULT_SETS, args.episodes, args.tdl, args.seed,
+                           args.envs, args.t_max or 1000, args.room, progress=say),
+        lambda rows, command: write_robustness(rows, args.out, command), markdown_robustness)
 
 
 def cmd_generalisation(args: argparse.Namespace) -> int:
-    import shlex
-    import time
-
     from acemsl.generalisation import HELD_OUT, generalisation, markdown_generalisation, write_generalisation
 
-    t0 = time.perf_counter()
     say = None if args.quiet else (lambda r: print(f"  {r['name']} {r['room']} eps {r['tdl']:g} {r['layouts']}: "
                                                    f"SR {r['sr']:.1f} %", flush=True))
-    try:
-        rows = generalisation(args.model, args.drones, args.room, args.tdl, tuple(args.held_out or HELD_OUT),
-                              args.episodes, args.base_episodes, args.teacher_drones, args.seed, args.envs,
-                              args.t_max or 1000, progress=say, deterministic=args.deterministic)
-    except ValueError as err:
-        raise ConfigError(str(err)) from None
-    command = "acemsl generalisation " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else None
-    paths = write_generalisation(rows, args.out, command)
-    print(markdown_generalisation(rows))
-    print(f"wrote {', '.join(str(p) for p in paths.values())} in {time.perf_counter() - t0:.0f} s")
-    return 0
+    return _table_command(
+        "generalisation",
+        lambda: generalisation(args.model, args.drones, args.room, args.tdl, tuple(args.held_out or HELD_OUT),
+                               args.episodes, args.base_episodes, args.teacher_drones, args.seed, args.envs,
+                               args.t_max or 1000, progress=say, deterministic=args.deterministic),
+        lambda rows, command: write_generalisation(rows, args.out, command), markdown_generalisation)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

@@ -47,7 +47,7 @@ from acemsl.sim.model import CATEGORY_NAMES, HIDDEN_GROUP, build_model
 from acemsl.sim.randomize import DomainRandomizer, uniform_in_ball
 from acemsl.sim.scene import Layout, make_layout
 
-__all__ = ["World", "StepReport", "CATEGORY_NAMES", "draw_target", "pool_layouts"]
+__all__ = ["World", "StepReport", "CATEGORY_NAMES", "draw_target", "pool_layouts", "pool_seeds"]
 
 _PARK_Z = -100.0
 BROAD_MARGIN = 0.02  # m: a drone closer than its radius + this to any collision geom gets MuJoCo's check
@@ -75,10 +75,14 @@ def draw_target(layout: Layout, rng: np.random.Generator, hidden: bool, edge: fl
     raise RuntimeError(f"no valid target position after {max_tries} draws (hidden={hidden}, edge={edge:.3f})")
 
 
+def pool_seeds(cfg: SimConfig) -> list[int]:
+    """The layout seeds of ``cfg``: ``layout_seed``, or every seed of ``layout_pool``'s range."""
+    return [cfg.layout_seed] if cfg.layout_pool is None else list(range(cfg.layout_pool[0], cfg.layout_pool[1] + 1))
+
+
 def pool_layouts(cfg: SimConfig) -> list[Layout]:
-    """The layouts of ``cfg``: the one of ``layout_seed``, or every seed of ``layout_pool``'s range."""
-    seeds = [cfg.layout_seed] if cfg.layout_pool is None else range(cfg.layout_pool[0], cfg.layout_pool[1] + 1)
-    return [make_layout(cfg.room, int(k), cfg.sphere_radius) for k in seeds]
+    """The layouts of ``cfg``'s seeds (:func:`pool_seeds`)."""
+    return [make_layout(cfg.room, k, cfg.sphere_radius) for k in pool_seeds(cfg)]
 
 
 def _static_collision_geoms(model: mujoco.MjModel) -> np.ndarray:
@@ -217,9 +221,7 @@ class World:
     @property
     def layout_seeds(self) -> np.ndarray:
         """[E] the layout seed of each environment's current episode."""
-        seeds = np.array([self.cfg.layout_seed] if self.cfg.layout_pool is None
-                         else range(self.cfg.layout_pool[0], self.cfg.layout_pool[1] + 1), dtype=np.int64)
-        return seeds[self.env_layout]
+        return np.asarray(pool_seeds(self.cfg), dtype=np.int64)[self.env_layout]
 
     def _show_layouts(self, env_ids) -> None:
         """Make each environment's model collide with and show its own layout (``env_layout``) only."""
