@@ -20,6 +20,32 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _number(kind: type, lo: float | None = None, hi: float | None = None, lo_open: bool = False):
+    """An argparse type: a number of ``kind`` in [lo, hi] (``(lo, hi]`` with ``lo_open``), else one line
+    saying what was expected."""
+    what = "a whole number" if kind is int else "a number"
+    f = str if kind is int else (lambda v: f"{v:g}")
+    rng = ("> " if lo_open else ">= ") + f(lo) if hi is None else f"in {'(' if lo_open else '['}{f(lo)}, {f(hi)}]"
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what} {rng}, got {text!r}") from None
+        if (lo is not None and (value <= lo if lo_open else value < lo)) or (hi is not None and value > hi):
+            raise argparse.ArgumentTypeError(f"must be {what} {rng}, got {text!r}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+_DRONES = _number(int, 1, 8)  # drones per team (SimConfig.n_drones)
+_SHARE = _number(float, 0.0, 1.0)  # a probability: the target-difficulty level (epsilon), packet loss
+_SECONDS = _number(float, 0.0)
+_SEED = _number(int, 0, 2**31 - 1)
+
+
 def _room(v: str) -> str:
     try:
         parse_room(v)
@@ -40,7 +66,7 @@ def _layout_seed(text: str) -> int:
 
 def _eval_options(p: argparse.ArgumentParser, out: str) -> None:
     """The options ``eval`` and ``compare`` share."""
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_SEED, default=0)
     p.add_argument("--deterministic", action="store_true", help="mean actions (default: sampled, as the authors' ONNX)")
     p.add_argument("--envs", type=_positive_int, default=16, help="environments run in parallel")
     p.add_argument("--t-max", type=_positive_int, default=None, help="episode limit (default: the model's training value)")
@@ -82,7 +108,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                                room=args.room)
             _print_flight(f"{n} drone(s) [{path.name}]", res)
         return 0
-    print(f"acemsl demo: no trained model is shipped yet; flying {args.drones} scripted drone(s) in the {args.room} room")
+    print(f"acemsl demo: no model found; flying {args.drones} scripted drone(s) in the {args.room} room")
     for p in render_room(args.room, out, n_drones=args.drones, seed=args.seed):
         print(f"  wrote {p}")
     res = scripted_flight(out, room=args.room, n_drones=args.drones, seed=args.seed, dynamics=args.dynamics)
@@ -288,7 +314,9 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     if events.getEffectiveLevel() > logging.INFO:
         events.setLevel(logging.INFO)
     try:
-        sim = SimConfig(room=args.room, n_envs=1, n_drones=args.drones, image_size=64)
+        # the emulator's physics at 25 Hz (2 x 0.02 s), as TelloEmulator's default
+        sim = SimConfig(room=args.room, n_envs=1, n_drones=args.drones, image_size=64, decision_period=2,
+                        dynamics=args.dynamics)
         emu = TelloEmulator(args.drones, sim=sim, seed=args.seed, fps=args.fps, packet_loss=args.packet_loss,
                             latency=args.latency, drop_video=args.drop_video, drop_state=args.drop_state)
         pose_server = None
@@ -300,7 +328,8 @@ def cmd_emulate(args: argparse.Namespace) -> int:
             print(f"  mock motion capture (poses of the drones and 'target'): emulator://127.0.0.1:{args.pose_port}",
                   flush=True)
             hosts = ", ".join(f"{n} at {h}:{emu.cmd_port}" for n, h in zip(emu.names, emu.hosts))
-            print(f"acemsl emulate: {args.drones} emulated Tello EDU(s) in the {args.room} room ({hosts}); "
+            print(f"acemsl emulate: {args.drones} emulated Tello EDU(s) in the {args.room} room, {args.dynamics} "
+                  f"dynamics ({hosts}); "
                   "Ctrl-C stops", flush=True)
             while True:
                 time.sleep(1.0)
@@ -403,23 +432,23 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="bird's-eye view with numbered hidden spots and drone camera images")
     r.add_argument("--room", nargs="+", type=_room, default=["5x5x3"])
     r.add_argument("--out", default="out/render")
-    r.add_argument("--size", nargs="+", type=int, default=[224, 64])
-    r.add_argument("--drones", type=int, default=2)
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--size", nargs="+", type=_number(int, 16, 512), default=[224, 64])
+    r.add_argument("--drones", type=_DRONES, default=2)
+    r.add_argument("--seed", type=_SEED, default=0)
     r.add_argument("--hidden", action="store_true", help="hide the target in C instead of B")
     r.add_argument("--layout-seed", type=_layout_seed, nargs="+", default=[0], metavar="K",
                    help="furniture layouts (0: the base room at 5x5x3, the Table tests rooms at other sizes); "
                         "files of a layout other than 0 are named room_<room>_layout<K>_*")
     r.set_defaults(func=cmd_render)
-    d = sub.add_parser("demo", help="the main demo (scripted flight until trained models ship)")
+    d = sub.add_parser("demo", help="the main demo: the shipped models fly episodes in plain view and hidden (video, tables)")
     d.add_argument("--room", type=_room, default="5x5x3")
     d.add_argument("--out", default="out/demo")
-    d.add_argument("--drones", type=int, default=2)
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--drones", type=_DRONES, default=2)
+    d.add_argument("--seed", type=_SEED, default=0)
     d.add_argument("--dynamics", choices=["velocity", "quadrotor"], default="velocity")
     d.add_argument("--model", default=None, help="an ONNX file or run directory instead of the shipped models")
-    d.add_argument("--episodes", type=int, default=8)
-    d.add_argument("--epsilon", type=float, default=0.3)
+    d.add_argument("--episodes", type=_positive_int, default=8)
+    d.add_argument("--epsilon", type=_SHARE, default=0.3)
     d.set_defaults(func=cmd_demo)
     from acemsl.registry import METHODS, PRESETS
 
@@ -429,7 +458,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--method", default=None, choices=METHODS)
     t.add_argument("--preset", default=None, choices=PRESETS, help="default: cpu")
     t.add_argument("--run-dir", required=True)
-    t.add_argument("--seed", type=int, default=None, help="default: 0")
+    t.add_argument("--seed", type=_SEED, default=None, help="default: 0")
     t.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set ppo.max_steps=100000 --set env.sim.n_envs=8")
@@ -437,8 +466,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                    help="collect rollouts in Ray actors: no ADDRESS starts a local instance on loopback, "
                         "'auto' or HOST:PORT joins a cluster (ray start --head)")
-    t.add_argument("--workers", type=int, default=2, help="Ray rollout workers (with --ray)")
-    t.add_argument("--cpus-per-worker", type=float, default=1.0, help="CPUs Ray reserves per worker (with --ray)")
+    t.add_argument("--workers", type=_positive_int, default=2, help="Ray rollout workers (with --ray)")
+    t.add_argument("--cpus-per-worker", type=_number(float, 0.0, lo_open=True), default=1.0, help="CPUs Ray reserves per worker (with --ray)")
     t.add_argument("--stages", nargs="+", default=None, metavar="NAME",
                    help="run only these stages of the method (e.g. stage2)")
     t.add_argument("--init-from", default=None, metavar="CKPT",
@@ -454,10 +483,10 @@ def build_parser() -> argparse.ArgumentParser:
     pe.add_argument("--size", type=_positive_int, default=64, help="image size (the run's env.sim.image_size)")
     pe.add_argument("--frames", type=_positive_int, default=64000)
     pe.add_argument("--epochs", type=_positive_int, default=20)
-    pe.add_argument("--seed", type=int, default=1)
-    pe.add_argument("--epsilon", type=float, default=0.5, help="share of hidden targets")
-    pe.add_argument("--face", type=float, default=0.8, help="share of the poses turned toward the target")
-    pe.add_argument("--near", type=float, default=0.0, help="share of the poses 0.5-2 m from the target")
+    pe.add_argument("--seed", type=_SEED, default=1)
+    pe.add_argument("--epsilon", type=_SHARE, default=0.5, help="share of hidden targets")
+    pe.add_argument("--face", type=_SHARE, default=0.8, help="share of the poses turned toward the target")
+    pe.add_argument("--near", type=_SHARE, default=0.0, help="share of the poses 0.5-2 m from the target")
     pe.add_argument("--room", type=_room, default="5x5x3")
     pe.add_argument("--randomise", choices=("none", "training"), default="none",
                     help="training: the frames through the camera's effects and the room's appearance at their training ranges")
@@ -492,9 +521,9 @@ def build_parser() -> argparse.ArgumentParser:
     ex.set_defaults(func=cmd_export)
     ev = sub.add_parser("eval", help="success rate and time to reach tables (checkpoint, run directory or ONNX)")
     ev.add_argument("model")
-    ev.add_argument("--tdl", nargs="+", type=float, default=[0.3, 0.5, 0.7, 0.9])
-    ev.add_argument("--episodes", type=int, default=500)
-    ev.add_argument("--drones", nargs="+", type=int, default=[1])
+    ev.add_argument("--tdl", nargs="+", type=_SHARE, default=[0.3, 0.5, 0.7, 0.9])
+    ev.add_argument("--episodes", type=_positive_int, default=500)
+    ev.add_argument("--drones", nargs="+", type=_DRONES, default=[1])
     ev.add_argument("--room", nargs="+", type=_room, default=["5x5x3"])
     ev.add_argument("--layout-seed", type=_layout_seed, nargs="+", default=[0], metavar="K",
                     help="furniture layouts, a cell each (0: the base room at 5x5x3, the Table tests rooms at other sizes)")
@@ -505,7 +534,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("model_b")
     cp.add_argument("--drones", nargs=2, type=_positive_int, default=[2, 1], metavar=("N_A", "N_B"),
                     help="swarm sizes of A and B (default: 2 1)")
-    cp.add_argument("--tdl", nargs="+", type=float, default=[0.3])
+    cp.add_argument("--tdl", nargs="+", type=_SHARE, default=[0.3])
     cp.add_argument("--episodes", type=_positive_int, default=300)
     cp.add_argument("--room", type=_room, default="5x5x3")
     _eval_options(cp, "out/compare")
@@ -514,7 +543,7 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("model", nargs="+")
     rb.add_argument("--drones", nargs="+", type=_positive_int, default=[1], help="swarm size per model (one for all)")
     rb.add_argument("--sets", nargs="+", default=None, help="perturbation sets (default: all; see acemsl.robustness.SETS and APPEARANCE_SETS)")
-    rb.add_argument("--tdl", type=float, default=0.3)
+    rb.add_argument("--tdl", type=_SHARE, default=0.3)
     rb.add_argument("--episodes", type=_positive_int, default=100)
     rb.add_argument("--room", type=_room, default="5x5x3")
     _eval_options(rb, "out/robustness")
@@ -524,7 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
     ge.add_argument("--drones", nargs="+", type=_positive_int, default=[1], help="swarm size per model (one for all)")
     ge.add_argument("--teacher-drones", type=_positive_int, default=None, help="add the scripted search teacher with N drones")
     ge.add_argument("--room", type=_room, nargs="+", default=["5x5x3", "8x8x3"])
-    ge.add_argument("--tdl", type=float, nargs="+", default=[0.3, 0.7])
+    ge.add_argument("--tdl", type=_SHARE, nargs="+", default=[0.3, 0.7])
     ge.add_argument("--held-out", type=_layout_seed, nargs="+", default=None, metavar="K",
                     help="held-out layout seeds (default: acemsl.generalisation.HELD_OUT, 1001-1010)")
     ge.add_argument("--episodes", type=_positive_int, default=10, help="episodes per held-out layout")
@@ -533,25 +562,28 @@ def build_parser() -> argparse.ArgumentParser:
     ge.set_defaults(func=cmd_generalisation)
     rp = sub.add_parser("replay", help="fly any model (run directory, checkpoint or ONNX) and write MP4 + PNG")
     rp.add_argument("model")
-    rp.add_argument("--episodes", type=int, default=8)
-    rp.add_argument("--drones", type=int, default=1)
-    rp.add_argument("--epsilon", type=float, default=0.3)
+    rp.add_argument("--episodes", type=_positive_int, default=8)
+    rp.add_argument("--drones", type=_DRONES, default=1)
+    rp.add_argument("--epsilon", type=_SHARE, default=0.3)
     rp.add_argument("--room", type=_room, default="5x5x3")
-    rp.add_argument("--seed", type=int, default=0)
-    rp.add_argument("--t-max", type=int, default=1000)
+    rp.add_argument("--seed", type=_SEED, default=0)
+    rp.add_argument("--t-max", type=_positive_int, default=1000)
     rp.add_argument("--tag", default=None, help="file name prefix (default: NdroneS)")
     rp.add_argument("--out", default="out/replay")
     rp.set_defaults(func=cmd_replay)
     em = sub.add_parser("emulate", help="serve emulated Tello EDUs (SDK 2.0 over UDP on 127.0.0.N) backed by the simulator")
-    em.add_argument("--drones", type=int, default=1)
+    em.add_argument("--drones", type=_DRONES, default=1)
     em.add_argument("--room", type=_room, default="5x5x3")
-    em.add_argument("--seed", type=int, default=0)
-    em.add_argument("--fps", type=float, default=15.0)
-    em.add_argument("--packet-loss", type=float, default=0.0)
-    em.add_argument("--latency", type=float, default=0.0)
+    em.add_argument("--seed", type=_SEED, default=0)
+    em.add_argument("--dynamics", choices=["velocity", "quadrotor"], default="velocity",
+                    help="velocity: first-order velocity tracking, always level; quadrotor: thrust and attitude, "
+                         "so the state packets' pitch and roll tilt while the drone accelerates")
+    em.add_argument("--fps", type=_number(float, 0.0, 60.0, lo_open=True), default=15.0, help="video frames per second")
+    em.add_argument("--packet-loss", type=_SHARE, default=0.0, help="share of datagrams dropped")
+    em.add_argument("--latency", type=_SECONDS, default=0.0, help="s added to every answer")
     em.add_argument("--drop-video", action="store_true")
     em.add_argument("--drop-state", action="store_true")
-    em.add_argument("--pose-port", type=int, default=7777, help="UDP port of the mock motion-capture stream")
+    em.add_argument("--pose-port", type=_number(int, 1, 65535), default=7777, help="UDP port of the mock motion-capture stream")
     em.set_defaults(func=cmd_emulate)
     fl = sub.add_parser("fly", help="fly an ONNX policy on Tello EDUs (real or emulated) from motion-capture poses")
     fl.add_argument("--model", required=True)
@@ -559,17 +591,17 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--mocap", required=True, help="emulator://HOST:PORT or vrpn|optitrack|vicon|qualisys://HOST[?y_up=1]")
     fl.add_argument("--target", default="target", help="rigid-body name of the target in the pose stream")
     fl.add_argument("--room", type=_room, default="5x5x3", help="room size for the geofence")
-    fl.add_argument("--reach", type=float, default=0.5)
-    fl.add_argument("--brake-time", type=float, default=0.3,
+    fl.add_argument("--reach", type=_number(float, 0.0, lo_open=True), default=0.5)
+    fl.add_argument("--brake-time", type=_SECONDS, default=0.3,
                     help="s: stop when the drone's position this far ahead, at its current velocity, is within reach")
-    fl.add_argument("--timeout", type=float, default=120.0)
-    fl.add_argument("--seed", type=int, default=0)
+    fl.add_argument("--timeout", type=_number(float, 0.0, lo_open=True), default=120.0)
+    fl.add_argument("--seed", type=_SEED, default=0)
     fl.set_defaults(func=cmd_fly)
     be = sub.add_parser("bench", help="benchmarks: `acemsl bench deploy` prints the paper's Table devices here")
     be.add_argument("what", choices=["deploy"])
     be.add_argument("--model", nargs="*", default=None)
-    be.add_argument("--repeats", type=int, default=300)
-    be.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
+    be.add_argument("--repeats", type=_number(int, 2), default=300)
+    be.add_argument("--threads", type=_positive_int, default=2, help="onnxruntime intra-op threads")
     be.set_defaults(func=cmd_bench)
     return p
 

@@ -183,10 +183,11 @@ class Emulator(emulator.TelloEmulator):
     def __init__(self, n, **kw):
         super().__init__(n, hosts=[{drone!r}], cmd_port={cmd}, state_port={state}, video_port={video},
                          autoland_timeout=2.5, **kw)
+        print("physics", kw["sim"].dynamics, kw["sim"].decision_period, flush=True)
 
 emulator.TelloEmulator = Emulator
 from acemsl.cli import main
-sys.exit(main(["emulate", "--drop-video", "--pose-port", "{pose}"]))
+sys.exit(main(["emulate", "--drop-video", "--dynamics", "quadrotor", "--pose-port", "{pose}"]))
 """
 
 
@@ -221,6 +222,7 @@ def test_emulate_prints_its_events():
             proc.communicate()
     assert proc.returncode == 0, err
     assert "Ctrl-C stops" in out
+    assert "physics quadrotor 2" in out  # --dynamics reaches the simulator; 25 Hz as TelloEmulator's default
     lines = err.splitlines()
     for event in ("faults drop_video=True", "SDK mode", "took off", "no command for", "landed at", "crashed"):
         assert sum(event in line for line in lines) >= 1, (event, err)

@@ -186,3 +186,21 @@ def test_the_console_command_prints_one_line_and_exits_2(tmp_path):
     assert res.returncode == 2, res.stderr
     assert res.stderr.strip().splitlines() == [res.stderr.strip()] and res.stderr.startswith("acemsl: error: ")
     assert "random.onnx" in res.stderr and "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["emulate", "--drones", "9"], ("--drones", "[1, 8]", "'9'")),
+    (["emulate", "--fps", "0"], ("--fps", "(0, 60]")),
+    (["emulate", "--packet-loss", "2"], ("--packet-loss", "[0, 1]")),
+    (["emulate", "--latency", "-1"], ("--latency", ">= 0")),
+    (["bench", "deploy", "--repeats", "0"], ("--repeats", ">= 2")),
+    (["eval", "m.onnx", "--episodes", "0"], ("--episodes", ">= 1")),
+    (["eval", "m.onnx", "--tdl", "2"], ("--tdl", "[0, 1]")),
+    (["eval", "m.onnx", "--drones", "0"], ("--drones",)),
+    (["demo", "--episodes", "zero"], ("--episodes", "'zero'")),
+    (["replay", "m.onnx", "--epsilon", "1.5"], ("--epsilon",)),
+    (["render", "--size", "8"], ("--size", "[16, 512]")),
+    (["demo", "--seed", "-1"], ("--seed", "2147483647")),
+])
+def test_numbers_out_of_range_name_the_flag(capsys, argv, names):
+    _fails(capsys, argv, *names)
