@@ -152,6 +152,21 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+# acemsl imitate's options: the fields of acemsl.imitate.CloneConfig, by type
+_CLONE_INT = ("rounds", "round_steps", "epochs", "seq_len", "batch_seqs", "lookahead")
+_CLONE_FLOAT = ("learning_rate", "tdl", "beta0", "beta_decay", "action_noise", "log_std_min", "voxel", "margin",
+                "teacher_arrive", "student_arrive", "speed", "teammate_clearance")
+
+
+def cmd_imitate(args: argparse.Namespace) -> int:
+    from acemsl.imitate import CloneConfig, clone
+
+    cc = CloneConfig(**{k: getattr(args, k) for k in _CLONE_INT + _CLONE_FLOAT if getattr(args, k) is not None})
+    final = clone(args.run_dir, args.init_from, args.method, args.preset, args.seed, args.overrides, cc, stage=args.stage)
+    print(f"acemsl imitate: wrote {final}")
+    return 0
+
+
 def cmd_pretrain_encoder(args: argparse.Namespace) -> int:
     from acemsl.encoder import pretrain_encoder
     from acemsl.checkpoint import save_encoder
@@ -477,6 +492,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pause once the stage being trained has STEPS agent steps (checkpoint, no final.pt); "
                         "--resume with a larger --until or none continues, e.g. to compare methods at equal steps")
     t.set_defaults(func=cmd_train)
+    im = sub.add_parser("imitate", help="behaviour cloning + DAgger from the scripted search teacher (an extension) "
+                                        "into RUN/STAGE/final.pt; run it again to resume")
+    im.add_argument("run_dir", metavar="RUN")
+    im.add_argument("--init-from", required=True, help="the student's start: a checkpoint (*.pt) or exported policy (*.onnx)")
+    im.add_argument("--method", default="acemsl")
+    im.add_argument("--preset", default="cpu")
+    im.add_argument("--seed", type=_SEED, default=0)
+    im.add_argument("--stage", default=None, help="the method's stage to clone into (default: its last)")
+    im.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
+                    help="config override, e.g. env.sim.layout_pool=[1,32] (repeatable)")
+    for name in _CLONE_INT + _CLONE_FLOAT:  # defaults: CloneConfig's (acemsl.imitate), checked there
+        im.add_argument("--" + name.replace("_", "-"), type=int if name in _CLONE_INT else float, default=None)
+    im.set_defaults(func=cmd_imitate)
     pe = sub.add_parser("pretrain-encoder", help="train the image encoder from the simulator by supervision (for "
                         "net.encoder_init with net.freeze_encoder: PPO's fast path; an extension)")
     pe.add_argument("--out", required=True, metavar="FILE.pt")

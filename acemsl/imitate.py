@@ -88,7 +88,7 @@ def clone_record(cc: CloneConfig, init_from, method: str, preset: str, seed: int
     d = CloneConfig()
     args = [f"--{k.replace('_', '-')} {v}" for k, v in asdict(cc).items() if v != getattr(d, k)]
     sets = [f"--set {o}" for o in overrides or []]
-    cmd = " ".join(["scripts/imitate.py RUN", f"--init-from {init_from}", f"--method {method}", f"--preset {preset}",
+    cmd = " ".join(["acemsl imitate RUN", f"--init-from {init_from}", f"--method {method}", f"--preset {preset}",
                     f"--seed {seed}", *([f"--stage {stage}"] if stage else []), *sets, *args])
     return {**asdict(cc), "init_from": None if init_from is None else str(init_from), "method": method,
             "preset": preset, "seed": seed, "overrides": list(overrides or []), "stage": stage, "command": cmd}

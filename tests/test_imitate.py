@@ -45,7 +45,7 @@ def test_clone_fits_the_teacher_and_resumes(tmp_path):
 
     phase = lineage(final)[-1]  # the model card names the phase as cloning, with its command
     assert phase["imitate"] is True and phase["rounds"] == 1
-    assert phase["command"].startswith("scripts/imitate.py RUN --init-from None --method acemsl --preset smoke")
+    assert phase["command"].startswith("acemsl imitate RUN --init-from None --method acemsl --preset smoke")
     assert "--epochs 20" in phase["command"] and "--set env.t_max=200" in phase["command"]
     d = torch.load(run / "imitate" / "round_00.pt", weights_only=True)
     fitted = _fit_error(net, d["data"])
@@ -102,3 +102,25 @@ def test_clone_across_rooms_flies_every_episode_in_a_layout_of_the_pool(tmp_path
     assert row["teacher_episodes"] >= 4 and len(row["layouts"]) >= 2 and set(row["layouts"]) <= {1, 2, 3}
     rec = json.loads((run / "imitate" / "clone_config.json").read_text())
     assert "--set env.sim.layout_pool=[1, 3]" in rec["command"]
+
+
+def test_acemsl_imitate_passes_every_option_to_the_clone(monkeypatch, tmp_path):
+    """``acemsl imitate``: each option lands in its CloneConfig field, the rest keep CloneConfig's defaults."""
+    import acemsl.imitate
+    from acemsl.cli import main
+
+    seen = {}
+
+    def fake_clone(run_dir, init_from, method, preset, seed, overrides, cc, stage=None):
+        seen.update(run_dir=run_dir, init_from=init_from, method=method, preset=preset, seed=seed,
+                    overrides=overrides, cc=cc, stage=stage)
+        return tmp_path / "final.pt"
+
+    monkeypatch.setattr(acemsl.imitate, "clone", fake_clone)
+    assert main(["imitate", str(tmp_path / "r"), "--init-from", "m.onnx", "--method", "ppo-aec", "--stage", "stage1",
+                 "--seed", "3", "--rounds", "12", "--beta-decay", "0.7", "--teammate-clearance", "0.6",
+                 "--set", "env.sim.layout_pool=[1,32]"]) == 0
+    assert seen["init_from"] == "m.onnx" and seen["method"] == "ppo-aec" and seen["stage"] == "stage1"
+    assert seen["seed"] == 3 and seen["overrides"] == ["env.sim.layout_pool=[1,32]"]
+    want = CloneConfig(rounds=12, beta_decay=0.7, teammate_clearance=0.6)
+    assert seen["cc"] == want and want.epochs == CloneConfig().epochs

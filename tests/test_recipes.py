@@ -51,3 +51,26 @@ def test_a_bad_recipe_names_the_file_and_field(tmp_path, capsys):
     assert main(["train", "--config", str(bad), "--run-dir", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("acemsl: error:") and "bad.yaml" in err and "seeds" in err
+
+
+SHELL_FILES = sorted([*(Path(__file__).parent.parent / "acemsl" / "configs" / "recipes").rglob("*.sh"),
+                      *(Path(__file__).parent.parent / "experiments").rglob("*.sh")])
+
+
+@pytest.mark.parametrize("path", SHELL_FILES, ids=lambda p: str(p.relative_to(p.parents[1])))
+def test_recipe_and_experiment_scripts_call_what_exists(path):
+    """Every ``acemsl SUBCOMMAND`` (also as ``$A``) a recipe or experiment script runs is a subcommand,
+    and every ``python scripts/X.py`` or ``bash FILE`` it runs is a file of the repository."""
+    import re
+
+    from acemsl.cli import build_parser
+
+    root = Path(__file__).parent.parent
+    import argparse
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    text = path.read_text()
+    calls = re.findall(r"(?:\.venv/bin/acemsl|\$A)[ \t]+([a-z][a-z-]*)", text)
+    assert all(c in sub.choices for c in calls), (calls, sorted(sub.choices))
+    for f in re.findall(r"(?:python|bash)\s+((?:scripts|experiments|bench|configs)/[\w./-]+)", text):
+        assert (root / f).is_file(), f

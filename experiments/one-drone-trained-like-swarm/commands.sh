@@ -2,7 +2,7 @@
 set -e
 A=.venv/bin/acemsl; O=experiments/one-drone-trained-like-swarm
 git show 729931b:acemsl/models/acemsl-stage1-1drone.onnx > runs/1drone-v3.onnx
-.venv/bin/python scripts/imitate.py runs/bc1d --init-from runs/1drone-v3.onnx --method ppo-aec --seed 0 --rounds 12 --epochs 6 \
+.venv/bin/acemsl imitate runs/bc1d --init-from runs/1drone-v3.onnx --method ppo-aec --seed 0 --rounds 12 --epochs 6 \
   --learning-rate 0.001 --beta-decay 0.7 --speed 1.0 --lookahead 12
 $A eval runs/bc1d --tdl 0.3 0.9 --episodes 100 --drones 1 --seed 0 --out $O/bc1d
 B="--method ppo-aec --preset cpu --init-from runs/bc1d/stage1/final.pt --set net.freeze_encoder=true --set ppo.learning_rate=0.0001 \

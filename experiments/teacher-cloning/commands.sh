@@ -5,7 +5,7 @@
 set -e
 A=.venv/bin/acemsl; O=experiments/teacher-cloning
 git show 4429768:acemsl/models/acemsl-2drones.onnx > runs/2drones-v3.onnx
-.venv/bin/python scripts/imitate.py runs/bc5 --init-from runs/2drones-v3.onnx --rounds 8 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
+.venv/bin/acemsl imitate runs/bc5 --init-from runs/2drones-v3.onnx --rounds 8 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 $A eval runs/bc5 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $O/bc5
 B="--method acemsl --preset cpu --seed 0 --stages stage2 --set net.freeze_encoder=true --set ppo.learning_rate=0.0001 --set ppo.max_steps=2000000"
 $A train $B --init-from runs/bc5/stage2/final.pt --run-dir runs/bc5-ppo-s0 --until 1000000

@@ -4,7 +4,7 @@ set -e
 A=.venv/bin/acemsl; O=experiments/teacher-loss-in-ppo
 git show 4429768:acemsl/models/acemsl-2drones.onnx > runs/2drones-v3.onnx
 cp -r runs/bc5 runs/bc6     # 4 more rounds: a second call with more --rounds resumes after the rounds done
-.venv/bin/python scripts/imitate.py runs/bc6 --init-from runs/2drones-v3.onnx --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
+.venv/bin/acemsl imitate runs/bc6 --init-from runs/2drones-v3.onnx --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 $A eval runs/bc6 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $O/bc6
 B="--method acemsl --preset cpu --stages stage2 --init-from runs/bc6/stage2/final.pt --set net.freeze_encoder=true \
    --set ppo.learning_rate=0.0001 --set ppo.max_steps=2000000"

@@ -10,7 +10,7 @@ $A train --config $R/1-stage1.yaml --run-dir $O/1
 $A train --config $R/2-stage2.yaml --run-dir $O/2
 $A export $O/2 --out $O/2.onnx
 # 3. behaviour cloning + DAgger from the scripted search teacher (0.6 m/s): 12 rounds
-.venv/bin/python scripts/imitate.py $O/3 --init-from $O/2.onnx --method acemsl --preset cpu --seed 0 \
+$A imitate $O/3 --init-from $O/2.onnx --method acemsl --preset cpu --seed 0 \
   --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 $A train --config $R/4-stage2-teacher.yaml --run-dir $O/4
 $A export $O/4 --out $O/4.onnx

@@ -9,7 +9,7 @@ A=.venv/bin/acemsl; R=configs/recipes/acemsl-stage1-1drone; O=runs/recipes/acems
 $A train --config $R/1-ppo-aec.yaml --run-dir $O/1
 $A export $O/1 --out $O/1.onnx
 # 2. behaviour cloning + DAgger from the scripted search teacher at 1 m/s: 12 rounds
-.venv/bin/python scripts/imitate.py $O/2 --init-from $O/1.onnx --method ppo-aec --preset cpu --seed 0 \
+$A imitate $O/2 --init-from $O/1.onnx --method ppo-aec --preset cpu --seed 0 \
   --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7 --speed 1.0 --lookahead 12
 $A train --config $R/3-ppo-teacher.yaml --run-dir $O/3
 .venv/bin/python scripts/ship_model.py $O/3 --drones 1 --name acemsl-stage1-1drone --tdl 0.3 0.5 0.7 0.9
