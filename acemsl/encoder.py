@@ -26,8 +26,8 @@ from torch import nn
 from acemsl.config import EnvConfig, SimConfig
 from acemsl.nn import NatureCNN
 
-__all__ = ["render_dataset", "train_encoder", "pretrain_encoder", "EncoderReport", "LABELS", "r_squared", "ridge_fit",
-           "ridge_predict", "balanced_accuracy"]
+__all__ = ["render_dataset", "train_encoder", "pretrain_encoder", "EncoderReport", "LABELS", "r_squared",
+           "balanced_accuracy"]
 
 LABELS = ("left", "up", "distance")
 FACE_HALF_ANGLE = np.deg2rad(40.0)
@@ -107,16 +107,6 @@ def balanced_accuracy(pred: np.ndarray, truth: np.ndarray) -> float:
 def r_squared(pred: np.ndarray, label: np.ndarray) -> np.ndarray:
     """Coefficient of determination per column: 1 = exact, 0 = no better than the labels' mean."""
     return 1.0 - ((pred - label) ** 2).mean(0) / np.maximum(label.var(0), 1e-12)
-
-
-def ridge_fit(X: np.ndarray, Y: np.ndarray, lam: float = 1.0) -> np.ndarray:
-    """Ridge regression weights ``[F + 1, K]`` (the last row the intercept) of ``Y [M, K]`` on ``X [M, F]``."""
-    X1 = np.c_[X, np.ones(len(X))]
-    return np.linalg.solve(X1.T @ X1 + lam * np.eye(X1.shape[1]), X1.T @ Y)
-
-
-def ridge_predict(w: np.ndarray, X: np.ndarray) -> np.ndarray:
-    return np.c_[X, np.ones(len(X))] @ w
 
 
 def train_encoder(images, seen, labels, fit, size: int, epochs: int, seed: int, batch: int = 128):

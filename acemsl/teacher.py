@@ -24,7 +24,7 @@ and kept for the process (a teacher of a layout seen before is ready at once), a
 steers at a point ``lookahead`` voxels ahead on its path, its next voxels looked up where it flies.
 Everything is batched over environments and drones. ``bench/teacher_map.py`` times the map.
 
-Used by ``scripts/teacher_rollout.py`` (how well the teacher searches) and by behaviour cloning
+Used by ``experiments/probes/teacher_rollout.py`` (how well the teacher searches) and by behaviour cloning
 (:mod:`acemsl.imitate`), whose student sees only its own observation.
 """
 

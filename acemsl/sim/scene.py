@@ -514,7 +514,7 @@ def reachable_spots(layout: "Layout", spots=None, within: float = APPROACH_WITHI
     functions, so it has one for every spot that passes.
 
     The continuous form of the question (points sampled in the ball, MuJoCo's collision test) is
-    ``scripts/hidden_reach.py``."""
+    ``experiments/probes/hidden_reach.py``."""
     static = boxes_to_arrays(layout.static_boxes())
     free, lo = free_space(static, layout.size, clearance, voxel)
     linked = connected(free, start_voxels(layout, free, lo, voxel))

@@ -10,7 +10,7 @@ $A train $B --set net.critic_target=true --run-dir runs/asymcritic-s0
 $A train $B --set env.sim.start_low=0.5 --run-dir runs/startlow-s0
 for r in approach-team lowcrash asymcritic startlow; do
   $A eval runs/$r-s0 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $O/${r/approach-team/approach-team-1m}
-  .venv/bin/python scripts/probe_hidden.py runs/$r-s0 --drones 2 --episodes 48
+  .venv/bin/python experiments/probes/probe_hidden.py runs/$r-s0 --drones 2 --episodes 48
 done
 # the control trained on: to the end of its 2M schedule, then a fresh 2M phase from its final.pt
 $A train $B --run-dir runs/approach-team-s0 --resume --until 2000000
@@ -19,4 +19,4 @@ $A train --method acemsl --preset cpu --seed 0 --stages stage2 --init-from runs/
   --set net.freeze_encoder=true --set env.reward.approach=1.0 --set env.reward.approach_by=team --set ppo.max_steps=2000000 \
   --run-dir runs/approach-team-phase2-s0
 $A eval runs/approach-team-phase2-s0 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $O/approach-team-4m
-.venv/bin/python scripts/probe_hidden.py runs/approach-team-phase2-s0 --drones 2 --episodes 48 --start-near   # probe 6
+.venv/bin/python experiments/probes/probe_hidden.py runs/approach-team-phase2-s0 --drones 2 --episodes 48 --start-near   # probe 6

@@ -14,4 +14,4 @@ $A train $B $F --seed 1 --run-dir runs/fast-s1;  ev runs/fast-s1 fast-seed1
 $A export runs/fast-s0 --out runs/fast-s0.onnx   # shipped as 2drones-v6 (scripts/ship_model.py runs/fast-s0 ...)
 for s in 3 4; do $A eval runs/fast-s0.onnx --tdl 0.3 --episodes 300 --drones 2 --seed $s --out $O/fast-onnx-300s$s; done
 for s in 1 2 3 4; do $A eval runs/1drone-v3.onnx --tdl 0.3 --episodes 300 --drones 1 --seed $s --out $O/1drone-v3-300s$s; done
-.venv/bin/python scripts/probe_hidden.py runs/fast-s0.onnx --drones 2 --episodes 48
+.venv/bin/python experiments/probes/probe_hidden.py runs/fast-s0.onnx --drones 2 --episodes 48

@@ -15,4 +15,4 @@ $A train --method acemsl $S --stages stage2 --init-from $C --set net.freeze_enco
 $A eval runs/acemsl-encfrozen-s0-stage2 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $O/acemsl-encfrozen-986k
 $A train --method acemsl $S --stages stage2 --init-from $C --set net.freeze_encoder=true --run-dir runs/acemsl-encfrozen-s0-stage2 --resume
 $A eval runs/acemsl-encfrozen-s0-stage2 --tdl 0.3 0.5 0.7 0.9 --episodes 100 --drones 2 --seed 0 --out $O/acemsl-encfrozen-2m
-for r in ppo-aec-enc-s0 ppo-aec-encfrozen-s0; do .venv/bin/python scripts/probe_hidden.py runs/$r --drones 1 --episodes 48; done
+for r in ppo-aec-enc-s0 ppo-aec-encfrozen-s0; do .venv/bin/python experiments/probes/probe_hidden.py runs/$r --drones 1 --episodes 48; done

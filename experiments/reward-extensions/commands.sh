@@ -18,6 +18,6 @@ $A eval runs/reward-ab-approach-team-1m-s0/stage2/final.pt --tdl 0.3 0.9 --episo
 $A eval runs/1drone-v2.onnx --tdl 0.3 --episodes 100 --drones 1 --seed 0 --out $OUT/start-1drone
 # probe 3 of each arm (48 hidden-target episodes) and probe 1 of wideB
 for arm in nocov cov approach approach-team approach-team-1m wideB sep; do
-  .venv/bin/python scripts/probe_hidden.py runs/reward-ab-$arm-s0/stage2/final.pt --episodes 48
+  .venv/bin/python experiments/probes/probe_hidden.py runs/reward-ab-$arm-s0/stage2/final.pt --episodes 48
 done
-.venv/bin/python scripts/probe_targets.py runs/reward-ab-wideB-s0/stage2/final.pt --drones 2
+.venv/bin/python experiments/probes/probe_targets.py runs/reward-ab-wideB-s0/stage2/final.pt --drones 2

@@ -19,4 +19,4 @@ $A train --method acemsl --preset cpu --seed 0 --stages stage2 --init-from runs/
   --set net.freeze_encoder=true --set ppo.learning_rate=0.0001 --set ppo.max_steps=1000000 --run-dir runs/bc5-ppo-phase2-s0
 $A eval runs/bc5-ppo-phase2-s0 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $O/bc5-ppo-3m
 $A eval runs/bc5-ppo-phase2-s0 --tdl 0.3 --episodes 300 --drones 2 --seed 1 --out $O/bc5-ppo-3m-300s1
-.venv/bin/python scripts/probe_hidden.py runs/bc5-ppo-s0 --drones 2 --episodes 48
+.venv/bin/python experiments/probes/probe_hidden.py runs/bc5-ppo-s0 --drones 2 --episodes 48

@@ -1,6 +1,6 @@
 """Can a drone get within reach of each hidden spot at all?
 
-Usage: .venv/bin/python scripts/hidden_reach.py [--room 5x5x3] [--points 3000] [--reach 0.5] [--seed 0]
+Usage: .venv/bin/python experiments/probes/hidden_reach.py [--room 5x5x3] [--points 3000] [--reach 0.5] [--seed 0]
 
 For every spot of the hidden set C and the smallest and largest target of Table domainR, puts the
 target on the spot and the drone's collision sphere at POINTS uniform points of the ball of radius
@@ -9,7 +9,7 @@ whether the drone would touch anything there (furniture, walls, floor, ceiling o
 Prints the free share of the ball and the nearest free point: a spot with no free point could
 never be reached, and would cap the success rate. Free points are not checked for a free path
 from the start area (a pocket under furniture could be closed); the probes of
-``scripts/probe_hidden.py`` measure what the policies actually reach.
+``experiments/probes/probe_hidden.py`` measure what the policies actually reach.
 """
 
 from __future__ import annotations

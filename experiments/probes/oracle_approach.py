@@ -1,6 +1,6 @@
 """How far does a straight line get to the hidden targets? A privileged scripted baseline.
 
-Usage: .venv/bin/python scripts/oracle_approach.py [--start-near] [--random] [--drones 2]
+Usage: .venv/bin/python experiments/probes/oracle_approach.py [--start-near] [--random] [--drones 2]
        [--episodes 96] [--speed 0.5] [--t-max 400] [--seed 7]
 
 Every drone knows the target's true position (which no policy observes) and flies straight at its

@@ -1,6 +1,6 @@
 """Can the policy's CNN see where the target is? A supervised test of the image encoder.
 
-Usage: .venv/bin/python scripts/probe_encoder.py [CHECKPOINT ...] [--encoder ENCODER.pt ...] [--size 64]
+Usage: .venv/bin/python experiments/probes/probe_encoder.py [CHECKPOINT ...] [--encoder ENCODER.pt ...] [--size 64]
        [--frames 6000] [--epochs 15] [--epsilon 0.5] [--face 0.5] [--near 0] [--min-pixels 6] [--seed 0]
        [--save ENCODER.pt]
 
@@ -43,7 +43,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from acemsl.encoder import LABELS, balanced_accuracy, r_squared, render_dataset, ridge_fit, ridge_predict, train_encoder  # noqa: E402
+from acemsl.encoder import LABELS, balanced_accuracy, r_squared, render_dataset, train_encoder  # noqa: E402
+from ridge import ridge_fit, ridge_predict  # noqa: E402  (experiments/probes/ridge.py)
 from acemsl.export import load_policy_net  # noqa: E402
 from acemsl.nn import NatureCNN  # noqa: E402
 
@@ -131,7 +132,7 @@ def main(argv=None) -> int:
     if args.save:
         from acemsl.train import save_encoder
 
-        save_encoder(args.save, enc, args.size, note="scripts/probe_encoder.py " + " ".join(sys.argv[1:] if argv is None else argv))
+        save_encoder(args.save, enc, args.size, note="experiments/probes/probe_encoder.py " + " ".join(sys.argv[1:] if argv is None else argv))
         print(f"wrote {args.save}")
     F = encode(enc, images)  # the same encoder read by the ridge, as the checkpoints are
     w_lab = ridge_fit(F[fit & seen], labels[fit & seen])

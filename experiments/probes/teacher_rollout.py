@@ -1,6 +1,6 @@
 """How well does the scripted search teacher (acemsl.teacher.SearchTeacher) find the targets?
 
-Usage: .venv/bin/python scripts/teacher_rollout.py [--tdl 1.0] [--drones 2] [--episodes 128]
+Usage: .venv/bin/python experiments/probes/teacher_rollout.py [--tdl 1.0] [--drones 2] [--episodes 128]
        [--envs 16] [--t-max 1000] [--seed 3] [--voxel 0.05] [--margin 0.02] [--noise 0.0]
        [--speed 0.6] [--lookahead 6] [--teammate-clearance 0.0]
 

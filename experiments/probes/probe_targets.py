@@ -1,6 +1,6 @@
 """Does a policy fly to what it sees, or to where targets usually are? SR with the target moved.
 
-Usage: .venv/bin/python scripts/probe_targets.py MODEL [--drones 1] [--episodes 16] [--seed 3]
+Usage: .venv/bin/python experiments/probes/probe_targets.py MODEL [--drones 1] [--episodes 16] [--seed 3]
 
 Every probe puts the target (still in plain view of the start area, never hidden) at the centre
 of the sphere set B shifted by an offset, within 0.25 m, and flies ``--episodes`` episodes with

@@ -1,6 +1,6 @@
 """Why are hidden targets not found: never seen, or seen and not reached?
 
-Usage: .venv/bin/python scripts/probe_hidden.py MODEL [--drones 2] [--episodes 32] [--seed 5]
+Usage: .venv/bin/python experiments/probes/probe_hidden.py MODEL [--drones 2] [--episodes 32] [--seed 5]
        [--min-pixels 6] [--snapshots DIR] [--near] [--start-near] [--deterministic]
 
 Flies MODEL (checkpoint or ONNX, stochastic actions) in episodes whose target is always hidden

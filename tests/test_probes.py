@@ -1,8 +1,9 @@
-"""Scripts of the reproduction that hold logic of their own (loaded from scripts/ by path)."""
+"""The probes of experiments/probes/ that hold logic of their own (loaded by path)."""
 
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,9 @@ import pytest
 
 import acemsl
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+SCRIPTS = Path(__file__).resolve().parents[1] / "experiments" / "probes"
+if str(SCRIPTS) not in sys.path:  # the probes import their sibling modules (ridge.py), as when run as scripts
+    sys.path.insert(0, str(SCRIPTS))
 
 
 def _load(name: str):
@@ -43,7 +46,9 @@ def test_the_straight_line_oracle_reaches_the_targets_in_plain_view():
 def test_the_feature_probe_reads_features_labels_and_the_aux_head(tmp_path):
     from acemsl.train import resolve_config, train
 
-    from acemsl.encoder import r_squared, ridge_fit, ridge_predict
+    from ridge import ridge_fit, ridge_predict
+
+    from acemsl.encoder import r_squared
 
     probe = _load("probe_features")
     lab = np.array([[0.0, 1.0], [1.0, 3.0], [2.0, 5.0]])

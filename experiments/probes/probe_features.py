@@ -1,6 +1,6 @@
 """Does a policy's memory know where the target is? A linear probe of its LSTM output.
 
-Usage: .venv/bin/python scripts/probe_features.py CHECKPOINT [CHECKPOINT ...] [--drones 1]
+Usage: .venv/bin/python experiments/probes/probe_features.py CHECKPOINT [CHECKPOINT ...] [--drones 1]
        [--envs 16] [--episodes 32] [--tdl 0.3] [--seed 5] [--t-max 1000]
 
 Flies every PPO checkpoint through the evaluation's rollout (``acemsl.evaluate.evaluate_cell``: the
@@ -23,7 +23,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from acemsl.encoder import r_squared, ridge_fit, ridge_predict  # noqa: E402
+from acemsl.encoder import r_squared  # noqa: E402
+from ridge import ridge_fit, ridge_predict  # noqa: E402  (experiments/probes/ridge.py)
 from acemsl.evaluate import evaluate_cell  # noqa: E402
 from acemsl.export import load_policy_net  # noqa: E402
 from acemsl.nn import squash_action  # noqa: E402

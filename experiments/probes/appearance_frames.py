@@ -11,7 +11,7 @@ Writes into ``--out``:
 
 The light intensity I_v is fixed at 1 so that the pictures show the appearance alone.
 
-Usage: ``python scripts/appearance_frames.py [--out docs/img] [--envs 4] [--size 128] [--seed 0]``
+Usage: ``python experiments/probes/appearance_frames.py [--out docs/img] [--envs 4] [--size 128] [--seed 0]``
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """From where can a drone see each hidden target? A map of the hiding places' visibility.
 
-Usage: .venv/bin/python scripts/hidden_visibility.py [--room 5x5x3] [--size 64] [--min-pixels 6]
+Usage: .venv/bin/python experiments/probes/hidden_visibility.py [--room 5x5x3] [--size 64] [--min-pixels 6]
        [--step 0.5] [--heights 0.4 1.0 1.6 2.2] [--yaws 8]
 
 For every hidden spot of the room's set C (target of the mean edge, 0.25 m, yaw 0) it renders a
