@@ -375,7 +375,7 @@ def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
             lines.append("| SR (%) | " + " | ".join(
                 f"{row[t].sr:.1f} [{row[t].sr_low:.1f}, {row[t].sr_high:.1f}]" if t in row else "-" for t in tdls) + " |")
             lines.append("| TTR | " + " | ".join(_fmt_ttr(row[t]) if t in row else "-" for t in tdls) + " |")
-            lines.append(f"| episodes | " + " | ".join(str(row[t].episodes) if t in row else "-" for t in tdls) + " |")
+            lines.append("| episodes | " + " | ".join(str(row[t].episodes) if t in row else "-" for t in tdls) + " |")
             for key, label in (("visible", "in plain view (B)"), ("hidden", "hidden (C)")):
                 lines.append(f"| target {label}: episodes, SR (%), TTR steps | " + " | ".join(
                     _fmt_split(row[t], key) if t in row else "-" for t in tdls) + " |")

@@ -270,8 +270,6 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
 def run(exp: ExperimentConfig, root: Path, evaluate: bool = True, only: list[str] | None = None, log=print) -> int:
     """Train every unfinished arm (in order), evaluate the finished ones; returns the number of arms
     left unfinished (waiting on a shared stage that another invocation has not finished)."""
-    from acemsl.trainer import train
-
     root.mkdir(parents=True, exist_ok=True)
     lock = open(root / ".lock", "w")
     try:
@@ -307,8 +305,3 @@ def _run_locked(exp: ExperimentConfig, root: Path, evaluate: bool, only: list[st
         if evaluate:
             _evaluate_arm(exp, arm, root, arm_config(exp, arm, root), log)
     return left
-
-
-def status_json(exp: ExperimentConfig, root: Path) -> list[dict]:
-    return [arm_status(exp, a, root) for a in exp.arms]
-

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Mp4Writer", "count_frames", "with_caption"]
+__all__ = ["Mp4Writer", "with_caption"]
 
 
 class Mp4Writer:
@@ -52,18 +52,6 @@ class Mp4Writer:
 
     def __exit__(self, *exc):
         self.close()
-
-
-def count_frames(path: str | Path) -> tuple[int, tuple[int, int]]:
-    """Decode an MP4 back: (number of frames, (width, height))."""
-    import av
-
-    n, size = 0, (0, 0)
-    with av.open(str(path)) as c:
-        for frame in c.decode(video=0):
-            n += 1
-            size = (frame.width, frame.height)
-    return n, size
 
 
 def with_caption(rgb: np.ndarray, lines, colours=None, line_height: int = 24, scale: float = 0.55) -> np.ndarray:

@@ -127,7 +127,7 @@ def test_every_setting_changes_the_frames():
 
 
 def test_the_targets_tint_colours_its_white_and_keeps_its_tags_readable():
-    from acemsl.sim.tags import detect_tags
+    from tag_detect import detect_tags  # tests/tag_detect.py
 
     def view(appearance):
         w = _world(appearance, E=1, N=1, size=224, seed=0, light_intensity=(1.0, 1.0))

@@ -7,6 +7,18 @@ import pytest
 from acemsl.cli import main
 
 
+def count_frames(path) -> tuple[int, tuple[int, int]]:
+    """Decode an MP4 back: (number of frames, (width, height))."""
+    import av
+
+    n, size = 0, (0, 0)
+    with av.open(str(path)) as c:
+        for frame in c.decode(video=0):
+            n += 1
+            size = (frame.width, frame.height)
+    return n, size
+
+
 def test_render_writes_top_view_and_cameras(tmp_path, capsys):
     assert main(["render", "--room", "5x5x3", "--out", str(tmp_path), "--size", "64", "--drones", "2"]) == 0
     top = cv2.imread(str(tmp_path / "room_5x5x3_top.png"))
@@ -32,7 +44,6 @@ def test_scripted_flight_reaches_the_target(tmp_path):
 def test_demo_flies_a_model_and_writes_a_playable_mp4(tmp_path, capsys):
     from acemsl.export import export_onnx, load_policy_net
     from acemsl.train import resolve_config, train
-    from acemsl.video import count_frames
 
     run = train(resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=128", "ppo.buffer_size=128"]),
                 tmp_path / "run", quiet=True)
@@ -82,7 +93,6 @@ def test_bad_room_is_rejected(capsys):
 
 def test_replay_of_a_run_directory(tmp_path, capsys):
     from acemsl.train import resolve_config, train
-    from acemsl.video import count_frames
 
     run = train(resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=128", "ppo.buffer_size=128"]),
                 tmp_path / "run", quiet=True)

@@ -1,13 +1,36 @@
 """The flight loop end to end: emulated Tello (UDP, H.264), decode, ONNX, rc, mocap poses."""
 
 import contextlib
-import math
 import time
 
 import numpy as np
 import pytest
 
-from acemsl.deploy.fly import DroneLink, EmulatorPoses, Flight, MockPoses, Safety, build_vector, square_crop_resize, y_up_to_z_up
+from acemsl.deploy.fly import DroneLink, Flight, Safety, build_vector, square_crop_resize, y_up_to_z_up
+
+
+class MockPoses:
+    """Fixed poses (for tests and dry runs); ``set(name, pos, quat)`` moves them."""
+
+    def __init__(self, poses: dict[str, tuple]):
+        self._p = {k: (np.asarray(p, float), np.asarray(q, float), time.monotonic()) for k, (p, q) in poses.items()}
+
+    def set(self, name, pos, quat=(1, 0, 0, 0)):
+        self._p[name] = (np.asarray(pos, float), np.asarray(quat, float), time.monotonic())
+
+    def poses(self):
+        return dict(self._p)
+
+
+class EmulatorPoses:
+    """Poses of a :class:`~acemsl.deploy.emulator.TelloEmulator`'s drones (its mock mocap stream)."""
+
+    def __init__(self, emulator):
+        self.emu = emulator
+
+    def poses(self):
+        now = time.monotonic()
+        return {k: (np.asarray(p, float), np.asarray(q, float), now) for k, (p, q) in self.emu.poses().items()}
 
 
 def test_square_crop_and_vector_layout():

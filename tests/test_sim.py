@@ -22,7 +22,7 @@ from acemsl.sim.scene import (
     make_layout,
     spot_fits,
 )
-from acemsl.sim.tags import detect_tags
+from tag_detect import detect_tags  # tests/tag_detect.py
 
 ROOMS = ["5x5x3", "8x8x3", "10x10x3"]
 

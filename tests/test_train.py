@@ -237,7 +237,7 @@ def test_ppo_lstm_learns_a_task_that_needs_memory():
     """A cue shown only at the first step decides the reward three steps later: without memory
     the success rate stays near 0.5; PPO + LSTM must exceed 0.9."""
     from acemsl.algo.ppo import PPO
-    from acemsl.algo.toy import MemoryCueEnv
+    from toy_env import MemoryCueEnv  # tests/toy_env.py
     from acemsl.config import PPOConfig
     from acemsl.nn import ActorCritic, NetConfig
 

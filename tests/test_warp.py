@@ -19,7 +19,7 @@ import torch
 from acemsl.config import SimConfig
 from acemsl.env.cts import make_env
 from acemsl.sim.model import CATEGORY
-from acemsl.sim.tags import detect_tags
+from tag_detect import detect_tags  # tests/tag_detect.py
 from acemsl.sim.warp import require_warp
 from acemsl.sim.warp.world import WarpWorld
 from acemsl.sim.world import World

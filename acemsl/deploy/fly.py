@@ -36,37 +36,13 @@ import numpy as np
 from acemsl.deploy.tello import velocity_to_rc
 from acemsl.env.observation import observation_vector
 
-__all__ = ["PoseSource", "MockPoses", "EmulatorPoses", "y_up_to_z_up", "square_crop_resize", "build_vector",
+__all__ = ["PoseSource", "y_up_to_z_up", "square_crop_resize", "build_vector",
            "Safety", "Flight", "DroneLink"]
 
 
 class PoseSource(Protocol):
     def poses(self) -> dict[str, tuple[np.ndarray, np.ndarray, float]]:
         """``name -> (position xyz m, quaternion wxyz, monotonic time)`` in the world frame (z up)."""
-
-
-class MockPoses:
-    """Fixed poses (for tests and dry runs); ``set(name, pos, quat)`` moves them."""
-
-    def __init__(self, poses: dict[str, tuple]):
-        self._p = {k: (np.asarray(p, float), np.asarray(q, float), time.monotonic()) for k, (p, q) in poses.items()}
-
-    def set(self, name, pos, quat=(1, 0, 0, 0)):
-        self._p[name] = (np.asarray(pos, float), np.asarray(quat, float), time.monotonic())
-
-    def poses(self):
-        return dict(self._p)
-
-
-class EmulatorPoses:
-    """Poses of a :class:`~acemsl.deploy.emulator.TelloEmulator`'s drones (its mock mocap stream)."""
-
-    def __init__(self, emulator):
-        self.emu = emulator
-
-    def poses(self):
-        now = time.monotonic()
-        return {k: (np.asarray(p, float), np.asarray(q, float), now) for k, (p, q) in self.emu.poses().items()}
 
 
 def y_up_to_z_up(pos, quat) -> tuple[np.ndarray, np.ndarray]:

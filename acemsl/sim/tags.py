@@ -15,7 +15,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-__all__ = ["TARGET_TAG_IDS", "CUBE_FACES", "tag_image", "cube_texture_assets", "detect_tags"]
+__all__ = ["TARGET_TAG_IDS", "CUBE_FACES", "tag_image", "cube_texture_assets"]
 
 TARGET_TAG_IDS = (0, 1, 2, 3, 4, 5)
 CUBE_FACES = ("right", "left", "up", "down", "front", "back")
@@ -44,13 +44,3 @@ def cube_texture_assets(prefix: str = "tag") -> dict[str, bytes]:
         assert ok
         out[f"{prefix}_{face}.png"] = buf.tobytes()
     return out
-
-
-def detect_tags(image_rgb: np.ndarray) -> list[int]:
-    """Ids of the tag36h11 markers that OpenCV's AprilTag-capable detector finds in an RGB image."""
-    grey = cv2.cvtColor(np.ascontiguousarray(image_rgb), cv2.COLOR_RGB2GRAY)
-    params = cv2.aruco.DetectorParameters()
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
-    detector = cv2.aruco.ArucoDetector(_dictionary(), params)
-    _, ids, _ = detector.detectMarkers(grey)
-    return [] if ids is None else sorted(int(i) for i in ids.ravel())

@@ -1,4 +1,4 @@
-"""Tiny batched environments with the ``CTSVecEnv`` interface, for testing learners quickly.
+"""A tiny batched environment with the ``CTSVecEnv`` interface, for testing learners quickly.
 
 ``MemoryCueEnv``: a cue (+1 or -1) is shown in the vector observation at the first step only;
 after ``delay`` blank steps the agent is rewarded +1 when the sign of its first action matches
