@@ -113,6 +113,7 @@ def test_frames_differ_between_environments_and_episodes_and_repeat_with_the_see
     np.testing.assert_array_equal(_same_view(twin), first)
 
 
+@pytest.mark.slow
 def test_every_setting_changes_the_frames():
     base = _world(None, E=2, seed=3, light_intensity=(1.0, 1.0))
     base.reset()

@@ -268,6 +268,7 @@ def test_parameters_stay_in_their_ranges():
     assert len(np.unique(p["white_balance"][:, 0])) > 100  # per camera and channel
 
 
+@pytest.mark.slow
 def test_same_seed_same_images_and_resume():
     cam = dict(TRAINING_CAMERA)
     a, b, c = _env(cam, seed=1), _env(cam, seed=1), _env(cam, seed=2)

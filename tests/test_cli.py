@@ -91,6 +91,7 @@ def test_bad_room_is_rejected(capsys):
     assert "WxLxH" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_replay_of_a_run_directory(tmp_path, capsys):
     from acemsl.train import resolve_config, train
 

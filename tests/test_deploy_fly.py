@@ -210,6 +210,7 @@ def test_motion_capture_that_never_answers_cannot_hang_the_flight():
     assert time.monotonic() - t0 < 8
 
 
+@pytest.mark.slow
 def test_mock_motion_capture_stream_through_the_motioncapture_package():
     from acemsl.deploy.mocap import MotionCapturePoses
 
@@ -362,6 +363,7 @@ def test_landing_waits_for_a_confirmed_stop_when_packets_are_lost():
         assert d.client.calls.index("stop") < d.client.calls.index("land")
 
 
+@pytest.mark.slow
 def test_fly_refuses_a_bad_setting_before_anything_takes_off(capsys):
     """``--brake-time`` outside its range stops the command with one line while the drone is still
     on the pad (the flight is built before take-off)."""

@@ -130,6 +130,7 @@ def test_client_clamps_rc_and_binds_ephemeral():
 
 
 # ------------------------------------------------------------------------------- commands
+@pytest.mark.slow
 def test_command_and_read_replies(emu):
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     raw.bind((CLIENTS[0], 0))
@@ -153,6 +154,7 @@ def test_command_and_read_replies(emu):
         assert emu.status(0)["client_ip"] == CLIENTS[0]
 
 
+@pytest.mark.slow
 def test_rc_no_reply_moves_and_lands(emu):
     with _client(0) as c:
         c.connect()
@@ -195,6 +197,7 @@ def test_rc_no_reply_moves_and_lands(emu):
         assert s["h"] == 0
 
 
+@pytest.mark.slow
 def test_state_packets(emu):
     with _client(0) as c:
         c.connect()
@@ -220,6 +223,7 @@ def test_state_packets(emu):
         assert c._state.count == n0
 
 
+@pytest.mark.slow
 def test_video_stream(emu):
     with _client(0) as c:
         c.connect()
@@ -263,6 +267,7 @@ def test_video_stream(emu):
         assert c.streamoff() == "ok"
 
 
+@pytest.mark.slow
 def test_two_drones_from_one_process(emu):
     # same state/video port numbers on two local addresses, as with one Wi-Fi adapter per drone
     with _client(0, filter_source=False) as a, _client(1, filter_source=False) as b:
@@ -294,6 +299,7 @@ def test_two_drones_from_one_process(emu):
         assert emu.status(0)["client_ip"] == CLIENTS[0] and emu.status(1)["client_ip"] == CLIENTS[1]
 
 
+@pytest.mark.slow
 def test_autoland(emu):
     emu.autoland_timeout = 1.0
     with _client(0) as c:
@@ -306,6 +312,7 @@ def test_autoland(emu):
         assert s["h"] == 0
 
 
+@pytest.mark.slow
 def test_packet_loss_and_latency(emu):
     emu.set_faults(0, packet_loss=1.0)
     with _client(0, timeout=0.2, retries=2) as c:
@@ -323,6 +330,7 @@ def test_packet_loss_and_latency(emu):
         assert 0.3 <= time.monotonic() - t < 0.9
 
 
+@pytest.mark.slow
 def test_emergency(emu):
     with _client(0) as c:
         c.connect()
@@ -341,6 +349,7 @@ def test_emergency(emu):
     assert emu.world.active[0, 0] and emu.mode(0) == "landed"
 
 
+@pytest.mark.slow
 def test_crash_makes_drone_inactive(emu):
     with _client(0) as c:
         c.connect()
@@ -353,6 +362,7 @@ def test_crash_makes_drone_inactive(emu):
         assert emu.world.active[0, 1] and emu.mode(1) == "landed"
 
 
+@pytest.mark.slow
 def test_close_joins_threads():
     import threading
 

@@ -121,6 +121,7 @@ def test_velocity_hover_does_not_move():
 
 
 # --------------------------------------------------------------------------- quadrotor
+@pytest.mark.slow
 def test_quadrotor_hover_5s():
     d = QuadrotorDynamics(shape=(2,))
     start = np.array([[0.0, 0.0, 1.0], [1.0, 2.0, 1.5]])

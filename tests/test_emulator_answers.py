@@ -73,6 +73,7 @@ def test_parse_distance():
         parse_distance("ok")
 
 
+@pytest.mark.slow
 def test_read_answers_in_the_drones_formats(emu, ports):
     with _client(ports) as c:
         c.connect()
@@ -104,6 +105,7 @@ SDK3_ONLY = ["port 8890 11111", "keepalive", "setfps high", "setbitrate 5", "set
              "EXT led 0 0 255", "hardware?", "wifiversion?", "ap?", "ssid?"]
 
 
+@pytest.mark.slow
 def test_sdk3_commands_are_unknown(emu, ports):
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     raw.bind((CLIENT, 0))
@@ -126,6 +128,7 @@ def test_sdk3_commands_are_unknown(emu, ports):
             c.send("keepalive")
 
 
+@pytest.mark.slow
 def test_events_are_logged(emu, ports, caplog):
     caplog.set_level(logging.INFO, logger="acemsl.deploy.emulator")
     emu.set_faults(0, latency=0.01)

@@ -35,6 +35,7 @@ def test_interface_names_and_order(tmp_path):
     assert [o.name for o in six.graph.output][4] == "deterministic_continuous_actions"
 
 
+@pytest.mark.slow
 def test_onnxruntime_matches_pytorch_over_a_50_step_recurrent_rollout(tmp_path):
     net = _net()
     pol = OnnxPolicy(export_onnx(net, tmp_path / "m.onnx", deterministic=True), image_size=36, vector_size=17)
@@ -110,6 +111,7 @@ def _randomised(net):
     return net
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shared", [True, False])
 def test_import_recovers_the_exported_policy_exactly(tmp_path, shared):
     src = _randomised(_net(shared_encoder=shared))

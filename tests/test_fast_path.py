@@ -22,6 +22,7 @@ def _trainer(tmp_path, name, shared=True):
     return tr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shared", [True, False])
 def test_update_on_encodings_equals_update_on_images(tmp_path, shared, monkeypatch):
     fast, slow = _trainer(tmp_path, "fast", shared), _trainer(tmp_path, "slow", shared)
@@ -50,6 +51,7 @@ def test_update_on_encodings_equals_update_on_images(tmp_path, shared, monkeypat
     slow.close()
 
 
+@pytest.mark.slow
 def test_encoded_blocks_need_frozen_encoders(tmp_path):
     tr = _trainer(tmp_path, "x")
     block = tr.learner.collect(tr.env)

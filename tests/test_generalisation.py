@@ -23,6 +23,7 @@ def test_held_out_seeds_are_outside_every_training_pool():
         assert int(first) <= int(last) < FIRST_HELD_OUT, path
 
 
+@pytest.mark.slow
 def test_rows_pool_their_layouts_and_the_teacher_searches(tmp_path):
     rows = generalisation([MODEL], [1], rooms=("5x5x3",), tdls=(1.0,), held_out=(1001, 1002), episodes=2,
                           base_episodes=2, teacher_drones=1, n_envs=2, t_max=300)

@@ -90,6 +90,7 @@ def test_clone_into_a_one_drone_stage(tmp_path):
     assert "--stage stage1" in phase["command"]
 
 
+@pytest.mark.slow
 def test_clone_across_rooms_flies_every_episode_in_a_layout_of_the_pool(tmp_path):
     """With env.sim.layout_pool the teacher maps every room of the pool and the episodes of a
     round take place in several of them."""

@@ -25,6 +25,7 @@ def _same_scene(a: World, ea: int, b: World, eb: int) -> None:
     b.place_drones(a.dynamics.pos[ea][None], a.dynamics.yaw[ea][None], [eb])
 
 
+@pytest.mark.slow
 def test_each_reset_draws_a_layout_of_the_pool_and_the_targets_lie_in_it():
     w = _pool_world(E=8)
     seen = set()

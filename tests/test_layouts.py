@@ -80,6 +80,7 @@ def _check_promises(lay):
         assert not box_overlaps(p, (0.3, 0.3, 0.3), 0.0, fc, fh, fy).any()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("room", ROOMS)
 def test_procedural_layouts_keep_their_promises_first_seeds(room):
     for seed in (1, 2):
@@ -93,6 +94,7 @@ def test_procedural_layouts_keep_their_promises_seeds_1_to_30(room):
         _check_promises(make_layout(room, seed))
 
 
+@pytest.mark.slow
 def test_procedural_layouts_are_seeded_and_small_rooms_get_every_piece():
     a, b, c = make_layout("5x5x3", 7), make_layout("5x5x3", 7), make_layout("5x5x3", 8)
     assert _digest(a) == _digest(b) != _digest(c)

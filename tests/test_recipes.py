@@ -33,6 +33,7 @@ def test_recipe_files_resolve(path, tmp_path):
     assert cfg.method == rec.method and cfg.net.freeze_encoder
 
 
+@pytest.mark.slow
 def test_train_with_a_config_file(tmp_path, capsys):
     recipe = tmp_path / "r.yaml"
     recipe.write_text(yaml.safe_dump({"method": "ppo-aec", "preset": "smoke", "seed": 3,

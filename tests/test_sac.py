@@ -158,6 +158,7 @@ def _actions_and_params(sac, env, T):
     return np.stack(env.actions), {k: v.clone() for k, v in sac.net.state_dict().items()}, blk.stats
 
 
+@pytest.mark.slow
 def test_state_dict_round_trip_reproduces_actions_and_updates():
     env = TargetEnv(E=4, N=2)
     sac = make_sac(env, seed=3, buffer_size=100)

@@ -96,6 +96,7 @@ def test_a_run_with_the_teacher_logs_its_loss_and_resumes_exactly(tmp_path):
     assert lineage(ref / stage / "final.pt")[-1]["teacher_bc"] == {"weight": 1.0, "schedule": "constant", "speed": 0.6}
 
 
+@pytest.mark.slow
 def test_teacher_bc_is_refused_where_it_cannot_run(tmp_path):
     with pytest.raises(ConfigError, match=r"ppo.teacher_bc.*SAC"):
         train(resolve_config("sac-aec", "smoke", overrides=["ppo.teacher_bc=1.0"]), tmp_path / "sac", quiet=True)
@@ -105,6 +106,7 @@ def test_teacher_bc_is_refused_where_it_cannot_run(tmp_path):
         resolve_config("direct", "smoke", overrides=["ppo.teacher_bc_schedule=cosine"])
 
 
+@pytest.mark.slow
 def test_training_across_rooms_with_the_teacher_and_randomisation_resumes_exactly(tmp_path):
     """The rooms experiment's environment (a room per episode, camera and appearance randomised)
     trains with the teacher's loss, and an interrupted run resumes to the same weights."""

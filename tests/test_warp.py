@@ -224,6 +224,7 @@ def test_the_environment_runs_alike_on_both_backends():
     assert agree > 0.9
 
 
+@pytest.mark.slow
 def test_nothing_imports_warp_unless_the_backend_is_chosen():
     code = ("import sys, numpy as np; from acemsl.env.cts import make_env; import acemsl.train, acemsl.evaluate; "
             "e = make_env({'sim': {'n_envs': 1, 'image_size': 16}}); e.reset(seed=0); e.step(np.zeros((1, 1, 4))); "
