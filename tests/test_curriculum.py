@@ -370,3 +370,28 @@ def test_make_curriculum_picks_class_from_config():
     c = make_curriculum(CurriculumConfig(kind="fixed", epsilon0=0.5), 2)
     assert type(c) is FixedCurriculum and c.epsilon.tolist() == [0.5, 0.5]
     assert isinstance(make_curriculum(None, 1), Curriculum)
+
+
+@pytest.mark.parametrize("epsilon0", [0.1, 0.5, 0.9])
+@pytest.mark.parametrize("kind", ["aec", "aec-sw"])
+def test_the_tdl_converges_where_the_success_rate_is_in_the_band(kind, epsilon0):
+    """Theorem "Convergence Analysis": with a success rate that falls with the TDL (sr = k / eps + c,
+    the proof's model) AEC's TDL settles at one eps* from any eps0, with sr(eps*) in [sr_l, sr_h].
+    AEC-SW's window of recent episodes keeps moving it, but it stays where sr is in the band."""
+    rng = np.random.default_rng(0)
+
+    def sr(e):
+        return min(1.0, 0.25 / e + 0.2)  # in (0.40, 0.85) for eps in (0.38, 1.25)
+
+    cur = AEC(1, epsilon0=epsilon0) if kind == "aec" else AECSlidingWindow(1, epsilon0=epsilon0, window=100)
+    eps = []
+    for _ in range(20000):
+        e = float(cur.begin([0])[0])
+        eps.append(e)
+        cur.end([0], [rng.random() < sr(e)])
+    tail = np.array(eps[-5000:])
+    in_band = np.mean([0.40 <= sr(e) <= 0.85 for e in tail])
+    if kind == "aec":
+        assert np.ptp(tail) == 0.0 and in_band == 1.0, (tail.min(), tail.max())  # settled, in the band
+    else:
+        assert in_band >= 0.9, in_band

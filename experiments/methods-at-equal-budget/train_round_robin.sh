@@ -7,8 +7,8 @@
 #
 # One heavy job at a time (2 cores): each unfinished run trains for SLICE seconds, is stopped
 # (SIGTERM; checkpoints are atomic and written after every update) and the next one takes its
-# turn with --resume, which continues bit-exactly. So every method advances together and a later
-# session continues where this one stopped by starting the script again.
+# turn with --resume, which continues bit-exactly. So every method advances together, and starting
+# the script again after a stop continues every run where it stopped.
 #
 # Budgets (agent steps, `acemsl train --until`): the paper trains every stage to 24M steps; this
 # 2-core machine affords far less, so the methods are compared at equal budgets instead:
