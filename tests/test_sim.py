@@ -488,7 +488,8 @@ def test_step_rejects_a_wrong_command_shape():
         w.step(np.zeros((1, 2, 4)))
 
 
-@pytest.mark.parametrize("dynamics,room,pool", [("velocity", "5x5x3", None), pytest.param("velocity", "5x5x3", (3, 6), marks=pytest.mark.slow),
+@pytest.mark.parametrize("dynamics,room,pool", [("velocity", "5x5x3", None),
+                                                pytest.param("velocity", "5x5x3", (3, 6), marks=pytest.mark.slow),
                                                 pytest.param("quadrotor", "8x8x3", None, marks=pytest.mark.slow)])
 def test_collision_broad_phase_reports_exactly_what_checking_everything_does(dynamics, room, pool):
     """The broad phase only skips MuJoCo where no contact can happen: same crashes, same
