@@ -7,11 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from acemsl.config import QuadrotorConfig, VelocityConfig
 from acemsl.sim.dynamics import (
     QuadrotorDynamics,
-    QuadrotorParams,
     VelocityDynamics,
-    VelocityParams,
     make_dynamics,
     quat_multiply,
     quat_to_rotmat,
@@ -45,7 +44,7 @@ def test_omega_matrix_of_paper_is_body_frame_rate():
 
 # --------------------------------------------------------------------------- velocity model
 def test_velocity_step_response_time_constant():
-    p = VelocityParams(a_max=1e3)
+    p = VelocityConfig(a_max=50.0)  # the limit never binds here: the largest step asks 4 m/s^2
     d = VelocityDynamics(p, shape=())
     vs = []
     for _ in range(100):
@@ -57,7 +56,7 @@ def test_velocity_step_response_time_constant():
 
 
 def test_velocity_acceleration_limit():
-    p = VelocityParams()
+    p = VelocityConfig()
     d = VelocityDynamics(p, shape=(2,))
     cmd = np.array([[1.0, 0, 0, 0], [-1.0, 1.0, 1.0, 1.0]])
     prev = d.vel.copy()
@@ -72,7 +71,7 @@ def test_velocity_acceleration_limit():
 
 
 def test_velocity_speed_and_yaw_rate_clip():
-    p = VelocityParams()
+    p = VelocityConfig()
     d = VelocityDynamics(p, shape=(2,))
     cmd = np.array([[5.0, 0, -5.0, 0.0], [5.0, -5.0, 5.0, 10.0]])
     for _ in range(200):
@@ -267,17 +266,17 @@ def test_state_views_are_read_only():
     d = QuadrotorDynamics(shape=(2,))
     with pytest.raises(ValueError):
         d.pos[0, 0] = 1.0
-    v = VelocityDynamics(VelocityParams(), shape=(2,))
+    v = VelocityDynamics(VelocityConfig(), shape=(2,))
     with pytest.raises(ValueError):
         v.vel[0, 0] = 1.0
-    assert isinstance(QuadrotorParams().thrust_max, float)
+    assert isinstance(QuadrotorConfig().thrust_max, float)
 
 
 def test_make_dynamics_from_mapping():
     d = make_dynamics("quadrotor", {"k_vel": 2.0, "tilt_max": 0.4}, (2, 3))
-    assert isinstance(d, QuadrotorDynamics) and d.params == QuadrotorParams(k_vel=2.0, tilt_max=0.4)
+    assert isinstance(d, QuadrotorDynamics) and d.params == QuadrotorConfig(k_vel=2.0, tilt_max=0.4)
     assert d.pos.shape == (2, 3, 3) and d.quat.shape == (2, 3, 4) and d.yaw.shape == (2, 3)
-    v = make_dynamics("velocity", VelocityParams(tau=0.5), (4,))
+    v = make_dynamics("velocity", VelocityConfig(tau=0.5), (4,))
     assert v.params.tau == 0.5 and v.camera_quat.shape == (4, 4)
     with pytest.raises(ValueError):
         make_dynamics("helicopter")

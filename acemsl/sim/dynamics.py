@@ -21,14 +21,13 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
+from acemsl.config import QuadrotorConfig, VelocityConfig
+
 __all__ = [
-    "VelocityParams",
-    "QuadrotorParams",
     "Dynamics",
     "VelocityDynamics",
     "QuadrotorDynamics",
@@ -104,35 +103,6 @@ def _n_substeps(dt: float, h_max: float) -> int:
     if not dt > 0.0:
         raise ValueError(f"dt must be > 0, got {dt}")
     return max(1, int(math.ceil(dt / h_max - 1e-9)))
-
-
-# --------------------------------------------------------------------------- parameters
-@dataclass(frozen=True)
-class VelocityParams:
-    """Velocity-tracking model (Tello-like limits). Units: m/s, rad/s, s, m/s^2, rad/s^2."""
-
-    v_max: float = 1.0          # per-axis clip of the yaw-frame velocity command
-    yaw_rate_max: float = 1.745  # 100 deg/s, Tello-like
-    tau: float = 0.25            # first-order velocity time constant
-    tau_yaw: float = 0.1         # first-order yaw-rate time constant
-    a_max: float = 3.0           # limit on the norm of the 3-D acceleration
-    yaw_acc_max: float = 10.0    # limit on the yaw acceleration
-
-
-@dataclass(frozen=True)
-class QuadrotorParams:
-    """Quadrotor of paper eq. (1) plus its cascade controller. Thrust is mass-normalised (m/s^2)."""
-
-    v_max: float = 1.0
-    yaw_rate_max: float = 1.745
-    g: float = 9.81
-    thrust_max: float = 2.0 * 9.81   # max collective thrust / mass
-    tilt_max: float = 0.6            # max tilt of the commanded thrust direction
-    body_rate_max: float = 6.0       # per-axis clip of commanded body rates
-    k_vel: float = 3.0               # velocity loop gain (1/s) -> desired acceleration
-    k_att: float = 12.0              # attitude loop gain (1/s) -> body-rate commands
-    tau_rate: float = 0.03           # first-order body-rate response (high-bandwidth inner loop)
-    substep: float = 0.002           # integration substep
 
 
 # --------------------------------------------------------------------------- base class
@@ -229,9 +199,9 @@ class VelocityDynamics(Dynamics):
 
     max_substep = 0.02
 
-    def __init__(self, params: VelocityParams | None = None, shape: tuple[int, ...] = ()):
+    def __init__(self, params: VelocityConfig | None = None, shape: tuple[int, ...] = ()):
         self._yaw = np.zeros(tuple(shape))
-        super().__init__(params if params is not None else VelocityParams(), shape)
+        super().__init__(params if params is not None else VelocityConfig(), shape)
 
     @property
     def yaw(self) -> np.ndarray:
@@ -325,10 +295,10 @@ class QuadrotorDynamics(Dynamics):
 
     _YAW_LEAD_MAX = 0.5  # rad, |yaw_d - yaw| bound
 
-    def __init__(self, params: QuadrotorParams | None = None, shape: tuple[int, ...] = ()):
+    def __init__(self, params: QuadrotorConfig | None = None, shape: tuple[int, ...] = ()):
         self._quat = np.zeros(tuple(shape) + (4,))
         self._yaw_des = np.zeros(tuple(shape))
-        super().__init__(params if params is not None else QuadrotorParams(), shape)
+        super().__init__(params if params is not None else QuadrotorConfig(), shape)
 
     @property
     def quat(self) -> np.ndarray:
@@ -428,12 +398,13 @@ class QuadrotorDynamics(Dynamics):
 
 
 def make_dynamics(kind: str, params: Any = None, shape: tuple[int, ...] = ()) -> Dynamics:
-    """Build ``"velocity"`` or ``"quadrotor"`` dynamics; ``params`` may be the params dataclass,
-    a mapping of its fields (e.g. ``SimConfig.velocity.model_dump()``) or None for defaults."""
-    table = {"velocity": (VelocityDynamics, VelocityParams), "quadrotor": (QuadrotorDynamics, QuadrotorParams)}
+    """Build ``"velocity"`` or ``"quadrotor"`` dynamics; ``params`` may be its config
+    (``SimConfig.velocity`` / ``SimConfig.quadrotor``), a mapping of its fields (validated) or None
+    for defaults."""
+    table = {"velocity": (VelocityDynamics, VelocityConfig), "quadrotor": (QuadrotorDynamics, QuadrotorConfig)}
     if kind not in table:
         raise ValueError(f"dynamics kind must be one of {sorted(table)}, got {kind!r}")
     cls, pcls = table[kind]
     if isinstance(params, Mapping):
-        params = pcls(**params)
+        params = pcls.model_validate(params)
     return cls(params, shape)

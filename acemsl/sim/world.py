@@ -153,7 +153,7 @@ class World:
         self._build_models()
         # the room's appearance per episode (SimConfig.randomise.appearance, acemsl.sim.appearance); None when off
         self.appearance = make_appearance(cfg.randomise.appearance, self.model, self.index, self.E)
-        params = (cfg.velocity if cfg.dynamics == "velocity" else cfg.quadrotor).model_dump()
+        params = cfg.velocity if cfg.dynamics == "velocity" else cfg.quadrotor
         self.dynamics = make_dynamics(cfg.dynamics, params, (self.E, self.N))
         self.randomizer = DomainRandomizer(cfg)
         self.rng = np.random.default_rng(seed)
