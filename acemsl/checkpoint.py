@@ -182,8 +182,8 @@ ONNX_LINEAGE = "init_lineage.json"
 
 
 def onnx_lineage(path: str | Path) -> list[dict]:
-    """The lineage of an exported policy: its model card's (the ``.json`` beside it), then the file
-    (with its SHA-256)."""
+    """The lineage of an exported policy: its model card's phases (the ``.json`` beside it; ``lineage``
+    in cards written before ``phases``), then the file (with its SHA-256)."""
     import hashlib
 
     path = Path(path)
@@ -191,7 +191,8 @@ def onnx_lineage(path: str | Path) -> list[dict]:
     before: list[dict] = []
     if card.is_file():
         try:
-            before = list(json.loads(card.read_text()).get("lineage", []))
+            data = json.loads(card.read_text())
+            before = list(data.get("phases", data.get("lineage", [])))
         except (ValueError, AttributeError):
             before = []
     entry = {"checkpoint": str(path), "onnx": True, "missing": not path.is_file()}

@@ -1,7 +1,7 @@
 """Export a trained stage to ONNX into acemsl/models/ with a model card (JSON + Markdown).
 
 Usage: .venv/bin/python scripts/ship_model.py RUN_DIR_OR_CHECKPOINT --drones N --name NAME
-       [--episodes 100] [--tdl 0.3] [--seed 0]
+       [--recipe configs/recipes/NAME] [--episodes 100] [--tdl 0.3] [--seed 0]
 
 Evaluates the exported ONNX file itself (stochastic actions, as deployed) in the default room and
 writes the numbers and the commands that made the model into the card.
@@ -38,7 +38,7 @@ def _phase_lines(phases: list[dict]) -> str:
             continue
         if p.get("imitate"):
             lines.append(f"  {i}. behaviour cloning + DAgger from the scripted search teacher (an extension), "
-                         f"{p['rounds']} rounds, {p['steps']} agent steps of data: `{p['command']}`")
+                         f"{p['rounds']} rounds, {p['steps']} agent steps of data: `{p.get('command') or p.get('recipe_step')}`")
             continue
         cur = p["curriculum"]
         kind = f"`{cur['kind']}`" + (f" (window {cur['window']})" if cur["kind"] == "aec-sw" else "")
@@ -46,7 +46,7 @@ def _phase_lines(phases: list[dict]) -> str:
         extra = (f", with the search teacher's behaviour-cloning loss kept on (weight {bc['weight']:g}, "
                  f"{bc['schedule']}, teacher at {bc.get('speed', 0.6):g} m/s; an extension)") if bc else ""
         lines.append(f"  {i}. {p['stage']}, {p['drones']} drone(s), curriculum {kind}{extra}, {p['steps']} agent steps: "
-                     f"`{p['command']}`")
+                     f"`{p.get('command') or p.get('recipe_step')}`")
     return "\n".join(lines)
 
 
@@ -58,7 +58,10 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--tdl", nargs="+", type=float, default=[0.3])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--recipe", default=None, help="the recipe folder that rebuilds the model (configs/recipes/NAME)")
     args = ap.parse_args()
+    if args.recipe is not None and not (Path(args.recipe) / "run.sh").is_file():
+        sys.exit(f"ship_model.py: error: --recipe {args.recipe}: expected a folder with a run.sh")
     src = resolve_model_path(args.model)
     ck = load_checkpoint(src)
     cfg = json.loads(ck["config"])
@@ -77,7 +80,8 @@ def main() -> None:
     card = {
         "file": onnx_path.name, "drones": args.drones, "method": cfg["method"], "stage": stage, "preset": cfg["preset"],
         "steps": steps, "seed": cfg["seed"], "image_size": cfg["env"]["sim"]["image_size"], "t_max": cfg["env"]["t_max"],
-        "command": train_cmd, "lineage": phases, "total_steps": total,
+        **({"recipe": f"bash {Path(args.recipe).as_posix()}/run.sh"} if args.recipe else {}),
+        "command": train_cmd, "phases": phases, "total_steps": total,
         "ship_command": " ".join([Path(sys.argv[0]).as_posix()] + sys.argv[1:]),
         "git": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip(),
         "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),

@@ -173,7 +173,7 @@ def test_a_stage_can_start_from_an_exported_policy(tmp_path):
 
     src = train(resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE), tmp_path / "s1", quiet=True)
     onnx_path = export_onnx(load_policy_net(src), tmp_path / "shipped" / "policy.onnx")
-    (onnx_path.with_suffix(".json")).write_text('{"lineage": [{"stage": "stage1", "steps": 512, "drones": 1}]}')
+    (onnx_path.with_suffix(".json")).write_text('{"phases": [{"stage": "stage1", "steps": 512, "drones": 1}]}')
     ref = load_checkpoint(src / "stage1" / "final.pt")["net"]
     tiny = SMOKE + ["ppo.learning_rate=1e-12"]  # the weights stay where the file put them
     cfg = resolve_config("acemsl", "smoke", seed=2, overrides=tiny, stages=["stage2"], init_from=str(onnx_path))
@@ -185,7 +185,7 @@ def test_a_stage_can_start_from_an_exported_policy(tmp_path):
     assert [p.get("stage") for p in phases] == ["stage1", None, "stage2"] and phases[1]["onnx"] is True
     assert f"--init-from {onnx_path}" in phases[2]["command"]
     # the lineage is the one recorded at the start: replacing the file and its card later changes nothing
-    onnx_path.with_suffix(".json").write_text('{"lineage": [{"stage": "other", "steps": 1, "drones": 1}]}')
+    onnx_path.with_suffix(".json").write_text('{"lineage": [{"stage": "other", "steps": 1, "drones": 1}]}')  # an older card
     assert lineage(tmp_path / "s2" / "stage2" / "final.pt") == phases and len(phases[1]["sha256"]) == 64
     # a network configured otherwise than the file is refused before any training, naming the parameter
     wider = resolve_config("acemsl", "smoke", overrides=tiny + ["net.hidden_units=48"], stages=["stage2"],

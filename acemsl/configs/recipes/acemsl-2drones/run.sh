@@ -15,4 +15,4 @@ $A imitate $O/3 --init-from $O/2.onnx --method acemsl --preset cpu --seed 0 \
 $A train --config $R/4-stage2-teacher.yaml --run-dir $O/4
 $A export $O/4 --out $O/4.onnx
 $A train --config $R/5-stage2-fast-teacher.yaml --run-dir $O/5
-.venv/bin/python scripts/ship_model.py $O/5 --drones 2 --name acemsl-2drones --tdl 0.3 0.5 0.7 0.9
+.venv/bin/python scripts/ship_model.py $O/5 --drones 2 --name acemsl-2drones --recipe $R --tdl 0.3 0.5 0.7 0.9

@@ -12,4 +12,4 @@ $A export $O/1 --out $O/1.onnx
 $A imitate $O/2 --init-from $O/1.onnx --method ppo-aec --preset cpu --seed 0 \
   --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7 --speed 1.0 --lookahead 12
 $A train --config $R/3-ppo-teacher.yaml --run-dir $O/3
-.venv/bin/python scripts/ship_model.py $O/3 --drones 1 --name acemsl-stage1-1drone --tdl 0.3 0.5 0.7 0.9
+.venv/bin/python scripts/ship_model.py $O/3 --drones 1 --name acemsl-stage1-1drone --recipe $R --tdl 0.3 0.5 0.7 0.9
