@@ -12,6 +12,7 @@ loop ran at about 10 Hz).
 from __future__ import annotations
 
 import re
+import typing
 from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeVar
 
@@ -29,6 +30,15 @@ __all__ = [
     "CurriculumConfig",
     "PPOConfig",
     "NetworkConfig",
+    "EncoderConfig",
+    "NearSpotConfig",
+    "StartNearConfig",
+    "StartLowConfig",
+    "CoverageConfig",
+    "ApproachConfig",
+    "SeparationConfig",
+    "AuxTargetConfig",
+    "TeacherConfig",
     "StageConfig",
     "SACTrainConfig",
     "TrainConfig",
@@ -61,6 +71,68 @@ def _named_ranges(v, training: dict):
 def _range(lo: float, hi: float) -> dict[str, Any]:
     """Field bounds, also recorded in the schema so that error messages can quote them."""
     return {"ge": lo, "le": hi, "json_schema_extra": {"allowed": f"[{lo}, {hi}]"}}
+
+
+def _positive(hi: float) -> dict[str, Any]:
+    """Bounds (0, hi] of an extension's switch (its share or weight: absent is off, so 0 is not allowed)."""
+    return {"gt": 0.0, "le": hi, "json_schema_extra": {"allowed": f"(0, {hi:g}]"}}
+
+
+class _Extension(_Strict):
+    """The settings of an extension (not in the paper): a sub-config that is absent (None, off) by
+    default, so that the paper's config reads as the paper. ``_INTERVALS``: the bounds of its
+    ``[min, max]`` interval fields."""
+
+    _INTERVALS: ClassVar[dict[str, tuple[float, float]]] = {}
+
+    @field_validator("*")
+    @classmethod
+    def _interval(cls, v, info: ValidationInfo):
+        bounds = cls._INTERVALS.get(info.field_name)
+        return v if bounds is None else _check_interval(info.field_name, v, *bounds)
+
+
+def _same(a, b) -> bool:
+    """Equal as config values (a YAML list equals the tuple it validates to)."""
+    norm = lambda v: tuple(v) if isinstance(v, (list, tuple)) else v  # noqa: E731
+    return norm(a) == norm(b)
+
+
+def _legacy(data, at: str, new: str, model: type[BaseModel], keys: dict[str, str], switch: str | None, what: str):
+    """Map an extension's legacy flat keys (before the sub-configs) onto its sub-config ``new``.
+
+    ``keys``: legacy key -> field of ``model``; ``switch``: the legacy key that turned the extension
+    on (its share or weight; 0 or None: off), or None where any non-default setting did
+    (``net.encoder``). A legacy key that is also the new field's name (``near_spot: 0.3``) is
+    legacy only when its value is a number, not a mapping or None. Legacy keys beside a new-form
+    sub-config update it. With the extension off, a legacy setting is dropped when it is the old
+    default (saved configs carry every field) and refused otherwise. ``at``: where the config sits
+    in a TrainConfig, for the messages."""
+    if not isinstance(data, dict):
+        return data
+    new_form = lambda v: v is None or isinstance(v, (dict, BaseModel))  # noqa: E731
+    legacy = {k: data[k] for k in keys if k in data and not (k == new and new_form(data[k]))}
+    if not legacy:
+        return data
+    data = {k: v for k, v in data.items() if k not in legacy}
+    current = data.get(new)
+    sub = current.model_dump() if isinstance(current, BaseModel) else dict(current) if isinstance(current, dict) else None
+    given = {keys[k]: v for k, v in legacy.items() if k != switch}
+    if switch is not None and switch in legacy:
+        value = legacy[switch]
+        sub = None if value is None or (not isinstance(value, str) and value == 0) else {**(sub or {}), keys[switch]: value}
+    elif switch is None and sub is None and any(not _same(v, model.model_fields[f].default) for f, v in given.items()):
+        sub = {}
+    if sub is None:
+        for k, v in legacy.items():
+            f = keys[k]
+            if k != switch and not _same(v, model.model_fields[f].default):
+                raise ValueError(f"{at}.{k}: {what} now live in {at}.{new} ({at}.{new}.{f}); "
+                                 f"set {at}.{new}.{keys[switch]} to turn it on")
+    else:
+        sub.update(given)
+    data[new] = sub
+    return data
 
 
 _ROOM_RE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*x\s*(\d+(?:\.\d+)?)\s*x\s*(\d+(?:\.\d+)?)\s*$")
@@ -309,6 +381,56 @@ class RandomiseConfig(_Strict):
     appearance: AppearanceRandomiseConfig = AppearanceRandomiseConfig()
 
 
+class NearSpotConfig(_Extension):
+    """Targets beside the hiding places (``SimConfig.near_spot``), an extension (absent: the paper's
+    target distribution).
+
+    The share ``share`` of the targets drawn for B go beside a random hiding spot of C instead, in
+    the open: just outside the footprint of the spot's piece (``gap`` m beyond its edge, in a
+    uniform direction), at the spot's height. They count as targets in plain view (not hidden).
+    Meant to teach the low approach to furniture on targets that can be seen from afar.
+    """
+
+    share: float = Field(..., **_positive(1.0))
+    gap: tuple[float, float] = (0.05, 0.4)
+
+    _INTERVALS: ClassVar[dict[str, tuple[float, float]]] = {"gap": (0.0, 2.0)}
+
+
+class StartNearConfig(_Extension):
+    """Starts near the hidden target (``SimConfig.start_near``), an extension (absent: the paper's
+    start area).
+
+    In the share ``share`` of the episodes with a hidden target the drones start near it instead of
+    in the start area: each drone in free space ``distance`` m (uniform) from the target's centre,
+    in a uniform horizontal direction, ``height`` m (uniform) above or below it (kept 0.3 m from
+    floor and ceiling), facing the target within +-``SimConfig.start_yaw_noise_deg``. A reverse
+    curriculum for the last metres of the approach to hidden places (Florensa et al. 2017 start
+    the agent near the goal too); the evaluation always starts in the start area.
+    """
+
+    share: float = Field(..., **_positive(1.0))
+    distance: tuple[float, float] = (0.8, 2.0)
+    height: tuple[float, float] = (-0.2, 0.8)
+
+    _INTERVALS: ClassVar[dict[str, tuple[float, float]]] = {"distance": (0.3, 5.0), "height": (-2.0, 2.0)}
+
+
+class StartLowConfig(_Extension):
+    """Low starts (``SimConfig.start_low``), an extension (absent: the start area's 1 m).
+
+    In the share ``share`` of the episodes (any target) the drones start low, each at a height
+    drawn uniformly from ``height`` m, at the same place and heading. Most hiding spots can be seen
+    only from low down (scripts/hidden_visibility.py), where the trained drones do not go: a
+    curriculum over the height the search starts from. The evaluation always starts at 1 m.
+    """
+
+    share: float = Field(..., **_positive(1.0))
+    height: tuple[float, float] = (0.3, 0.6)
+
+    _INTERVALS: ClassVar[dict[str, tuple[float, float]]] = {"height": (0.2, 2.5)}
+
+
 class SimConfig(_Strict):
     """The simulated world: room, swarm, camera, dynamics and domain randomisation (Table domainR)."""
 
@@ -321,30 +443,11 @@ class SimConfig(_Strict):
     layout_pool: tuple[int, int] | None = None
     # radius rd of the sphere set B(ct, rd) of targets in plain view; None: the layout's (0.5 m in 5x5x3)
     sphere_radius: float | None = Field(None, **_range(0.0, 5.0))
-    # Extension, not in the paper (0 = off = the paper's target distribution): the share of the
-    # targets drawn for B that go beside a random hiding spot of C instead, in the open: just
-    # outside the footprint of the spot's piece (``near_spot_gap`` m beyond its edge, in a uniform
-    # direction), at the spot's height. They count as targets in plain view (not hidden). Meant to
-    # teach the low approach to furniture on targets that can be seen from afar.
-    near_spot: float = Field(0.0, **_range(0.0, 1.0))
-    near_spot_gap: tuple[float, float] = (0.05, 0.4)
-    # Extension, not in the paper (0 = off = the paper's start area): the share of the episodes with
-    # a hidden target in which the drones start near it instead of in the start area: each drone in
-    # free space ``start_near_distance`` m (uniform) from the target's centre, in a uniform
-    # horizontal direction, ``start_near_height`` m (uniform) above or below it (kept 0.3 m from
-    # floor and ceiling), facing the target within +-``start_yaw_noise_deg``. A reverse curriculum
-    # for the last metres of the approach to hidden places (Florensa et al. 2017 start the agent
-    # near the goal too); the evaluation always starts in the start area.
-    start_near: float = Field(0.0, **_range(0.0, 1.0))
-    start_near_distance: tuple[float, float] = (0.8, 2.0)
-    start_near_height: tuple[float, float] = (-0.2, 0.8)
-    # Extension, not in the paper (0 = off): the share of the episodes (any target) whose drones
-    # start low, each at a height drawn uniformly from ``start_low_height`` m instead of the start
-    # area's 1 m, at the same place and heading. Most hiding spots can be seen only from low down
-    # (scripts/hidden_visibility.py), where the trained drones do not go: a curriculum over the
-    # height the search starts from. The evaluation always starts at the start area's height.
-    start_low: float = Field(0.0, **_range(0.0, 1.0))
-    start_low_height: tuple[float, float] = (0.3, 0.6)
+    # extensions, not in the paper (None = off = the paper's targets and starts): targets beside
+    # the hiding places, starts near the hidden target, low starts
+    near_spot: NearSpotConfig | None = None
+    start_near: StartNearConfig | None = None
+    start_low: StartLowConfig | None = None
     n_envs: int = Field(1, **_range(1, 16384))
     n_drones: int = Field(1, **_range(1, 8))
     image_size: int = Field(224, **_range(16, 512))
@@ -375,17 +478,27 @@ class SimConfig(_Strict):
     # the room's appearance (acemsl.sim.appearance)
     randomise: RandomiseConfig = RandomiseConfig()
 
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_keys(cls, data):
+        """Configs written before the extensions' sub-configs (flat ``near_spot``, ``near_spot_gap``, ...)."""
+        data = _legacy(data, "env.sim", "near_spot", NearSpotConfig, {"near_spot": "share", "near_spot_gap": "gap"},
+                       "near_spot", "the settings of the targets beside hiding places")
+        data = _legacy(data, "env.sim", "start_near", StartNearConfig,
+                       {"start_near": "share", "start_near_distance": "distance", "start_near_height": "height"},
+                       "start_near", "the settings of the starts near the target")
+        return _legacy(data, "env.sim", "start_low", StartLowConfig, {"start_low": "share", "start_low_height": "height"},
+                       "start_low", "the settings of the low starts")
+
     @field_validator("room")
     @classmethod
     def _room(cls, v: str) -> str:
         parse_room(v)
         return v
 
-    # the bounds of every [min, max] interval field
+    # the bounds of every [min, max] interval field (the extensions' are in their sub-configs)
     _INTERVALS: ClassVar[dict[str, tuple[float, float]]] = {
         "light_intensity": (0.0, 2.0), "target_scale": (0.05, 0.5), "target_yaw_deg": (-360.0, 720.0),
-        "near_spot_gap": (0.0, 2.0), "start_near_distance": (0.3, 5.0), "start_near_height": (-2.0, 2.0),
-        "start_low_height": (0.2, 2.5),
     }
 
     @field_validator(*_INTERVALS)
@@ -426,6 +539,49 @@ class SimConfig(_Strict):
         return self.physics_dt * self.decision_period
 
 
+#: m: the edge of the coverage cubes (the episode summaries' ``coverage``) unless the coverage bonus sets its own
+COVERAGE_CELL = 0.5
+
+
+class CoverageConfig(_Extension):
+    """An episodic coverage bonus (``RewardConfig.coverage``), an extension (absent: the paper's reward).
+
+    The room is cut into cubes of ``cell`` m; a drone that enters a cube no drone of its team has
+    entered in this episode receives ``+bonus``. (The episode summaries' ``coverage``, the cubes
+    entered, counts cubes of ``cell`` m too, :data:`COVERAGE_CELL` when the bonus is absent.)
+    """
+
+    bonus: float = Field(..., **_positive(1.0))
+    cell: float = Field(COVERAGE_CELL, **_range(0.1, 2.0))
+
+
+class ApproachConfig(_Extension):
+    """Approach shaping (``RewardConfig.approach``), an extension (absent: the paper's reward).
+
+    Each step a drone receives ``weight`` times the metres it came nearer to the target's centre
+    (negative when it moved away): the difference of the potential -weight * distance (Ng et al.
+    1999 with gamma = 1), so over an episode it sums to weight * (start distance - end distance).
+    It uses the target's position, which only the simulator knows: a training signal, never an
+    input. ``by="team"`` pays every drone the metres the team's nearest drone gained instead (equal
+    credit, as the reach reward): per drone, both drones are drawn to the same point.
+    """
+
+    weight: float = Field(..., **_positive(5.0))
+    by: Literal["drone", "team"] = "drone"
+
+
+class SeparationConfig(_Extension):
+    """Teammate separation (``RewardConfig.separation``), an extension (absent: the paper's reward).
+
+    Each step a drone whose nearest active teammate is nearer than ``radius`` m receives
+    ``-weight * (1 - distance / radius)``: a dense warning before the crash penalty, for the
+    drone-drone collisions of the hidden-target search.
+    """
+
+    weight: float = Field(..., **_positive(0.1))
+    radius: float = Field(0.6, **_range(0.2, 2.0))
+
+
 class RewardConfig(_Strict):
     """Reward of the paper's "Reward Function" (eq. terminalReward and r_C).
 
@@ -444,26 +600,21 @@ class RewardConfig(_Strict):
     reach: float = Field(5.0, **_range(0.1, 10.0))
     crash: float = Field(3.0, **_range(0.0, 10.0))
     existential: float = Field(1.0, **_range(0.0, 1.0))
-    # Extension, not in the paper (0 = off = the paper's reward): an episodic coverage bonus. The
-    # room is cut into cubes of ``coverage_cell`` m; a drone that enters a cube no drone of its team
-    # has entered in this episode receives ``+coverage``.
-    coverage: float = Field(0.0, **_range(0.0, 1.0))
-    coverage_cell: float = Field(0.5, **_range(0.1, 2.0))
-    # Extension, not in the paper (0 = off): approach shaping. Each step a drone receives
-    # ``approach`` times the metres it came nearer to the target's centre (negative when it moved
-    # away): the difference of the potential -approach * distance (Ng et al. 1999 with gamma = 1),
-    # so over an episode it sums to approach * (start distance - end distance). It uses the
-    # target's position, which only the simulator knows: a training signal, never an input.
-    # ``approach_by="team"`` pays every drone the metres the team's nearest drone gained instead
-    # (equal credit, as the reach reward): per drone, both drones are drawn to the same point.
-    approach: float = Field(0.0, **_range(0.0, 5.0))
-    approach_by: Literal["drone", "team"] = "drone"
-    # Extension, not in the paper (0 = off): teammate separation. Each step a drone whose nearest
-    # active teammate is nearer than ``separation_radius`` m receives
-    # ``-separation * (1 - distance / separation_radius)``: a dense warning before the crash
-    # penalty, for the drone-drone collisions of the hidden-target search.
-    separation: float = Field(0.0, **_range(0.0, 0.1))
-    separation_radius: float = Field(0.6, **_range(0.2, 2.0))
+    # extensions, not in the paper (None = off = the paper's reward): shaping terms
+    coverage: CoverageConfig | None = None
+    approach: ApproachConfig | None = None
+    separation: SeparationConfig | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_keys(cls, data):
+        """Configs written before the extensions' sub-configs (flat ``coverage``, ``coverage_cell``, ...)."""
+        data = _legacy(data, "env.reward", "coverage", CoverageConfig, {"coverage": "bonus", "coverage_cell": "cell"},
+                       "coverage", "the coverage bonus's settings")
+        data = _legacy(data, "env.reward", "approach", ApproachConfig, {"approach": "weight", "approach_by": "by"},
+                       "approach", "the approach shaping's settings")
+        return _legacy(data, "env.reward", "separation", SeparationConfig,
+                       {"separation": "weight", "separation_radius": "radius"}, "separation", "the separation term's settings")
 
     @model_validator(mode="after")
     def _paper_constraints(self) -> "RewardConfig":
@@ -495,11 +646,11 @@ class EnvConfig(_Strict):
 
     @model_validator(mode="after")
     def _start_near(self) -> "EnvConfig":
-        lo = self.sim.start_near_distance[0]
-        if self.sim.start_near > 0 and lo <= self.reach_distance:
+        near = self.sim.start_near
+        if near is not None and near.distance[0] <= self.reach_distance:
             raise ValueError(
-                f"sim.start_near_distance must start beyond reach_distance ({self.reach_distance:g} m), "
-                f"got {lo:g}: the drones would start at the target"
+                f"sim.start_near.distance must start beyond reach_distance ({self.reach_distance:g} m), "
+                f"got {near.distance[0]:g}: the drones would start at the target"
             )
         return self
 
@@ -537,6 +688,26 @@ class CurriculumConfig(_Strict):
         return self
 
 
+class EncoderConfig(_Extension):
+    """A pretrained and/or frozen image encoder (``NetworkConfig.encoder``), an extension (absent:
+    the paper's CNNs, trained end to end from a fresh start). PPO stages only.
+
+    ``init``: a pretrained image encoder (a file of acemsl.train.save_encoder, e.g. from
+    ``acemsl pretrain-encoder`` or scripts/probe_encoder.py --save) for the policy's and the
+    critic's CNNs when a run starts from scratch; weights from init_from, an earlier stage or a
+    resumed checkpoint take precedence. ``freeze``: the CNNs are not trained (PPO updates only the
+    rest), keeping the weights they start with: ``init``'s, init_from's or an earlier stage's.
+    """
+
+    init: str | None = None
+    freeze: bool = False
+
+    @property
+    def off(self) -> bool:
+        """Neither a file nor frozen: the paper's CNNs (``NetworkConfig`` keeps None instead)."""
+        return self.init is None and not self.freeze
+
+
 class NetworkConfig(_Strict):
     """Paper "Network Architecture" (ML-Agents nature_cnn, 2 x 512 Swish, LSTM memory 256)."""
 
@@ -546,20 +717,33 @@ class NetworkConfig(_Strict):
     use_lstm: bool = True
     shared_encoder: bool = False  # False: ML-Agents' separate critic; True: critic reuses the CNN
     normalize: bool = True
-    # an extension: a pretrained image encoder (a file of acemsl.train.save_encoder, e.g. from
-    # scripts/probe_encoder.py --save) for the policy's and the critic's CNNs when a run starts from
-    # scratch; weights from init_from, an earlier stage or a resumed checkpoint take precedence
-    encoder_init: str | None = None
-    # an extension: the CNNs are not trained (PPO updates only the rest), keeping the weights they
-    # start with: encoder_init's, init_from's or an earlier stage's
-    freeze_encoder: bool = False
+    # an extension (None = off = the paper's CNNs): a pretrained and/or frozen image encoder
+    encoder: EncoderConfig | None = None
     # an extension, not in the paper: an asymmetric critic (Pinto et al. 2018, "Asymmetric Actor
     # Critic for Image-Based Robot Learning"). The critic also reads where the target is in each
     # drone's camera frame (CTSVecEnv.target_label: unit direction and distance / 5 m), which the
     # simulator knows during training; the policy, and so the exported model, never sees it. A
     # critic that knows where a hidden target lies can value the approach to it before the reach
-    # reward comes, so the advantages say which moves were toward it.
+    # reward comes, so the advantages say which moves were toward it. PPO stages only (TrainConfig
+    # refuses it beside a SAC stage).
     critic_target: bool = False
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_keys(cls, data):
+        """Configs written before the extensions' sub-configs (flat ``encoder_init``, ``freeze_encoder``).
+        An encoder with neither ``init`` nor ``freeze`` (``--set net.encoder.freeze=false``) is None."""
+        data = _legacy(data, "net", "encoder", EncoderConfig, {"encoder_init": "init", "freeze_encoder": "freeze"},
+                       None, "the encoder's settings")
+        enc = data.get("encoder") if isinstance(data, dict) else None
+        if enc is not None:
+            try:
+                enc = enc if isinstance(enc, EncoderConfig) else EncoderConfig.model_validate(enc)
+            except ValidationError:
+                return data  # reported where it is validated, with its path
+            if enc.off:
+                data = {**data, "encoder": None}
+        return data
 
     @field_validator("memory_size")
     @classmethod
@@ -567,6 +751,41 @@ class NetworkConfig(_Strict):
         if v % 2:
             raise ValueError(f"memory_size must be even (hidden + cell halves), got {v}")
         return v
+
+
+class AuxTargetConfig(_Extension):
+    """An auxiliary target-location loss (``PPOConfig.aux_target``), an extension (absent: PPO's loss).
+
+    ``weight`` times the loss in which a linear head on the policy's LSTM output predicts where
+    the target is, in the drone's camera frame (unit direction and distance / 5 m, privileged
+    labels read from the simulator during training only; the exported policy does not have the
+    head). Auxiliary tasks of this kind (Jaderberg et al. 2017 "UNREAL"; Lample & Chaplot 2017, who
+    predict game features such as "an enemy is in view") give a dense learning signal to the image
+    encoder and the memory where the reward is sparse.
+    """
+
+    weight: float = Field(..., **_positive(100.0))
+
+
+class TeacherConfig(_Extension):
+    """The scripted search teacher's loss during PPO (``PPOConfig.teacher``), an extension (absent:
+    PPO's loss).
+
+    ``weight`` times a behaviour-cloning loss kept during PPO (as in DAPG, Rajeswaran et al. 2018):
+    the squared error between the policy's mean and the action the scripted search teacher
+    (acemsl.teacher.SearchTeacher, privileged, training only) would take in each collected state.
+    With ``schedule = "linear"`` the weight falls to 0 over ``max_steps``. PPO stages and local
+    collection only (not with SAC, nor with --ray). The rest are the teacher's settings.
+    """
+
+    weight: float = Field(..., **_positive(100.0))
+    schedule: Literal["constant", "linear"] = "constant"
+    arrive: float = Field(0.35, **_range(0.05, 1.0))  # m: a goal of the teacher's route counts as reached
+    voxel: float = Field(0.05, **_range(0.02, 0.5))  # m: the teacher's map grid (coarser: faster to build)
+    speed: float = Field(0.6, **_range(0.1, 2.0))  # m/s: the teacher's top speed
+    lookahead: int = Field(6, **_range(1, 40))  # voxels ahead on its path that the teacher steers at
+    # m: the teacher steers away from a teammate nearer than this (0 = off); a faster teacher needs it
+    clearance: float = Field(0.0, **_range(0.0, 2.0))
 
 
 class PPOConfig(_Strict):
@@ -584,26 +803,21 @@ class PPOConfig(_Strict):
     lambd: float = Field(0.95, **_range(0.0, 1.0))
     gamma: float = Field(0.99, **_range(0.0, 1.0))
     max_steps: int = Field(12_000_000, **_range(1, 10**12))
-    # An extension, not in the paper (0 = off): weight of an auxiliary loss in which a linear head
-    # on the policy's LSTM output predicts where the target is, in the drone's camera frame (unit
-    # direction and distance / 5 m, privileged labels read from the simulator during training only;
-    # the exported policy does not have the head). Auxiliary tasks of this kind (Jaderberg et al.
-    # 2017 "UNREAL"; Lample & Chaplot 2017, who predict game features such as "an enemy is in view")
-    # give a dense learning signal to the image encoder and the memory where the reward is sparse.
-    aux_target: float = Field(0.0, **_range(0.0, 100.0))
-    # An extension, not in the paper (0 = off): weight of a behaviour-cloning loss kept during PPO
-    # (as in DAPG, Rajeswaran et al. 2018): the squared error between the policy's mean and the
-    # action the scripted search teacher (acemsl.teacher.SearchTeacher, privileged, training only)
-    # would take in each collected state. With ``teacher_bc_schedule = "linear"`` the weight falls
-    # to 0 over ``max_steps``. Local collection only (not with --ray).
-    teacher_bc: float = Field(0.0, **_range(0.0, 100.0))
-    teacher_bc_schedule: Literal["constant", "linear"] = "constant"
-    teacher_arrive: float = Field(0.35, **_range(0.05, 1.0))  # m: a goal of the teacher's route counts as reached
-    teacher_voxel: float = Field(0.05, **_range(0.02, 0.5))  # m: the teacher's map grid (coarser: faster to build)
-    teacher_speed: float = Field(0.6, **_range(0.1, 2.0))  # m/s: the teacher's top speed
-    teacher_lookahead: int = Field(6, **_range(1, 40))  # voxels ahead on its path that the teacher steers at
-    # m: the teacher steers away from a teammate nearer than this (0 = off); a faster teacher needs it
-    teacher_clearance: float = Field(0.0, **_range(0.0, 2.0))
+    # extensions, not in the paper (None = off = PPO's loss): an auxiliary target-location loss and
+    # the scripted search teacher's behaviour-cloning loss
+    aux_target: AuxTargetConfig | None = None
+    teacher: TeacherConfig | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_keys(cls, data):
+        """Configs written before the extensions' sub-configs (flat ``aux_target``, ``teacher_bc``, ...)."""
+        data = _legacy(data, "ppo", "aux_target", AuxTargetConfig, {"aux_target": "weight"}, "aux_target",
+                       "the auxiliary loss's settings")
+        return _legacy(data, "ppo", "teacher", TeacherConfig,
+                       {"teacher_bc": "weight", "teacher_bc_schedule": "schedule", "teacher_arrive": "arrive",
+                        "teacher_voxel": "voxel", "teacher_speed": "speed", "teacher_lookahead": "lookahead",
+                        "teacher_clearance": "clearance"}, "teacher_bc", "the teacher's settings")
 
     @model_validator(mode="after")
     def _sizes(self) -> "PPOConfig":
@@ -697,6 +911,19 @@ class TrainConfig(_Strict):
                                  f"(earlier: {names[:i]}) nor a checkpoint (*.pt) or exported policy (*.onnx)")
         return self
 
+    @model_validator(mode="after")
+    def _ppo_only(self) -> "TrainConfig":
+        """The extensions of PPO's network and loss are refused where a stage trains SAC."""
+        sac = next((s for s in self.stages if s.algo == "sac"), None)
+        if sac is None:
+            return self
+        for name, on in (("net.encoder", self.net.encoder is not None), ("net.critic_target", self.net.critic_target)):
+            if on:
+                raise ValueError(f"{name}: stage {sac.name!r} trains SAC; it is for PPO stages only")
+        if self.ppo.teacher is not None:
+            raise ValueError(f"ppo.teacher: stage {sac.name!r} trains SAC; the teacher's loss is for PPO stages only")
+        return self
+
 
 class RecipeConfig(_Strict):
     """A training recipe file (``acemsl train --config FILE``): what ``acemsl train``'s options say,
@@ -722,11 +949,20 @@ def _check_interval(name: str, v: tuple[float, float], lo: float, hi: float) -> 
 M = TypeVar("M", bound=BaseModel)
 
 
+def _submodel(annotation: Any) -> Any:
+    """The model of a field's annotation: ``M`` itself, or ``M`` of ``M | None`` (an optional sub-config)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    models = [a for a in typing.get_args(annotation) if isinstance(a, type) and issubclass(a, BaseModel)]
+    return models[0] if len(models) == 1 else annotation
+
+
 def _allowed(model: type[BaseModel], loc: tuple[Any, ...]) -> str | None:
     """Walk a model class along an error location and return the field's allowed range."""
     cls: Any = model
     info = None
     for part in loc:
+        cls = _submodel(cls)
         if not (isinstance(cls, type) and issubclass(cls, BaseModel)) or part not in cls.model_fields:
             return None
         info = cls.model_fields[part]
@@ -749,7 +985,9 @@ def format_validation_error(model: type[BaseModel], err: ValidationError, prefix
         msg = e["msg"].removeprefix("Value error, ")
         allowed = _allowed(model, loc)
         given = e.get("input")
-        text = f"{path}: {msg}"
+        # a model's own check that names its field itself (legacy keys: "ppo.teacher_speed: ...")
+        where = path.rstrip(".")
+        text = msg if not where or msg.startswith(where + ".") else f"{where}: {msg}"
         if allowed and "allowed" not in text:
             text += f" (allowed: {allowed})"
         if e["type"] != "extra_forbidden" and not isinstance(given, dict):
@@ -764,8 +1002,10 @@ def format_validation_error(model: type[BaseModel], err: ValidationError, prefix
 def _known_fields(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
     cls: Any = model
     for part in loc:
+        cls = _submodel(cls)
         if isinstance(cls, type) and issubclass(cls, BaseModel) and part in cls.model_fields:
             cls = cls.model_fields[part].annotation
+    cls = _submodel(cls)
     if isinstance(cls, type) and issubclass(cls, BaseModel):
         return list(cls.model_fields)
     return []
