@@ -5,7 +5,7 @@
   ``torch.load(weights_only=True)`` (no code runs on load; numpy arrays are stored as tensors) and
   turn a missing, corrupt or foreign file into one :class:`~acemsl.config.ConfigError` line.
 * Encoder files (``save_encoder``, ``load_encoder``): a pretrained ``NatureCNN`` for
-  ``net.encoder_init`` (``acemsl pretrain-encoder``).
+  ``net.encoder.init`` (``acemsl pretrain-encoder``).
 * ``lineage``: how the weights of a checkpoint were made, oldest first, following every stage's
   ``init_from`` as far as the files exist; ``onnx_lineage`` for an exported policy (its card and
   hash).
@@ -52,9 +52,10 @@ def lineage(path: str | Path) -> list[dict]:
     stage = cfg.stages[idx]
     entry = {"checkpoint": str(path), "stage": name, "steps": steps, "drones": stage.n_drones,
              "curriculum": stage.curriculum.model_dump(), "command": config_command(cfg)}
-    if stage.algo == "ppo" and cfg.ppo.teacher_bc > 0.0:  # PPO with the search teacher's BC loss (an extension)
-        entry["teacher_bc"] = {"weight": cfg.ppo.teacher_bc, "schedule": cfg.ppo.teacher_bc_schedule,
-                               "speed": cfg.ppo.teacher_speed}
+    t = cfg.ppo.teacher
+    if stage.algo == "ppo" and t is not None:  # PPO with the search teacher's BC loss (an extension)
+        # (the entry keeps its name of the model cards written before ppo.teacher was a sub-config)
+        entry["teacher_bc"] = {"weight": t.weight, "schedule": t.schedule, "speed": t.speed}
     if "imitate" in data:  # behaviour cloning (acemsl.imitate), not PPO
         entry.update(imitate=True, command=data["imitate"]["command"], rounds=data["imitate"]["rounds"])
     src = stage.init_from
@@ -149,13 +150,13 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
 
 
 def save_encoder(path: str | Path, encoder, image_size: int, note: str = "") -> None:
-    """Write a ``NatureCNN``'s weights for ``NetworkConfig.encoder_init`` (atomically)."""
+    """Write a ``NatureCNN``'s weights for ``NetworkConfig.encoder.init`` (atomically)."""
     data = {"format": ENCODER_FORMAT, "image_size": int(image_size), "width": int(encoder.dense[0].out_features),
             "note": note, "encoder": {k: v.detach().cpu() for k, v in encoder.state_dict().items()}}
     save_checkpoint(Path(path), data)
 
 
-def load_encoder(path: str | Path, image_size: int, width: int, field: str = "net.encoder_init") -> dict:
+def load_encoder(path: str | Path, image_size: int, width: int, field: str = "net.encoder.init") -> dict:
     """The encoder weights of a :func:`save_encoder` file (``weights_only=True``), checked against
     the run's image size and encoder width (``net.hidden_units``)."""
     path = Path(path)

@@ -182,7 +182,7 @@ def cmd_pretrain_encoder(args: argparse.Namespace) -> int:
     save_encoder(args.out, enc, args.size, note=command + "\n" + "\n".join(report.lines()))
     for line in report.lines():
         print(line)
-    print(f"wrote {args.out} (for --set net.encoder_init={args.out} --set net.freeze_encoder=true)")
+    print(f"wrote {args.out} (for --set net.encoder.init={args.out} --set net.encoder.freeze=true)")
     return 0
 
 
@@ -506,7 +506,7 @@ def build_parser() -> argparse.ArgumentParser:
         im.add_argument("--" + name.replace("_", "-"), type=int if name in _CLONE_INT else float, default=None)
     im.set_defaults(func=cmd_imitate)
     pe = sub.add_parser("pretrain-encoder", help="train the image encoder from the simulator by supervision (for "
-                        "net.encoder_init with net.freeze_encoder: PPO's fast path; an extension)")
+                        "net.encoder.init with net.encoder.freeze: PPO's fast path; an extension)")
     pe.add_argument("--out", required=True, metavar="FILE.pt")
     pe.add_argument("--size", type=_positive_int, default=64, help="image size (the run's env.sim.image_size)")
     pe.add_argument("--frames", type=_positive_int, default=64000)

@@ -10,8 +10,8 @@ left and up, and its distance / 5 m: :meth:`acemsl.env.cts.CTSVecEnv.target_labe
 fresh :class:`~acemsl.nn.NatureCNN` with a linear head on the first 80 % of the scenes (Adam,
 half of every batch mirrored left-right with "left" negated). It reports, on the held-out 20 %:
 the balanced accuracy of "in view" (0.5 = chance) and R^2 of left / up / distance on the frames
-in view (0 = no better than the mean, 1 = exact). The file is what ``net.encoder_init`` reads;
-with ``net.freeze_encoder=true`` PPO encodes every frame once and trains on the features.
+in view (0 = no better than the mean, 1 = exact). The file is what ``net.encoder.init`` reads;
+with ``net.encoder.freeze=true`` PPO encodes every frame once and trains on the features.
 """
 
 from __future__ import annotations

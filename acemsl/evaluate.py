@@ -71,7 +71,7 @@ class CellResult:
     hidden_episodes: int = 0
     hidden_sr: float | None = None
     hidden_ttr_steps_mean: float | None = None
-    # how much of the room the team searched: cubes (RewardConfig.coverage_cell) entered per episode
+    # how much of the room the team searched: cubes (RewardConfig.coverage.cell, 0.5 m without the bonus) entered per episode
     coverage_mean: float | None = None
     hidden_coverage_mean: float | None = None
     # physics steps per decision: TTR in the paper's unit (Unity's 50 Hz steps) is decisions x this
@@ -204,7 +204,7 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
     and may change them (e.g. ``env.place_target``, for probes); it returns the batch's observation.
     ``on_step(env, info)``, when given, is called after every step, before ended episodes restart
     (for probes that measure something along the way). ``sim`` sets further ``SimConfig`` fields
-    (validated; for probes such as ``{"near_spot": 1.0}``); tables use the paper's world.
+    (validated; for probes such as ``{"near_spot": {"share": 1.0}}``); tables use the paper's world.
     ``mode`` labels the actions; by default the policy's own ``mode``."""
     from acemsl.env.cts import CTSVecEnv
 

@@ -203,7 +203,7 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
 
     cc = cc or CloneConfig()
     run_dir = Path(run_dir)
-    over = ["net.freeze_encoder=true", *(overrides or [])]
+    over = ["net.encoder.freeze=true", *(overrides or [])]
     cfg = resolve_config(method, preset, seed, overrides=over)  # the whole method (kept for a fresh network, in tests)
     names = [s.name for s in cfg.stages]
     if stage is None:

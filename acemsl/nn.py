@@ -203,7 +203,7 @@ class ActorCritic(nn.Module):
         return e_pi, (None if self.v_encoder is None else e_v)
 
     def encoders_frozen(self) -> bool:
-        """Whether no image encoder trains (``NetworkConfig.freeze_encoder``): PPO then stores
+        """Whether no image encoder trains (``NetworkConfig.encoder.freeze``): PPO then stores
         encoded frames instead of images and never runs the CNN in its update."""
         return not any(p.requires_grad for e in self.encoders() for p in e.parameters())
 
@@ -286,5 +286,5 @@ def squash_action(sample: torch.Tensor) -> torch.Tensor:
 def cloning_error(mu: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
     """Squared error per action dimension between a policy's mean and an expert's action in env
     units (``[-1, 1]``), compared before the clip: ``squash_action`` maps ``3 a`` back to ``a``.
-    The loss of behaviour cloning (``acemsl.imitate``) and of ``ppo.teacher_bc``."""
+    The loss of behaviour cloning (``acemsl.imitate``) and of ``ppo.teacher``."""
     return (mu - 3.0 * action) ** 2

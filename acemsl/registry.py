@@ -38,16 +38,22 @@ def _deep_merge(a: dict, b: dict) -> dict:
 
 
 def _set_path(d, dotted: str, value) -> None:
-    """Set ``a.b.0.c``-style paths (integers index lists, e.g. ``stages.0.curriculum.kind``)."""
+    """Set ``a.b.0.c``-style paths (integers index lists, e.g. ``stages.0.curriculum.kind``). A
+    mapping on the way that is absent or None (an extension's sub-config that is off, such as
+    ``net.encoder``) is created: ``net.encoder.init=FILE`` turns it on."""
     keys = dotted.split(".")
-    for k in keys[:-1]:
+    for i, k in enumerate(keys[:-1]):
         if isinstance(d, list):
             try:
                 d = d[int(k)]
             except (ValueError, IndexError):
                 raise ConfigError(f"override {dotted!r}: {k!r} is not an index of a list of {len(d)}") from None
         else:
-            d = d.setdefault(k, {})
+            if d.get(k) is None:
+                d[k] = {}
+            d = d[k]
+        if not isinstance(d, (dict, list)):
+            raise ConfigError(f"override {dotted!r}: {'.'.join(keys[:i + 1])} is {d!r}, not a mapping")
     last = keys[-1]
     if isinstance(d, list):
         try:
@@ -127,9 +133,43 @@ def _flatten(d, prefix=""):
     return out
 
 
+_REQUIRED = object()
+
+
+def _field_default(dotted: str):
+    """The default of a TrainConfig field by its path, through optional sub-configs (the default of
+    ``env.sim.near_spot.gap``, say, while the preset leaves ``near_spot`` out), as JSON would give it;
+    ``_REQUIRED`` for a field without a default (or a path that is no field)."""
+    from pydantic import BaseModel
+
+    from acemsl.config import _submodel
+
+    cls, info = TrainConfig, None
+    for part in dotted.split("."):
+        cls = _submodel(cls)
+        if not (isinstance(cls, type) and issubclass(cls, BaseModel)) or part not in cls.model_fields:
+            return _REQUIRED
+        info = cls.model_fields[part]
+        cls = info.annotation
+    if info is None or info.is_required():
+        return _REQUIRED
+    return json.loads(json.dumps(info.default))
+
+
+def _reference(ref: dict, key: str):
+    """What ``key`` is without overrides: its flattened value in ``ref``; where ``ref`` has a
+    sub-config there that ``key`` leaves out (None), the sub-config; else the field's default."""
+    if key in ref:
+        return ref[key]
+    if any(k.startswith(key + ".") for k in ref):
+        return _REQUIRED
+    return _field_default(key)
+
+
 def config_command(cfg: TrainConfig, run_dir: str = "RUN") -> str:
     """The ``acemsl train`` command line that resolves to ``cfg`` (its ``--set`` overrides are the
-    differences from the method + preset defaults)."""
+    differences from the method + preset defaults; an extension's sub-config that the defaults
+    leave out gives its required fields and those that differ from their defaults)."""
     stages = [s.name for s in cfg.stages]
     base = json.loads(resolve_config(cfg.method, cfg.preset, cfg.seed).model_dump_json())
     sel = stages if stages != [st["name"] for st in base["stages"]] else None
@@ -138,7 +178,7 @@ def config_command(cfg: TrainConfig, run_dir: str = "RUN") -> str:
     mine = _flatten(json.loads(cfg.model_dump_json()))
     ref = _flatten(base)
     sets = [f"--set {k}={json.dumps(v) if not isinstance(v, str) else v}" for k, v in mine.items()
-            if k not in ("method", "preset", "seed") and ref.get(k, object()) != v and not k.endswith("init_from")]
+            if k not in ("method", "preset", "seed") and _reference(ref, k) != v and not k.endswith("init_from")]
     parts = [f"acemsl train --method {cfg.method} --preset {cfg.preset} --seed {cfg.seed}"]
     if sel:
         parts.append("--stages " + " ".join(sel))
@@ -154,7 +194,8 @@ def build_net(cfg: TrainConfig, stage: StageConfig, env_cfg: EnvConfig):
     n = cfg.net
     return ActorCritic(NetConfig.of(
         n, image_size=env_cfg.sim.image_size, vector_size=env_cfg.vector_size,
-        aux_dim=TARGET_LABEL_SIZE if cfg.ppo.aux_target > 0.0 else 0, critic_extra=TARGET_LABEL_SIZE if n.critic_target else 0,
+        aux_dim=TARGET_LABEL_SIZE if cfg.ppo.aux_target is not None else 0,
+        critic_extra=TARGET_LABEL_SIZE if n.critic_target else 0,
     ))
 
 

@@ -4,7 +4,7 @@ resumably, then evaluates the finished arms and writes the results.
 CONFIG (e.g. ``configs/experiments/paper.yaml``)::
 
     name: paper                     # run directories go to runs/NAME/ARM (--runs to change)
-    defaults: {preset: cpu, overrides: [net.freeze_encoder=true, ...]}
+    defaults: {preset: cpu, overrides: [net.encoder.freeze=true, ...]}
     evaluation: {episodes: 500, tdls: [0.3, 0.5, 0.7, 0.9], ...}
     arms:
       - {name: ppo-aec-s0, method: ppo-aec, seed: 0}

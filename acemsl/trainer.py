@@ -122,14 +122,10 @@ class Trainer:
         from acemsl.env.cts import CTSVecEnv
 
         self.cfg, self.stage, self.quiet = cfg, stage, quiet
-        self.teacher = None  # the scripted search teacher of ppo.teacher_bc
-        for field in ("encoder_init", "freeze_encoder", "critic_target"):
-            if stage.algo == "sac" and getattr(cfg.net, field):
-                raise ConfigError(f"net.{field}: stage {stage.name!r} trains SAC; it is for PPO stages only")
-        if cfg.ppo.teacher_bc > 0.0 and stage.algo == "sac":
-            raise ConfigError(f"ppo.teacher_bc: stage {stage.name!r} trains SAC; the teacher's loss is for PPO stages only")
-        if cfg.ppo.teacher_bc > 0.0 and ray is not None:
-            raise ConfigError("ppo.teacher_bc: the scripted teacher runs beside local collection only; train without --ray")
+        self.teacher = None  # the scripted search teacher of ppo.teacher
+        # (the PPO-only extensions with SAC stages are refused by TrainConfig itself)
+        if cfg.ppo.teacher is not None and ray is not None:
+            raise ConfigError("ppo.teacher: the scripted teacher runs beside local collection only; train without --ray")
         self.dir = Path(run_dir) / stage.name
         self.ckpt_dir = self.dir / "checkpoints"
         self.device = "cuda" if cfg.device == "auto" and torch.cuda.is_available() else ("cpu" if cfg.device == "auto" else cfg.device)
@@ -158,20 +154,21 @@ class Trainer:
             self.report_every = cfg.sac.log_every
         else:
             self.net = build_net(cfg, stage, self.env_cfg)
-            if cfg.net.freeze_encoder:
+            if cfg.net.encoder is not None and cfg.net.encoder.freeze:
                 for cnn in self.net.encoders():
                     cnn.requires_grad_(False)
             ppo_cfg = cfg.ppo if stage.max_steps is None else cfg.ppo.model_copy(update={"max_steps": stage.max_steps})
             self.learner = PPO(self.net, ppo_cfg, self.device, seed=seed)
             self.max_steps = ppo_cfg.max_steps
-            if ppo_cfg.teacher_bc > 0.0:  # built fresh with every trainer: its routes start where episodes start
+            tc = ppo_cfg.teacher
+            if tc is not None:  # built fresh with every trainer: its routes start where episodes start
                 from acemsl.teacher import SearchTeacher
 
                 t0 = time.time()
                 self.teacher = self.learner.teacher = SearchTeacher(
-                    self.env, arrive=ppo_cfg.teacher_arrive, voxel=ppo_cfg.teacher_voxel, speed=ppo_cfg.teacher_speed,
-                    lookahead=ppo_cfg.teacher_lookahead, teammate_clearance=ppo_cfg.teacher_clearance)
-                self._log(f"search teacher ready in {time.time() - t0:.0f} s (ppo.teacher_bc = {ppo_cfg.teacher_bc:g}, "
+                    self.env, arrive=tc.arrive, voxel=tc.voxel, speed=tc.speed, lookahead=tc.lookahead,
+                    teammate_clearance=tc.clearance)
+                self._log(f"search teacher ready in {time.time() - t0:.0f} s (ppo.teacher.weight = {tc.weight:g}, "
                           f"spots without a reach point: {self.teacher.skipped or 'none'})")
             self.report_every = cfg.ppo.buffer_size
         self.episodes = 0
@@ -286,8 +283,8 @@ class Trainer:
                 (self.dir / "metrics.csv").unlink()
             if init_weights is not None:
                 self.net.load_state_dict(fit_extensions(self.net, init_weights))
-            elif self.cfg.net.encoder_init:
-                enc = load_encoder(self.cfg.net.encoder_init, self.env_cfg.sim.image_size, self.cfg.net.hidden_units)
+            elif self.cfg.net.encoder is not None and self.cfg.net.encoder.init:
+                enc = load_encoder(self.cfg.net.encoder.init, self.env_cfg.sim.image_size, self.cfg.net.hidden_units)
                 for cnn in self.net.encoders():
                     cnn.load_state_dict(enc)
             if self.ray is None:

@@ -2,7 +2,7 @@
 for both training paths side by side in one run:
 
 * ``end-to-end``: the CNN trains (the ``paper`` and ``cpu`` presets' path, and the one a GPU runs);
-* ``fast``: a frozen image encoder (``net.freeze_encoder=true``, as with the shipped pretrained
+* ``fast``: a frozen image encoder (``net.encoder.freeze=true``, as with the shipped pretrained
   encoder): each frame is encoded once at collection and PPO's epochs train on the stored features.
 
 E = 18 environments, one drone (stage 1 of PPO-AEC). Runs ``--updates`` PPO updates of
@@ -44,7 +44,7 @@ def main() -> None:
     for size, path in [(s, p) for s in args.sizes for p in args.paths]:
         cfg = resolve_config("ppo-aec", "cpu", 0, [f"env.sim.image_size={size}", f"env.sim.n_envs={args.envs}",
                                                   f"net.shared_encoder={not args.separate_critic}",
-                                                  f"net.freeze_encoder={path == 'fast'}",
+                                                  f"net.encoder.freeze={path == 'fast'}",
                                                   f"env.sim.render_workers={args.render_workers}",
                                                   f"ppo.buffer_size={args.buffer}", "ppo.max_steps=100000000"])
         import tempfile

@@ -289,7 +289,7 @@ def test_coverage_bonus_pays_each_new_cube_of_the_team_once():
     actions = [np.array([[[1.0, 0.0, 0.0, 0.0]] * 2])] * 12 + [np.array([[[-1.0, 0.0, 0.0, 0.0]] * 2])] * 12
     runs = {}
     for bonus in (0.0, 0.05):
-        env = make(n_drones=2, t_max=1000, reward={"coverage": bonus, "coverage_cell": 0.5})
+        env = make(n_drones=2, t_max=1000, reward={"coverage": {"bonus": bonus, "cell": 0.5} if bonus else None})
         env.reset(seed=3)
         w = env.world
         w.set_target(0, (1.9, 1.9, 0.3), 0.0, 0.25)  # out of the way
@@ -319,7 +319,7 @@ def test_approach_shaping_pays_the_metres_gained_toward_the_target():
     actions = [np.array([[[1.0, 0.0, 0.0, 0.0]]])] * 10 + [np.array([[[-1.0, 0.0, 0.0, 0.0]]])] * 10
     runs = {}
     for k in (0.0, 0.5):
-        env = make(n_drones=1, t_max=1000, reward={"approach": k})
+        env = make(n_drones=1, t_max=1000, reward={"approach": {"weight": k} if k else None})
         env.reset(seed=3)
         env.world.place_drones(np.array([[[-1.6, 0.0, 1.2]]]), np.array([[0.0]]))
         env.place_target([0], [(1.6, 0.0, 1.2)])  # 3.2 m ahead
@@ -345,7 +345,7 @@ def test_team_approach_shaping_pays_everyone_the_nearest_drones_gain():
     act = np.array([[[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]])
     out = {}
     for by in ("drone", "team"):
-        env = make(n_drones=2, t_max=1000, reward={"approach": 0.5, "approach_by": by})
+        env = make(n_drones=2, t_max=1000, reward={"approach": {"weight": 0.5, "by": by}})
         env.reset(seed=3)
         env.world.place_drones(np.array([[[-1.6, -0.5, 1.2], [-1.9, 0.8, 1.2]]]), np.array([[0.0, 0.0]]))
         env.place_target([0], [(1.6, -0.5, 1.2)])
@@ -368,7 +368,7 @@ def test_separation_term_warns_both_drones_as_they_close_in():
     act = np.array([[[0.0, 0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]])  # drone 0 drifts towards drone 1
     out = {}
     for k in (0.0, 0.05):
-        env = make(n_drones=2, t_max=1000, reward={"separation": k, "separation_radius": 0.6})
+        env = make(n_drones=2, t_max=1000, reward={"separation": {"weight": k, "radius": 0.6} if k else None})
         env.reset(seed=3)
         env.world.place_drones(np.array([[[-1.0, -0.5, 1.2], [-1.0, 0.5, 1.2]]]), np.array([[0.0, 0.0]]))
         gaps, r = [], []
@@ -386,8 +386,8 @@ def test_separation_term_warns_both_drones_as_they_close_in():
     want = np.where(g1 < 0.6, -0.05 * (1 - g1 / 0.6), 0.0)
     assert r1[:, 0] == pytest.approx(want, abs=1e-6) and r1[:, 1] == pytest.approx(want, abs=1e-6)
     assert (want[g1 < 0.6] < 0).all() and (want == 0).any()
-    with pytest.raises(Exception, match="separation"):
-        make(n_drones=2, reward={"separation": 0.5})
+    with pytest.raises(Exception, match=r"separation.weight: .*\(0, 0.1\]"):
+        make(n_drones=2, reward={"separation": {"weight": 0.5}})
 
 
 def test_episode_summary_reports_coverage_and_reset_clears_it():
@@ -404,7 +404,7 @@ def test_episode_summary_reports_coverage_and_reset_clears_it():
 
 def test_episode_summaries_say_where_the_drones_started():
     env = make(n_envs=4, n_drones=2, t_max=3, epsilon=1.0,
-               sim={"n_envs": 4, "n_drones": 2, "image_size": 16, "start_near": 1.0})
+               sim={"n_envs": 4, "n_drones": 2, "image_size": 16, "start_near": {"share": 1.0}})
     env.reset(seed=1)
     start = np.asarray(env.world.start_pos).copy()
     d0 = np.linalg.norm(start - np.asarray(env.world.target_pos)[:, None], axis=-1)
@@ -413,7 +413,7 @@ def test_episode_summaries_say_where_the_drones_started():
         *_, info = env.step(np.zeros((4, 2, 4), np.float32))
     eps = info["episodes"]
     assert len(eps) == 4 and all(ep["hidden"] and ep["start_near"] for ep in eps)
-    plain = make(n_envs=2, t_max=1, epsilon=0.0, sim={"n_envs": 2, "n_drones": 1, "image_size": 16, "start_near": 1.0})
+    plain = make(n_envs=2, t_max=1, epsilon=0.0, sim={"n_envs": 2, "n_drones": 1, "image_size": 16, "start_near": {"share": 1.0}})
     plain.reset(seed=1)
     *_, info = plain.step(np.zeros((2, 1, 4), np.float32))
     assert [ep["start_near"] for ep in info["episodes"]] == [False, False]  # only hidden targets move the start

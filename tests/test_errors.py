@@ -149,7 +149,7 @@ def test_encoder_file_of_another_kind(tmp_path):
     from acemsl.train import load_encoder
 
     (tmp_path / "enc.pt").write_bytes(b"\x00" * 64)
-    with pytest.raises(ConfigError, match=r"^net.encoder_init: .*enc.pt: .*acemsl encoder file"):
+    with pytest.raises(ConfigError, match=r"^net.encoder.init: .*enc.pt: .*acemsl encoder file"):
         load_encoder(tmp_path / "enc.pt", 64, 256)
 
 

@@ -67,13 +67,13 @@ def test_sim_overrides_change_the_world_of_a_probe_only(tiny_run):
     spots = []
     on_step = lambda env, info: spots.extend(ep["spot"] for ep in info["episodes"])  # noqa: E731
     kw = dict(tdl=0.0, drones=1, room="5x5x3", episodes=4, seed=1, n_envs=2, t_max=5)
-    evaluate_cell(load_eval_policy(tiny_run, seed=1), **kw, on_step=on_step, sim={"near_spot": 1.0})
+    evaluate_cell(load_eval_policy(tiny_run, seed=1), **kw, on_step=on_step, sim={"near_spot": {"share": 1.0}})
     assert len(spots) >= 4 and all(s <= -1 for s in spots)  # beside a hiding spot, every one
     spots.clear()
     evaluate_cell(load_eval_policy(tiny_run, seed=1), **kw, on_step=on_step)
     assert len(spots) >= 4 and all(s == 0 for s in spots)  # the paper's world: B at TDL 0
-    with pytest.raises(Exception, match="near_spot"):
-        evaluate_cell(load_eval_policy(tiny_run, seed=1), **kw, sim={"near_spot": 2.0})
+    with pytest.raises(Exception, match="near_spot.share"):
+        evaluate_cell(load_eval_policy(tiny_run, seed=1), **kw, sim={"near_spot": {"share": 2.0}})
 
 
 @pytest.mark.slow

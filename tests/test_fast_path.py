@@ -15,7 +15,7 @@ from acemsl.train import Trainer, resolve_config
 def _trainer(tmp_path, name, shared=True):
     cfg = resolve_config("ppo-aec", "smoke", seed=3, overrides=[
         "ppo.max_steps=4096", "ppo.buffer_size=128", "ppo.batch_size=64", "ppo.num_epoch=2",
-        "net.freeze_encoder=true", f"net.shared_encoder={str(shared).lower()}"])
+        "net.encoder.freeze=true", f"net.shared_encoder={str(shared).lower()}"])
     tr = Trainer(cfg, cfg.stages[0], tmp_path / name, 0, quiet=True)
     obs, _ = tr.env.reset(seed=11)
     tr.learner.start(tr.env, obs)

@@ -58,7 +58,7 @@ def test_the_feature_probe_reads_features_labels_and_the_aux_head(tmp_path):
     X = np.array([[0.0], [1.0], [2.0]])
     np.testing.assert_allclose(ridge_predict(ridge_fit(X, lab, 1e-9), X), lab, atol=1e-6)
     cfg = resolve_config("ppo-aec", "smoke", seed=1, overrides=["ppo.max_steps=128", "ppo.buffer_size=128",
-                                                                 "env.t_max=30", "ppo.aux_target=0.5"])
+                                                                 "env.t_max=30", "ppo.aux_target.weight=0.5"])
     run = train(cfg, tmp_path / "r", quiet=True)
     F, L, where, P = probe.collect(str(run / "stage1" / "final.pt"), drones=1, envs=2, episodes=2, tdl=0.3, seed=0,
                                    t_max=12)

@@ -30,7 +30,7 @@ def test_recipe_files_resolve(path, tmp_path):
         init.write_bytes(b"")
     cfg = resolve_config(rec.method, rec.preset, rec.seed, rec.overrides, stages=rec.stages,
                          init_from=None if init is None else str(init))
-    assert cfg.method == rec.method and cfg.net.freeze_encoder
+    assert cfg.method == rec.method and cfg.net.encoder.freeze
 
 
 @pytest.mark.slow

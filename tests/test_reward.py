@@ -23,15 +23,15 @@ def test_the_papers_reward():
 def test_shaping_terms():
     alive = np.array([[True, True]])
     dist, prev = np.array([[1.5, 3.0]]), np.array([[2.0, 2.5]])
-    by_drone = step_reward(RewardConfig(approach=1.0), 0.0, alive, alive, np.array([False]), ~alive, dist=dist, prev_dist=prev)
+    by_drone = step_reward(RewardConfig(approach={"weight": 1.0}), 0.0, alive, alive, np.array([False]), ~alive, dist=dist, prev_dist=prev)
     assert by_drone[0].tolist() == pytest.approx([0.5, -0.5])
     # the team's nearest distance went from 2.0 to 1.5: +0.5 to both
-    team = step_reward(RewardConfig(approach=1.0, approach_by="team"), 0.0, alive, alive, np.array([False]), ~alive,
+    team = step_reward(RewardConfig(approach={"weight": 1.0, "by": "team"}), 0.0, alive, alive, np.array([False]), ~alive,
                        dist=dist, prev_dist=prev)
     assert team[0].tolist() == pytest.approx([0.5, 0.5])
-    sep = step_reward(RewardConfig(separation=0.05, separation_radius=0.6), 0.0, alive, alive, np.array([False]), ~alive,
+    sep = step_reward(RewardConfig(separation={"weight": 0.05, "radius": 0.6}), 0.0, alive, alive, np.array([False]), ~alive,
                       gap=np.array([[0.3, 0.9]]))
     assert sep[0].tolist() == pytest.approx([-0.025, 0.0])  # 0.05 * (1 - 0.3 / 0.6)
-    cov = step_reward(RewardConfig(coverage=0.01), 0.0, alive, alive, np.array([False]), ~alive,
+    cov = step_reward(RewardConfig(coverage={"bonus": 0.01}), 0.0, alive, alive, np.array([False]), ~alive,
                       new_cells=np.array([[True, False]]))
     assert cov[0].tolist() == pytest.approx([0.01, 0.0])

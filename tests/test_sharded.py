@@ -71,7 +71,7 @@ def test_make_world_picks_the_implementation():
 
 @pytest.mark.slow
 def test_start_near_is_published_by_the_workers():
-    w = ShardedWorld(SimConfig(n_envs=3, n_drones=2, image_size=16, render_workers=2, start_near=1.0), seed=2)
+    w = ShardedWorld(SimConfig(n_envs=3, n_drones=2, image_size=16, render_workers=2, start_near={"share": 1.0}), seed=2)
     try:
         w.reset(hidden=[False, False, True])  # env 2 lives in the second worker
         assert w.start_near.tolist() == [False, False, True]
@@ -84,7 +84,7 @@ def test_start_near_is_published_by_the_workers():
 
 @pytest.mark.slow
 def test_start_low_is_published_by_the_workers():
-    w = ShardedWorld(SimConfig(n_envs=3, n_drones=2, image_size=16, render_workers=2, start_low=1.0), seed=2)
+    w = ShardedWorld(SimConfig(n_envs=3, n_drones=2, image_size=16, render_workers=2, start_low={"share": 1.0}), seed=2)
     try:
         w.reset()
         assert w.start_low.tolist() == [True, True, True]

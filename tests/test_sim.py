@@ -131,7 +131,7 @@ def test_target_never_overlaps_anything_over_many_spawns(room):
 @pytest.mark.parametrize("room", ROOMS)
 def test_near_spot_targets_sit_in_the_open_beside_each_hiding_spot(room):
     lo, hi = 0.1, 0.3
-    w = World(SimConfig(room=room, n_envs=8, n_drones=1, image_size=16, near_spot=1.0, near_spot_gap=(lo, hi)), seed=2)
+    w = World(SimConfig(room=room, n_envs=8, n_drones=1, image_size=16, near_spot={"share": 1.0, "gap": (lo, hi)}), seed=2)
     pairs = {s.number: (s, p) for s, p in w.layout.spot_pieces()}
     seen = set()
     for i in range(15):
@@ -165,8 +165,8 @@ def test_near_spot_targets_sit_in_the_open_beside_each_hiding_spot(room):
     assert len(seen) >= len(pairs) - 1  # a uniform spot per draw reaches (nearly) all of them
 
 
-def test_near_spot_share_and_the_papers_draw_unchanged_at_zero():
-    share = World(SimConfig(n_envs=64, n_drones=1, image_size=16, near_spot=0.5), seed=1)
+def test_near_spot_share_and_the_papers_draw_unchanged_without_it():
+    share = World(SimConfig(n_envs=64, n_drones=1, image_size=16, near_spot={"share": 0.5}), seed=1)
     kinds = []
     for _ in range(6):
         share.reset()
@@ -176,17 +176,22 @@ def test_near_spot_share_and_the_papers_draw_unchanged_at_zero():
     in_b = share.target_spot == 0
     off = np.linalg.norm(share.target_pos[in_b] - np.asarray(share.layout.sphere_center), axis=-1)
     assert in_b.any() and (off <= share.layout.sphere_radius + 1e-9).all()  # the others stay in B
-    # near_spot = 0 draws no extra random numbers: the paper's stream is untouched
+    # without near_spot no extra random numbers are drawn: the paper's stream is untouched (a
+    # legacy config's near_spot = 0 is the same: it migrates to None)
     a = World(SimConfig(n_envs=4, n_drones=1, image_size=16), seed=3)
-    b = World(SimConfig(n_envs=4, n_drones=1, image_size=16, near_spot=0.0, near_spot_gap=(0.0, 1.0)), seed=3)
+    b = World(SimConfig(n_envs=4, n_drones=1, image_size=16, near_spot=0.0), seed=3)
+    assert b.cfg.near_spot is None
     for w in (a, b):
         w.reset(hidden=[True, False, False, True])
     np.testing.assert_array_equal(a.target_pos, b.target_pos)
     np.testing.assert_array_equal(a.start_pos, b.start_pos)
 
 
-@pytest.mark.parametrize("field, value, words", [("near_spot", 1.5, "near_spot"),
-                                                 ("near_spot_gap", (0.5, 0.1), "near_spot_gap must be an interval")])
+@pytest.mark.parametrize("field, value, words", [
+    ("near_spot", {"share": 1.5}, r"near_spot.share: .*allowed: \(0, 1\]"),
+    ("near_spot", {"share": 0.0}, r"near_spot.share: .*allowed: \(0, 1\]"),
+    ("near_spot", {"share": 0.5, "gap": (0.5, 0.1)}, "near_spot.gap: gap must be an interval"),
+    ("near_spot", {"gap": (0.1, 0.2)}, "near_spot.share: Field required")])
 def test_near_spot_config_is_validated(field, value, words):
     from acemsl.config import validate
 
@@ -197,7 +202,7 @@ def test_near_spot_config_is_validated(field, value, words):
 @pytest.mark.parametrize("room", ROOMS)
 def test_start_near_puts_the_drones_in_free_space_near_the_hidden_target_facing_it(room):
     lo, hi = 0.9, 1.8
-    cfg = SimConfig(room=room, n_envs=8, n_drones=2, image_size=16, start_near=1.0, start_near_distance=(lo, hi),
+    cfg = SimConfig(room=room, n_envs=8, n_drones=2, image_size=16, start_near={"share": 1.0, "distance": (lo, hi)},
                     start_yaw_noise_deg=0.0)
     w = World(cfg, seed=4)
     hidden = np.arange(8) % 2 == 0
@@ -232,8 +237,8 @@ def test_start_near_puts_the_drones_in_free_space_near_the_hidden_target_facing_
 def test_start_near_draws_after_the_papers_numbers():
     base = dict(n_envs=6, n_drones=2, image_size=16)
     a = World(SimConfig(**base), seed=3)
-    off = World(SimConfig(**base, start_near=0.0, start_near_distance=(1.0, 3.0)), seed=3)
-    on = World(SimConfig(**base, start_near=1.0), seed=3)
+    off = World(SimConfig(**base, start_near=None), seed=3)
+    on = World(SimConfig(**base, start_near={"share": 1.0}), seed=3)
     hidden = [True, False, True, False, True, True]
     for w in (a, off, on):
         w.reset(hidden=hidden)
@@ -247,9 +252,9 @@ def test_start_near_draws_after_the_papers_numbers():
 def test_start_low_lowers_the_start_only_and_draws_after_the_papers_numbers():
     base = dict(n_envs=8, n_drones=2, image_size=16)
     a = World(SimConfig(**base), seed=4)
-    off = World(SimConfig(**base, start_low=0.0, start_low_height=(0.25, 0.3)), seed=4)
-    on = World(SimConfig(**base, start_low=1.0, start_low_height=(0.3, 0.5)), seed=4)
-    half = World(SimConfig(**base, start_low=0.5), seed=4)
+    off = World(SimConfig(**base, start_low=None), seed=4)
+    on = World(SimConfig(**base, start_low={"share": 1.0, "height": (0.3, 0.5)}), seed=4)
+    half = World(SimConfig(**base, start_low={"share": 0.5}), seed=4)
     hidden = [True, False] * 4
     for w in (a, off, on, half):
         w.reset(hidden=hidden)
@@ -265,25 +270,25 @@ def test_start_low_lowers_the_start_only_and_draws_after_the_papers_numbers():
     np.testing.assert_array_equal(half.start_pos[~half.start_low], a.start_pos[~half.start_low])
     rep = on.step(np.zeros((8, 2, 4)))  # hovering at the low start touches nothing
     assert not rep.collided.any()
-    twin = World(SimConfig(**base, start_low=0.5), seed=0)
+    twin = World(SimConfig(**base, start_low={"share": 0.5}), seed=0)
     twin.set_state(half.get_state())
     np.testing.assert_array_equal(twin.start_low, half.start_low)
-    with pytest.raises(Exception, match="start_low_height"):
-        SimConfig(start_low_height=(0.1, 0.5))
-    with pytest.raises(Exception, match="start_low"):
-        SimConfig(start_low=1.2)
+    with pytest.raises(Exception, match="start_low.height"):
+        SimConfig(start_low={"share": 0.5, "height": (0.1, 0.5)})
+    with pytest.raises(Exception, match="start_low.share"):
+        SimConfig(start_low={"share": 1.2})
 
 
-@pytest.mark.parametrize("sim, words", [({"start_near": 1.5}, "start_near"),
-                                        ({"start_near_distance": (2.0, 1.0)}, "start_near_distance must be an interval"),
-                                        ({"start_near": 0.5, "start_near_distance": (0.4, 1.0)}, "beyond reach_distance")])
-def test_start_near_config_is_validated(sim, words):
+@pytest.mark.parametrize("near, words", [({"share": 1.5}, r"sim.start_near.share: .*\(0, 1\]"),
+                                         ({"share": 0.5, "distance": (2.0, 1.0)}, "start_near.distance: distance must be an interval"),
+                                         ({"share": 0.5, "distance": (0.4, 1.0)}, "beyond reach_distance")])
+def test_start_near_config_is_validated(near, words):
     from acemsl.config import EnvConfig, validate
 
     with pytest.raises(Exception, match=words):
-        validate(EnvConfig, {"sim": sim})
+        validate(EnvConfig, {"sim": {"start_near": near}})
     if "beyond" in words:
-        validate(EnvConfig, {"sim": {**sim, "start_near": 0.0}})  # off: any distance is accepted
+        validate(EnvConfig, {"sim": {"start_near": near}, "reach_distance": 0.3})  # nearer than the start: accepted
 
 
 def _world(**kw):

@@ -1,4 +1,4 @@
-"""ppo.teacher_bc (an extension): a behaviour-cloning loss toward the scripted search teacher kept
+"""ppo.teacher (an extension): a behaviour-cloning loss toward the scripted search teacher kept
 during PPO. The loss pulls the policy to the teacher's labels, its weight follows its schedule, a
 paused run resumes the teacher's routes exactly, and misuse is refused by name."""
 
@@ -26,7 +26,8 @@ def test_bc_loss_pulls_the_policy_to_the_teachers_actions():
     torch.manual_seed(0)
     env = acemsl.make_env({"sim": {"n_envs": 3, "n_drones": 2, "image_size": 36}, "t_max": 60, "epsilon": 0.5}, seed=1)
     net = ActorCritic(NetConfig(image_size=36, vector_size=env.vector_size, hidden_units=64, memory_size=64))
-    cfg = PPOConfig(batch_size=64, buffer_size=128, learning_rate=1e-3, time_horizon=32, sequence_length=16, teacher_bc=5.0)
+    cfg = PPOConfig(batch_size=64, buffer_size=128, learning_rate=1e-3, time_horizon=32, sequence_length=16,
+                    teacher={"weight": 5.0})
     ppo = PPO(net, cfg, seed=0)
     obs, _ = env.reset(seed=1)
     ppo.start(env, obs)
@@ -45,7 +46,8 @@ def test_bc_loss_pulls_the_policy_to_the_teachers_actions():
     assert losses[-1] < 0.5 * losses[0], losses
     # the schedule: constant, or falling linearly to 0 over max_steps
     assert ppo.teacher_weight() == 5.0
-    lin = PPO(net, cfg.model_copy(update={"teacher_bc_schedule": "linear", "max_steps": 1000}), seed=0)
+    lin = PPO(net, cfg.model_copy(update={"teacher": cfg.teacher.model_copy(update={"schedule": "linear"}),
+                                          "max_steps": 1000}), seed=0)
     lin.steps = 250
     assert lin.teacher_weight() == pytest.approx(3.75)
     lin.steps = 2000
@@ -53,7 +55,7 @@ def test_bc_loss_pulls_the_policy_to_the_teachers_actions():
     env.close()
 
 
-SMOKE = ["ppo.max_steps=512", "ppo.buffer_size=128", "env.t_max=30", "ppo.teacher_bc=1.0", "ppo.teacher_voxel=0.1"]
+SMOKE = ["ppo.max_steps=512", "ppo.buffer_size=128", "env.t_max=30", "ppo.teacher.weight=1.0", "ppo.teacher.voxel=0.1"]
 
 
 def _rows(path):
@@ -93,17 +95,30 @@ def test_a_run_with_the_teacher_logs_its_loss_and_resumes_exactly(tmp_path):
     assert "search teacher ready" in (ref / stage / "events.log").read_text()
     from acemsl.train import lineage
 
+    # (the lineage entry keeps the name it had before ppo.teacher was a sub-config: model cards read it)
     assert lineage(ref / stage / "final.pt")[-1]["teacher_bc"] == {"weight": 1.0, "schedule": "constant", "speed": 0.6}
 
 
-@pytest.mark.slow
-def test_teacher_bc_is_refused_where_it_cannot_run(tmp_path):
-    with pytest.raises(ConfigError, match=r"ppo.teacher_bc.*SAC"):
-        train(resolve_config("sac-aec", "smoke", overrides=["ppo.teacher_bc=1.0"]), tmp_path / "sac", quiet=True)
-    with pytest.raises(ConfigError, match=r"ppo.teacher_bc.*\[0.0, 100.0\]"):
-        resolve_config("direct", "smoke", overrides=["ppo.teacher_bc=-1"])
-    with pytest.raises(ConfigError, match="ppo.teacher_bc_schedule"):
-        resolve_config("direct", "smoke", overrides=["ppo.teacher_bc_schedule=cosine"])
+def test_the_teacher_is_refused_where_it_cannot_run(tmp_path):
+    with pytest.raises(ConfigError, match=r"ppo.teacher: stage 'stage1' trains SAC"):
+        resolve_config("sac-aec", "smoke", overrides=["ppo.teacher.weight=1.0"])
+    with pytest.raises(ConfigError, match=r"ppo.teacher.weight: .*\(0, 100\]"):
+        resolve_config("direct", "smoke", overrides=["ppo.teacher.weight=0"])
+    with pytest.raises(ConfigError, match=r"ppo.teacher.weight: .*\(0, 100\]"):
+        resolve_config("direct", "smoke", overrides=["ppo.teacher_bc=-1"])  # the legacy key, migrated
+    with pytest.raises(ConfigError, match="ppo.teacher.schedule"):
+        resolve_config("direct", "smoke", overrides=["ppo.teacher.weight=1", "ppo.teacher.schedule=cosine"])
+    with pytest.raises(ConfigError, match=r"ppo.teacher_speed: .*ppo.teacher \(ppo.teacher.speed\); set ppo.teacher.weight"):
+        resolve_config("direct", "smoke", overrides=["ppo.teacher_speed=1.0"])  # legacy, and the teacher is off
+
+
+def test_the_legacy_teacher_keys_still_resolve():
+    new = resolve_config("direct", "smoke", overrides=SMOKE + ["ppo.teacher.schedule=linear"])
+    old = resolve_config("direct", "smoke", overrides=["ppo.max_steps=512", "ppo.buffer_size=128", "env.t_max=30",
+                                                       "ppo.teacher_bc=1.0", "ppo.teacher_voxel=0.1",
+                                                       "ppo.teacher_bc_schedule=linear"])
+    assert old == new and new.ppo.teacher.voxel == 0.1 and new.ppo.teacher.schedule == "linear"
+    assert resolve_config("direct", "smoke", overrides=["ppo.teacher_bc=0", "ppo.teacher_speed=0.6"]).ppo.teacher is None
 
 
 @pytest.mark.slow

@@ -298,7 +298,7 @@ def test_sac_aec_trains_through_the_same_pipeline(tmp_path):
 def test_start_near_episodes_are_logged_apart_and_an_older_metrics_file_keeps_its_columns(tmp_path):
     import csv
 
-    over = ["ppo.max_steps=512", "ppo.buffer_size=128", "env.t_max=20", "env.sim.start_near=1.0",
+    over = ["ppo.max_steps=512", "ppo.buffer_size=128", "env.t_max=20", "env.sim.start_near.share=1.0",
             "stages.0.curriculum.kind=fixed", "stages.0.curriculum.epsilon0=1.0"]
     cfg = resolve_config("ppo-aec", "smoke", seed=2, overrides=over)
     run = tmp_path / "near"
@@ -337,7 +337,7 @@ def test_aux_target_head_learns_the_labels_and_stays_out_of_the_export(tmp_path)
     env = acemsl.make_env({"sim": {"n_envs": 4, "image_size": 36}, "t_max": 40, "epsilon": 0.5}, seed=0)
     net = ActorCritic(NetConfig(image_size=36, vector_size=17, hidden_units=64, memory_size=64, aux_dim=4))
     ppo = PPO(net, PPOConfig(batch_size=64, buffer_size=128, learning_rate=1e-3, time_horizon=32, sequence_length=16,
-                             aux_target=1.0), seed=0)
+                             aux_target={"weight": 1.0}), seed=0)
     obs, _ = env.reset(seed=0)
     ppo.start(env, obs)
     block = ppo.collect(env)
@@ -350,7 +350,7 @@ def test_aux_target_head_learns_the_labels_and_stays_out_of_the_export(tmp_path)
     plain = train(resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE), tmp_path / "plain", quiet=True)
     init = load_checkpoint(plain / "stage1" / "final.pt")["net"]
     assert not any(k.startswith("aux_head.") for k in init)  # checkpoints without the extension are unchanged
-    cfg = resolve_config("acemsl", "smoke", seed=2, overrides=SMOKE + ["ppo.aux_target=0.5"], stages=["stage2"],
+    cfg = resolve_config("acemsl", "smoke", seed=2, overrides=SMOKE + ["ppo.aux_target.weight=0.5"], stages=["stage2"],
                          init_from=str(plain / "stage1" / "final.pt"))
     run = train(cfg, tmp_path / "aux", quiet=True)
     w = _weights(run, "stage2")
@@ -370,7 +370,7 @@ def test_aux_target_head_learns_the_labels_and_stays_out_of_the_export(tmp_path)
 
 @pytest.mark.slow
 def test_a_pretrained_encoder_starts_both_cnns_and_bad_files_are_refused(tmp_path):
-    """net.encoder_init (an extension): a fresh run's policy and critic CNNs start from the file;
+    """net.encoder.init (an extension): a fresh run's policy and critic CNNs start from the file;
     a missing file, another format or another image size is refused naming the field."""
     from acemsl.config import ConfigError
     from acemsl.nn import NatureCNN
@@ -382,7 +382,7 @@ def test_a_pretrained_encoder_starts_both_cnns_and_bad_files_are_refused(tmp_pat
     enc = NatureCNN(size, width)
     save_encoder(tmp_path / "enc.pt", enc, size, note="test")
     runs = {}
-    for name, extra in (("pre", [f"net.encoder_init={tmp_path / 'enc.pt'}"]), ("plain", [])):
+    for name, extra in (("pre", [f"net.encoder.init={tmp_path / 'enc.pt'}"]), ("plain", [])):
         cfg = resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE + ["net.shared_encoder=false"] + extra)
         run = train(cfg, tmp_path / name, quiet=True, until=0)  # paused before the first update
         ckpt = sorted((run / "stage1" / "checkpoints").glob("ckpt_*.pt"))[-1]
@@ -392,24 +392,25 @@ def test_a_pretrained_encoder_starts_both_cnns_and_bad_files_are_refused(tmp_pat
         for k, v in want.items():
             assert torch.equal(runs["pre"][prefix + k], v)
     assert not torch.equal(runs["plain"]["pi_encoder.dense.0.weight"], want["dense.0.weight"])
-    with pytest.raises(ConfigError, match=r"net.encoder_init: .* does not exist"):
+    with pytest.raises(ConfigError, match=r"net.encoder.init: .* does not exist"):
         load_encoder(tmp_path / "missing.pt", size, width)
     with pytest.raises(ConfigError, match="not an acemsl encoder file"):
         load_encoder(sorted((tmp_path / "plain" / "stage1" / "checkpoints").glob("ckpt_*.pt"))[-1], size, width)
     save_encoder(tmp_path / "enc64.pt", NatureCNN(64, width), 64)
     with pytest.raises(ConfigError, match=r"64x64 images; this run renders .*env.sim.image_size"):
         load_encoder(tmp_path / "enc64.pt", size, width)
-    # frozen (net.freeze_encoder): PPO trains the rest and leaves both CNNs as they started
+    # frozen (net.encoder.freeze): PPO trains the rest and leaves both CNNs as they started
     cfg = resolve_config("ppo-aec", "smoke", seed=1, overrides=SMOKE + [
-        "net.shared_encoder=false", f"net.encoder_init={tmp_path / 'enc.pt'}", "net.freeze_encoder=true"])
+        "net.shared_encoder=false", f"net.encoder.init={tmp_path / 'enc.pt'}", "net.encoder.freeze=true"])
     final = _weights(train(cfg, tmp_path / "frozen", quiet=True), "stage1")
     for prefix in ("pi_encoder.", "v_encoder."):
         for k, v in want.items():
             assert torch.equal(final[prefix + k], v)
     assert not torch.equal(final["mu.weight"], runs["pre"]["mu.weight"])
-    with pytest.raises(ConfigError, match="net.freeze_encoder: stage 'stage1' trains SAC"):
-        train(resolve_config("sac-aec", "smoke", seed=1, overrides=["net.freeze_encoder=true"]), tmp_path / "sac",
-              quiet=True)
+    with pytest.raises(ConfigError, match="net.encoder: stage 'stage1' trains SAC"):  # refused on load
+        resolve_config("sac-aec", "smoke", seed=1, overrides=["net.encoder.freeze=true"])
+    with pytest.raises(ConfigError, match="net.critic_target: stage 'stage1' trains SAC"):
+        resolve_config("sac-aec", "smoke", seed=1, overrides=["net.critic_target=true"])
     with pytest.raises(ConfigError, match=rf"of {width} outputs; this run's is {width + 1} \(net.hidden_units\)"):
         load_encoder(tmp_path / "enc.pt", size, width + 1)
 

@@ -18,22 +18,22 @@
   broadcast over the 4 dimensions), the mean over steps and dimensions; the Gaussian entropy a
   mean over action dimensions (:func:`acemsl.nn.gaussian_entropy`). Adam, no gradient clipping; learning rate, clip epsilon and beta decay linearly over ``max_steps`` to 1e-10,
   0.1 and 1e-5.
-* Fast path: with frozen image encoders (``NetworkConfig.freeze_encoder``) every frame is encoded
+* Fast path: with frozen image encoders (``NetworkConfig.encoder.freeze``) every frame is encoded
   once, at collection; the block keeps the encodings (``feat_pi``, ``feat_v``) instead of the
   images, and the update's epochs train the dense layers, LSTM and heads on them without running
   the CNN again. The gradients are the same as with the images (the encoder is constant).
 * Actions sent to the environment are ``clamp(sample, -3, 3) / 3``; the buffer keeps the
   unclipped sample for the log-probabilities.
-* Extension (``aux_target > 0``, not in the paper): the block also keeps the environment's
-  privileged target labels (:meth:`~acemsl.env.cts.CTSVecEnv.target_label`) and the loss gains
-  ``aux_target`` times the masked mean squared error of the network's auxiliary head.
+* Extension (``PPOConfig.aux_target`` set, not in the paper): the block also keeps the
+  environment's privileged target labels (:meth:`~acemsl.env.cts.CTSVecEnv.target_label`) and the
+  loss gains ``aux_target.weight`` times the masked mean squared error of the network's auxiliary head.
 * Extension (``NetConfig.critic_extra > 0``, not in the paper): an asymmetric critic. The same
   labels go into the critic (and only the critic) at every step, including the value of a
   truncated episode's final state (``info["final_label"]``) and the bootstrap value.
-* Extension (``teacher_bc > 0``, not in the paper): with a scripted teacher attached
+* Extension (``PPOConfig.teacher`` set, not in the paper): with a scripted teacher attached
   (``PPO.teacher``, an :class:`acemsl.teacher.SearchTeacher` on the same environment), the block
-  keeps the teacher's action for every collected state and the loss gains ``teacher_bc`` (falling
-  linearly to 0 with ``teacher_bc_schedule = "linear"``) times the masked mean squared error
+  keeps the teacher's action for every collected state and the loss gains ``teacher.weight``
+  (falling linearly to 0 with ``teacher.schedule = "linear"``) times the masked mean squared error
   between the policy's mean and ``3 x`` that action (ML-Agents' clip maps ``3 a`` back to ``a``),
   a behaviour-cloning term kept during reinforcement learning (DAPG, Rajeswaran et al. 2018).
 """
@@ -71,8 +71,8 @@ class Block:
     returns: np.ndarray | None = None
     episodes: list = field(default_factory=list)
     aux: torch.Tensor | None = None  # [T, B, 4] privileged target labels (PPOConfig.aux_target, NetConfig.critic_extra)
-    teacher: torch.Tensor | None = None  # [T, B, A] the scripted teacher's actions (PPOConfig.teacher_bc)
-    # frozen encoders (NetworkConfig.freeze_encoder): each frame encoded once, at collection, in place of the image
+    teacher: torch.Tensor | None = None  # [T, B, A] the scripted teacher's actions (PPOConfig.teacher)
+    # frozen encoders (NetworkConfig.encoder.freeze): each frame encoded once, at collection, in place of the image
     feat_pi: torch.Tensor | None = None  # float32 [T, B, H] the policy encoder's output
     feat_v: torch.Tensor | None = None  # float32 [T, B, H] the critic's (None when it shares the policy's)
 
@@ -153,7 +153,7 @@ class PPO:
         self.updates = 0
         self.obs = None
         self.mem = None
-        self.teacher = None  # a SearchTeacher on the collection env (PPOConfig.teacher_bc)
+        self.teacher = None  # a SearchTeacher on the collection env (PPOConfig.teacher)
 
     # ------------------------------------------------------------------ schedules
     def progress(self) -> float:
@@ -172,9 +172,11 @@ class PPO:
         return lin(c.learning_rate, 1e-10), lin(c.epsilon, 0.1), lin(c.beta, 1e-5)
 
     def teacher_weight(self) -> float:
-        """The behaviour-cloning weight at the current step (``teacher_bc``, its schedule)."""
-        c = self.cfg
-        return c.teacher_bc * (1.0 - self.progress()) if c.teacher_bc_schedule == "linear" else c.teacher_bc
+        """The behaviour-cloning weight at the current step (``teacher.weight``, its schedule; 0 without a teacher)."""
+        t = self.cfg.teacher
+        if t is None:
+            return 0.0
+        return t.weight * (1.0 - self.progress()) if t.schedule == "linear" else t.weight
 
     # ------------------------------------------------------------------ acting
     def _tensors(self, obs, B):
@@ -201,11 +203,11 @@ class PPO:
         net.eval()
         imgs, vecs, acts, logps, vals, mems, auxs, teach, f_pis, f_vs = [], [], [], [], [], [], [], [], [], []
         frozen = net.encoders_frozen()  # the fast path: keep each frame's encoding, not the frame
-        if self.cfg.teacher_bc > 0.0 and self.teacher is None:
-            raise ValueError("ppo.teacher_bc > 0 needs a teacher attached to the collector (PPO.teacher)")
-        teacher = self.teacher if self.cfg.teacher_bc > 0.0 else None
+        if self.cfg.teacher is not None and self.teacher is None:
+            raise ValueError("ppo.teacher needs a teacher attached to the collector (PPO.teacher)")
+        teacher = self.teacher if self.cfg.teacher is not None else None
         critic_labels = net.cfg.critic_extra > 0  # an asymmetric critic reads the labels too
-        with_labels = self.cfg.aux_target > 0.0 or critic_labels
+        with_labels = self.cfg.aux_target is not None or critic_labels
         label = None
         rew = np.zeros((T, B))
         valid = np.zeros((T, B), bool)
@@ -314,7 +316,7 @@ class PPO:
         if any((b.feat_pi is not None) != fast for b in blocks):
             raise ValueError("PPO.update: blocks mix stored images and stored encodings")
         if fast and not net.encoders_frozen():
-            raise ValueError("PPO.update: blocks of encoded frames need frozen encoders (net.freeze_encoder)")
+            raise ValueError("PPO.update: blocks of encoded frames need frozen encoders (net.encoder.freeze)")
         image = None if fast else cat([b.image for b in blocks])
         f_pi = cat([b.feat_pi for b in blocks]) if fast else None
         f_v = cat([b.feat_v for b in blocks]) if fast and blocks[0].feat_v is not None else None
@@ -323,19 +325,19 @@ class PPO:
         logp_old = cat([b.logp for b in blocks])
         v_old = cat([b.value for b in blocks])
         memory = cat([b.memory for b in blocks])
-        with_aux = cfg.aux_target > 0.0
+        with_aux = cfg.aux_target is not None
         critic_labels = net.cfg.critic_extra > 0
         if with_aux and net.aux_head is None:
-            raise ValueError("ppo.aux_target > 0 needs a network with an auxiliary head")
+            raise ValueError("ppo.aux_target needs a network with an auxiliary head")
         if with_aux or critic_labels:
             if any(b.aux is None for b in blocks):
-                raise ValueError("ppo.aux_target > 0 and an asymmetric critic (net.critic_target) need blocks with target labels")
+                raise ValueError("ppo.aux_target and an asymmetric critic (net.critic_target) need blocks with target labels")
             aux = cat([b.aux for b in blocks])
         bc_w = self.teacher_weight()
-        with_bc = self.cfg.teacher_bc > 0.0
+        with_bc = self.cfg.teacher is not None
         if with_bc:
             if any(b.teacher is None for b in blocks):
-                raise ValueError("ppo.teacher_bc > 0 needs blocks with the teacher's actions")
+                raise ValueError("ppo.teacher needs blocks with the teacher's actions")
             teacher_act = cat([b.teacher for b in blocks])
         adv = np.concatenate([b.advantage.reshape(-1) for b in blocks])
         ret = np.concatenate([b.returns.reshape(-1) for b in blocks])
@@ -400,7 +402,7 @@ class PPO:
                 loss = pol_loss + 0.5 * value_loss - beta * entropy
                 if with_aux:
                     aux_loss = (((pred - label) ** 2).sum(-1) * m).sum() / denom
-                    loss = loss + cfg.aux_target * aux_loss
+                    loss = loss + cfg.aux_target.weight * aux_loss
                     stats["aux_loss"] += aux_loss.item()
                 if with_bc:
                     tgt = teacher_act[flat].reshape(*shape, -1)

@@ -28,16 +28,17 @@ a terminal state (its crash, or the team's success); ``truncated[e, n]`` marks t
 drone still flying. ``info["alive"][e, n]`` says which drones acted in this step: rewards and
 flags of other drones are zero/False and must be ignored.
 
-Coverage: the room is cut into cubes of ``RewardConfig.coverage_cell`` m (0.5 m: 600 in the 5x5x3
-room); the episode summary's ``coverage`` counts the cubes the team's drones entered. With
-``RewardConfig.coverage > 0`` (an extension, off by default and not in the paper) a drone that
-enters a cube its team has not visited in the episode receives that bonus: an episodic novelty
-reward that pays for searching, shared by the team so that teammates gain by splitting up.
-With ``RewardConfig.approach > 0`` (an extension too) each drone also receives that factor times
-the metres it came nearer to the target's centre in the step (potential-based shaping), or with
-``approach_by="team"`` the metres the team's nearest drone came nearer. With
-``RewardConfig.separation > 0`` (an extension too) a drone whose nearest teammate is nearer than
-``separation_radius`` after the step loses ``separation * (1 - distance / separation_radius)``.
+Coverage: the room is cut into cubes of ``RewardConfig.coverage.cell`` m (without the bonus 0.5 m,
+``acemsl.config.COVERAGE_CELL``: 600 in the 5x5x3 room); the episode summary's ``coverage`` counts
+the cubes the team's drones entered. With ``RewardConfig.coverage`` set (an extension, absent by
+default and not in the paper) a drone that enters a cube its team has not visited in the episode
+receives ``coverage.bonus``: an episodic novelty reward that pays for searching, shared by the team
+so that teammates gain by splitting up. With ``RewardConfig.approach`` set (an extension too) each
+drone also receives ``approach.weight`` times the metres it came nearer to the target's centre in
+the step (potential-based shaping), or with ``approach.by="team"`` the metres the team's nearest
+drone came nearer. With ``RewardConfig.separation`` set (an extension too) a drone whose nearest
+teammate is nearer than ``separation.radius`` after the step loses
+``separation.weight * (1 - distance / separation.radius)``.
 
 Autoreset (``EnvConfig.autoreset``, default on) follows Gymnasium's *same-step* convention
 (``AutoresetMode.SAME_STEP``): when an environment's episode ends, ``step`` returns the first
@@ -55,7 +56,7 @@ from typing import Callable
 
 import numpy as np
 
-from acemsl.config import EnvConfig
+from acemsl.config import COVERAGE_CELL, EnvConfig
 from acemsl.env.reward import crash_penalty, existential_penalty, step_reward
 from acemsl.env.spawn import draw_hidden
 from acemsl.sim.dynamics import quat_to_rotmat
@@ -111,7 +112,7 @@ class CTSVecEnv:
         # cubes of the room visited by each team in its episode (episode summaries' "coverage", and
         # the optional coverage bonus RewardConfig.coverage)
         room = np.asarray(self.world.room_size, dtype=np.float64)
-        self._cell = float(cfg.reward.coverage_cell)
+        self._cell = float(cfg.reward.coverage.cell if cfg.reward.coverage is not None else COVERAGE_CELL)
         self._cell_lo = np.array([-room[0] / 2, -room[1] / 2, 0.0])
         self._cell_dims = np.maximum(np.ceil(room / self._cell - 1e-9).astype(np.int64), 1)
         self._visited = np.zeros((E, int(np.prod(self._cell_dims))), dtype=bool)
@@ -316,7 +317,7 @@ class CTSVecEnv:
         prev_dist = self._target_dist
         self._target_dist = np.where(alive, dist, self._target_dist)
         gap = None
-        if cfg.reward.separation > 0.0 and self.N > 1:  # drones that flew this step, after it
+        if cfg.reward.separation is not None and self.N > 1:  # drones that flew this step, after it
             gap = np.linalg.norm(self._nearest_teammate(np.asarray(w.drone_pos), alive), axis=-1)
         new_cells = self._visit(active_now)
         r_c = None

@@ -51,24 +51,25 @@ def step_reward(cfg: RewardConfig, r_exist: float, alive, active_now, success, c
     ``success [E]``: a drone of the team reached the target; ``crashed``: drones that crashed this
     step, ``crash_r`` their r_C (:func:`crash_penalty`; NaN elsewhere is ignored). The paper's reward
     is R_P to every drone that flew, r_C to a drone that crashed, ``reach`` to every drone still
-    flying when the team succeeds. Shaping terms (extensions): ``approach`` (``dist`` and
-    ``prev_dist`` [E, N]: distances to the target after and before the step), ``separation``
-    (``gap`` [E, N]: distance to the nearest teammate that flew), ``coverage`` (``new_cells``
-    [E, N]: the drone entered a cube of the room its team had not visited)."""
+    flying when the team succeeds. Shaping terms (extensions, where their sub-configs are set):
+    ``approach`` (``dist`` and ``prev_dist`` [E, N]: distances to the target after and before the
+    step), ``separation`` (``gap`` [E, N]: distance to the nearest teammate that flew), ``coverage``
+    (``new_cells`` [E, N]: the drone entered a cube of the room its team had not visited)."""
     alive = np.asarray(alive, bool)
     reward = np.where(alive, r_exist, 0.0)
-    if cfg.approach > 0.0:
-        if cfg.approach_by == "team":  # the nearest of the drones that flew this step
+    if cfg.approach is not None:
+        if cfg.approach.by == "team":  # the nearest of the drones that flew this step
             near = lambda d: np.where(alive, d, np.inf).min(1, keepdims=True)  # noqa: E731
             gain = np.where(alive, near(prev_dist) - near(dist), 0.0)
         else:
             gain = prev_dist - dist
-        reward = reward + np.where(alive, cfg.approach * gain, 0.0)
-    if cfg.separation > 0.0 and gap is not None and alive.shape[1] > 1:
-        close = alive & (alive.sum(1, keepdims=True) > 1) & (gap < cfg.separation_radius)
-        reward = reward - np.where(close, cfg.separation * (1.0 - gap / cfg.separation_radius), 0.0)
-    if cfg.coverage > 0.0 and new_cells is not None:
-        reward = reward + np.where(new_cells, cfg.coverage, 0.0)
+        reward = reward + np.where(alive, cfg.approach.weight * gain, 0.0)
+    sep = cfg.separation
+    if sep is not None and gap is not None and alive.shape[1] > 1:
+        close = alive & (alive.sum(1, keepdims=True) > 1) & (gap < sep.radius)
+        reward = reward - np.where(close, sep.weight * (1.0 - gap / sep.radius), 0.0)
+    if cfg.coverage is not None and new_cells is not None:
+        reward = reward + np.where(new_cells, cfg.coverage.bonus, 0.0)
     if crash_r is not None:
         reward = reward + np.where(crashed, np.nan_to_num(crash_r), 0.0)
     return reward + np.where(np.asarray(active_now, bool) & np.asarray(success, bool)[:, None], cfg.reach, 0.0)

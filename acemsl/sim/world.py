@@ -336,14 +336,15 @@ class World:
         full_pos[ids], full_yaw[ids] = pos, yaw
         self.active[ids] = True
         self.time[ids] = 0.0
-        # the paper's draw uses no extra random numbers: the stream is the same with near_spot = 0
-        near = (self.rng.random(k) < self.cfg.near_spot) & ~hidden if self.cfg.near_spot > 0 else np.zeros(k, bool)
+        # the paper's draw uses no extra random numbers: the stream is the same without near_spot
+        ns = self.cfg.near_spot
+        near = (self.rng.random(k) < ns.share) & ~hidden if ns is not None else np.zeros(k, bool)
         for j, e in enumerate(ids):
             p, spot = self.sample_target(bool(hidden[j]), float(edges[j]), float(yaws[j]), near=bool(near[j]), e=int(e))
             self.set_target(int(e), p, float(yaws[j]), float(edges[j]), spot)
         self.start_near[ids] = False
-        if self.cfg.start_near > 0:  # drawn after the paper's numbers: its stream is the same with start_near = 0
-            moved = ids[(self.rng.random(k) < self.cfg.start_near) & hidden]
+        if self.cfg.start_near is not None:  # drawn after the paper's numbers: its stream is the same without it
+            moved = ids[(self.rng.random(k) < self.cfg.start_near.share) & hidden]
             for e in moved:
                 start = self._start_near_target(int(e))
                 if start is not None:
@@ -351,10 +352,10 @@ class World:
                     self.start_pos[e], self.start_yaw[e] = start
                     self.start_near[e] = True
         self.start_low[ids] = False
-        if self.cfg.start_low > 0:  # drawn last: the streams above are the same with start_low = 0
-            low = ids[(self.rng.random(k) < self.cfg.start_low) & ~self.start_near[ids]]
+        if self.cfg.start_low is not None:  # drawn last: the streams above are the same without it
+            low = ids[(self.rng.random(k) < self.cfg.start_low.share) & ~self.start_near[ids]]
             if low.size:
-                z = self.rng.uniform(*self.cfg.start_low_height, size=(low.size, self.N))
+                z = self.rng.uniform(*self.cfg.start_low.height, size=(low.size, self.N))
                 full_pos[low, :, 2] = z
                 self.start_pos[low, :, 2] = z
                 self.start_low[low] = True
@@ -370,10 +371,10 @@ class World:
         placement is among the drawn candidates."""
         cfg, N = self.cfg, self.N
         t = self.target_pos[e]
-        lo, hi = cfg.start_near_distance
+        lo, hi = cfg.start_near.distance
         d = self.rng.uniform(lo, hi, candidates)
         a = self.rng.uniform(0.0, 2.0 * math.pi, candidates)
-        dz = np.clip(self.rng.uniform(*cfg.start_near_height, candidates), -0.9 * d, 0.9 * d)
+        dz = np.clip(self.rng.uniform(*cfg.start_near.height, candidates), -0.9 * d, 0.9 * d)
         h = np.sqrt(d * d - dz * dz)
         p = t + np.stack([h * np.cos(a), h * np.sin(a), dz], -1)
         p[:, 2] = np.clip(p[:, 2], 0.3, self.room_size[2] - 0.3)
@@ -446,7 +447,7 @@ class World:
         """One candidate beside a spot of C, at the height a target resting on the spot would have:
         from the spot (moved into its piece's footprint if it lies outside), in a uniform horizontal
         direction, to where the cube's centre is the cube's half diagonal plus a gap drawn from
-        ``near_spot_gap`` away from the footprint."""
+        ``SimConfig.near_spot.gap`` away from the footprint."""
         spot, piece = spot_piece
         c, s = math.cos(piece.yaw), math.sin(piece.yaw)
         x, y, z = spot.position
@@ -455,7 +456,7 @@ class World:
         lx, ly = min(max(lx, -hx), hx), min(max(ly, -hy), hy)
         a = self.rng.uniform(0.0, 2.0 * math.pi)
         ux, uy = math.cos(a), math.sin(a)
-        want = edge * math.sqrt(0.5) + self.rng.uniform(*self.cfg.near_spot_gap)
+        want = edge * math.sqrt(0.5) + self.rng.uniform(*self.cfg.near_spot.gap)
 
         def away(t: float) -> float:  # distance from the footprint, non-decreasing in t from inside it
             return math.hypot(max(abs(lx + t * ux) - hx, 0.0), max(abs(ly + t * uy) - hy, 0.0))

@@ -6,7 +6,7 @@ Usage: .venv/bin/python experiments/probes/oracle_approach.py [--start-near] [--
 Every drone knows the target's true position (which no policy observes) and flies straight at its
 centre at SPEED m/s, turning to face it, with no obstacle avoidance, in episodes whose target is
 always hidden (TDL 1.0). From the start area by default; ``--start-near`` starts the drones
-0.8-2 m from the target as ``env.sim.start_near = 1`` does. Prints how the episodes end, what the
+0.8-2 m from the target as ``env.sim.start_near.share = 1`` does. Prints how the episodes end, what the
 drones crashed into, and the ends per hiding spot: where a straight line succeeds, only the
 approach has to be learned; where it crashes, the way around the furniture has to be learned too.
 ``--random`` flies uniform random actions instead (no privilege): what chance alone reaches.
@@ -51,7 +51,7 @@ def main() -> None:
     args = ap.parse_args()
     E = max(1, min(args.envs, args.episodes))
     env = acemsl.make_env({"sim": {"n_envs": E, "n_drones": args.drones, "image_size": 16,
-                                   "start_near": 1.0 if args.start_near else 0.0},
+                                   "start_near": {"share": 1.0} if args.start_near else None},
                            "t_max": args.t_max, "epsilon": 1.0}, seed=args.seed)
     env.reset(seed=args.seed)
     rng = np.random.default_rng(args.seed)

@@ -28,7 +28,7 @@ Prints the balanced accuracy of "in view" (0.5 = chance) and R^2 of left / up / 
 test frames in view (0 = no better than the mean, 1 = exact), and on those with at least 20 target
 pixels (a clear view), then the same for the frames whose target is hidden. ``--encoder`` files are
 probed as the checkpoints are. ``--epochs 0`` probes the checkpoints only. ``--save`` writes the fresh
-encoder for ``--set net.encoder_init=ENCODER.pt`` (an extension: PPO starts from it).
+encoder for ``--set net.encoder.init=ENCODER.pt`` (an extension: PPO starts from it).
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     ap.add_argument("--near", type=float, default=0.0, help="share of the poses 0.5-2 m from the target")
     ap.add_argument("--encoder", nargs="*", default=[], metavar="ENCODER.pt",
                     help="encoder files (acemsl.train.save_encoder) probed as the checkpoints are")
-    ap.add_argument("--save", metavar="PATH", help="write the fresh CNN for net.encoder_init (acemsl.train.save_encoder)")
+    ap.add_argument("--save", metavar="PATH", help="write the fresh CNN for net.encoder.init (acemsl.train.save_encoder)")
     args = ap.parse_args(argv)
     for name in ("face", "near"):
         if not 0.0 <= getattr(args, name) <= 1.0:

@@ -11,9 +11,9 @@ any drone came to it. Prints the share of hidden-target episodes where the targe
 all, and of those, the share reached. Costs about twice an evaluation of the same episodes.
 ``--snapshots DIR`` writes, for every episode where the target was seen, the camera frame (4x
 enlarged) in which it covered the most pixels. ``--near`` puts every target beside a hiding spot
-instead, in the open (``SimConfig.near_spot = 1``; spots are printed as -k): can the policy reach
+instead, in the open (``SimConfig.near_spot.share = 1``; spots are printed as -k): can the policy reach
 the places where the targets hide when it can see the target? ``--start-near`` keeps the targets
-hidden and starts the drones near them instead (``SimConfig.start_near = 1``, 0.8-2 m away,
+hidden and starts the drones near them instead (``SimConfig.start_near.share = 1``, 0.8-2 m away,
 facing them): can the policy do the last metres of the approach?
 """
 
@@ -90,8 +90,8 @@ def main() -> None:
 
     if args.near and args.start_near:
         ap.error("--near and --start-near are two different probes: choose one")
-    tdl, sim, kind = ((0.0, {"near_spot": 1.0}, "beside-a-hiding-spot") if args.near else
-                      (1.0, {"start_near": 1.0}, "hidden-target, start-near") if args.start_near else
+    tdl, sim, kind = ((0.0, {"near_spot": {"share": 1.0}}, "beside-a-hiding-spot") if args.near else
+                      (1.0, {"start_near": {"share": 1.0}}, "hidden-target, start-near") if args.start_near else
                       (1.0, None, "hidden-target"))
     res = evaluate_cell(policy, tdl, drones=args.drones, episodes=args.episodes, seed=args.seed, n_envs=E,
                         on_step=on_step, sim=sim)
