@@ -6,7 +6,7 @@ preset: cpu
 seed: 0
 stages: [stage2]
 init_from: runs/rooms/teacher/bc/stage2/final.pt
-overrides: [ppo.max_steps=2000000, net.encoder_init=runs/rooms/encoder64-rooms.pt, net.freeze_encoder=true,
+overrides: [ppo.max_steps=2000000, net.encoder.init=runs/rooms/encoder64-rooms.pt, net.encoder.freeze=true,
             "env.sim.layout_pool=[1, 32]", env.sim.randomise.camera=training, env.sim.randomise.appearance=training,
-            ppo.learning_rate=0.0001, ppo.teacher_bc=1.0, ppo.teacher_bc_schedule=linear, ppo.teacher_speed=1.0,
-            ppo.teacher_lookahead=12, ppo.teacher_clearance=0.6]
+            ppo.learning_rate=0.0001, ppo.teacher.weight=1.0, ppo.teacher.schedule=linear, ppo.teacher.speed=1.0,
+            ppo.teacher.lookahead=12, ppo.teacher.clearance=0.6]

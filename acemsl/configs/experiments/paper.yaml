@@ -8,7 +8,7 @@
 name: paper
 defaults:
   preset: cpu
-  overrides: [net.encoder_init=acemsl/models/encoder64.pt, net.freeze_encoder=true]
+  overrides: [net.encoder.init=acemsl/models/encoder64.pt, net.encoder.freeze=true]
 evaluation: {episodes: 500, tdls: [0.3, 0.5, 0.7, 0.9], tests_tdl: 0.3, tests_drones: [1, 2, 3],
              tests_rooms: [5x5x3, 8x8x3, 10x10x3]}
 arms:

@@ -9,7 +9,7 @@ name: rooms
 results_dir: experiments/rooms
 defaults:
   preset: cpu
-  overrides: [net.encoder_init=runs/rooms/encoder64-rooms.pt, net.freeze_encoder=true, "env.sim.layout_pool=[1, 32]",
+  overrides: [net.encoder.init=runs/rooms/encoder64-rooms.pt, net.encoder.freeze=true, "env.sim.layout_pool=[1, 32]",
               env.sim.randomise.camera=training, env.sim.randomise.appearance=training]
 evaluation: {episodes: 200, tdls: [0.3, 0.7], held_out_layouts: [1001, 1002, 1003, 1004, 1005, 1006, 1007, 1008, 1009, 1010],
              held_out_episodes: 20, held_out_rooms: [5x5x3, 8x8x3]}

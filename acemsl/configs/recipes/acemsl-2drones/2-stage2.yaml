@@ -4,4 +4,4 @@ preset: cpu
 seed: 0
 stages: [stage2]
 init_from: runs/recipes/acemsl-2drones/1/stage1/checkpoints/ckpt_000000633600.pt
-overrides: [ppo.max_steps=2000000, net.freeze_encoder=true]
+overrides: [ppo.max_steps=2000000, net.encoder.freeze=true]

@@ -5,5 +5,5 @@ preset: cpu
 seed: 0
 stages: [stage2]
 init_from: runs/recipes/acemsl-2drones/3/stage2/final.pt
-overrides: [ppo.max_steps=2000000, net.freeze_encoder=true, ppo.learning_rate=0.0001, ppo.teacher_bc=1.0,
-            ppo.teacher_bc_schedule=linear]
+overrides: [ppo.max_steps=2000000, net.encoder.freeze=true, ppo.learning_rate=0.0001, ppo.teacher.weight=1.0,
+            ppo.teacher.schedule=linear]

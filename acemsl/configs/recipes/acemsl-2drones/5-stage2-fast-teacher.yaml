@@ -5,5 +5,5 @@ preset: cpu
 seed: 0
 stages: [stage2]
 init_from: runs/recipes/acemsl-2drones/4.onnx
-overrides: [net.freeze_encoder=true, ppo.learning_rate=0.0001, ppo.max_steps=1000000, ppo.teacher_bc=1.0,
-            ppo.teacher_bc_schedule=linear, ppo.teacher_speed=1.0, ppo.teacher_lookahead=12, ppo.teacher_clearance=0.6]
+overrides: [net.encoder.freeze=true, ppo.learning_rate=0.0001, ppo.max_steps=1000000, ppo.teacher.weight=1.0,
+            ppo.teacher.schedule=linear, ppo.teacher.speed=1.0, ppo.teacher.lookahead=12, ppo.teacher.clearance=0.6]

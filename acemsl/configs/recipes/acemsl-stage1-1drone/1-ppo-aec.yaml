@@ -3,5 +3,5 @@
 method: ppo-aec
 preset: cpu
 seed: 0
-overrides: [ppo.max_steps=2000000, net.encoder_init=acemsl/models/encoder64.pt, net.freeze_encoder=true]
+overrides: [ppo.max_steps=2000000, net.encoder.init=acemsl/models/encoder64.pt, net.encoder.freeze=true]
 until: 633600

@@ -4,5 +4,5 @@ method: ppo-aec
 preset: cpu
 seed: 0
 init_from: runs/recipes/acemsl-stage1-1drone/2/stage1/final.pt
-overrides: [net.freeze_encoder=true, ppo.learning_rate=0.0001, ppo.max_steps=1000000, ppo.teacher_bc=1.0,
-            ppo.teacher_bc_schedule=linear, ppo.teacher_speed=1.0, ppo.teacher_lookahead=12]
+overrides: [net.encoder.freeze=true, ppo.learning_rate=0.0001, ppo.max_steps=1000000, ppo.teacher.weight=1.0,
+            ppo.teacher.schedule=linear, ppo.teacher.speed=1.0, ppo.teacher.lookahead=12]
