@@ -3,9 +3,9 @@ set -e
 A=.venv/bin/acemsl; O=experiments/fast-teacher
 git show 13e2baf:acemsl/models/acemsl-2drones.onnx > runs/2drones-v5.onnx
 git show 729931b:acemsl/models/acemsl-stage1-1drone.onnx > runs/1drone-v3.onnx
-B="--method acemsl --preset cpu --stages stage2 --init-from runs/2drones-v5.onnx --set net.freeze_encoder=true \
-   --set ppo.learning_rate=0.0001 --set ppo.max_steps=1000000 --set ppo.teacher_bc=1.0 --set ppo.teacher_bc_schedule=linear"
-F="--set ppo.teacher_speed=1.0 --set ppo.teacher_lookahead=12 --set ppo.teacher_clearance=0.6"
+B="--method acemsl --preset cpu --stages stage2 --init-from runs/2drones-v5.onnx --set net.encoder.freeze=true \
+   --set ppo.learning_rate=0.0001 --set ppo.max_steps=1000000 --set ppo.teacher.weight=1.0 --set ppo.teacher.schedule=linear"
+F="--set ppo.teacher.speed=1.0 --set ppo.teacher.lookahead=12 --set ppo.teacher.clearance=0.6"
 ev() { $A eval $1 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $O/$2
        for s in 1 2; do $A eval $1 --tdl 0.3 --episodes 300 --drones 2 --seed $s --out $O/$2-300s$s; done; }
 $A train $B $F --seed 0 --run-dir runs/fast-s0;  ev runs/fast-s0 fast

@@ -8,7 +8,7 @@
 # *.pt checkpoint or *.onnx policy), STEPS, SEED, EPISODES, OUT.
 set -uo pipefail
 cd "$(dirname "$0")/../.."
-ARMS=${ARMS:-"nocov: cov:env.reward.coverage=0.05 approach:env.reward.approach=1.0"}
+ARMS=${ARMS:-"nocov: cov:env.reward.coverage.bonus=0.05 approach:env.reward.approach.weight=1.0"}
 INIT=${INIT:-acemsl/models/acemsl-2drones.onnx}
 STEPS=${STEPS:-500000}
 SEED=${SEED:-0}

@@ -8,7 +8,7 @@ cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl
 A=.venv/bin/acemsl; E=experiments/rooms; R=runs/rooms
 ROOMS=(--set "env.sim.layout_pool=[1, 32]" --set env.sim.randomise.camera=training --set env.sim.randomise.appearance=training
-       --set net.encoder_init=$R/encoder64-rooms.pt)
+       --set net.encoder.init=$R/encoder64-rooms.pt)
 mkdir -p $R
 [ -f $R/encoder64-rooms.pt ] || $A pretrain-encoder --out $R/encoder64-rooms.pt --randomise training --layout-seed $(seq 1 32)
 $A reproduce configs/experiments/rooms.yaml

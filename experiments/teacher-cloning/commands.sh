@@ -7,7 +7,7 @@ A=.venv/bin/acemsl; O=experiments/teacher-cloning
 git show 4429768:acemsl/models/acemsl-2drones.onnx > runs/2drones-v3.onnx
 .venv/bin/acemsl imitate runs/bc5 --init-from runs/2drones-v3.onnx --rounds 8 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 $A eval runs/bc5 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $O/bc5
-B="--method acemsl --preset cpu --seed 0 --stages stage2 --set net.freeze_encoder=true --set ppo.learning_rate=0.0001 --set ppo.max_steps=2000000"
+B="--method acemsl --preset cpu --seed 0 --stages stage2 --set net.encoder.freeze=true --set ppo.learning_rate=0.0001 --set ppo.max_steps=2000000"
 $A train $B --init-from runs/bc5/stage2/final.pt --run-dir runs/bc5-ppo-s0 --until 1000000
 $A eval runs/bc5-ppo-s0 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $O/bc5-ppo-1m
 $A eval runs/bc5-ppo-s0 --tdl 0.3 --episodes 300 --drones 2 --seed 1 --out $O/bc5-ppo-1m-300s1
@@ -16,7 +16,7 @@ $A eval runs/bc5-ppo-s0 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $
 for s in 1 2; do $A eval runs/bc5-ppo-s0 --tdl 0.3 --episodes 300 --drones 2 --seed $s --out $O/bc5-ppo-2m-300s$s; done
 # a third phase: 1M more steps, a fresh AEC
 $A train --method acemsl --preset cpu --seed 0 --stages stage2 --init-from runs/bc5-ppo-s0/stage2/final.pt \
-  --set net.freeze_encoder=true --set ppo.learning_rate=0.0001 --set ppo.max_steps=1000000 --run-dir runs/bc5-ppo-phase2-s0
+  --set net.encoder.freeze=true --set ppo.learning_rate=0.0001 --set ppo.max_steps=1000000 --run-dir runs/bc5-ppo-phase2-s0
 $A eval runs/bc5-ppo-phase2-s0 --tdl 0.3 0.9 --episodes 100 --drones 2 --seed 0 --out $O/bc5-ppo-3m
 $A eval runs/bc5-ppo-phase2-s0 --tdl 0.3 --episodes 300 --drones 2 --seed 1 --out $O/bc5-ppo-3m-300s1
 .venv/bin/python experiments/probes/probe_hidden.py runs/bc5-ppo-s0 --drones 2 --episodes 48
