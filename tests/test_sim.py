@@ -534,3 +534,18 @@ def test_collision_broad_phase_reports_exactly_what_checking_everything_does(dyn
     np.testing.assert_array_equal(fast.render()["rgb"], brute.render()["rgb"])
     for w in (fast, brute):
         w.close()
+
+
+def test_closing_one_world_leaves_the_other_worlds_renders_alone():
+    """MjrContext.free frees the GL objects of whichever context is current: a world closed (or
+    collected) after another world rendered must not free that world's textures and buffers."""
+    a = World(SimConfig(n_envs=1, n_drones=1, image_size=32), seed=0)
+    b = World(SimConfig(n_envs=1, n_drones=1, image_size=32), seed=1)
+    a.reset()
+    b.reset()
+    a.render()
+    before = b.render()["rgb"].copy()  # b's context is current now
+    a.close()
+    b.light[:] = 0.2 if b.light[0] > 0.5 else 1.0
+    after = b.render()["rgb"]
+    assert np.abs(after.astype(int) - before).mean() > 1.0  # b still draws its own, changed, scene

@@ -210,7 +210,8 @@ class TelloCamera:
 
     def close(self) -> None:
         if getattr(self, "gl", None) is not None:
-            try:
+            try:  # its own context current: MjrContext.free frees the GL objects of the current context
+                self.gl.make_current()
                 self.con.free()
             except Exception:  # pragma: no cover
                 pass

@@ -96,6 +96,7 @@ class TopView:
 
     def close(self) -> None:
         if self.gl is not None:
+            self.gl.make_current()  # MjrContext.free frees the GL objects of the current context
             self.con.free()
             self.gl.free()
             self.gl = None
