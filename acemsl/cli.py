@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
 
-from acemsl.config import ConfigError, parse_room
+from acemsl.config import CloneConfig, ConfigError, parse_room
 
 
 def _positive_int(text: str) -> int:
@@ -152,16 +153,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-# acemsl imitate's options: the fields of acemsl.imitate.CloneConfig, by type
-_CLONE_INT = ("rounds", "round_steps", "epochs", "seq_len", "batch_seqs", "lookahead")
-_CLONE_FLOAT = ("learning_rate", "tdl", "beta0", "beta_decay", "action_noise", "log_std_min", "voxel", "margin",
-                "teacher_arrive", "student_arrive", "speed", "teammate_clearance")
-
-
 def cmd_imitate(args: argparse.Namespace) -> int:
-    from acemsl.imitate import CloneConfig, clone
+    from acemsl.imitate import clone
 
-    cc = CloneConfig(**{k: getattr(args, k) for k in _CLONE_INT + _CLONE_FLOAT if getattr(args, k) is not None})
+    given = {f.name: getattr(args, f.name) for f in dataclasses.fields(CloneConfig)}
+    cc = CloneConfig(**{k: v for k, v in given.items() if v is not None})
     final = clone(args.run_dir, args.init_from, args.method, args.preset, args.seed, args.overrides, cc, stage=args.stage)
     print(f"acemsl imitate: wrote {final}")
     return 0
@@ -502,8 +498,8 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--stage", default=None, help="the method's stage to clone into (default: its last)")
     im.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
                     help="config override, e.g. env.sim.layout_pool=[1,32] (repeatable)")
-    for name in _CLONE_INT + _CLONE_FLOAT:  # defaults: CloneConfig's (acemsl.imitate), checked there
-        im.add_argument("--" + name.replace("_", "-"), type=int if name in _CLONE_INT else float, default=None)
+    for f in dataclasses.fields(CloneConfig):  # one option per field; defaults and checks are CloneConfig's
+        im.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=None, help=f"default {f.default}")
     im.set_defaults(func=cmd_imitate)
     pe = sub.add_parser("pretrain-encoder", help="train the image encoder from the simulator by supervision (for "
                         "net.encoder.init with net.encoder.freeze: PPO's fast path; an extension)")

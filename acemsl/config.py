@@ -12,6 +12,7 @@ loop ran at about 10 Hz).
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 import typing
 from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeVar
@@ -42,6 +43,7 @@ __all__ = [
     "StageConfig",
     "SACTrainConfig",
     "TrainConfig",
+    "CloneConfig",
     "RecipeConfig",
     "VelocityConfig",
     "QuadrotorConfig",
@@ -937,6 +939,49 @@ class RecipeConfig(_Strict):
     stages: list[str] | None = None  # only these stages of the method
     init_from: str | None = None  # a checkpoint or exported policy that initialises the first stage run
     until: int | None = Field(None, ge=1, json_schema_extra={"allowed": ">= 1"})  # pause at this many agent steps
+
+
+# ----------------------------------------------------------------------------- behaviour cloning
+@dataclass(frozen=True)
+class CloneConfig:
+    """``acemsl imitate``'s settings (:func:`acemsl.imitate.clone`, an extension); every field is
+    also the command's option of the same name."""
+
+    rounds: int = 4
+    round_steps: int = 1024  # decision steps per environment and round (a multiple of seq_len)
+    epochs: int = 4
+    seq_len: int = 64
+    batch_seqs: int = 32
+    learning_rate: float = 3e-4
+    tdl: float = 0.6  # TDL of the episodes (fixed: the curriculum is PPO's)
+    beta0: float = 1.0  # share of teacher-flown episodes in round 0
+    beta_decay: float = 0.5
+    log_std_min: float = -2.0
+    # Gaussian noise (env units) on the teacher's executed actions, not on its labels (DART, Laskey
+    # et al. 2017): with the last action in the observation, clean teacher data teach the student
+    # to repeat its last action; the noise breaks that correlation and shows it the way back
+    action_noise: float = 0.15
+    voxel: float = 0.05
+    margin: float = 0.02  # the teacher's clearance (m, beyond the drone's collision radius)
+    teacher_arrive: float = 0.15  # m: a goal of the teacher's route counts as reached where the teacher flies
+    student_arrive: float = 0.35  # and where the student flies (a student passing a goal a little off goes on)
+    speed: float = 0.6  # m/s: the teacher's top speed
+    lookahead: int = 6  # voxels ahead on its path that the teacher steers at
+    teammate_clearance: float = 0.0  # m: the teacher steers away from a nearer teammate (0 = off)
+
+    def __post_init__(self):
+        checks = {"rounds": (1, 100), "round_steps": (16, 100000), "epochs": (1, 100), "seq_len": (2, 1024),
+                  "batch_seqs": (1, 4096), "learning_rate": (1e-6, 1.0), "tdl": (0.0, 1.0), "beta0": (0.0, 1.0),
+                  "beta_decay": (0.0, 1.0), "action_noise": (0.0, 1.0), "log_std_min": (-10.0, 0.0), "voxel": (0.02, 0.5), "margin": (0.0, 0.3),
+                  "teacher_arrive": (0.05, 1.0), "student_arrive": (0.05, 1.0), "speed": (0.1, 2.0),
+                  "lookahead": (1, 40), "teammate_clearance": (0.0, 2.0)}
+        for name, (lo, hi) in checks.items():
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise ConfigError(f"imitate.{name}: {v} is outside [{lo}, {hi}]")
+        if self.round_steps % self.seq_len:
+            raise ConfigError(f"imitate.round_steps: {self.round_steps} must be a multiple of seq_len ({self.seq_len})")
+
 
 
 def _check_interval(name: str, v: tuple[float, float], lo: float, hi: float) -> tuple[float, float]:

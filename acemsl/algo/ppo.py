@@ -304,7 +304,7 @@ class PPO:
         """``num_epoch`` epochs of minibatch updates over the sequences of ``blocks``."""
         cfg, net, dev = self.cfg, self.net, self.device
         L = cfg.sequence_length
-        seqs, flats = [], []
+        seqs = []
         offset = 0
         for blk in blocks:
             T, B = blk.valid.shape
