@@ -49,7 +49,8 @@ def run(cfg, updates: int, ray_opts=None) -> dict:
                 new = tr.ray.collect(tr.net)
                 worker_collect.append(max(tr.ray.collect_s))
             else:
-                torch.set_num_threads(cfg.collect_threads)
+                if cfg.collect_threads:
+                    torch.set_num_threads(cfg.collect_threads)
                 new = [tr.learner.collect(tr.env)]
                 torch.set_num_threads(n_threads)
             blocks += new
