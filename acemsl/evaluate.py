@@ -24,7 +24,8 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-from dataclasses import asdict, dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -111,7 +112,9 @@ class TorchPolicy:
 
 
 class SACPolicy:
-    """A SAC-AEC checkpoint's feed-forward tanh-Gaussian actor (no memory: a [B, 1, 0] dummy)."""
+    """A SAC-AEC checkpoint's feed-forward tanh-Gaussian actor (no memory: a [B, 1, 0] dummy). It
+    samples from torch's global generator, as :class:`TorchPolicy` does, which :func:`evaluate_cell`
+    seeds from each cell's seed."""
 
     def __init__(self, net, deterministic: bool = False, seed: int = 0):
         self.net = net.eval()
@@ -120,7 +123,7 @@ class SACPolicy:
         self.image_size = net.image_size
         self.vector_size = net.vector_size
         self.memory_size = 0
-        self.gen = torch.Generator().manual_seed(seed)
+        self.seed = seed
 
     def initial_memory(self, batch: int) -> np.ndarray:
         return np.zeros((batch, 1, 0), np.float32)
@@ -132,7 +135,7 @@ class SACPolicy:
         mu, log_std = self.net.policy(img, vec)
         if self.deterministic:
             return torch.tanh(mu).numpy(), memory
-        return torch.tanh(mu + log_std.exp() * torch.randn(mu.shape, generator=self.gen)).numpy(), memory
+        return torch.tanh(mu + log_std.exp() * torch.randn(mu.shape)).numpy(), memory
 
 
 def load_eval_policy(model: str | Path, deterministic: bool = False, seed: int = 0):
@@ -293,31 +296,52 @@ def one_torch_thread():
 
 def evaluate_grid(model, tdls=(0.3, 0.5, 0.7, 0.9), drones=(1,), rooms=("5x5x3",), episodes: int = 500, seed: int = 0,
                   deterministic: bool = False, n_envs: int = 16, t_max: int | None = None, quiet: bool = False,
-                  layout_seeds=(0,)) -> list[CellResult]:
+                  layout_seeds=(0,), done: Sequence[CellResult] = (),
+                  on_cell: Callable[[CellResult], None] | None = None) -> list[CellResult]:
     """A cell per room x furniture layout (``layout_seeds``, SimConfig.layout_seed) x swarm size x
-    TDL; cell i runs with seed ``seed + i`` in that order."""
+    TDL; cell i runs with seed ``seed + i`` in that order.
+
+    ``done``: the grid's first cells, kept from an interrupted run (each must be the cell it
+    stands for, else ``ValueError``); only the others run, and ``on_cell`` gets each new cell as it
+    is finished. Every cell seeds the torch and environment generators from its own seed, so a
+    checkpoint's (``.pt``) grid resumed this way equals one run without a stop (an ONNX policy's
+    sampling stream runs on from cell to cell instead)."""
     with one_torch_thread():
-        return _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, tuple(layout_seeds))
+        return _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, tuple(layout_seeds),
+                     list(done), on_cell)
 
 
-def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, layout_seeds=(0,)):
+def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, layout_seeds=(0,),
+          done=(), on_cell=None):
+    cells = [(t, n, r, k) for r in rooms for k in layout_seeds for n in drones for t in tdls]
+    out = list(done)
+    if len(out) > len(cells):
+        raise ValueError(f"evaluate_grid: {len(out)} cells done, but the grid has {len(cells)}")
+    for c, (t, n, r, k) in zip(out, cells):
+        if (c.tdl, c.drones, c.room, c.layout_seed, c.episodes) != (float(t), int(n), r, int(k), episodes):
+            raise ValueError(f"evaluate_grid: a cell done (tdl {c.tdl}, {c.drones} drones, {c.room}, layout {c.layout_seed}, "
+                             f"{c.episodes} episodes) is not the grid's (tdl {t}, {n} drones, {r}, layout {k}, {episodes} episodes)")
+    if len(out) == len(cells):
+        return out
     policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
     if t_max is None:
         t_max = _training_t_max(model)
-    cells = [(t, n, r, k) for r in rooms for k in layout_seeds for n in drones for t in tdls]
-    out = []
     bar = None
     if not quiet:
         from rich.progress import Progress
 
         bar = Progress()
         bar.start()
-        task = bar.add_task("eval", total=len(cells) * episodes)
+        task = bar.add_task("eval", total=len(cells) * episodes, completed=len(out) * episodes)
     try:
         for i, (t, n, r, k) in enumerate(cells):
+            if i < len(out):
+                continue
             cb = (lambda: bar.advance(task)) if bar else None
             out.append(evaluate_cell(policy, t, n, r, episodes, seed + i, n_envs, t_max, progress=cb,
                                      sim={"layout_seed": int(k)} if k else None))
+            if on_cell is not None:
+                on_cell(out[-1])
     finally:
         if bar:
             bar.stop()
@@ -400,6 +424,12 @@ def markdown_tables(cells: list[CellResult], name: str = "model") -> str:
 def cell_dict(c: CellResult) -> dict:
     """A cell's fields as a mapping, with its TTR in the paper's unit."""
     return {**asdict(c), "ttr_paper_steps_mean": c.ttr_paper_steps_mean}
+
+
+def cell_from_dict(d: dict) -> CellResult:
+    """The cell a :func:`cell_dict` mapping was made from."""
+    names = {f.name for f in fields(CellResult)}
+    return CellResult(**{k: v for k, v in d.items() if k in names})
 
 
 def write_tables(cells: list[CellResult], out_dir: str | Path, name: str = "model") -> dict[str, Path]:

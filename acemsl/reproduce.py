@@ -25,7 +25,9 @@ CONFIG (e.g. ``configs/experiments/paper.yaml``)::
   last-stage swarm size, 5x5x3) and, for arms with ``tests: true``, Table tests (``tests_drones`` x
   ``tests_rooms`` at ``tests_tdl``); ``episodes`` per cell; with ``held_out_layouts``, the rooms
   never seen (:mod:`acemsl.generalisation`: base and held-out layouts of ``held_out_rooms``). Results of an arm are written once, to
-  ``RUN/eval/*.json``; ``--plan`` shows what is done.
+  ``RUN/eval/*.json``; ``--plan`` shows what is done. A table stopped half-way keeps its finished
+  cells (``RUN/eval/TABLE.partial.json``) and goes on from the next cell, with the same results as a
+  run without a stop.
 """
 
 from __future__ import annotations
@@ -209,7 +211,8 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> dict:
         out["state"] = "training"
     else:
         out["state"] = "new"
-    out["evaluated"] = sorted(p.stem for p in (run / "eval").glob("*.json")) if (run / "eval").exists() else []
+    out["evaluated"] = sorted(p.stem for p in (run / "eval").glob("*.json") if not p.stem.endswith(".partial")) \
+        if (run / "eval").exists() else []
     return out
 
 
@@ -231,7 +234,7 @@ def plan(exp: ExperimentConfig, root: Path) -> str:
 
 
 def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainConfig, log) -> None:
-    from acemsl.evaluate import cell_dict, evaluate_grid
+    from acemsl.evaluate import cell_dict, cell_from_dict, evaluate_grid
 
     run = root / arm.name
     ev = exp.evaluation
@@ -256,15 +259,35 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
             cells = [c for r in rows for c in r.pop("cells")]
             record = {"model": str(model), "wall_s": time.time() - t0, "cells": cells, "rows": rows}
         else:
-            log(f"{arm.name}: evaluating Table {table} ({ev.episodes} episodes per cell)")
-            cells = evaluate_grid(model, episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs, quiet=True, **grid)
-            record = {"model": str(model), "wall_s": time.time() - t0, "cells": [cell_dict(c) for c in cells]}
-        path.parent.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(record, indent=1)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
+            # the cells finished before a stop, kept in TABLE.partial.json: only the others run
+            partial = path.with_suffix(".partial.json")
+            done, wall = [], 0.0
+            if partial.exists():
+                kept = json.loads(partial.read_text())
+                done, wall = [cell_from_dict(c) for c in kept["cells"]], kept["wall_s"]
+            log(f"{arm.name}: evaluating Table {table} ({ev.episodes} episodes per cell"
+                + (f"; {len(done)} cells done before" if done else "") + ")")
+
+            def keep(cell, done=done, partial=partial, t0=t0, wall=wall):
+                done.append(cell)
+                _write_json(partial, {"model": str(model), "wall_s": wall + time.time() - t0,
+                                      "cells": [cell_dict(c) for c in done]})
+
+            cells = evaluate_grid(model, episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs, quiet=True,
+                                  done=list(done), on_cell=keep, **grid)
+            record = {"model": str(model), "wall_s": wall + time.time() - t0, "cells": [cell_dict(c) for c in cells]}
+        _write_json(path, record)
+        if table != "generalisation":
+            path.with_suffix(".partial.json").unlink(missing_ok=True)
         log(f"{arm.name}: Table {table} written ({time.time() - t0:.0f} s)")
+
+
+def _write_json(path: Path, record: dict) -> None:
+    """``record`` as JSON at ``path``, atomically (a stop leaves the old file or the new one)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(record, indent=1))
+    tmp.replace(path)
 
 
 def run(exp: ExperimentConfig, root: Path, evaluate: bool = True, only: list[str] | None = None, log=print) -> int:

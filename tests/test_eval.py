@@ -123,6 +123,18 @@ def test_grid_tables_have_the_papers_shapes(tiny_run, tmp_path):
 
 
 @pytest.mark.slow
+def test_a_grid_resumed_from_its_first_cells_equals_one_run_without_a_stop(tiny_run):
+    kw = dict(tdls=(0.3, 0.9), drones=(1, 2), episodes=3, seed=5, n_envs=3, t_max=15, quiet=True)
+    whole = evaluate_grid(tiny_run, **kw)  # stochastic: every cell's actions depend on its seed
+    got = []
+    resumed = evaluate_grid(tiny_run, done=whole[:2], on_cell=got.append, **kw)
+    assert resumed == whole and got == whole[2:]  # only the cells after the stop ran
+    assert evaluate_grid(tiny_run, done=whole, on_cell=got.append, **kw) == whole and len(got) == 2
+    with pytest.raises(ValueError, match="is not the grid's"):
+        evaluate_grid(tiny_run, done=whole[1:2], **kw)  # the second cell where the first belongs
+
+
+@pytest.mark.slow
 def test_eval_cli(tiny_run, tmp_path, capsys):
     from acemsl.cli import main
 

@@ -61,6 +61,15 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
     run(exp, root, log=messages.append)  # again: nothing is trained or evaluated twice
     assert {p: p.stat().st_mtime_ns for p in root.rglob("final.pt")} == stamps
     assert not any("training" in m or "evaluating" in m for m in messages)
+    # a table stopped after its first cell goes on from the second, with the same cells
+    (root / "a" / "eval" / "tests.json").unlink()
+    (root / "a" / "eval" / "tests.partial.json").write_text(json.dumps({**tests, "cells": tests["cells"][:1]}))
+    assert arm_status(exp, exp.arms[0], root)["evaluated"] == ["performance"]
+    messages = []
+    run(exp, root, log=messages.append)
+    assert any("1 cells done before" in m for m in messages), messages
+    again = json.loads((root / "a" / "eval" / "tests.json").read_text())
+    assert again["cells"] == tests["cells"] and not (root / "a" / "eval" / "tests.partial.json").exists()
 
 
 @pytest.mark.slow
