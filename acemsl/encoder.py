@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from acemsl.config import EnvConfig, SimConfig
+from acemsl.config import ConfigError, EnvConfig, SimConfig
 from acemsl.nn import NatureCNN
 
 __all__ = ["render_dataset", "train_encoder", "pretrain_encoder", "EncoderReport", "LABELS", "r_squared",
@@ -161,7 +161,8 @@ def pretrain_encoder(size: int = 64, frames: int = 64000, epochs: int = 20, seed
     """Render, label and train (see the module docstring); ``frames`` split evenly over ``layout_seeds``;
     ``randomise``: see :func:`render_dataset`."""
     if frames < 160 * len(layout_seeds):
-        raise ValueError(f"frames: at least 160 per layout (10 batches of 16 poses), got {frames}")
+        raise ConfigError(f"frames (--frames): at least 160 per furniture layout (10 batches of 16 poses), "
+                          f"{160 * len(layout_seeds)} for {len(layout_seeds)} layout(s); got {frames}")
     t0 = time.time()
     parts = []
     for i, ls in enumerate(layout_seeds):

@@ -201,6 +201,7 @@ def test_the_console_command_prints_one_line_and_exits_2(tmp_path):
     (["replay", "m.onnx", "--epsilon", "1.5"], ("--epsilon",)),
     (["render", "--size", "8"], ("--size", "[16, 512]")),
     (["demo", "--seed", "-1"], ("--seed", "2147483647")),
+    (["pretrain-encoder", "--out", "e.pt", "--frames", "256", "--layout-seed", "1", "2"], ("--frames", "320", "256")),
 ])
 def test_numbers_out_of_range_name_the_flag(capsys, argv, names):
     _fails(capsys, argv, *names)
