@@ -128,17 +128,33 @@ def _stage_names(method: str, preset: str) -> list[str]:
     return [s.name for s in resolve_config(method, preset).stages]
 
 
-def arm_config(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> TrainConfig:
+def arm_config(exp: ExperimentConfig, arm: ArmConfig, root: Path, require_shared: bool = True) -> TrainConfig:
     """The arm's resolved configuration: the one its run directory keeps when it has started (so a
-    resumed arm trains as it began), else resolved anew from its method, preset and overrides."""
-    from acemsl.registry import resolve_config
-
+    resumed arm trains as it began), else resolved anew from its method, preset and overrides.
+    ``require_shared=False``: an arm whose shared stage is not finished yet resolves without its
+    starting weights (to check its configuration before it can train). A configuration that does not
+    resolve raises :class:`ConfigError` naming the arm."""
     saved = root / arm.name / "config.yaml"
     if saved.exists():
         try:
             return validate(TrainConfig, yaml.safe_load(saved.read_text()))
         except ConfigError as err:
             raise ConfigError(f"{saved}: {err}") from None
+    try:
+        return _resolve_arm(exp, arm, root, require_shared)
+    except ConfigError as err:
+        raise ConfigError(f"arm {arm.name} of {exp.name}: {err}") from None
+
+
+def _waiting(arm: ArmConfig, root: Path) -> bool:
+    """Whether the arm has not started and a stage it shares is not finished by the other arm."""
+    return not (root / arm.name / "config.yaml").exists() and any(
+        not (root / other / stage / "final.pt").is_file() for stage, other in arm.share.items())
+
+
+def _resolve_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, require_shared: bool) -> TrainConfig:
+    from acemsl.registry import resolve_config
+
     preset = arm.preset or exp.defaults.preset
     overrides = list(arm.overrides) if arm.replace_overrides else [*exp.defaults.overrides, *arm.overrides]
     stages = _stage_names(arm.method, preset)
@@ -146,16 +162,21 @@ def arm_config(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> TrainConfig
     extra = [f"stages.{kept.index(s)}.max_steps={n}" for s, n in arm.budget.items() if s in kept]
     unknown = [s for s in [*arm.budget, *arm.share] if s not in stages]
     if unknown:
-        raise ConfigError(f"arm {arm.name}: unknown stages {unknown} of method {arm.method} (stages: {stages})")
+        raise ConfigError(f"unknown stages {unknown} of method {arm.method} (stages: {stages})")
     init_from = None
     if arm.share:
         shared = [s for s in stages if s in arm.share]
         if stages[: len(shared)] != shared:
-            raise ConfigError(f"arm {arm.name}: share: only leading stages can be shared, got {shared} of {stages}")
+            raise ConfigError(f"share: only leading stages can be shared, got {shared} of {stages}")
         last = shared[-1]
         init_from = str(root / arm.share[last] / last / "final.pt")
         if not Path(init_from).is_file():
-            raise ConfigError(f"arm {arm.name}: its {last} comes from arm {arm.share[last]}, which has not finished it")
+            if require_shared:
+                raise ConfigError(f"its {last} comes from arm {arm.share[last]}, which has not finished it")
+            # no weights to start from yet: every stage resolved as if trained here, the kept ones returned
+            full = [f"stages.{stages.index(s)}.max_steps={n}" for s, n in arm.budget.items() if s in kept]
+            cfg = resolve_config(arm.method, preset, arm.seed, overrides + full)
+            return cfg.model_copy(update={"stages": [st for st in cfg.stages if st.name in kept]})
     return resolve_config(arm.method, preset, arm.seed, overrides + extra, stages=kept if arm.share else None,
                           init_from=init_from)
 
@@ -180,18 +201,10 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> dict:
     preset = arm.preset or exp.defaults.preset
     stages = _stage_names(arm.method, preset)
     run = root / arm.name
-    try:
-        cfg = arm_config(exp, arm, root)
-    except ConfigError:
-        cfg = None
+    waiting = _waiting(arm, root)
+    cfg = arm_config(exp, arm, root, require_shared=not waiting)
     out = {"name": arm.name, "method": arm.method, "seed": arm.seed, "preset": preset, "stages": {}}
-    if cfg is not None:
-        budgets = {s.name: s.max_steps or (cfg.sac if s.algo == "sac" else cfg.ppo).max_steps for s in cfg.stages}
-    else:  # waiting on a shared stage: the method file's budgets
-        from acemsl.registry import resolve_config
-
-        ref = resolve_config(arm.method, preset)
-        budgets = {s.name: s.max_steps or ref.ppo.max_steps for s in ref.stages} | dict(arm.budget)
+    budgets = {s.name: s.max_steps or (cfg.sac if s.algo == "sac" else cfg.ppo).max_steps for s in cfg.stages}
     for s in stages:
         if s in arm.share:
             src = root / arm.share[s] / s
@@ -205,7 +218,7 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> dict:
     own = [v for v in out["stages"].values() if "shared_with" not in v]
     if all(v["done"] for v in out["stages"].values()):
         out["state"] = "done"
-    elif cfg is None:
+    elif waiting:
         out["state"] = "waiting"
     elif any(v["steps"] for v in own):
         out["state"] = "training"
@@ -309,6 +322,8 @@ def _run_locked(exp: ExperimentConfig, root: Path, evaluate: bool, only: list[st
     from acemsl.trainer import train
 
     arms = [a for a in exp.arms if only is None or a.name in only]
+    for arm in arms:  # every arm's configuration resolves (else ConfigError naming it) before anything trains
+        arm_status(exp, arm, root)
     left = 0
     for arm in arms:
         st = arm_status(exp, arm, root)
@@ -316,7 +331,7 @@ def _run_locked(exp: ExperimentConfig, root: Path, evaluate: bool, only: list[st
             if not arm.train:
                 continue
             if st["state"] == "waiting":
-                log(f"{arm.name}: waits for a shared stage")
+                log(f"{arm.name}: waits for " + ", ".join(f"{o}'s {s}" for s, o in arm.share.items()))
                 left += 1
                 continue
             cfg = arm_config(exp, arm, root)

@@ -103,6 +103,25 @@ def test_bad_experiment_files_name_the_field(tmp_path):
         load_experiment(bad)
 
 
+def test_an_arm_that_does_not_resolve_is_an_error_naming_it_not_a_wait(tmp_path):
+    (tmp_path / "grid.yaml").write_text(GRID.replace("  - {name: c, method: cm3, seed: 0, share: {stage1: a}, budget: {stage2: 128}}",
+                                                     "  - {name: c, method: cm3, seed: 0, share: {stage1: a}, budget: {stage2: 128},"
+                                                     " overrides: [ppo.batch_size=4096]}"))
+    exp = load_experiment(tmp_path / "grid.yaml")
+    root = tmp_path / "runs"
+    assert arm_status(exp, exp.arms[0], root)["state"] == "new"
+    for call in (lambda: plan(exp, root), lambda: run(exp, root, log=lambda m: None)):
+        with pytest.raises(ConfigError, match=r"(?s)arm c of tiny: .*batch_size \(4096\) must be <= buffer_size \(128\)"):
+            call()
+    assert not (root / "a").exists()  # nothing trained before the error
+    # a good arm that shares an unfinished stage waits, with the budgets of its own stages
+    (tmp_path / "good.yaml").write_text(GRID)
+    good = load_experiment(tmp_path / "good.yaml")
+    st = arm_status(good, good.arms[1], root)
+    assert st["state"] == "waiting" and st["stages"]["stage2"]["budget"] == 128
+    assert st["stages"]["stage1"] == {"shared_with": "a", "steps": 0, "wall_s": 0.0, "done": False, "budget": None}
+
+
 def test_the_papers_grid_loads():
     exp = load_experiment("configs/experiments/paper.yaml")
     names = [a.name for a in exp.arms]
