@@ -151,7 +151,7 @@ def quad_tracking():
     yaw0[-1] = math.pi / 2
     d = QuadrotorDynamics(shape=(n,))
     d.reset(np.array([0, 0, 1.5]), yaw0)
-    norms, tilts, cam_tilt_early = [], [], None
+    norms, cam_tilt_early = [], None
     for k in range(100):  # 2 s
         d.step(cmd, DT)
         norms.append(np.linalg.norm(d.quat, axis=-1))
