@@ -159,6 +159,8 @@ def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, e
 
     from acemsl.config import EnvConfig, validate
     from acemsl.env.cts import CTSVecEnv
+    import torch
+
     from acemsl.evaluate import load_eval_policy, wilson_interval
     from acemsl.sim.topview import TopView
     from acemsl.video import with_caption
@@ -166,6 +168,7 @@ def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, e
     out = Path(out)
     tag = tag or f"{n_drones}drone"
     policy = load_eval_policy(model, seed=seed)
+    torch.manual_seed(seed)  # a checkpoint's policy samples from torch's generator (an ONNX file's are seeded inside it)
     v = policy.vector_size
     cfg = validate(EnvConfig, {"sim": {"room": room, "n_envs": episodes, "n_drones": n_drones, "image_size": policy.image_size},
                                "t_max": t_max, "epsilon": epsilon, "autoreset": False,

@@ -301,8 +301,9 @@ def evaluate_grid(model, tdls=(0.3, 0.5, 0.7, 0.9), drones=(1,), rooms=("5x5x3",
     """A cell per room x furniture layout (``layout_seeds``, SimConfig.layout_seed) x swarm size x
     TDL; cell i runs with seed ``seed + i`` in that order.
 
-    ``done``: the grid's first cells, kept from an interrupted run (each must be the cell it
-    stands for, else ``ValueError``); only the others run, and ``on_cell`` gets each new cell as it
+    ``done``: the grid's first cells, kept from an interrupted run (each must have the TDL, swarm
+    size, room, layout, episode count and mode of the cell it stands for, else ``ValueError``; the
+    seed and ``n_envs`` are the caller's to keep); only the others run, and ``on_cell`` gets each new cell as it
     is finished. Every cell seeds the torch and environment generators from its own seed, so a
     checkpoint's (``.pt``) grid resumed this way equals one run without a stop (an ONNX policy's
     sampling stream runs on from cell to cell instead)."""
@@ -321,9 +322,11 @@ def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_m
         if (c.tdl, c.drones, c.room, c.layout_seed, c.episodes) != (float(t), int(n), r, int(k), episodes):
             raise ValueError(f"evaluate_grid: a cell done (tdl {c.tdl}, {c.drones} drones, {c.room}, layout {c.layout_seed}, "
                              f"{c.episodes} episodes) is not the grid's (tdl {t}, {n} drones, {r}, layout {k}, {episodes} episodes)")
+    policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
+    if any(c.mode != policy.mode for c in out):
+        raise ValueError(f"evaluate_grid: cells done with {sorted({c.mode for c in out})} actions, this policy's are {policy.mode}")
     if len(out) == len(cells):
         return out
-    policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
     if t_max is None:
         t_max = _training_t_max(model)
     bar = None

@@ -65,13 +65,15 @@ def _set_path(d, dotted: str, value) -> None:
 
 
 def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: list[str] | None = None,
-                   stages: list[str] | None = None, init_from: str | None = None) -> TrainConfig:
+                   stages: list[str] | None = None, init_from: str | None = None,
+                   init_must_exist: bool = True) -> TrainConfig:
     """Merge a preset and a method (plus ``key.path=value`` overrides) into a validated TrainConfig.
 
     ``stages`` keeps only the named stages of the method (in its order; overrides then index the
     kept stages: ``stages.0`` is the first stage run); ``init_from`` (a checkpoint
     file) initialises the first kept stage, e.g. ``stages=["stage2"], init_from="runs/x/stage1/final.pt"``
-    runs a method's stage 2 from another run's stage-1 weights."""
+    runs a method's stage 2 from another run's stage-1 weights; ``init_must_exist=False`` accepts
+    an ``init_from`` that another run has yet to write (to check a configuration before it can train)."""
     if method not in METHODS:
         raise ConfigError(f"method: unknown {method!r} (allowed: {', '.join(METHODS)})")
     if preset not in PRESETS:
@@ -110,7 +112,7 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
     if init_from is not None:
         if not is_weights_file(init_from):
             raise ConfigError(f"init_from: {init_from!r} must be a checkpoint (*.pt) or an exported policy (*.onnx)")
-        if not Path(init_from).is_file():
+        if init_must_exist and not Path(init_from).is_file():
             raise ConfigError(f"init_from: {init_from} does not exist")
         data["stages"][0]["init_from"] = str(init_from)
     elif stages and data["stages"] and data["stages"][0]["name"] in dropped:

@@ -25,9 +25,10 @@ CONFIG (e.g. ``configs/experiments/paper.yaml``)::
   last-stage swarm size, 5x5x3) and, for arms with ``tests: true``, Table tests (``tests_drones`` x
   ``tests_rooms`` at ``tests_tdl``); ``episodes`` per cell; with ``held_out_layouts``, the rooms
   never seen (:mod:`acemsl.generalisation`: base and held-out layouts of ``held_out_rooms``). Results of an arm are written once, to
-  ``RUN/eval/*.json``; ``--plan`` shows what is done. A table stopped half-way keeps its finished
-  cells (``RUN/eval/TABLE.partial.json``) and goes on from the next cell, with the same results as a
-  run without a stop.
+  ``RUN/eval/*.json``; ``--plan`` shows what is done. Tables performance and tests, stopped
+  half-way, keep their finished cells (``RUN/eval/TABLE.partial.json``, with the model file and the
+  settings that made them) and go on from the next cell, with the same results as a run without a
+  stop; the rooms-never-seen table starts again.
 """
 
 from __future__ import annotations
@@ -170,15 +171,11 @@ def _resolve_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, require_shar
             raise ConfigError(f"share: only leading stages can be shared, got {shared} of {stages}")
         last = shared[-1]
         init_from = str(root / arm.share[last] / last / "final.pt")
-        if not Path(init_from).is_file():
-            if require_shared:
-                raise ConfigError(f"its {last} comes from arm {arm.share[last]}, which has not finished it")
-            # no weights to start from yet: every stage resolved as if trained here, the kept ones returned
-            full = [f"stages.{stages.index(s)}.max_steps={n}" for s, n in arm.budget.items() if s in kept]
-            cfg = resolve_config(arm.method, preset, arm.seed, overrides + full)
-            return cfg.model_copy(update={"stages": [st for st in cfg.stages if st.name in kept]})
+        if require_shared and not Path(init_from).is_file():
+            raise ConfigError(f"its {last} comes from arm {arm.share[last]}, which has not finished it")
+    # not required: the configuration the arm will train with, the shared weights to come
     return resolve_config(arm.method, preset, arm.seed, overrides + extra, stages=kept if arm.share else None,
-                          init_from=init_from)
+                          init_from=init_from, init_must_exist=require_shared)
 
 
 def _stage_steps(stage_dir: Path) -> tuple[int, float]:
@@ -202,9 +199,15 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> dict:
     stages = _stage_names(arm.method, preset)
     run = root / arm.name
     waiting = _waiting(arm, root)
-    cfg = arm_config(exp, arm, root, require_shared=not waiting)
+    try:
+        cfg = arm_config(exp, arm, root, require_shared=not waiting)
+    except ConfigError:
+        if not all((root / arm.share.get(s, arm.name) / s / "final.pt").is_file() for s in stages):
+            raise
+        cfg = None  # a finished arm whose saved configuration this version no longer reads: its files still count
     out = {"name": arm.name, "method": arm.method, "seed": arm.seed, "preset": preset, "stages": {}}
-    budgets = {s.name: s.max_steps or (cfg.sac if s.algo == "sac" else cfg.ppo).max_steps for s in cfg.stages}
+    budgets = dict(arm.budget) if cfg is None else \
+        {s.name: s.max_steps or (cfg.sac if s.algo == "sac" else cfg.ppo).max_steps for s in cfg.stages}
     for s in stages:
         if s in arm.share:
             src = root / arm.share[s] / s
@@ -260,6 +263,7 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
     for table, grid in tables.items():
         path = run / "eval" / f"{table}.json"
         if path.exists():
+            path.with_suffix(".partial.json").unlink(missing_ok=True)  # a stop between the two writes
             continue
         t0 = time.time()
         if table == "generalisation":
@@ -272,18 +276,26 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
             cells = [c for r in rows for c in r.pop("cells")]
             record = {"model": str(model), "wall_s": time.time() - t0, "cells": cells, "rows": rows}
         else:
-            # the cells finished before a stop, kept in TABLE.partial.json: only the others run
+            # the cells finished before a stop, kept in TABLE.partial.json with what made them: only
+            # the others run; cells made by another model file or other settings are discarded
             partial = path.with_suffix(".partial.json")
+            stat = model.stat()
+            made_by = json.loads(json.dumps({"model": str(model), "model_bytes": stat.st_size,
+                                             "model_mtime_ns": stat.st_mtime_ns, "episodes": ev.episodes,
+                                             "seed": ev.seed, "n_envs": ev.n_envs, **grid}))
             done, wall = [], 0.0
             if partial.exists():
                 kept = json.loads(partial.read_text())
-                done, wall = [cell_from_dict(c) for c in kept["cells"]], kept["wall_s"]
+                if kept.get("made_by") == made_by:
+                    done, wall = [cell_from_dict(c) for c in kept["cells"]], kept["wall_s"]
+                else:
+                    log(f"{arm.name}: {partial} was made by another model file or other settings; discarded")
             log(f"{arm.name}: evaluating Table {table} ({ev.episodes} episodes per cell"
                 + (f"; {len(done)} cells done before" if done else "") + ")")
 
-            def keep(cell, done=done, partial=partial, t0=t0, wall=wall):
+            def keep(cell, done=done, partial=partial, t0=t0, wall=wall, made_by=made_by):
                 done.append(cell)
-                _write_json(partial, {"model": str(model), "wall_s": wall + time.time() - t0,
+                _write_json(partial, {"made_by": made_by, "wall_s": wall + time.time() - t0,
                                       "cells": [cell_dict(c) for c in done]})
 
             cells = evaluate_grid(model, episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs, quiet=True,

@@ -61,15 +61,22 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
     run(exp, root, log=messages.append)  # again: nothing is trained or evaluated twice
     assert {p: p.stat().st_mtime_ns for p in root.rglob("final.pt")} == stamps
     assert not any("training" in m or "evaluating" in m for m in messages)
-    # a table stopped after its first cell goes on from the second, with the same cells
-    (root / "a" / "eval" / "tests.json").unlink()
-    (root / "a" / "eval" / "tests.partial.json").write_text(json.dumps({**tests, "cells": tests["cells"][:1]}))
-    assert arm_status(exp, exp.arms[0], root)["evaluated"] == ["performance"]
-    messages = []
-    run(exp, root, log=messages.append)
-    assert any("1 cells done before" in m for m in messages), messages
-    again = json.loads((root / "a" / "eval" / "tests.json").read_text())
-    assert again["cells"] == tests["cells"] and not (root / "a" / "eval" / "tests.partial.json").exists()
+    # a table stopped after its first cell goes on from the second: the kept cell is not run again
+    model = root / "a" / "stage2" / "final.pt"
+    made_by = {"model": str(model), "model_bytes": model.stat().st_size, "model_mtime_ns": model.stat().st_mtime_ns,
+               "episodes": 2, "seed": 0, "n_envs": 2, "tdls": [0.3], "drones": [1, 2], "rooms": ["5x5x3"]}
+    marked = {**tests["cells"][0], "crashes_per_episode": 99.0}  # a mark no evaluation makes
+    partial = root / "a" / "eval" / "tests.partial.json"
+    for kept_by, reused in ((made_by, True), ({**made_by, "episodes": 3}, False)):
+        (root / "a" / "eval" / "tests.json").unlink()
+        partial.write_text(json.dumps({"made_by": kept_by, "wall_s": 1.0, "cells": [marked]}))
+        assert arm_status(exp, exp.arms[0], root)["evaluated"] == ["performance"]
+        messages = []
+        run(exp, root, log=messages.append)
+        assert any("1 cells done before" in m for m in messages) == reused, messages
+        assert any("discarded" in m for m in messages) != reused, messages
+        again = json.loads((root / "a" / "eval" / "tests.json").read_text())["cells"]
+        assert again == ([marked] if reused else tests["cells"][:1]) + tests["cells"][1:] and not partial.exists()
 
 
 @pytest.mark.slow
@@ -119,6 +126,10 @@ def test_an_arm_that_does_not_resolve_is_an_error_naming_it_not_a_wait(tmp_path)
     good = load_experiment(tmp_path / "good.yaml")
     st = arm_status(good, good.arms[1], root)
     assert st["state"] == "waiting" and st["stages"]["stage2"]["budget"] == 128
+    # its stage overrides index the stages it trains, whether it waits or not
+    (tmp_path / "idx.yaml").write_text(GRID.replace("budget: {stage2: 128}}", "overrides: [stages.1.max_steps=5]}"))
+    with pytest.raises(ConfigError, match=r"arm c of tiny: .*stages\.1\.max_steps"):
+        plan(load_experiment(tmp_path / "idx.yaml"), root)
     assert st["stages"]["stage1"] == {"shared_with": "a", "steps": 0, "wall_s": 0.0, "done": False, "budget": None}
 
 

@@ -290,8 +290,15 @@ def test_sac_aec_trains_through_the_same_pipeline(tmp_path):
     assert len(rows) >= 2  # one row per 100 steps, at collection granularity (256 steps)
     from acemsl.evaluate import evaluate_cell, load_eval_policy
 
-    res = evaluate_cell(load_eval_policy(run), 0.3, 1, "5x5x3", episodes=2, seed=0, n_envs=2, t_max=10)
-    assert res.episodes == 2
+    policy = load_eval_policy(run)
+    kw = dict(tdl=0.3, drones=1, room="5x5x3", episodes=2, seed=0, n_envs=2, t_max=10)
+    first, again = [], []
+    res = evaluate_cell(policy, **kw, record=first)
+    torch.randn(100)  # the global generator moved on: a cell's sampling still follows its own seed only
+    assert evaluate_cell(policy, **kw, record=again) == res and again == first and res.episodes == 2
+    other = []
+    evaluate_cell(policy, **{**kw, "seed": 1}, record=other)
+    assert other != first
 
 
 @pytest.mark.slow
