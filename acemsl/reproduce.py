@@ -309,10 +309,9 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
 
 def _write_json(path: Path, record: dict) -> None:
     """``record`` as JSON at ``path``, atomically (a stop leaves the old file or the new one)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(record, indent=1))
-    tmp.replace(path)
+    from acemsl.checkpoint import atomic_write
+
+    atomic_write(path, lambda f: f.write(json.dumps(record, indent=1).encode()))
 
 
 def run(exp: ExperimentConfig, root: Path, evaluate: bool = True, only: list[str] | None = None, log=print) -> int:
