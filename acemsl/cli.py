@@ -185,26 +185,27 @@ def cmd_pretrain_encoder(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from acemsl import reproduce
 
+    from acemsl.results import recorded_arms, write_results
+
     exp = reproduce.load_experiment(args.config)
     root = Path(args.runs) if args.runs else Path("runs") / exp.name
+    out = Path(args.results_dir or exp.results_dir)
+    md, js = out / "results.md", out / "results" / "results.json"
+    recorded = recorded_arms(js) if args.keep_recorded else None
     if args.plan:
-        print(reproduce.plan(exp, root))
+        print(reproduce.plan(exp, root, recorded))
         return 0
 
     def results() -> None:
-        from acemsl.results import write_results
-
-        out = Path(args.results_dir or exp.results_dir)
-        md, js = out / "results.md", out / "results" / "results.json"
-        write_results(exp, root, md, js, args.config)
+        write_results(exp, root, md, js, args.config, recorded)
         print(f"wrote {md} and {js}")
 
     if args.results:
         results()
         return 0
-    left = reproduce.run(exp, root, evaluate=not args.no_eval, only=args.arms,
+    left = reproduce.run(exp, root, evaluate=not args.no_eval, only=args.arms, recorded=recorded,
                          log=lambda m: print(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {m}", flush=True))
-    print(reproduce.plan(exp, root))
+    print(reproduce.plan(exp, root, recorded))
     results()
     return 0 if left == 0 else 1
 
@@ -527,6 +528,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp_.add_argument("--results", action="store_true",
                      help="only regenerate the results page (RESULTS_DIR/results.md, RESULTS_DIR/results/results.json)")
     rp_.add_argument("--results-dir", default=None, metavar="RESULTS_DIR", help="default: the experiment's results_dir")
+    rp_.add_argument("--keep-recorded", action="store_true",
+                     help="arms that RESULTS_DIR/results/results.json records as finished and evaluated, and whose run "
+                          "directories are absent here, count as done: not trained again, their tables and curves kept "
+                          "(for a machine that lost its run directories)")
     rp_.set_defaults(func=cmd_reproduce)
     pl = sub.add_parser("plot", help="the paper's four-panel learning-curve figure from run directories")
     pl.add_argument("runs", nargs="+")

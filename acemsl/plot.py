@@ -16,7 +16,7 @@ import numpy as np
 
 from acemsl.config import ConfigError
 
-__all__ = ["read_metrics", "plot_runs", "cut_at", "band_limits"]
+__all__ = ["read_metrics", "plot_runs", "plot_curves", "group_curve", "cut_at", "band_limits"]
 
 PANELS = [("reward", None, "Cumulative reward"), ("episode_length", None, "Episode length"),
           ("tdl_mean", "tdl_std", "Task difficulty level"), ("cum_sr_mean", "cum_sr_std", "Cumulative success rate")]
@@ -67,34 +67,50 @@ def plot_runs(runs, out: str | Path, stage: str | None = None, labels: list[str]
               max_steps: int | None = None) -> Path:
     """The four panels for ``runs``; ``max_steps`` cuts every curve after the first row at or beyond
     that many steps (to compare runs at an equal budget when some trained on)."""
+    data = [read_metrics(r, stage) for r in runs]
+    if labels:
+        if len(labels) != len(runs):
+            raise ConfigError(f"--labels: {len(labels)} labels for {len(runs)} runs")
+        data = [(lab, d) for lab, (_, d) in zip(labels, data)]
+    return plot_curves(data, out, max_steps=max_steps)
+
+
+def group_curve(ds: list[dict[str, np.ndarray]], key: str, std_key: str | None = None):
+    """(steps, mean, band) of one panel over a group of runs: each run's ``key`` interpolated at the
+    first run's steps up to where the shortest run ends; the band is the std over runs, or for a
+    single run its ``std_key`` column (None without one)."""
+    end = min(d["steps"][-1] for d in ds)
+    x = ds[0]["steps"][ds[0]["steps"] <= end]
+    ys = np.stack([np.interp(x, d["steps"], d[key]) for d in ds])
+    mean = np.nanmean(ys, 0)
+    if len(ds) > 1:
+        band = np.nanstd(ys, 0)
+    elif std_key:
+        band = ds[0][std_key][: len(x)]
+    else:
+        band = None
+    return x, mean, band
+
+
+def plot_curves(data: list[tuple[str, dict[str, np.ndarray]]], out: str | Path, max_steps: int | None = None) -> Path:
+    """The four panels for curves already read: (label, columns) pairs, columns as
+    :func:`read_metrics` gives them (``steps`` and the panels' keys). Curves sharing a label are one
+    group: their mean and +-1 std over runs, each run interpolated at the steps of the group's first
+    run up to where the shortest run ends (runs need not log at the same steps)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = [read_metrics(r, stage) for r in runs]
     if max_steps is not None:
         data = [(lab, cut_at(d, max_steps)) for lab, d in data]
-    if labels:
-        if len(labels) != len(runs):
-            raise ConfigError(f"--labels: {len(labels)} labels for {len(runs)} runs")
-        data = [(lab, d) for lab, (_, d) in zip(labels, data)]
     groups: dict[str, list[dict]] = {}
     for lab, d in data:
         groups.setdefault(lab, []).append(d)
     fig, axes = plt.subplots(2, 2, figsize=(10, 7))
     for (key, std_key, title), ax, letter in zip(PANELS, axes.ravel(), "abcd"):
         for lab, ds in groups.items():
-            n = min(len(d["steps"]) for d in ds)
-            x = ds[0]["steps"][:n]
-            ys = np.stack([d[key][:n] for d in ds])
-            mean = np.nanmean(ys, 0)
-            if len(ds) > 1:
-                band = np.nanstd(ys, 0)
-            elif std_key:
-                band = ds[0][std_key][:n]
-            else:
-                band = None
+            x, mean, band = group_curve(ds, key, std_key)
             ax.plot(x, mean, label=f"{lab} (n={len(ds)})")
             if band is not None:
                 ax.fill_between(x, *band_limits(key, mean, band), alpha=0.25)

@@ -192,9 +192,13 @@ def _stage_steps(stage_dir: Path) -> tuple[int, float]:
     return int(float(rows[-1]["steps"] or 0)), float(rows[-1]["wall_s"] or 0.0)
 
 
-def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> dict:
+def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path, recorded: dict[str, dict] | None = None) -> dict:
     """What an arm has done: per stage its budget, steps, wall seconds and whether it is finished
-    (``final.pt``); ``state`` is ``done``, ``training``, ``waiting`` (on a shared stage) or ``new``."""
+    (``final.pt``); ``state`` is ``done``, ``training``, ``waiting`` (on a shared stage) or ``new``.
+
+    ``recorded`` (:func:`acemsl.results.recorded_arms` of an earlier results.json): an arm that it
+    records as finished and evaluated, with this arm's method, seed, preset and budgets, and whose run
+    directory here is not finished, is ``done`` with ``recorded: True``."""
     preset = arm.preset or exp.defaults.preset
     stages = _stage_names(arm.method, preset)
     run = root / arm.name
@@ -229,14 +233,28 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path) -> dict:
         out["state"] = "new"
     out["evaluated"] = sorted(p.stem for p in (run / "eval").glob("*.json") if not p.stem.endswith(".partial")) \
         if (run / "eval").exists() else []
+    rec = (recorded or {}).get(arm.name)
+    if out["state"] != "done" and rec is not None and _same_arm(rec, out):
+        out.update(state="done", recorded=True, evaluated=sorted(rec["tables"]))
     return out
 
 
-def plan(exp: ExperimentConfig, root: Path) -> str:
+def _same_arm(rec: dict, st: dict) -> bool:
+    """Whether a recorded arm's entry is the arm of status ``st`` (method, seed, preset, budgets)."""
+    budgets = {s: v["budget"] for s, v in st["stages"].items()}
+    return (rec.get("method"), rec.get("seed"), rec.get("preset"), rec.get("budget")) == \
+        (st["method"], st["seed"], st["preset"], budgets)
+
+
+def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = None) -> str:
     """One line per arm and stage: budget, steps so far, wall time, state."""
     lines = [f"experiment {exp.name}: {len(exp.arms)} arms in {root}"]
     for arm in exp.arms:
-        st = arm_status(exp, arm, root)
+        st = arm_status(exp, arm, root, recorded)
+        if st.get("recorded"):
+            lines.append(f"{arm.name}: {arm.method}, seed {arm.seed}, preset {st['preset']}: done, recorded "
+                         f"(evaluated {', '.join(st['evaluated'])}; its run directory is not here)")
+            continue
         lines.append(f"{arm.name}: {arm.method}, seed {arm.seed}, preset {st['preset']}: {st['state']}"
                      + (f"; evaluated {', '.join(st['evaluated'])}" if st["evaluated"] else "")
                      + ("" if arm.train else " (not trained by this grid)"))
@@ -314,9 +332,14 @@ def _write_json(path: Path, record: dict) -> None:
     atomic_write(path, lambda f: f.write(json.dumps(record, indent=1).encode()))
 
 
-def run(exp: ExperimentConfig, root: Path, evaluate: bool = True, only: list[str] | None = None, log=print) -> int:
+def run(exp: ExperimentConfig, root: Path, evaluate: bool = True, only: list[str] | None = None, log=print,
+        recorded: dict[str, dict] | None = None) -> int:
     """Train every unfinished arm (in order), evaluate the finished ones; returns the number of arms
-    left unfinished (waiting on a shared stage that another invocation has not finished)."""
+    left unfinished (waiting on a shared stage that another invocation has not finished).
+
+    ``recorded`` (see :func:`arm_status`): recorded arms are neither trained nor evaluated again;
+    a stage that a later arm shares from a recorded arm, and that is not here, is trained again
+    in the recorded arm's run directory (that stage only)."""
     root.mkdir(parents=True, exist_ok=True)
     lock = open(root / ".lock", "w")
     try:
@@ -324,20 +347,30 @@ def run(exp: ExperimentConfig, root: Path, evaluate: bool = True, only: list[str
     except OSError:
         raise ConfigError(f"{root}: another acemsl reproduce is running on this experiment") from None
     try:
-        return _run_locked(exp, root, evaluate, only, log)
+        return _run_locked(exp, root, evaluate, only, log, recorded or {})
     finally:
         lock.close()
 
 
-def _run_locked(exp: ExperimentConfig, root: Path, evaluate: bool, only: list[str] | None, log) -> int:
+def _run_locked(exp: ExperimentConfig, root: Path, evaluate: bool, only: list[str] | None, log,
+                recorded: dict[str, dict]) -> int:
     from acemsl.trainer import train
 
     arms = [a for a in exp.arms if only is None or a.name in only]
     for arm in arms:  # every arm's configuration resolves (else ConfigError naming it) before anything trains
-        arm_status(exp, arm, root)
+        arm_status(exp, arm, root, recorded)
     left = 0
     for arm in arms:
-        st = arm_status(exp, arm, root)
+        st = arm_status(exp, arm, root, recorded)
+        if st.get("recorded"):
+            log(f"{arm.name}: finished and evaluated as recorded (its run directory is not here); not trained again")
+            continue
+        if st["state"] == "waiting" and arm.train:
+            for s, o in arm.share.items():
+                if not (root / o / s / "final.pt").is_file() and arm_status(exp, exp.arm(o), root, recorded).get("recorded"):
+                    log(f"{arm.name}: training {o}'s {s} again (it shares it; {o} is recorded, its run directory is not here)")
+                    train(arm_config(exp, exp.arm(o), root), root / o, resume=True, quiet=True, last_stage=s)
+            st = arm_status(exp, arm, root, recorded)
         if st["state"] != "done":
             if not arm.train:
                 continue

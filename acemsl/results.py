@@ -4,7 +4,14 @@
 * results.json: per arm its ``method``, ``seed``, ``state`` (``done`` or still ``training``, with
   ``steps`` so far per stage), ``wall_s``; per evaluated cell ``tdl``, ``drones``, ``room``,
   ``episodes``, ``successes``, ``sr``, ``sr_ci`` (95 % Wilson), ``ttr_decisions``,
-  ``ttr_paper_steps`` (decisions x decision_period: the paper's unit) and the plain-view / hidden split.
+  ``ttr_paper_steps`` (decisions x decision_period: the paper's unit) and the plain-view / hidden split;
+  per stage it trained, ``curves``: the learning-curve columns (``steps`` and the four panels'),
+  thinned to at most :data:`CURVE_POINTS` rows, from which the page's figures are drawn.
+* Recorded arms (``recorded``, read from an earlier results.json with :func:`recorded_arms`): an
+  arm finished and evaluated there whose run directory is absent here (a machine that lost its
+  runs) keeps its entry, tables and curves, marked ``"recorded": true``, as long as its method,
+  seed, preset and budgets are the experiment's; its run directory, when present and finished,
+  wins.
 * results.md: Table performance and Table tests beside the paper's figures, the runtime table
   (seconds per million agent steps) beside the paper's Table runtime, and a verdict for each of
   the paper's claims: *holds*, *does not hold* or *cannot tell*, decided by the 95 % interval of
@@ -21,7 +28,13 @@ from pathlib import Path
 
 from acemsl.evaluate import wilson_interval
 
-__all__ = ["PAPER_PERFORMANCE", "PAPER_TESTS", "PAPER_RUNTIME", "CLAIMS", "collect", "write_results", "sr_difference"]
+__all__ = ["PAPER_PERFORMANCE", "PAPER_TESTS", "PAPER_RUNTIME", "CLAIMS", "collect", "write_results", "sr_difference",
+           "recorded_arms", "CURVE_POINTS"]
+
+#: rows kept of each stage's learning curves in results.json
+CURVE_POINTS = 300
+#: the learning-curve columns results.json keeps (the figures' panels and their spreads)
+CURVE_KEYS = ("steps", "reward", "episode_length", "tdl_mean", "tdl_std", "cum_sr_mean", "cum_sr_std")
 
 #: the paper's Table performance: method -> {TDL: (SR %, TTR in its steps)}, 500 episodes per cell
 PAPER_PERFORMANCE = {
@@ -84,19 +97,67 @@ def _cell(c: dict) -> dict:
     }
 
 
-def collect(exp, root: Path) -> dict:
-    """Everything results.json holds, read from the run directories of ``exp``."""
+def _curve_record(stage_dir: Path) -> dict | None:
+    """The stage's learning-curve columns (:data:`CURVE_KEYS`), at most :data:`CURVE_POINTS` rows
+    evenly spread over its metrics rows (the first and last kept); None without rows."""
+    import csv
+
+    import numpy as np
+
+    path = stage_dir / "metrics.csv"
+    if not path.is_file():
+        return None
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return None
+    keep = np.unique(np.linspace(0, len(rows) - 1, min(len(rows), CURVE_POINTS)).round().astype(int))
+
+    def num(v):
+        if v in ("", None):
+            return None
+        x = float(v)
+        return None if math.isnan(x) else float(f"{x:.6g}")
+
+    return {k: [num(rows[i].get(k)) for i in keep] for k in CURVE_KEYS}
+
+
+def recorded_arms(path: Path) -> dict[str, dict]:
+    """The arms an earlier results.json (``path``) records as finished and evaluated (Table
+    performance at least): name -> its entry; {} when the file does not exist."""
+    from acemsl.config import ConfigError
+
+    path = Path(path)
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text())
+        arms = data["arms"]
+        return {a["name"]: a for a in arms if a.get("state") == "done" and a.get("tables", {}).get("performance")}
+    except (ValueError, KeyError, TypeError, AttributeError) as err:
+        raise ConfigError(f"{path}: not a results.json of acemsl reproduce ({type(err).__name__}: {err}); "
+                          "expected an object with a list 'arms'") from None
+
+
+def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
+    """Everything results.json holds, read from the run directories of ``exp`` (and, for arms that
+    ``recorded`` holds and whose run directories are absent, from there; see the module docstring)."""
     from acemsl.reproduce import arm_status
 
     arms = []
     for arm in exp.arms:
-        st = arm_status(exp, arm, root)
+        st = arm_status(exp, arm, root, recorded=recorded)
+        if st.get("recorded"):
+            arms.append({**recorded[arm.name], "recorded": True})
+            continue
         entry = {"name": arm.name, "method": arm.method, "seed": arm.seed, "preset": st["preset"], "state": st["state"],
                  "steps": {s: v["steps"] for s, v in st["stages"].items()},
                  "budget": {s: v["budget"] for s, v in st["stages"].items()},
                  "shared": {s: v["shared_with"] for s, v in st["stages"].items() if "shared_with" in v},
                  "wall_s": sum(v["wall_s"] for v in st["stages"].values() if "shared_with" not in v),
-                 "wall_s_with_shared": sum(v["wall_s"] for v in st["stages"].values()), "tables": {}}
+                 "wall_s_with_shared": sum(v["wall_s"] for v in st["stages"].values()), "tables": {},
+                 "curves": {s: c for s, v in st["stages"].items() if "shared_with" not in v
+                            and (c := _curve_record(root / arm.name / s)) is not None}}
         for table in st["evaluated"]:
             data = json.loads((root / arm.name / "eval" / f"{table}.json").read_text())
             entry["tables"][table] = [_cell(c) for c in data["cells"]]
@@ -252,26 +313,30 @@ FIGURES = {
 }
 
 
-def _curves(exp, root: Path, out_dir: Path, md_dir: Path) -> list[str]:
-    """The paper's four-panel figures from the arms' metrics so far (mean and +-1 std over seeds;
+def _curves(arms: list[dict], out_dir: Path, md_dir: Path) -> list[str]:
+    """The paper's four-panel figures from the arms' curves so far (mean and +-1 std over seeds;
     arms still training included, to where they are); markdown lines embedding them."""
     import re
 
-    from acemsl.plot import plot_runs
+    import numpy as np
+
+    from acemsl.plot import plot_curves
 
     lines = []
     for name, (title, methods, stage) in FIGURES.items():
-        runs, labels = [], []
-        for arm in exp.arms:
-            path = root / arm.name / stage / "metrics.csv"
-            if arm.method in methods and path.exists() and len(path.read_text().splitlines()) > 1:
-                runs.append(root / arm.name)
-                labels.append(re.sub(r"-s\d+$", "", arm.name))
-        if not runs:
+        data = []
+        for a in arms:
+            c = a.get("curves", {}).get(stage)
+            if a["method"] in methods and c and c.get("steps"):
+                cols = {k: np.array([np.nan if v is None else v for v in c[k]], dtype=float) for k in CURVE_KEYS}
+                data.append((re.sub(r"-s\d+$", "", a["name"]), cols))
+        if not data:
+            (out_dir / f"curves-{name}.png").unlink(missing_ok=True)  # a figure of runs no longer here
             continue
-        png = plot_runs(runs, out_dir / f"curves-{name}.png", stage=stage, labels=labels)
+        png = plot_curves(data, out_dir / f"curves-{name}.png")
         rel = png.relative_to(md_dir) if png.is_relative_to(md_dir) else png
-        lines += [f"### {title} ({stage}; {len(runs)} run(s): {', '.join(sorted(set(labels)))})", "", f"![{name}]({rel})", ""]
+        labels = sorted({lab for lab, _ in data})
+        lines += [f"### {title} ({stage}; {len(data)} run(s): {', '.join(labels)})", "", f"![{name}]({rel})", ""]
     return lines
 
 
@@ -284,27 +349,35 @@ def _runtime_rows(arms: list[dict]) -> list[str]:
             wall = a["wall_s_with_shared"]
             rate = f"{wall / steps * 1e6:.0f}" if steps else "-"
             p = PAPER_RUNTIME.get(m)
-            state = a["state"] + ("" if not a["shared"] else f" (shares {', '.join(a['shared'])} with {', '.join(a['shared'].values())})")
+            state = a["state"] + (", recorded" if a.get("recorded") else "") + ("" if not a["shared"] else f" (shares {', '.join(a['shared'])} with {', '.join(a['shared'].values())})")
             lines.append(f"| {LABEL[m]} | {a['name']} | {state} | {steps:,} | {wall / 3600:.1f} | {rate} | "
                          f"{'-' if p is None else f'{p[1]:,} +- {p[2]:,}'} |")
     return lines
 
 
-def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: str) -> dict:
+def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: str,
+                  recorded: dict[str, dict] | None = None) -> dict:
     """Write results.json and results.md (see the module docstring); returns the collected data."""
-    data = collect(exp, root)
+    from acemsl.checkpoint import atomic_write
+
+    data = collect(exp, root, recorded)
     out_json.parent.mkdir(parents=True, exist_ok=True)
-    out_json.write_text(json.dumps(data, indent=1) + "\n")
+    text = (json.dumps(data, indent=1) + "\n").encode()
+    atomic_write(out_json, lambda f: f.write(text))
     tdls = list(exp.evaluation.tdls)
     arms = data["arms"]
     done = sum(a["state"] == "done" for a in arms)
     md = [
         "# Results",
         "",
-        f"Generated by `acemsl reproduce {config_path} --results` from the run directories of the "
+        f"Generated by `acemsl reproduce {config_path}{' --keep-recorded' if recorded is not None else ''} --results` "
+        f"from the run directories of the "
         f"experiment `{exp.name}` ({done} of {len(arms)} arms finished); machine-readable: "
         f"[results/results.json]({out_json.name if out_json.parent == out_md.parent else 'results/' + out_json.name}).",
         "",
+        *([f"Recorded arms (finished and evaluated, their run directories not on this machine; entries, tables and "
+           f"curves kept from the results.json this page replaces, `--keep-recorded`): "
+           f"{', '.join(a['name'] for a in arms if a.get('recorded'))}.", ""] if any(a.get("recorded") for a in arms) else []),
         "Our cells: SR in % over the evaluated episodes with its 95 % Wilson interval (pooled over seeds; "
         "with several seeds also their mean +- std), then TTR in the paper's steps (decisions x 5 physics steps "
         "of 0.02 s) over successful episodes, and the SR on hidden targets. The paper's: SR / TTR as printed.",
@@ -329,7 +402,7 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
         *_runtime_rows(arms),
         "",
     ]
-    curves = _curves(exp, root, out_json.parent, out_md.parent)
+    curves = _curves(arms, out_json.parent, out_md.parent)
     if curves:
         md += ["## Learning curves (the paper's four panels; arms still training included as far as they got)", "",
                *curves]

@@ -384,16 +384,19 @@ class Trainer:
 
 
 def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False, ray=None,
-          until: int | None = None) -> Path:
+          until: int | None = None, last_stage: str | None = None) -> Path:
     """Run every stage of ``cfg`` in ``run_dir``; with ``resume`` skip finished stages and continue
     the unfinished one from its last checkpoint. Returns the run directory.
 
     ``until`` pauses the stage being trained once it has that many agent steps (see
-    :meth:`Trainer.run`); the later stages are not started.
+    :meth:`Trainer.run`); the later stages are not started. ``last_stage`` (a stage's name) stops
+    once that stage is finished: the later stages are not started.
 
     ``ray`` (an :class:`acemsl.distributed.RayOptions`) collects the rollouts in Ray actors
     instead of this process (see :mod:`acemsl.distributed`)."""
     run_dir = Path(run_dir)
+    if last_stage is not None and last_stage not in [s.name for s in cfg.stages]:
+        raise ConfigError(f"last_stage: {last_stage!r} is not a stage of this configuration ({[s.name for s in cfg.stages]})")
     run_dir.mkdir(parents=True, exist_ok=True)
     cfg_path = run_dir / "config.yaml"
     if resume and cfg_path.exists():
@@ -433,6 +436,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
                 data = load_checkpoint(final)
                 weights[stage.name] = data["net"]
                 offset += int(data["steps"])
+                if stage.name == last_stage:
+                    break
                 continue
             trainer = Trainer(cfg, stage, run_dir, i, quiet=quiet, ray=ray)
             try:
@@ -444,6 +449,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
                 break
             weights[stage.name] = trainer.net.state_dict()
             offset += trainer.learner.steps
+            if stage.name == last_stage:
+                break
     finally:
         if progress is not None:
             progress.stop()

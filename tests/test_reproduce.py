@@ -77,6 +77,39 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
         assert any("discarded" in m for m in messages) != reused, messages
         again = json.loads((root / "a" / "eval" / "tests.json").read_text())["cells"]
         assert again == ([marked] if reused else tests["cells"][:1]) + tests["cells"][1:] and not partial.exists()
+    # a machine that lost its run directories: the committed results.json keeps the finished arms
+    import shutil
+
+    from acemsl.results import recorded_arms
+
+    js = tmp_path / "docs" / "results" / "results.json"
+    write_results(exp, root, tmp_path / "docs" / "results.md", js, "grid.yaml")
+    before = json.loads(js.read_text())
+    assert [len(a["curves"]["stage2"]["steps"]) for a in before["arms"]] == [1, 1]  # one update per 128-step stage
+    shutil.rmtree(root)
+    assert "a: acemsl, seed 0, preset smoke: new" in plan(exp, root)  # without the record: nothing is done
+    rec = recorded_arms(js)
+    assert sorted(rec) == ["a", "c"]
+    assert "a: acemsl, seed 0, preset smoke: done, recorded (evaluated performance, tests" in plan(exp, root, rec)
+    messages = []
+    assert run(exp, root, log=messages.append, recorded=rec) == 0
+    assert sum("not trained again" in m for m in messages) == 2 and not (root / "a").exists() and not (root / "c").exists()
+    kept = write_results(exp, root, tmp_path / "docs" / "results.md", js, "grid.yaml", rec)
+    assert [{**a, "recorded": True} for a in before["arms"]] == json.loads(json.dumps(kept["arms"]))
+    md = (tmp_path / "docs" / "results.md").read_text()
+    assert "Recorded arms (" in md and "2 run(s): a, c)" in md and "| a | done, recorded |" in md
+    # a record of another seed is not this arm; an arm that shares a stage of a recorded arm has it trained again
+    other = {"a": {**rec["a"], "seed": 1}}
+    assert "a: acemsl, seed 0, preset smoke: new" in plan(exp, root, other)
+    messages = []
+    assert run(exp, root, log=messages.append, recorded={"a": rec["a"]}) == 0
+    assert any("training a's stage1 again" in m for m in messages), messages
+    assert (root / "a" / "stage1" / "final.pt").is_file() and not (root / "a" / "stage2").exists()
+    assert arm_status(exp, exp.arms[1], root)["state"] == "done" and (root / "c" / "eval" / "performance.json").is_file()
+    bad = tmp_path / "bad.json"
+    bad.write_text("[1, 2]")
+    with pytest.raises(ConfigError, match=r"bad\.json: not a results\.json of acemsl reproduce"):
+        recorded_arms(bad)
 
 
 @pytest.mark.slow

@@ -503,3 +503,25 @@ def test_the_built_networks_architecture_is_the_configs():
     got = NetConfig.of(net, image_size=36, vector_size=14)
     assert (got.hidden_units, got.num_layers, got.memory_size, got.shared_encoder, got.normalize) == (64, 1, 32, True, False)
     assert (got.image_size, got.vector_size, got.lstm_hidden) == (36, 14, 16)
+
+
+def test_runs_logged_at_different_steps_are_averaged_at_the_same_steps():
+    from acemsl.plot import group_curve
+
+    a = {"steps": np.array([0.0, 10.0, 20.0]), "tdl_mean": np.array([0.0, 1.0, 2.0]), "tdl_std": np.array([0.1, 0.2, 0.3])}
+    b = {"steps": np.array([0.0, 5.0, 15.0, 30.0]), "tdl_mean": np.array([0.0, 5.0, 15.0, 30.0])}
+    x, mean, band = group_curve([a, b], "tdl_mean", "tdl_std")
+    assert x.tolist() == [0.0, 10.0, 20.0]  # the first run's steps, to where the shorter run ends
+    assert mean.tolist() == pytest.approx([0.0, (1 + 10) / 2, (2 + 20) / 2])  # b interpolated at 10 and 20
+    assert band.tolist() == pytest.approx([0.0, 4.5, 9.0])  # the std over the two runs
+    x, mean, band = group_curve([b, a], "tdl_mean")
+    assert x.tolist() == [0.0, 5.0, 15.0]  # a ends at 20: b's 30 is cut
+    x, mean, band = group_curve([a], "tdl_mean", "tdl_std")
+    assert band.tolist() == [0.1, 0.2, 0.3]  # one run: its spread over environments
+
+
+def test_last_stage_must_name_a_stage(tmp_path):
+    cfg = resolve_config("acemsl", "smoke")
+    with pytest.raises(ConfigError, match=r"last_stage: 'stage3' is not a stage of this configuration \(\['stage1', 'stage2'\]\)"):
+        train(cfg, tmp_path / "r", last_stage="stage3")
+    assert not (tmp_path / "r").exists()  # refused before anything is written

@@ -11,7 +11,7 @@ ROOMS=(--set "env.sim.layout_pool=[1, 32]" --set env.sim.randomise.camera=traini
        --set net.encoder.init=$R/encoder64-rooms.pt)
 mkdir -p $R
 [ -f $R/encoder64-rooms.pt ] || $A pretrain-encoder --out $R/encoder64-rooms.pt --randomise training --layout-seed $(seq 1 32)
-$A reproduce configs/experiments/rooms.yaml
+$A reproduce configs/experiments/rooms.yaml --keep-recorded
 [ -f $R/teacher/bc/stage2/final.pt ] || .venv/bin/acemsl imitate $R/teacher/bc \
   --init-from $R/acemsl-rooms-s0/stage2/final.pt --method acemsl --preset cpu --seed 0 "${ROOMS[@]}" \
   --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
