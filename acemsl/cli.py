@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
@@ -653,10 +654,15 @@ def main(argv: list[str] | None = None) -> int:
     prints one line, ``acemsl: error: ...``, and returns 2; anything else is a bug and raises."""
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        sys.stdout.flush()  # inside the try: a reader gone before the last buffered output ends quietly too
+        return rc
     except (ConfigError, argparse.ArgumentTypeError) as err:
         print(_error_line(str(err)), file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`acemsl ... | head`): stop quietly, as a Unix tool does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit's flush cannot fail again
+        return 141
 
 
 if __name__ == "__main__":

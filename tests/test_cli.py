@@ -100,3 +100,16 @@ def test_replay_of_a_run_directory(tmp_path, capsys):
     assert main(["replay", str(run), "--episodes", "2", "--t-max", "15", "--out", str(tmp_path / "r"), "--tag", "x"]) == 0
     assert count_frames(tmp_path / "r" / "x_flight.mp4")[0] >= 2
     assert "SR" in capsys.readouterr().out
+
+
+def test_a_reader_that_stops_early_ends_the_command_quietly(tmp_path):
+    """`acemsl reproduce CONFIG --plan | head -1`: the rest of the output has nowhere to go; the
+    command ends without a traceback, with the status of a Unix tool killed by SIGPIPE (141). The
+    reader here (`true`) is gone before the command writes anything, so every run hits the case."""
+    import subprocess
+    import sys
+
+    cmd = f"{sys.executable} -m acemsl.cli reproduce configs/experiments/paper.yaml --plan --runs {tmp_path} | true"
+    out = subprocess.run(["bash", "-c", f"{cmd}; echo ${{PIPESTATUS[0]}}"], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == "141", (out.stdout, out.stderr)
+    assert "Traceback" not in out.stderr and "BrokenPipe" not in out.stderr, out.stderr
