@@ -93,7 +93,8 @@ def test_corrupt_onnx_file(tmp_path, capsys):
 def test_foreign_onnx_graph(tmp_path, capsys):
     x = helper.make_tensor_value_info("x", TensorProto.FLOAT, ["b", 10])
     y = helper.make_tensor_value_info("y", TensorProto.FLOAT, ["b", 10])
-    onnx.save(helper.make_model(helper.make_graph([helper.make_node("Relu", ["x"], ["y"])], "g", [x], [y])),
+    onnx.save(helper.make_model(helper.make_graph([helper.make_node("Relu", ["x"], ["y"])], "g", [x], [y]),
+                                opset_imports=[helper.make_opsetid("", 17)]),  # an opset every onnxruntime here runs
               str(tmp_path / "classifier.onnx"))
     _fails(capsys, ["eval", str(tmp_path / "classifier.onnx")], "classifier.onnx", "'obs_0' missing", "['x']")
 
