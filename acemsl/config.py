@@ -692,7 +692,8 @@ class CurriculumConfig(_Strict):
 
 class EncoderConfig(_Extension):
     """A pretrained and/or frozen image encoder (``NetworkConfig.encoder``), an extension (absent:
-    the paper's CNNs, trained end to end from a fresh start). PPO stages only.
+    the paper's CNNs, trained end to end from a fresh start). A SAC stage takes it frozen only
+    (its actor and twin Q then share the one encoder; see :mod:`acemsl.algo.sac`).
 
     ``init``: a pretrained image encoder (a file of acemsl.train.save_encoder, e.g. from
     ``acemsl pretrain-encoder`` or scripts/probe_encoder.py --save) for the policy's and the
@@ -842,8 +843,10 @@ class SACTrainConfig(_Strict):
     * number of epochs: none (SAC takes one gradient step per ``steps_per_update`` = 10 agent
       steps, the table's "Update steps");
     * network: feed-forward with 256 hidden units per layer and no LSTM (ML-Agents' SAC default
-      width), its own CNNs trained end to end (the replay stores images, so PPO's frozen-encoder
-      fast path does not apply); 3 million steps (the table's SAC budget).
+      width), its own CNNs trained end to end (the replay stores images), or with
+      ``net.encoder.freeze`` (the fast path, an extension) one frozen pretrained encoder that
+      actor and twin Q share (the replay stores its features); 3 million steps (the table's SAC
+      budget).
     """
 
     learning_rate: float = Field(3e-4, gt=0.0, le=1.0, json_schema_extra={"allowed": "(0, 1]"})
@@ -919,9 +922,12 @@ class TrainConfig(_Strict):
         sac = next((s for s in self.stages if s.algo == "sac"), None)
         if sac is None:
             return self
-        for name, on in (("net.encoder", self.net.encoder is not None), ("net.critic_target", self.net.critic_target)):
-            if on:
-                raise ValueError(f"{name}: stage {sac.name!r} trains SAC; it is for PPO stages only")
+        if self.net.encoder is not None and not self.net.encoder.freeze:
+            raise ValueError(f"net.encoder: stage {sac.name!r} trains SAC, whose actor and twin Q train CNNs of their own; "
+                             "a pretrained encoder for SAC must be frozen (net.encoder.freeze=true: one shared encoder, "
+                             "the replay storing its features)")
+        if self.net.critic_target:
+            raise ValueError(f"net.critic_target: stage {sac.name!r} trains SAC; it is for PPO stages only")
         if self.ppo.teacher is not None:
             raise ValueError(f"ppo.teacher: stage {sac.name!r} trains SAC; the teacher's loss is for PPO stages only")
         return self

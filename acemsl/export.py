@@ -164,8 +164,7 @@ def load_policy_net(path: str | Path) -> ActorCritic:
     if stage.algo == "sac":
         from acemsl.algo.sac import SACNet
 
-        sac_cfg = cfg.sac
-        net = SACNet.from_config(sac_cfg, env_cfg.sim.image_size, env_cfg.vector_size, normalize=cfg.net.normalize)
+        net = SACNet.for_run(cfg, env_cfg)
         net.load_state_dict(state)
         net.image_size, net.vector_size = env_cfg.sim.image_size, env_cfg.vector_size
         return net.eval()

@@ -147,8 +147,7 @@ class Trainer:
             from acemsl.algo.sac import SAC, SACNet
 
             sac_cfg = cfg.sac if stage.max_steps is None else cfg.sac.model_copy(update={"max_steps": stage.max_steps})
-            self.net = SACNet.from_config(sac_cfg, self.env_cfg.sim.image_size, self.env_cfg.vector_size,
-                                          normalize=cfg.net.normalize)
+            self.net = SACNet.for_run(cfg, self.env_cfg, sac_cfg)  # net.encoder.freeze: one shared frozen encoder
             self.learner = SAC(self.net, sac_cfg, self.device, seed=seed)  # same driver interface as PPO
             self.max_steps = sac_cfg.max_steps
             self.report_every = cfg.sac.log_every

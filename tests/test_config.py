@@ -162,7 +162,8 @@ def test_the_sub_configs_name_their_ranges_and_fields():
         validate(PPOConfig, {"teacher": {"weight": 1, "lookahead": 0}}, prefix="ppo.")
     # the PPO-only extensions are refused with a SAC stage, on load
     sac = {**base, "stages": [{"name": "s", "algo": "sac"}]}
-    for extra, words in (({"net": {"encoder": {"freeze": True}}}, "net.encoder: stage 's' trains SAC"),
+    validate(TrainConfig, {**sac, "net": {"encoder": {"init": "enc.pt", "freeze": True}}})  # frozen: SAC shares it
+    for extra, words in (({"net": {"encoder": {"init": "enc.pt"}}}, "net.encoder: stage 's' trains SAC.*must be frozen"),
                          ({"net": {"critic_target": True}}, "net.critic_target: stage 's' trains SAC"),
                          ({"ppo": {"teacher": {"weight": 1}}}, "ppo.teacher: stage 's' trains SAC")):
         with pytest.raises(ConfigError, match=words):

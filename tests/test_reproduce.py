@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -172,6 +173,10 @@ def test_the_papers_grid_loads():
     assert names[:8] == ["acemsl-s0", "ppo-aec-s0", "ppo-no-aec-s0", "ppo-aec-sw-s0", "cm3-s0", "direct-s0",
                          "td-a3c-s0", "sac-aec-s0"]
     assert exp.evaluation.episodes == 500 and names[-1] == "ppo-aec-e2e-s0"
+    from acemsl.reproduce import arm_config
+
+    sac = arm_config(exp, exp.arm("sac-aec-s0"), Path("/nonexistent"))  # on the fast path, as every PPO arm
+    assert sac.net.encoder.freeze and sac.net.encoder.init == "acemsl/models/encoder64.pt" and sac.stages[0].algo == "sac"
 
 
 def test_sr_difference_is_newcombes_interval():

@@ -195,3 +195,51 @@ def test_actions_bounded_with_batch_shape(visual):
     assert np.abs(a).max() <= 1.0 and a.std() > 0.1  # stochastic, tanh-squashed
     assert blk.steps == 240 and sac.updates > 0
     assert sac.act(sac.obs, deterministic=True).shape == (3, 2, 4)
+
+
+class FramedEnv(ScriptedEnv):
+    """ScriptedEnv whose frames show the step: every pixel 16 * episode + 4 * t + 1, so a frame's
+    features tell which observation it was."""
+
+    def _obs(self):
+        o = super()._obs()
+        o["image"] = frames(o["vector"].reshape(-1, 2)).reshape(self.E, self.N, 3, 36, 36)
+        return o
+
+
+def frames(vector: np.ndarray) -> np.ndarray:
+    value = (16 * vector[:, 0] + 4 * vector[:, 1] + 1).astype(np.uint8)
+    return np.broadcast_to(value[:, None, None, None], (len(vector), 3, 36, 36)).copy()
+
+
+def test_a_shared_frozen_encoder_encodes_each_frame_once_and_the_replay_keeps_features():
+    env = FramedEnv()
+    cfg = SACConfig(hidden_units=16, batch_size=8, warmup_steps=8, time_horizon=6, steps_per_update=2.0)
+    torch.manual_seed(0)
+    net = SACNet.from_config(cfg, image_size=36, vector_size=2, encoder_width=24)
+    assert net.actor.cnn is None and net.q1.cnn is None and net.q1_target.cnn is None  # no CNN of their own
+    before = {k: v.clone() for k, v in net.encoder.state_dict().items()}
+    calls = []
+    net.encoder.register_forward_hook(lambda m, i, o: calls.append(len(i[0])))
+    sac = SAC(net, cfg, seed=0)
+    obs, _ = env.reset()
+    sac.start(env, obs)
+    sac.collect(env, T=6)  # two episodes everywhere: ends at steps 3 and 6
+    assert sac.updates > 0
+    # once at the start (6 frames), once per step for the next frames (6), and at the two steps with ended
+    # episodes once more for the last frames of the stored rows (5: env 2's drone 1 is dead); never in an update
+    assert calls == [6, 6, 6, 6, 5, 6, 6, 6, 5], calls
+    b = {k: v[: sac.size] for k, v in sac.buf.items()}
+    assert "image" not in b and b["feat"].shape == (sac.size, 24)
+    with torch.no_grad():
+        want = net.encoder(torch.from_numpy(frames(b["vector"]))).numpy()
+        want_next = net.encoder(torch.from_numpy(frames(b["next_vector"]))).numpy()
+    np.testing.assert_allclose(b["feat"], want, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(b["next_feat"], want_next, rtol=1e-5, atol=1e-6)  # ended: the last frame, not the reset one
+    for k, v in net.encoder.state_dict().items():
+        assert torch.equal(v, before[k]), k  # the gradient steps never touch it
+    # frames or their features give the same actions
+    img = torch.from_numpy(frames(np.array([[0.0, 1.0], [2.0, 0.0]], np.float32)))
+    vec = torch.zeros(2, 2)
+    for x, y in zip(net.policy(img, vec), net.policy(net.encode(img), vec)):
+        assert torch.equal(x, y)

@@ -302,6 +302,33 @@ def test_sac_aec_trains_through_the_same_pipeline(tmp_path):
 
 
 @pytest.mark.slow
+def test_sac_on_a_frozen_pretrained_encoder_trains_evaluates_and_resumes(tmp_path):
+    from acemsl.evaluate import evaluate_cell, load_eval_policy
+    from acemsl.nn import NatureCNN
+    from acemsl.train import save_encoder
+
+    over = ["sac.max_steps=300", "sac.log_every=100", "sac.hidden_units=32", "sac.warmup_steps=64"]
+    base = resolve_config("sac-aec", "smoke", overrides=over)
+    size, width = base.env.sim.image_size, base.net.hidden_units
+    torch.manual_seed(5)
+    enc = NatureCNN(size, width)
+    save_encoder(tmp_path / "enc.pt", enc, size)
+    cfg = resolve_config("sac-aec", "smoke", overrides=over + [f"net.encoder.init={tmp_path / 'enc.pt'}", "net.encoder.freeze=true"])
+    run = train(cfg, tmp_path / "sac", quiet=True, until=150)
+    train(cfg, run, resume=True, quiet=True)
+    assert "resumed from" in (run / "stage1" / "events.log").read_text()
+    net = load_checkpoint(run / "stage1" / "final.pt")["net"]
+    for k, v in enc.state_dict().items():
+        assert torch.equal(net["encoder." + k], v), k  # the file's encoder, never trained
+    assert not any(".cnn." in k for k in net)  # actor and twin Q read its features
+    ck = load_checkpoint(sorted((run / "stage1" / "checkpoints").glob("ckpt_*.pt"))[-1])
+    buffer = ck["ppo"]["buffer"]  # the learner's state (PPO's or, here, SAC's) under its historical key
+    assert buffer["feat"].shape[1:] == (width,) and "image" not in buffer and "next_image" not in buffer
+    res = evaluate_cell(load_eval_policy(run), tdl=0.3, drones=1, room="5x5x3", episodes=2, seed=0, n_envs=2, t_max=10)
+    assert res.episodes == 2
+
+
+@pytest.mark.slow
 def test_start_near_episodes_are_logged_apart_and_an_older_metrics_file_keeps_its_columns(tmp_path):
     import csv
 
@@ -414,8 +441,8 @@ def test_a_pretrained_encoder_starts_both_cnns_and_bad_files_are_refused(tmp_pat
         for k, v in want.items():
             assert torch.equal(final[prefix + k], v)
     assert not torch.equal(final["mu.weight"], runs["pre"]["mu.weight"])
-    with pytest.raises(ConfigError, match="net.encoder: stage 'stage1' trains SAC"):  # refused on load
-        resolve_config("sac-aec", "smoke", seed=1, overrides=["net.encoder.freeze=true"])
+    with pytest.raises(ConfigError, match="net.encoder: stage 'stage1' trains SAC.*must be frozen"):  # refused on load
+        resolve_config("sac-aec", "smoke", seed=1, overrides=[f"net.encoder.init={tmp_path / 'enc.pt'}"])
     with pytest.raises(ConfigError, match="net.critic_target: stage 'stage1' trains SAC"):
         resolve_config("sac-aec", "smoke", seed=1, overrides=["net.critic_target=true"])
     with pytest.raises(ConfigError, match=rf"of {width} outputs; this run's is {width + 1} \(net.hidden_units\)"):

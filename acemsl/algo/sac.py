@@ -9,7 +9,11 @@ entropy coefficient 0.5, replay size 1000; ML-Agents defaults otherwise: learnin
   does not (``SAC.mem`` is a tuple of empty tensors so the trainer can checkpoint it). Actor and
   each of the twin Q networks have their own ``NatureCNN`` encoder (uint8 ``[B, 3, H, W]``), its
   output concatenated with the running-mean-normalised vector observation (shared
-  ``Normalizer``; size 0 = visual only), 2 dense layers with Swish, then a head. The actor is a
+  ``Normalizer``; size 0 = visual only), 2 dense layers with Swish, then a head. With a frozen
+  pretrained encoder (``net.encoder.freeze``, an extension: the fast path), the three share that
+  one ``SACNet.encoder`` instead, which never trains: every frame is encoded once, when it is
+  collected, the replay stores the features (``feat``, ``next_feat``) and the gradient steps
+  never run a CNN. The actor is a
   tanh-squashed Gaussian with state-dependent log sigma clamped to [-20, 2]; the environment
   receives the squashed sample in [-1, 1] (no ML-Agents /3 clip). Q heads take (obs, action).
   Targets are soft-updated copies of the twin Q networks (standard SAC; ML-Agents soft-updates a
@@ -47,46 +51,72 @@ SACConfig = SACTrainConfig
 
 
 class _Body(nn.Module):
-    """NatureCNN(image) ++ extra inputs -> 2 x (Linear(hidden) + Swish) -> Linear(out)."""
+    """NatureCNN(image) ++ extra inputs -> 2 x (Linear(hidden) + Swish) -> Linear(out); with
+    ``features`` (the width of a shared encoder's output) no CNN of its own: it reads features."""
 
-    def __init__(self, image_size: int, extra: int, hidden: int, out: int):
+    def __init__(self, image_size: int, extra: int, hidden: int, out: int, features: int | None = None):
         super().__init__()
-        self.cnn = NatureCNN(image_size, hidden)
-        self.mlp = nn.Sequential(nn.Linear(hidden + extra, hidden), nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
+        self.cnn = NatureCNN(image_size, hidden) if features is None else None
+        width = hidden if features is None else features
+        self.mlp = nn.Sequential(nn.Linear(width + extra, hidden), nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
                                  nn.Linear(hidden, out))
 
-    def forward(self, image: torch.Tensor, *extra: torch.Tensor) -> torch.Tensor:
-        return self.mlp(torch.cat([self.cnn(image), *extra], -1))
+    def forward(self, x: torch.Tensor, *extra: torch.Tensor) -> torch.Tensor:
+        return self.mlp(torch.cat([x if self.cnn is None else self.cnn(x), *extra], -1))
 
 
 class SACNet(nn.Module):
     """Actor, twin Q, target twin Q and log entropy coefficient (see the module docstring)."""
 
     def __init__(self, image_size: int = 64, vector_size: int = 17, action_dim: int = 4, hidden_units: int = 256,
-                 normalize: bool = True, init_entcoef: float = 0.5):
+                 normalize: bool = True, init_entcoef: float = 0.5, encoder_width: int | None = None):
         super().__init__()
         self.image_size, self.vector_size, self.action_dim = image_size, vector_size, action_dim
         self.normalizer = Normalizer(vector_size) if (normalize and vector_size) else None
-        self.actor = _Body(image_size, vector_size, hidden_units, 2 * action_dim)
+        #: the frozen encoder the actor and the twin Q share (None: each has its own CNN, trained)
+        self.encoder = None if encoder_width is None else NatureCNN(image_size, encoder_width).requires_grad_(False)
+        self.actor = _Body(image_size, vector_size, hidden_units, 2 * action_dim, encoder_width)
         nn.init.orthogonal_(self.actor.mlp[-1].weight, gain=0.2)
         nn.init.zeros_(self.actor.mlp[-1].bias)
-        self.q1 = _Body(image_size, vector_size + action_dim, hidden_units, 1)
-        self.q2 = _Body(image_size, vector_size + action_dim, hidden_units, 1)
+        self.q1 = _Body(image_size, vector_size + action_dim, hidden_units, 1, encoder_width)
+        self.q2 = _Body(image_size, vector_size + action_dim, hidden_units, 1, encoder_width)
         self.q1_target = copy.deepcopy(self.q1).requires_grad_(False)
         self.q2_target = copy.deepcopy(self.q2).requires_grad_(False)
         self.log_entcoef = nn.Parameter(torch.tensor(math.log(init_entcoef)))
 
     @classmethod
-    def from_config(cls, cfg, image_size: int, vector_size: int, action_dim: int = 4, normalize: bool = True) -> "SACNet":
-        return cls(image_size, vector_size, action_dim, cfg.hidden_units, normalize, cfg.init_entcoef)
+    def from_config(cls, cfg, image_size: int, vector_size: int, action_dim: int = 4, normalize: bool = True,
+                    encoder_width: int | None = None) -> "SACNet":
+        return cls(image_size, vector_size, action_dim, cfg.hidden_units, normalize, cfg.init_entcoef, encoder_width)
+
+    @classmethod
+    def for_run(cls, cfg, env_cfg, sac_cfg=None) -> "SACNet":
+        """The SAC network of a run's configuration (``TrainConfig``, the stage's ``EnvConfig``):
+        with ``net.encoder.freeze`` one shared frozen encoder of ``net.hidden_units`` outputs."""
+        frozen = cfg.net.encoder is not None and cfg.net.encoder.freeze
+        return cls.from_config(sac_cfg or cfg.sac, env_cfg.sim.image_size, env_cfg.vector_size, normalize=cfg.net.normalize,
+                               encoder_width=cfg.net.hidden_units if frozen else None)
+
+    def encoders(self) -> list[NatureCNN]:
+        """The shared frozen encoder, if there is one (what ``net.encoder.init`` loads)."""
+        return [] if self.encoder is None else [self.encoder]
+
+    def encode(self, image: torch.Tensor) -> torch.Tensor:
+        """Frames ``[B, 3, H, W]`` -> the shared encoder's features ``[B, W]`` (frozen: no gradient)."""
+        with torch.no_grad():
+            return self.encoder(image)
+
+    def _x(self, x: torch.Tensor) -> torch.Tensor:
+        """What the bodies read: frames, or with a shared encoder its features (frames are encoded)."""
+        return self.encode(x) if self.encoder is not None and x.dim() == 4 else x
 
     def vec(self, vector: torch.Tensor) -> torch.Tensor:
         """Normalised vector observation ``[B, V]`` (V may be 0)."""
         return self.normalizer(vector) if self.normalizer is not None else vector
 
     def policy(self, image, vector):
-        """-> (mu, log_std), each ``[B, A]``."""
-        mu, log_std = self.actor(image, self.vec(vector)).chunk(2, -1)
+        """-> (mu, log_std), each ``[B, A]``; ``image``: frames, or a shared encoder's features."""
+        mu, log_std = self.actor(self._x(image), self.vec(vector)).chunk(2, -1)
         return mu, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
     def sample(self, image, vector, noise: torch.Tensor):
@@ -98,9 +128,9 @@ class SACNet(nn.Module):
 
     def q(self, image, vector, action, target: bool = False):
         """-> (Q1, Q2), each ``[B]``."""
-        v = self.vec(vector)
+        v, x = self.vec(vector), self._x(image)
         n1, n2 = (self.q1_target, self.q2_target) if target else (self.q1, self.q2)
-        return n1(image, v, action).squeeze(-1), n2(image, v, action).squeeze(-1)
+        return n1(x, v, action).squeeze(-1), n2(x, v, action).squeeze(-1)
 
 
 def td_target(reward, terminated, next_q, next_logp, entcoef, gamma: float):
@@ -150,15 +180,21 @@ class SAC:
         return img, torch.from_numpy(np.ascontiguousarray(vec, dtype=np.float32)).to(self.device)
 
     @torch.no_grad()
-    def act(self, obs: dict, deterministic: bool = False) -> np.ndarray:
-        """Actions ``[E, N, A]`` in [-1, 1] for a batched observation (``tanh(mu)`` if deterministic)."""
+    def act(self, obs: dict, deterministic: bool = False, x: torch.Tensor | None = None) -> np.ndarray:
+        """Actions ``[E, N, A]`` in [-1, 1] for a batched observation (``tanh(mu)`` if deterministic);
+        ``x``: the frames already encoded by the shared encoder, ``[E * N, W]``."""
         E, N = obs["image"].shape[:2]
         img, vec = self._tensors(obs, E * N)
+        x = img if x is None else x
         if deterministic:
-            a = torch.tanh(self.net.policy(img, vec)[0])
+            a = torch.tanh(self.net.policy(x, vec)[0])
         else:
-            a = self.net.sample(img, vec, self._noise((E * N, self.net.action_dim)))[0]
+            a = self.net.sample(x, vec, self._noise((E * N, self.net.action_dim)))[0]
         return a.cpu().numpy().reshape(E, N, -1)
+
+    def _encoded(self, obs: dict, B: int) -> torch.Tensor:
+        """The frames of ``obs`` through the shared frozen encoder: ``[B, W]``."""
+        return self.net.encode(self._tensors(obs, B)[0])
 
     def start(self, env, obs) -> None:
         self.obs = obs
@@ -166,29 +202,44 @@ class SAC:
 
     def collect(self, env, T: int | None = None) -> SACBlock:
         """Run ``T`` (default ``time_horizon``) decision steps in every environment, storing the valid
-        transitions and taking ``steps_per_update``-spaced gradient steps inline."""
+        transitions and taking ``steps_per_update``-spaced gradient steps inline. With a shared frozen
+        encoder each frame is encoded once (the next observation's features serve the next step too)
+        and the replay keeps features, not images."""
         T = T or self.cfg.time_horizon
         E, N = env.E, env.N
         B = E * N
         host = lambda x: x.cpu().numpy() if torch.is_tensor(x) else np.asarray(x)  # noqa: E731
         rows = lambda o, k, idx: host(o[k]).reshape(B, *o[k].shape[2:])[idx]  # noqa: E731
-        keys = ("image", "vector") if self.net.vector_size else ("image",)
+        frozen = self.net.encoder is not None
+        vis = "feat" if frozen else "image"
+        keys = (vis, "vector") if self.net.vector_size else (vis,)
         episodes, steps, sums, count = [], 0, dict.fromkeys(STAT_KEYS, 0.0), 0
         obs = self.obs
+        x = self._encoded(obs, B) if frozen else None
         for _ in range(T):
             # copy to the host replay (the env may reuse its buffers; a device renderer's tensors come back)
-            cur = {k: obs[k].cpu().numpy() if torch.is_tensor(obs[k]) else np.array(obs[k]) for k in keys}
-            action = self.act(obs)
+            cur = {k: obs[k].cpu().numpy() if torch.is_tensor(obs[k]) else np.array(obs[k]) for k in keys if k != "feat"}
+            if frozen:
+                cur["feat"] = x.cpu().numpy().reshape(E, N, -1)
+            action = self.act(obs, x=x)
             obs, r, te, tr, info = env.step(action)
+            if frozen:
+                x = self._encoded(obs, B)
             idx = np.flatnonzero(np.asarray(info["alive"]).reshape(B))
             episodes += info["episodes"]
             if idx.size == 0:
                 continue
-            new = {"next_" + k: rows(obs, k, idx) for k in keys}
+            nxt = {**obs, "feat": x.reshape(E, N, -1)} if frozen else obs
+            new = {"next_" + k: rows(nxt, k, idx) for k in keys}
             ended = np.repeat(np.asarray(info["episode_done"]), N)[idx]
             if ended.any():
+                final = info["final_obs"]
                 for k in keys:
-                    new["next_" + k][ended] = rows(info["final_obs"], k, idx)[ended]
+                    if k == "feat":
+                        img = torch.as_tensor(rows(final, "image", idx)[ended], device=self.device)
+                        new["next_feat"][ended] = self.net.encode(img).cpu().numpy()
+                    else:
+                        new["next_" + k][ended] = rows(final, k, idx)[ended]
             new.update({k: rows(cur, k, idx) for k in keys})
             new.update(action=action.reshape(B, -1)[idx].astype(np.float32),
                        reward=np.asarray(r, np.float32).reshape(B)[idx],
@@ -227,6 +278,8 @@ class SAC:
     def _batch(self) -> dict[str, torch.Tensor]:
         idx = self.np_rng.integers(0, self.size, self.cfg.batch_size)
         b = {k: torch.from_numpy(v[idx]).to(self.device) for k, v in self.buf.items()}
+        if "feat" in b:  # a shared frozen encoder's features stand where the frames would
+            b["image"], b["next_image"] = b.pop("feat"), b.pop("next_feat")
         if "vector" not in b:
             b["vector"] = b["next_vector"] = torch.zeros(len(idx), 0, device=self.device)
         return b

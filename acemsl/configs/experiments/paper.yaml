@@ -2,7 +2,8 @@
 # arm starts from the shipped pretrained image encoder and keeps it frozen (an extension: PPO then
 # trains on stored 512-d features), the cpu preset (64x64, the critic shares the encoder), each
 # stage to the paper's budget from its method file (12 M steps; ACEMSL's and CM3's shared stage 1
-# 3 M; SAC-AEC 3 M). SAC-AEC trains its own CNNs end to end (its replay stores images).
+# 3 M; SAC-AEC 3 M). SAC-AEC's actor and twin Q share the same frozen encoder (its replay stores the
+# features; bench/sac.py: 6.5x its end-to-end speed).
 #   acemsl reproduce configs/experiments/paper.yaml --plan     # what is done, nothing run
 #   nohup acemsl reproduce configs/experiments/paper.yaml >> runs/paper.log 2>&1 &
 name: paper
@@ -20,7 +21,7 @@ arms:
   - {name: cm3-s0, method: cm3, seed: 0, share: {stage1: acemsl-s0}}
   - {name: direct-s0, method: direct, seed: 0}
   - {name: td-a3c-s0, method: td-a3c, seed: 0}
-  - {name: sac-aec-s0, method: sac-aec, seed: 0, overrides: [], replace_overrides: true}
+  - {name: sac-aec-s0, method: sac-aec, seed: 0}
   # seeds 1 and 2 (the paper reports 3 runs)
   - {name: acemsl-s1, method: acemsl, seed: 1}
   - {name: ppo-aec-s1, method: ppo-aec, seed: 1}
