@@ -276,15 +276,31 @@ def _table_command(name: str, compute, write, markdown) -> int:
     return 0
 
 
+def _cell_cache(out_dir: str):
+    """OUT/cells.partial.json: the cells a stopped table command finished (removed once the table is written)."""
+    from acemsl.evaluate import CellCache
+
+    cache = CellCache(Path(out_dir) / "cells.partial.json")
+    if cache.discarded:
+        print(f"{cache.path}: unreadable; the table starts afresh", flush=True)
+    elif len(cache):
+        print(f"{cache.path}: {len(cache)} cells finished before; those of the same models and settings are not run again",
+              flush=True)
+    return cache
+
+
 def cmd_robustness(args: argparse.Namespace) -> int:
     from acemsl.robustness import DEFAULT_SETS, markdown_robustness, robustness, write_robustness
 
     say = None if args.quiet else (lambda r: print(f"  {r['name']} {r['set']}: SR {r['sr']:.1f} %", flush=True))
-    return _table_command(
+    cache = _cell_cache(args.out)
+    rc = _table_command(
         "robustness",
         lambda: robustness(args.model, args.drones, args.sets or DEFAULT_SETS, args.episodes, args.tdl, args.seed,
-                           args.envs, args.t_max or 1000, args.room, progress=say),
+                           args.envs, args.t_max or 1000, args.room, progress=say, cache=cache),
         lambda rows, command: write_robustness(rows, args.out, command), markdown_robustness)
+    cache.remove()
+    return rc
 
 
 def cmd_generalisation(args: argparse.Namespace) -> int:
@@ -292,12 +308,15 @@ def cmd_generalisation(args: argparse.Namespace) -> int:
 
     say = None if args.quiet else (lambda r: print(f"  {r['name']} {r['room']} eps {r['tdl']:g} {r['layouts']}: "
                                                    f"SR {r['sr']:.1f} %", flush=True))
-    return _table_command(
+    cache = _cell_cache(args.out)
+    rc = _table_command(
         "generalisation",
         lambda: generalisation(args.model, args.drones, args.room, args.tdl, tuple(args.held_out or HELD_OUT),
                                args.episodes, args.base_episodes, args.teacher_drones, args.seed, args.envs,
-                               args.t_max or 1000, progress=say, deterministic=args.deterministic),
+                               args.t_max or 1000, progress=say, deterministic=args.deterministic, cache=cache),
         lambda rows, command: write_generalisation(rows, args.out, command), markdown_generalisation)
+    cache.remove()
+    return rc
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

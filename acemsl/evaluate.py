@@ -34,7 +34,7 @@ import torch
 from acemsl.config import EnvConfig, validate
 
 __all__ = ["wilson_interval", "CellResult", "TorchPolicy", "load_eval_policy", "evaluate_cell", "evaluate_grid",
-           "paired_targets", "cell_dict",
+           "paired_targets", "cell_dict", "cell_from_dict", "CellCache",
            "write_tables"]
 
 
@@ -433,6 +433,59 @@ def cell_from_dict(d: dict) -> CellResult:
     """The cell a :func:`cell_dict` mapping was made from."""
     names = {f.name for f in fields(CellResult)}
     return CellResult(**{k: v for k, v in d.items() if k in names})
+
+
+class CellCache:
+    """The finished cells of a long table, kept in a JSON file (``path``) so that a table stopped
+    part-way goes on from the next cell: ``key -> value``, each key naming all that made its cell
+    (:meth:`key`: the model file's path, size and modification time, and every setting of the cell),
+    so a cell made by another model file or under other settings is never reused. Written atomically
+    after every :meth:`put`; :meth:`remove` once the table is written. An unreadable file is
+    started afresh (``discarded`` says so)."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.data: dict[str, object] = {}
+        self.discarded = False
+        if self.path.exists():
+            try:
+                data = json.loads(self.path.read_text())
+                if not isinstance(data, dict):
+                    raise ValueError("not an object")
+                self.data = data
+            except ValueError:
+                self.discarded = True
+
+    @staticmethod
+    def key(model, **settings) -> str:
+        """The key of a cell of ``model`` (a file, a run directory, or a name such as "teacher")."""
+        ident = str(model)
+        try:
+            from acemsl.export import resolve_model_path
+
+            f = resolve_model_path(model)
+            st = f.stat()
+            ident = f"{f}|{st.st_size}|{st.st_mtime_ns}"
+        except (ValueError, OSError):
+            pass
+        return json.dumps({"model": ident, **settings}, sort_keys=True)
+
+    def get(self, key: str):
+        return self.data.get(key)
+
+    def put(self, key: str, value) -> None:
+        from acemsl.checkpoint import atomic_write
+
+        self.data[key] = value
+        text = json.dumps(self.data).encode()
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.path, lambda f: f.write(text))
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
 
 
 def write_tables(cells: list[CellResult], out_dir: str | Path, name: str = "model") -> dict[str, Path]:

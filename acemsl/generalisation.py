@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from acemsl.evaluate import cell_dict, evaluate_cell, load_eval_policy, one_torch_thread, wilson_interval, write_table
+from acemsl.evaluate import (CellCache, cell_dict, cell_from_dict, evaluate_cell, load_eval_policy, one_torch_thread,
+                             wilson_interval, write_table)
 
 __all__ = ["FIRST_HELD_OUT", "HELD_OUT", "TeacherPolicy", "generalisation", "markdown_generalisation",
            "write_generalisation"]
@@ -83,11 +84,13 @@ def _rates(n: dict) -> dict:
 def generalisation(models, drones, rooms=("5x5x3", "8x8x3"), tdls=(0.3, 0.7), held_out=HELD_OUT,
                    episodes: int = 10, base_episodes: int = 100, teacher_drones: int | None = None,
                    seed: int = 0, n_envs: int = 16, t_max: int = 1000, progress=None,
-                   deterministic: bool = False) -> list[dict]:
+                   deterministic: bool = False, cache: CellCache | None = None) -> list[dict]:
     """One row per model (then the teacher, with ``teacher_drones`` drones, when given), room, TDL
     and kind of layout ("base": ``base_episodes`` episodes in layout 0; "held-out": ``episodes``
     episodes in each layout of ``held_out``, pooled). Each row keeps its cells (``cells``, one per
-    layout seed). ``drones``: one swarm size per model, or one for all."""
+    layout seed). ``drones``: one swarm size per model, or one for all. ``cache``: cells found there
+    are not run again, and each cell run is put there (a stopped table goes on from the next cell;
+    every cell seeds its own generators, so the table is the one made without a stop)."""
     models = [str(m) for m in models]
     if not models and not teacher_drones:
         raise ValueError("generalisation: nothing to evaluate; give a model or --teacher-drones N")
@@ -113,10 +116,19 @@ def generalisation(models, drones, rooms=("5x5x3", "8x8x3"), tdls=(0.3, 0.7), he
                                                "hidden_episodes", "hidden_successes"), 0)
                         cells = []
                         for i, layout in enumerate(seeds):
-                            policy = TeacherPolicy() if model == "teacher" else load_eval_policy(model, deterministic=deterministic, seed=seed)
-                            start = policy.start if model == "teacher" else None
-                            c = evaluate_cell(policy, tdl, n, room, k_eps, seed + i, n_envs, t_max, paired=True,
-                                              start=start, sim={"layout_seed": int(layout)})
+                            key = CellCache.key(model, table="generalisation", drones=n, room=room, tdl=tdl, episodes=k_eps,
+                                                seed=seed + i, policy_seed=seed, n_envs=n_envs, t_max=t_max,
+                                                layout_seed=int(layout), deterministic=deterministic)
+                            kept = cache.get(key) if cache is not None else None
+                            if kept is not None:
+                                c = cell_from_dict(kept)
+                            else:
+                                policy = TeacherPolicy() if model == "teacher" else load_eval_policy(model, deterministic=deterministic, seed=seed)
+                                start = policy.start if model == "teacher" else None
+                                c = evaluate_cell(policy, tdl, n, room, k_eps, seed + i, n_envs, t_max, paired=True,
+                                                  start=start, sim={"layout_seed": int(layout)})
+                                if cache is not None:
+                                    cache.put(key, cell_dict(c))
                             for key, v in _counts(c).items():
                                 total[key] += v
                             cells.append(cell_dict(c))

@@ -25,10 +25,9 @@ CONFIG (e.g. ``configs/experiments/paper.yaml``)::
   last-stage swarm size, 5x5x3) and, for arms with ``tests: true``, Table tests (``tests_drones`` x
   ``tests_rooms`` at ``tests_tdl``); ``episodes`` per cell; with ``held_out_layouts``, the rooms
   never seen (:mod:`acemsl.generalisation`: base and held-out layouts of ``held_out_rooms``). Results of an arm are written once, to
-  ``RUN/eval/*.json``; ``--plan`` shows what is done. Tables performance and tests, stopped
-  half-way, keep their finished cells (``RUN/eval/TABLE.partial.json``, with the model file and the
-  settings that made them) and go on from the next cell, with the same results as a run without a
-  stop; the rooms-never-seen table starts again.
+  ``RUN/eval/*.json``; ``--plan`` shows what is done. Every table, stopped half-way, keeps its
+  finished cells (``RUN/eval/TABLE.partial.json``, with the model file and the settings that made
+  them) and goes on from the next cell, with the same results as a run without a stop.
 """
 
 from __future__ import annotations
@@ -285,12 +284,15 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
             continue
         t0 = time.time()
         if table == "generalisation":
+            from acemsl.evaluate import CellCache
             from acemsl.generalisation import generalisation
 
-            log(f"{arm.name}: evaluating rooms never seen ({len(ev.held_out_layouts)} held-out layouts)")
+            cache = CellCache(path.with_suffix(".partial.json"))  # the cells finished before a stop
+            log(f"{arm.name}: evaluating rooms never seen ({len(ev.held_out_layouts)} held-out layouts"
+                + (f"; {len(cache)} cells done before" if len(cache) else "") + ")")
             rows = generalisation([model], [cfg.stages[-1].n_drones], rooms=tuple(ev.held_out_rooms), tdls=tuple(ev.tdls),
                                   held_out=tuple(ev.held_out_layouts), episodes=ev.held_out_episodes,
-                                  base_episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs)
+                                  base_episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs, cache=cache)
             cells = [c for r in rows for c in r.pop("cells")]
             record = {"model": str(model), "wall_s": time.time() - t0, "cells": cells, "rows": rows}
         else:
@@ -320,8 +322,7 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
                                   done=list(done), on_cell=keep, **grid)
             record = {"model": str(model), "wall_s": wall + time.time() - t0, "cells": [cell_dict(c) for c in cells]}
         _write_json(path, record)
-        if table != "generalisation":
-            path.with_suffix(".partial.json").unlink(missing_ok=True)
+        path.with_suffix(".partial.json").unlink(missing_ok=True)
         log(f"{arm.name}: Table {table} written ({time.time() - t0:.0f} s)")
 
 

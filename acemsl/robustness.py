@@ -30,7 +30,8 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-from acemsl.evaluate import cell_dict, evaluate_cell, load_eval_policy, one_torch_thread, wilson_interval, write_table
+from acemsl.evaluate import (CellCache, cell_dict, cell_from_dict, evaluate_cell, load_eval_policy, one_torch_thread,
+                             wilson_interval, write_table)
 from acemsl.sim.appearance import HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES, TRAINING_APPEARANCE
 from acemsl.sim.camera_effects import TRAINING_CAMERA
 
@@ -97,11 +98,13 @@ def _digest(record: list[dict]) -> str:
 
 
 def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: float = 0.3, seed: int = 0,
-               n_envs: int = 16, t_max: int = 1000, room: str = "5x5x3", progress=None) -> list[dict]:
+               n_envs: int = 16, t_max: int = 1000, room: str = "5x5x3", progress=None,
+               cache: CellCache | None = None) -> list[dict]:
     """One row per model and set: the set, its camera config, ``cell`` (:func:`acemsl.evaluate.cell_dict`),
     SR, plain-view and hidden SR with 95 % Wilson intervals, the change of SR from the model's
     ``none`` row (when run) and ``same_targets`` (the episodes' targets equal those of the model's
-    first set). ``drones``: one swarm size per model (or one for all)."""
+    first set). ``drones``: one swarm size per model (or one for all). ``cache``: cells found there
+    (with their targets' digest) are not run again, and each cell run is put there."""
     models = [str(m) for m in models]
     drones = list(drones) if hasattr(drones, "__len__") else [drones]
     if len(drones) == 1:
@@ -117,11 +120,19 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
             first, base = None, None
             for name in sets:
                 camera, appearance, held_out, about = _perturbation(name)
-                policy = load_eval_policy(model, seed=seed)
-                record: list[dict] = []
-                c = evaluate_cell(policy, tdl, n, room, episodes, seed, n_envs, t_max, paired=True, record=record,
-                                  sim={"randomise": {"camera": camera, "appearance": appearance}})
-                digest = _digest(record)
+                key = CellCache.key(model, table="robustness", set=name, camera=camera, appearance=appearance, drones=n,
+                                    room=room, tdl=tdl, episodes=episodes, seed=seed, n_envs=n_envs, t_max=t_max)
+                kept = cache.get(key) if cache is not None else None
+                if kept is not None:
+                    c, digest = cell_from_dict(kept["cell"]), kept["targets"]
+                else:
+                    policy = load_eval_policy(model, seed=seed)
+                    record: list[dict] = []
+                    c = evaluate_cell(policy, tdl, n, room, episodes, seed, n_envs, t_max, paired=True, record=record,
+                                      sim={"randomise": {"camera": camera, "appearance": appearance}})
+                    digest = _digest(record)
+                    if cache is not None:
+                        cache.put(key, {"cell": cell_dict(c), "targets": digest})
                 first = first or digest
                 vis = round((c.visible_sr or 0.0) * c.visible_episodes / 100)
                 hid = round((c.hidden_sr or 0.0) * c.hidden_episodes / 100)

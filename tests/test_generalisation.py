@@ -70,3 +70,42 @@ def test_nothing_to_evaluate_is_one_clear_line(capsys):
     err = capsys.readouterr().err
     assert "nothing to evaluate; give a model or --teacher-drones N" in err and "Traceback" not in err
 
+
+
+@pytest.mark.slow
+def test_a_stopped_table_goes_on_from_its_finished_cells(tmp_path):
+    """Generalisation and robustness cells kept in a CellCache are reused (a mark no evaluation makes
+    survives) only for the same model file and settings; the command removes the file when done."""
+    from acemsl.cli import main
+    from acemsl.evaluate import CellCache
+    from acemsl.robustness import robustness
+
+    path = tmp_path / "cells.partial.json"
+    kw = dict(rooms=("5x5x3",), tdls=(0.3,), held_out=(1001,), episodes=1, base_episodes=1, n_envs=1, t_max=20)
+    rows = generalisation([MODEL], [1], cache=CellCache(path), **kw)
+    kept = json.loads(path.read_text())
+    assert len(kept) == 2  # the base cell and the held-out layout's
+    marked = {k: {**v, "crashes_per_episode": 99.0} for k, v in kept.items()}
+    path.write_text(json.dumps(marked))
+    again = generalisation([MODEL], [1], cache=CellCache(path), **kw)
+    assert [c["crashes_per_episode"] for r in again for c in r["cells"]] == [99.0, 99.0]
+    assert [r["successes"] for r in again] == [r["successes"] for r in rows]
+    other = generalisation([MODEL], [1], cache=CellCache(path), **{**kw, "t_max": 21})  # other settings: run again
+    assert all(c["crashes_per_episode"] != 99.0 for r in other for c in r["cells"])
+    # robustness keeps each cell's targets digest too: same_targets holds for reused cells
+    rpath = tmp_path / "rob.json"
+    first = robustness([MODEL], [1], sets=("none", "colour"), episodes=1, n_envs=1, t_max=20, cache=CellCache(rpath))
+    kept = json.loads(rpath.read_text())
+    assert len(kept) == 2 and all(set(v) == {"cell", "targets"} for v in kept.values())
+    rpath.write_text(json.dumps({k: {**v, "cell": {**v["cell"], "crashes_per_episode": 99.0}} for k, v in kept.items()}))
+    second = robustness([MODEL], [1], sets=("none", "colour"), episodes=1, n_envs=1, t_max=20, cache=CellCache(rpath))
+    assert [r["cell"]["crashes_per_episode"] for r in second] == [99.0, 99.0]
+    assert [r["targets"] for r in second] == [r["targets"] for r in first] and all(r["same_targets"] for r in second)
+    # the command keeps OUT/cells.partial.json while it runs and removes it once the table is written
+    out = tmp_path / "gen"
+    assert main(["generalisation", str(MODEL), "--room", "5x5x3", "--tdl", "0.3", "--held-out", "1001", "--episodes", "1",
+                 "--base-episodes", "1", "--envs", "1", "--t-max", "20", "--out", str(out)]) == 0
+    assert (out / "generalisation.md").is_file() and not (out / "cells.partial.json").exists()
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert CellCache(bad).discarded and len(CellCache(bad)) == 0
