@@ -99,15 +99,18 @@ def _print_flight(label: str, res: dict) -> None:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from acemsl.demo import model_flight, render_room, scripted_flight, shipped_models
+    from acemsl.generalisation import FIRST_HELD_OUT
 
     out = Path(args.out)
     models = {args.drones: Path(args.model)} if args.model else shipped_models()
     if models:
-        print(f"acemsl demo: flying trained models in the {args.room} room, epsilon {args.epsilon}, "
+        where = "" if not args.layout_seed else f" (furniture layout {args.layout_seed}" + (
+            ", never drawn in training)" if args.layout_seed >= FIRST_HELD_OUT else ")")
+        print(f"acemsl demo: flying trained models in the {args.room} room{where}, epsilon {args.epsilon}, "
               f"{args.episodes} episodes each, stochastic actions")
         for n, path in sorted(models.items()):
             res = model_flight(path, out, n_drones=n, episodes=args.episodes, epsilon=args.epsilon, seed=args.seed,
-                               room=args.room)
+                               room=args.room, layout_seed=args.layout_seed)
             _print_flight(f"{n} drone(s) [{path.name}]", res)
         return 0
     print(f"acemsl demo: no model found; flying {args.drones} scripted drone(s) in the {args.room} room")
@@ -323,7 +326,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from acemsl.demo import model_flight
 
     res = model_flight(args.model, args.out, n_drones=args.drones, episodes=args.episodes, epsilon=args.epsilon,
-                       seed=args.seed, room=args.room, t_max=args.t_max, tag=args.tag)
+                       seed=args.seed, room=args.room, t_max=args.t_max, tag=args.tag, layout_seed=args.layout_seed)
     _print_flight(f"{args.drones} drone(s) [{Path(args.model).name}]", res)
     return 0
 
@@ -481,6 +484,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--model", default=None, help="an ONNX file or run directory instead of the shipped models")
     d.add_argument("--episodes", type=_positive_int, default=8)
     d.add_argument("--epsilon", type=_SHARE, default=0.3)
+    d.add_argument("--layout-seed", type=_layout_seed, default=0, metavar="K",
+                   help="the room's furniture layout (0: the base room; 1001-1010: the held-out layouts no training draws)")
     d.set_defaults(func=cmd_demo)
     from acemsl.registry import METHODS, PRESETS
 
@@ -618,6 +623,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--seed", type=_SEED, default=0)
     rp.add_argument("--t-max", type=_positive_int, default=1000)
     rp.add_argument("--tag", default=None, help="file name prefix (default: NdroneS)")
+    rp.add_argument("--layout-seed", type=_layout_seed, default=0, metavar="K", help="the room's furniture layout (0: the base room)")
     rp.add_argument("--out", default="out/replay")
     rp.set_defaults(func=cmd_replay)
     em = sub.add_parser("emulate", help="serve emulated Tello EDUs (SDK 2.0 over UDP on 127.0.0.N) backed by the simulator")

@@ -143,7 +143,7 @@ def _outcome(ep: dict) -> str:
 
 def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, epsilon: float = 0.3, seed: int = 0,
                  room: str = "5x5x3", t_max: int = 1000, video: bool = True, tag: str | None = None,
-                 min_hidden: int = 1, hold: int = 15, quiet: bool = False) -> dict:
+                 min_hidden: int = 1, hold: int = 15, quiet: bool = False, layout_seed: int = 0) -> dict:
     """Fly ``episodes`` episodes (one per environment, batched) of an ONNX or checkpoint policy.
 
     The targets are drawn at task difficulty ``epsilon``; where fewer than ``min_hidden`` of them are
@@ -153,7 +153,9 @@ def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, e
     episode number, whether the target is in plain view or hidden, the decision step and, on the last
     frame, held ``hold`` frames, the outcome) and ``{tag}_trajectories.png`` (trajectories of up to six
     successful episodes, each with its target); prints one line per episode unless ``quiet``, and
-    returns SR/TTR figures and ``episode_list`` (one entry per episode, in order).
+    returns SR/TTR figures, ``episode_list`` (one entry per episode, in order) and ``targets``.
+    ``layout_seed``: the room's furniture layout (0: the base room; from
+    :data:`acemsl.generalisation.FIRST_HELD_OUT` on, layouts no training draws).
     """
     import mujoco
 
@@ -170,7 +172,8 @@ def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, e
     policy = load_eval_policy(model, seed=seed)
     torch.manual_seed(seed)  # a checkpoint's policy samples from torch's generator (an ONNX file's are seeded inside it)
     v = policy.vector_size
-    cfg = validate(EnvConfig, {"sim": {"room": room, "n_envs": episodes, "n_drones": n_drones, "image_size": policy.image_size},
+    cfg = validate(EnvConfig, {"sim": {"room": room, "n_envs": episodes, "n_drones": n_drones, "image_size": policy.image_size,
+                                       "layout_seed": layout_seed},
                                "t_max": t_max, "epsilon": epsilon, "autoreset": False,
                                "observation": "full" if v else "visual", "teammate_obs": v != 14})
     env = CTSVecEnv(cfg, seed=seed)
@@ -282,5 +285,6 @@ def model_flight(model, out: str | Path, n_drones: int = 1, episodes: int = 8, e
         "wall_s": wall, "video": str(out / f"{tag}_flight.mp4") if video else None,
         "png": str(out / f"{tag}_trajectories.png"),
         "episode_list": episode_list, "redrawn_hidden": [e + 1 for e in redrawn],
+        "layout_seed": layout_seed, "targets": targets.tolist(),
         "video_frames": sum(frames),
     }

@@ -76,3 +76,18 @@ def test_demo_draws_a_hidden_target_when_none_is_drawn(tmp_path, capsys):
     plain = model_flight(model, tmp_path, n_drones=1, episodes=2, epsilon=0.0, t_max=20, video=False, min_hidden=0, quiet=True)
     assert not any(d["hidden"] for d in plain["episode_list"]) and not plain["redrawn_hidden"]
     assert capsys.readouterr().out == ""
+
+
+def test_the_demo_flies_in_a_furniture_layout_it_names(tmp_path, capsys):
+    from acemsl.cli import main
+
+    model = _model(1)
+    kw = dict(n_drones=1, episodes=3, epsilon=1.0, t_max=5, video=False, quiet=True)  # every target hidden
+    base = model_flight(model, tmp_path, **kw)
+    other = model_flight(model, tmp_path, layout_seed=1001, **kw)
+    assert base["layout_seed"] == 0 and other["layout_seed"] == 1001
+    assert base["targets"] != other["targets"]  # the same draws, another room's hiding places
+    assert model_flight(model, tmp_path, layout_seed=1001, **kw)["targets"] == other["targets"]
+    assert main(["demo", "--model", str(model), "--drones", "1", "--episodes", "1", "--layout-seed", "1001",
+                 "--out", str(tmp_path / "demo")]) == 0
+    assert "(furniture layout 1001, never drawn in training)" in capsys.readouterr().out
