@@ -279,11 +279,11 @@ def _table_command(name: str, compute, write, markdown) -> int:
     return 0
 
 
-def _cell_cache(out_dir: str):
-    """OUT/cells.partial.json: the cells a stopped table command finished (removed once the table is written)."""
+def _cell_cache(out_dir: str, table: str):
+    """OUT/TABLE.partial.json: the cells a stopped table command finished (removed once the table is written)."""
     from acemsl.evaluate import CellCache
 
-    cache = CellCache(Path(out_dir) / "cells.partial.json")
+    cache = CellCache(Path(out_dir) / f"{table}.partial.json")
     if cache.discarded:
         print(f"{cache.path}: unreadable; the table starts afresh", flush=True)
     elif len(cache):
@@ -296,7 +296,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     from acemsl.robustness import DEFAULT_SETS, markdown_robustness, robustness, write_robustness
 
     say = None if args.quiet else (lambda r: print(f"  {r['name']} {r['set']}: SR {r['sr']:.1f} %", flush=True))
-    cache = _cell_cache(args.out)
+    cache = _cell_cache(args.out, "robustness")
     rc = _table_command(
         "robustness",
         lambda: robustness(args.model, args.drones, args.sets or DEFAULT_SETS, args.episodes, args.tdl, args.seed,
@@ -311,7 +311,7 @@ def cmd_generalisation(args: argparse.Namespace) -> int:
 
     say = None if args.quiet else (lambda r: print(f"  {r['name']} {r['room']} eps {r['tdl']:g} {r['layouts']}: "
                                                    f"SR {r['sr']:.1f} %", flush=True))
-    cache = _cell_cache(args.out)
+    cache = _cell_cache(args.out, "generalisation")
     rc = _table_command(
         "generalisation",
         lambda: generalisation(args.model, args.drones, args.room, args.tdl, tuple(args.held_out or HELD_OUT),
@@ -554,8 +554,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="only regenerate the results page (RESULTS_DIR/results.md, RESULTS_DIR/results/results.json)")
     rp_.add_argument("--results-dir", default=None, metavar="RESULTS_DIR", help="default: the experiment's results_dir")
     rp_.add_argument("--keep-recorded", action="store_true",
-                     help="arms that RESULTS_DIR/results/results.json records as finished and evaluated, and whose run "
-                          "directories are absent here, count as done: not trained again, their tables and curves kept "
+                     help="arms that RESULTS_DIR/results/results.json records as finished and evaluated, with the same "
+                          "definition (method, seed, preset, overrides, budgets, tables, evaluation settings), and that have "
+                          "no finished run here, count as done: not trained again, their tables and curves kept "
                           "(for a machine that lost its run directories)")
     rp_.set_defaults(func=cmd_reproduce)
     pl = sub.add_parser("plot", help="the paper's four-panel learning-curve figure from run directories")
@@ -685,9 +686,24 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, argparse.ArgumentTypeError) as err:
         print(_error_line(str(err)), file=sys.stderr)
         return 2
-    except BrokenPipeError:  # the reader went away (`acemsl ... | head`): stop quietly, as a Unix tool does
+    except BrokenPipeError:
+        if not _stdout_gone():  # another pipe (a simulator worker's socket): a bug, not the reader
+            raise
+        # the reader went away (`acemsl ... | head`): stop quietly, as a Unix tool does
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit's flush cannot fail again
         return 141
+
+
+def _stdout_gone() -> bool:
+    """Whether standard output is a pipe whose reader has closed it (poll reports an error on it)."""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLERR)
+        return any(ev & select.POLLERR for _, ev in poller.poll(0))
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 if __name__ == "__main__":

@@ -196,8 +196,9 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path, recorded: dict
     (``final.pt``); ``state`` is ``done``, ``training``, ``waiting`` (on a shared stage) or ``new``.
 
     ``recorded`` (:func:`acemsl.results.recorded_arms` of an earlier results.json): an arm that it
-    records as finished and evaluated, with this arm's method, seed, preset and budgets, and whose run
-    directory here is not finished, is ``done`` with ``recorded: True``."""
+    records as finished and evaluated, with this arm's definition (:func:`arm_definition`) and
+    budgets, and whose run directory here holds no finished run (absent, or only a shared stage
+    trained again for another arm), is ``done`` with ``recorded: True``."""
     preset = arm.preset or exp.defaults.preset
     stages = _stage_names(arm.method, preset)
     run = root / arm.name
@@ -233,16 +234,26 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path, recorded: dict
     out["evaluated"] = sorted(p.stem for p in (run / "eval").glob("*.json") if not p.stem.endswith(".partial")) \
         if (run / "eval").exists() else []
     rec = (recorded or {}).get(arm.name)
-    if out["state"] != "done" and rec is not None and _same_arm(rec, out):
+    if out["state"] != "done" and rec is not None and _same_arm(rec, out, arm_definition(exp, arm)):
         out.update(state="done", recorded=True, evaluated=sorted(rec["tables"]))
     return out
 
 
-def _same_arm(rec: dict, st: dict) -> bool:
-    """Whether a recorded arm's entry is the arm of status ``st`` (method, seed, preset, budgets)."""
+def arm_definition(exp: ExperimentConfig, arm: ArmConfig) -> dict:
+    """What makes an arm's results, as JSON: its method, seed, preset, the overrides it trains with
+    (the experiment's defaults included), budgets, shared stages and tables, and the experiment's
+    evaluation settings. A recorded arm counts only where this is the same."""
+    overrides = list(arm.overrides) if arm.replace_overrides else [*exp.defaults.overrides, *arm.overrides]
+    return json.loads(json.dumps({"method": arm.method, "seed": arm.seed, "preset": arm.preset or exp.defaults.preset,
+                                  "overrides": overrides, "budget": arm.budget, "share": arm.share, "tests": arm.tests,
+                                  "evaluation": exp.evaluation.model_dump()}))
+
+
+def _same_arm(rec: dict, st: dict, definition: dict) -> bool:
+    """Whether a recorded arm's entry is the arm of status ``st``: the same definition
+    (:func:`arm_definition`) and budgets per stage."""
     budgets = {s: v["budget"] for s, v in st["stages"].items()}
-    return (rec.get("method"), rec.get("seed"), rec.get("preset"), rec.get("budget")) == \
-        (st["method"], st["seed"], st["preset"], budgets)
+    return rec.get("definition") == definition and rec.get("budget") == budgets
 
 
 def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = None) -> str:
@@ -252,7 +263,7 @@ def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = N
         st = arm_status(exp, arm, root, recorded)
         if st.get("recorded"):
             lines.append(f"{arm.name}: {arm.method}, seed {arm.seed}, preset {st['preset']}: done, recorded "
-                         f"(evaluated {', '.join(st['evaluated'])}; its run directory is not here)")
+                         f"(evaluated {', '.join(st['evaluated'])}; no finished run of it here)")
             continue
         lines.append(f"{arm.name}: {arm.method}, seed {arm.seed}, preset {st['preset']}: {st['state']}"
                      + (f"; evaluated {', '.join(st['evaluated'])}" if st["evaluated"] else "")
@@ -364,12 +375,14 @@ def _run_locked(exp: ExperimentConfig, root: Path, evaluate: bool, only: list[st
     for arm in arms:
         st = arm_status(exp, arm, root, recorded)
         if st.get("recorded"):
-            log(f"{arm.name}: finished and evaluated as recorded (its run directory is not here); not trained again")
+            log(f"{arm.name}: finished and evaluated as recorded (no finished run of it here); not trained again")
             continue
         if st["state"] == "waiting" and arm.train:
-            for s, o in arm.share.items():
+            for s in [s for s in st["stages"] if s in arm.share]:  # in stage order
+                o = arm.share[s]
                 if not (root / o / s / "final.pt").is_file() and arm_status(exp, exp.arm(o), root, recorded).get("recorded"):
-                    log(f"{arm.name}: training {o}'s {s} again (it shares it; {o} is recorded, its run directory is not here)")
+                    log(f"{arm.name}: training {o}'s {s} again (it shares it; {o} is recorded and its run directory is "
+                        f"not here): new weights, not those behind {o}'s recorded tables")
                     train(arm_config(exp, exp.arm(o), root), root / o, resume=True, quiet=True, last_stage=s)
             st = arm_status(exp, arm, root, recorded)
         if st["state"] != "done":

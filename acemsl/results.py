@@ -9,9 +9,10 @@
   thinned to at most :data:`CURVE_POINTS` rows, from which the page's figures are drawn.
 * Recorded arms (``recorded``, read from an earlier results.json with :func:`recorded_arms`): an
   arm finished and evaluated there whose run directory is absent here (a machine that lost its
-  runs) keeps its entry, tables and curves, marked ``"recorded": true``, as long as its method,
-  seed, preset and budgets are the experiment's; its run directory, when present and finished,
-  wins.
+  runs) keeps its entry, tables and curves, marked ``"recorded": true``, as long as its
+  ``definition`` (:func:`acemsl.reproduce.arm_definition`: method, seed, preset, overrides,
+  budgets, shared stages, tables, evaluation settings) is the experiment's; its run directory,
+  when it holds a finished run, wins.
 * results.md: Table performance and Table tests beside the paper's figures, the runtime table
   (seconds per million agent steps) beside the paper's Table runtime, and a verdict for each of
   the paper's claims: *holds*, *does not hold* or *cannot tell*, decided by the 95 % interval of
@@ -117,7 +118,7 @@ def _curve_record(stage_dir: Path) -> dict | None:
         if v in ("", None):
             return None
         x = float(v)
-        return None if math.isnan(x) else float(f"{x:.6g}")
+        return float(f"{x:.6g}") if math.isfinite(x) else None  # JSON has no NaN or infinity
 
     return {k: [num(rows[i].get(k)) for i in keep] for k in CURVE_KEYS}
 
@@ -142,7 +143,7 @@ def recorded_arms(path: Path) -> dict[str, dict]:
 def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
     """Everything results.json holds, read from the run directories of ``exp`` (and, for arms that
     ``recorded`` holds and whose run directories are absent, from there; see the module docstring)."""
-    from acemsl.reproduce import arm_status
+    from acemsl.reproduce import arm_definition, arm_status
 
     arms = []
     for arm in exp.arms:
@@ -151,6 +152,7 @@ def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
             arms.append({**recorded[arm.name], "recorded": True})
             continue
         entry = {"name": arm.name, "method": arm.method, "seed": arm.seed, "preset": st["preset"], "state": st["state"],
+                 "definition": arm_definition(exp, arm),
                  "steps": {s: v["steps"] for s, v in st["stages"].items()},
                  "budget": {s: v["budget"] for s, v in st["stages"].items()},
                  "shared": {s: v["shared_with"] for s, v in st["stages"].items() if "shared_with" in v},

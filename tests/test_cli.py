@@ -113,3 +113,15 @@ def test_a_reader_that_stops_early_ends_the_command_quietly(tmp_path):
     out = subprocess.run(["bash", "-c", f"{cmd}; echo ${{PIPESTATUS[0]}}"], capture_output=True, text=True, timeout=120)
     assert out.stdout.strip() == "141", (out.stdout, out.stderr)
     assert "Traceback" not in out.stderr and "BrokenPipe" not in out.stderr, out.stderr
+
+
+def test_a_broken_pipe_elsewhere_is_a_bug_not_a_quiet_stop(monkeypatch):
+    """A BrokenPipeError while standard output is fine (a simulator worker's socket) raises."""
+    import acemsl.cli as cli
+
+    def broken(args):
+        raise BrokenPipeError("a worker's socket")
+
+    monkeypatch.setattr(cli, "cmd_plot", broken)
+    with pytest.raises(BrokenPipeError, match="worker"):
+        cli.main(["plot", "some-run"])

@@ -80,7 +80,7 @@ def test_a_stopped_table_goes_on_from_its_finished_cells(tmp_path):
     from acemsl.evaluate import CellCache
     from acemsl.robustness import robustness
 
-    path = tmp_path / "cells.partial.json"
+    path = tmp_path / "generalisation.partial.json"
     kw = dict(rooms=("5x5x3",), tdls=(0.3,), held_out=(1001,), episodes=1, base_episodes=1, n_envs=1, t_max=20)
     rows = generalisation([MODEL], [1], cache=CellCache(path), **kw)
     kept = json.loads(path.read_text())
@@ -101,11 +101,11 @@ def test_a_stopped_table_goes_on_from_its_finished_cells(tmp_path):
     second = robustness([MODEL], [1], sets=("none", "colour"), episodes=1, n_envs=1, t_max=20, cache=CellCache(rpath))
     assert [r["cell"]["crashes_per_episode"] for r in second] == [99.0, 99.0]
     assert [r["targets"] for r in second] == [r["targets"] for r in first] and all(r["same_targets"] for r in second)
-    # the command keeps OUT/cells.partial.json while it runs and removes it once the table is written
+    # the command keeps OUT/generalisation.partial.json while it runs and removes it once the table is written
     out = tmp_path / "gen"
     assert main(["generalisation", str(MODEL), "--room", "5x5x3", "--tdl", "0.3", "--held-out", "1001", "--episodes", "1",
                  "--base-episodes", "1", "--envs", "1", "--t-max", "20", "--out", str(out)]) == 0
-    assert (out / "generalisation.md").is_file() and not (out / "cells.partial.json").exists()
+    assert (out / "generalisation.md").is_file() and not (out / "generalisation.partial.json").exists()
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
     assert CellCache(bad).discarded and len(CellCache(bad)) == 0

@@ -99,9 +99,11 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
     assert [{**a, "recorded": True} for a in before["arms"]] == json.loads(json.dumps(kept["arms"]))
     md = (tmp_path / "docs" / "results.md").read_text()
     assert "Recorded arms (" in md and "2 run(s): a, c)" in md and "| a | done, recorded |" in md
-    # a record of another seed is not this arm; an arm that shares a stage of a recorded arm has it trained again
-    other = {"a": {**rec["a"], "seed": 1}}
-    assert "a: acemsl, seed 0, preset smoke: new" in plan(exp, root, other)
+    # a record of another definition (seed, overrides, evaluation) is not this arm
+    for change in ({"seed": 1}, {"overrides": ["env.t_max=21"]}, {"evaluation": {**rec["a"]["definition"]["evaluation"], "episodes": 3}}):
+        other = {"a": {**rec["a"], "definition": {**rec["a"]["definition"], **change}}}
+        assert "a: acemsl, seed 0, preset smoke: new" in plan(exp, root, other), change
+    # an arm that shares a stage of a recorded arm has it trained again
     messages = []
     assert run(exp, root, log=messages.append, recorded={"a": rec["a"]}) == 0
     assert any("training a's stage1 again" in m for m in messages), messages
