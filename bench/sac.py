@@ -8,9 +8,11 @@
 
 E = 18 environments, one drone, the paper's SAC settings (one gradient step per 10 agent steps,
 batch 128). Times ``--blocks`` collection blocks of ``time_horizon`` decisions after one warm-up
-block (the replay's warm-up filled); the last line gives the fast path's speed-up.
+block (the replay's warm-up filled), with torch at ``--collect-threads`` threads (the trainer's
+``collect_threads``, default 1: SAC learns inside its collection); the last line gives the fast
+path's speed-up at the first thread count.
 
-Usage: ``.venv/bin/python bench/sac.py [--paths end-to-end fast] [--blocks 3] [--envs 18]``
+Usage: ``.venv/bin/python bench/sac.py [--paths end-to-end fast] [--blocks 3] [--envs 18] [--collect-threads 1 2]``
 """
 
 from __future__ import annotations
@@ -34,12 +36,13 @@ def main() -> None:
     ap.add_argument("--paths", nargs="+", default=["end-to-end", "fast"], choices=["end-to-end", "fast"])
     ap.add_argument("--blocks", type=int, default=3)
     ap.add_argument("--envs", type=int, default=18)
+    ap.add_argument("--collect-threads", type=int, nargs="+", default=[1])
     args = ap.parse_args()
-    torch.set_num_threads(os.cpu_count() or 1)
     print(f"# bench/sac.py: SAC-AEC stage 1, 64x64, E = {args.envs}, {os.cpu_count()} CPUs, torch {torch.__version__}")
-    print(f"{'path':>10} {'agent-steps/s':>20} {'gradient steps/s':>17}")
+    print(f"{'path':>10} {'threads':>8} {'agent-steps/s':>20} {'gradient steps/s':>17}")
     rates = {}
-    for path in args.paths:
+    for path, threads in [(p, t) for p in args.paths for t in args.collect_threads]:
+        torch.set_num_threads(threads)
         cfg = resolve_config("sac-aec", "cpu", 0, [f"env.sim.n_envs={args.envs}", *(FAST if path == "fast" else [])])
         tr = Trainer(cfg, cfg.stages[0], tempfile.mkdtemp(), 0, quiet=True)
         if path == "fast":
@@ -55,11 +58,12 @@ def main() -> None:
             steps += tr.learner.collect(tr.env).steps
         dt = time.perf_counter() - t0
         updates = tr.learner.updates - u0
-        rates[path] = steps / dt
-        print(f"{path:>10} {f'{steps / dt:.0f} agent-steps/s':>20} {updates / dt:>17.1f}", flush=True)
+        rates[path, threads] = steps / dt
+        print(f"{path:>10} {threads:>8} {f'{steps / dt:.0f} agent-steps/s':>20} {updates / dt:>17.1f}", flush=True)
         tr.close()
-    if len(rates) == 2:
-        print(f"fast / end-to-end: {rates['fast'] / rates['end-to-end']:.2f}x")
+    t = args.collect_threads[0]
+    if ("fast", t) in rates and ("end-to-end", t) in rates:
+        print(f"fast / end-to-end at {t} thread(s): {rates['fast', t] / rates['end-to-end', t]:.2f}x")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
 # trains on stored 512-d features), the cpu preset (64x64, the critic shares the encoder), each
 # stage to the paper's budget from its method file (12 M steps; ACEMSL's and CM3's shared stage 1
 # 3 M; SAC-AEC 3 M). SAC-AEC's actor and twin Q share the same frozen encoder (its replay stores the
-# features; bench/sac.py: 6.5x its end-to-end speed).
+# features; bench/sac.py: 12.5x its end-to-end speed at the trainer's one collection thread).
 #   acemsl reproduce configs/experiments/paper.yaml --plan     # what is done, nothing run
 #   nohup acemsl reproduce configs/experiments/paper.yaml >> runs/paper.log 2>&1 &
 name: paper
