@@ -109,3 +109,19 @@ def test_a_stopped_table_goes_on_from_its_finished_cells(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
     assert CellCache(bad).discarded and len(CellCache(bad)) == 0
+
+
+def test_a_cell_key_names_the_model_file_as_it_is(tmp_path):
+    import os
+    import shutil
+
+    from acemsl.evaluate import CellCache
+
+    model = tmp_path / "m.onnx"
+    shutil.copy(MODEL, model)
+    key = CellCache.key(model, tdl=0.3, room="5x5x3")
+    assert CellCache.key(model, room="5x5x3", tdl=0.3) == key  # the order of the settings does not matter
+    st = model.stat()
+    os.utime(model, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))  # the file rewritten: another model
+    assert CellCache.key(model, tdl=0.3, room="5x5x3") != key
+    assert CellCache.key("teacher", tdl=0.3) == CellCache.key("teacher", tdl=0.3) != CellCache.key("teacher", tdl=0.7)

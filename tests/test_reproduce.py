@@ -188,3 +188,23 @@ def test_sr_difference_is_newcombes_interval():
     d, lo, hi = sr_difference(56, 70, 48, 80)
     assert d == pytest.approx(0.2, abs=1e-12)
     assert (lo, hi) == (pytest.approx(0.0524, abs=1e-4), pytest.approx(0.3339, abs=1e-4))
+
+
+def test_results_json_keeps_curves_thinned_to_their_first_and_last_rows(tmp_path):
+    from acemsl.results import CURVE_KEYS, CURVE_POINTS, _curve_record
+
+    stage = tmp_path / "stage1"
+    stage.mkdir()
+    rows = ["stage,steps,reward,episode_length,tdl_mean,tdl_std,cum_sr_mean,cum_sr_std,extra"]
+    for i in range(1000):
+        reward = "nan" if i == 1 else ("inf" if i == 999 else str(i / 10))
+        rows.append(f"stage1,{(i + 1) * 100},{reward},20,0.1,0.0,0.5,0.1,7")
+    (stage / "metrics.csv").write_text("\n".join(rows) + "\n")
+    rec = _curve_record(stage)
+    assert set(rec) == set(CURVE_KEYS) and all(len(v) == CURVE_POINTS for v in rec.values())
+    assert rec["steps"][0] == 100 and rec["steps"][-1] == 100_000  # the first and the last row kept
+    assert rec["steps"] == sorted(rec["steps"]) and len(set(rec["steps"])) == CURVE_POINTS
+    assert rec["reward"][-1] is None and None not in rec["reward"][:-1]  # infinity as null (row 1 is not kept)
+    assert _curve_record(tmp_path / "nothing") is None
+    (stage / "metrics.csv").write_text(rows[0] + "\nstage1,100,nan,20,0.1,0.0,0.5,0.1,7\n")
+    assert _curve_record(stage) == {**{k: [v] for k, v in zip(CURVE_KEYS, [100, None, 20, 0.1, 0.0, 0.5, 0.1])}}
