@@ -243,3 +243,17 @@ def test_a_shared_frozen_encoder_encodes_each_frame_once_and_the_replay_keeps_fe
     vec = torch.zeros(2, 2)
     for x, y in zip(net.policy(img, vec), net.policy(net.encode(img), vec)):
         assert torch.equal(x, y)
+
+
+def test_a_visual_only_sac_on_a_frozen_encoder_learns_from_features_alone():
+    env = TargetEnv(E=3, N=2, visual=True)
+    cfg = SACConfig(hidden_units=16, batch_size=8, warmup_steps=8, time_horizon=8)
+    torch.manual_seed(0)
+    net = SACNet.from_config(cfg, image_size=36, vector_size=0, encoder_width=24)
+    sac = SAC(net, cfg, seed=0)
+    obs, _ = env.reset()
+    sac.start(env, obs)
+    sac.collect(env, T=8)
+    assert sac.updates > 0 and set(sac.buf) == {"feat", "next_feat", "action", "reward", "terminated"}
+    assert sac.buf["feat"].shape == (cfg.buffer_size, 24)
+    assert sac.act(sac.obs, deterministic=True).shape == (3, 2, 4)
