@@ -238,10 +238,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from acemsl.evaluate import evaluate_grid, markdown_tables, write_tables
 
     t0 = time.perf_counter()
+    cache = _cell_cache(args.out, "results")
     cells = evaluate_grid(args.model, args.tdl, args.drones, args.room, args.episodes, args.seed,
-                          args.deterministic, args.envs, args.t_max, quiet=args.quiet, layout_seeds=tuple(args.layout_seed))
+                          args.deterministic, args.envs, args.t_max, quiet=args.quiet, layout_seeds=tuple(args.layout_seed),
+                          cache=cache)
     name = Path(args.model).stem if Path(args.model).suffix else Path(args.model).name
     paths = write_tables(cells, args.out, name)
+    cache.remove()
     print(markdown_tables(cells, name))
     print(f"wrote {', '.join(str(p) for p in paths.values())} in {time.perf_counter() - t0:.0f} s")
     return 0

@@ -24,8 +24,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -79,6 +78,9 @@ class CellResult:
     decision_period: int = 5
     # the furniture layout (SimConfig.layout_seed): 0 is the base room at 5x5x3 and Table tests' rooms
     layout_seed: int = 0
+    # seconds the cell took, from building its environments to its last episode (not compared:
+    # two runs of one cell are equal when their episodes are)
+    wall_s: float | None = field(default=None, compare=False)
 
     @property
     def ttr_paper_steps_mean(self) -> float | None:
@@ -209,8 +211,11 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
     (for probes that measure something along the way). ``sim`` sets further ``SimConfig`` fields
     (validated; for probes such as ``{"near_spot": {"share": 1.0}}``); tables use the paper's world.
     ``mode`` labels the actions; by default the policy's own ``mode``."""
+    import time
+
     from acemsl.env.cts import CTSVecEnv
 
+    t0 = time.perf_counter()
     mode = mode or getattr(policy, "mode", "stochastic")
     E = max(1, min(n_envs, episodes))
     env = CTSVecEnv(_env_config(policy, drones, room, tdl, E, t_max, sim), seed=seed)
@@ -278,7 +283,7 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
         ttr_steps_mean=stat(steps, np.mean), ttr_steps_std=stat(steps, np.std),
         ttr_seconds_mean=stat(secs, np.mean), ttr_seconds_std=stat(secs, np.std),
         crashes_per_episode=float(np.mean([r["crashes"] for r in results])) if results else 0.0, mode=mode,
-        decision_period=int(env.cfg.sim.decision_period),
+        decision_period=int(env.cfg.sim.decision_period), wall_s=time.perf_counter() - t0,
     )
 
 
@@ -296,55 +301,48 @@ def one_torch_thread():
 
 def evaluate_grid(model, tdls=(0.3, 0.5, 0.7, 0.9), drones=(1,), rooms=("5x5x3",), episodes: int = 500, seed: int = 0,
                   deterministic: bool = False, n_envs: int = 16, t_max: int | None = None, quiet: bool = False,
-                  layout_seeds=(0,), done: Sequence[CellResult] = (),
-                  on_cell: Callable[[CellResult], None] | None = None) -> list[CellResult]:
+                  layout_seeds=(0,), cache: CellCache | None = None) -> list[CellResult]:
     """A cell per room x furniture layout (``layout_seeds``, SimConfig.layout_seed) x swarm size x
     TDL; cell i runs with seed ``seed + i`` in that order.
 
-    ``done``: the grid's first cells, kept from an interrupted run (each must have the TDL, swarm
-    size, room, layout, episode count and mode of the cell it stands for, else ``ValueError``; the
-    seed and ``n_envs`` are the caller's to keep); only the others run, and ``on_cell`` gets each new cell as it
-    is finished. Every cell seeds the torch and environment generators from its own seed, so a
+    ``cache``: cells found there (made by this model file with every setting of the cell) are not
+    run again, and each cell run is put there, so a grid stopped part-way goes on from the next
+    cell. Every cell seeds the torch and environment generators from its own seed, so a
     checkpoint's (``.pt``) grid resumed this way equals one run without a stop (an ONNX policy's
     sampling stream runs on from cell to cell instead)."""
     with one_torch_thread():
         return _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, tuple(layout_seeds),
-                     list(done), on_cell)
+                     cache)
 
 
-def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, layout_seeds=(0,),
-          done=(), on_cell=None):
+def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, layout_seeds=(0,), cache=None):
     cells = [(t, n, r, k) for r in rooms for k in layout_seeds for n in drones for t in tdls]
-    out = list(done)
-    if len(out) > len(cells):
-        raise ValueError(f"evaluate_grid: {len(out)} cells done, but the grid has {len(cells)}")
-    for c, (t, n, r, k) in zip(out, cells):
-        if (c.tdl, c.drones, c.room, c.layout_seed, c.episodes) != (float(t), int(n), r, int(k), episodes):
-            raise ValueError(f"evaluate_grid: a cell done (tdl {c.tdl}, {c.drones} drones, {c.room}, layout {c.layout_seed}, "
-                             f"{c.episodes} episodes) is not the grid's (tdl {t}, {n} drones, {r}, layout {k}, {episodes} episodes)")
-    policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
-    if any(c.mode != policy.mode for c in out):
-        raise ValueError(f"evaluate_grid: cells done with {sorted({c.mode for c in out})} actions, this policy's are {policy.mode}")
-    if len(out) == len(cells):
-        return out
     if t_max is None:
         t_max = _training_t_max(model)
+    keys = [CellCache.key(model, table="grid", tdl=float(t), drones=int(n), room=r, layout_seed=int(k), episodes=episodes,
+                          seed=seed + i, policy_seed=seed, n_envs=n_envs, t_max=t_max, deterministic=deterministic)
+            for i, (t, n, r, k) in enumerate(cells)]
+    out = [cache.get(key) if cache is not None else None for key in keys]
+    out = [None if c is None else cell_from_dict(c) for c in out]
+    if all(c is not None for c in out):
+        return out
+    policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
     bar = None
     if not quiet:
         from rich.progress import Progress
 
         bar = Progress()
         bar.start()
-        task = bar.add_task("eval", total=len(cells) * episodes, completed=len(out) * episodes)
+        task = bar.add_task("eval", total=len(cells) * episodes, completed=sum(c is not None for c in out) * episodes)
     try:
         for i, (t, n, r, k) in enumerate(cells):
-            if i < len(out):
+            if out[i] is not None:
                 continue
             cb = (lambda: bar.advance(task)) if bar else None
-            out.append(evaluate_cell(policy, t, n, r, episodes, seed + i, n_envs, t_max, progress=cb,
-                                     sim={"layout_seed": int(k)} if k else None))
-            if on_cell is not None:
-                on_cell(out[-1])
+            out[i] = evaluate_cell(policy, t, n, r, episodes, seed + i, n_envs, t_max, progress=cb,
+                                   sim={"layout_seed": int(k)} if k else None)
+            if cache is not None:
+                cache.put(keys[i], cell_dict(out[i]))
     finally:
         if bar:
             bar.stop()
@@ -447,6 +445,7 @@ class CellCache:
         self.path = Path(path)
         self.data: dict[str, object] = {}
         self.discarded = False
+        self.hits = 0  # the cells :meth:`get` found
         if self.path.exists():
             try:
                 data = json.loads(self.path.read_text())
@@ -471,7 +470,9 @@ class CellCache:
         return json.dumps({"model": ident, **settings}, sort_keys=True)
 
     def get(self, key: str):
-        return self.data.get(key)
+        value = self.data.get(key)
+        self.hits += value is not None
+        return value
 
     def put(self, key: str, value) -> None:
         from acemsl.checkpoint import atomic_write

@@ -278,7 +278,7 @@ def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = N
 
 
 def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainConfig, log) -> None:
-    from acemsl.evaluate import cell_dict, cell_from_dict, evaluate_grid
+    from acemsl.evaluate import CellCache, cell_dict, evaluate_grid
 
     run = root / arm.name
     ev = exp.evaluation
@@ -294,47 +294,29 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
             path.with_suffix(".partial.json").unlink(missing_ok=True)  # a stop between the two writes
             continue
         t0 = time.time()
+        # the cells finished before a stop, each under a key naming the model file and every setting
+        # that made it: only the others run
+        cache = CellCache(path.with_suffix(".partial.json"))
         if table == "generalisation":
-            from acemsl.evaluate import CellCache
             from acemsl.generalisation import generalisation
 
-            cache = CellCache(path.with_suffix(".partial.json"))  # the cells finished before a stop
-            log(f"{arm.name}: evaluating rooms never seen ({len(ev.held_out_layouts)} held-out layouts"
-                + (f"; {len(cache)} cells done before" if len(cache) else "") + ")")
+            log(f"{arm.name}: evaluating rooms never seen ({len(ev.held_out_layouts)} held-out layouts)")
             rows = generalisation([model], [cfg.stages[-1].n_drones], rooms=tuple(ev.held_out_rooms), tdls=tuple(ev.tdls),
                                   held_out=tuple(ev.held_out_layouts), episodes=ev.held_out_episodes,
                                   base_episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs, cache=cache)
             cells = [c for r in rows for c in r.pop("cells")]
-            record = {"model": str(model), "wall_s": time.time() - t0, "cells": cells, "rows": rows}
+            record = {"model": str(model), "cells": cells, "rows": rows}
         else:
-            # the cells finished before a stop, kept in TABLE.partial.json with what made them: only
-            # the others run; cells made by another model file or other settings are discarded
-            partial = path.with_suffix(".partial.json")
-            stat = model.stat()
-            made_by = json.loads(json.dumps({"model": str(model), "model_bytes": stat.st_size,
-                                             "model_mtime_ns": stat.st_mtime_ns, "episodes": ev.episodes,
-                                             "seed": ev.seed, "n_envs": ev.n_envs, **grid}))
-            done, wall = [], 0.0
-            if partial.exists():
-                kept = json.loads(partial.read_text())
-                if kept.get("made_by") == made_by:
-                    done, wall = [cell_from_dict(c) for c in kept["cells"]], kept["wall_s"]
-                else:
-                    log(f"{arm.name}: {partial} was made by another model file or other settings; discarded")
-            log(f"{arm.name}: evaluating Table {table} ({ev.episodes} episodes per cell"
-                + (f"; {len(done)} cells done before" if done else "") + ")")
-
-            def keep(cell, done=done, partial=partial, t0=t0, wall=wall, made_by=made_by):
-                done.append(cell)
-                _write_json(partial, {"made_by": made_by, "wall_s": wall + time.time() - t0,
-                                      "cells": [cell_dict(c) for c in done]})
-
-            cells = evaluate_grid(model, episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs, quiet=True,
-                                  done=list(done), on_cell=keep, **grid)
-            record = {"model": str(model), "wall_s": wall + time.time() - t0, "cells": [cell_dict(c) for c in cells]}
+            log(f"{arm.name}: evaluating Table {table} ({ev.episodes} episodes per cell)")
+            cells = [cell_dict(c) for c in evaluate_grid(model, episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs,
+                                                         quiet=True, cache=cache, **grid)]
+            record = {"model": str(model), "cells": cells}
+        # the table's evaluation time, a stop's lost cell aside: the sum of its cells' times
+        record["wall_s"] = sum(c.get("wall_s") or 0.0 for c in cells)
         _write_json(path, record)
-        path.with_suffix(".partial.json").unlink(missing_ok=True)
-        log(f"{arm.name}: Table {table} written ({time.time() - t0:.0f} s)")
+        cache.remove()
+        log(f"{arm.name}: Table {table} written ({time.time() - t0:.0f} s"
+            + (f"; {cache.hits} of {len(cells)} cells kept from before a stop" if cache.hits else "") + ")")
 
 
 def _write_json(path: Path, record: dict) -> None:

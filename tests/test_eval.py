@@ -123,15 +123,25 @@ def test_grid_tables_have_the_papers_shapes(tiny_run, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_grid_resumed_from_its_first_cells_equals_one_run_without_a_stop(tiny_run):
+def test_a_grid_resumed_from_its_cache_equals_one_run_without_a_stop(tiny_run, tmp_path):
+    from acemsl.evaluate import CellCache
+
     kw = dict(tdls=(0.3, 0.9), drones=(1, 2), episodes=3, seed=5, n_envs=3, t_max=15, quiet=True)
     whole = evaluate_grid(tiny_run, **kw)  # stochastic: every cell's actions depend on its seed
-    got = []
-    resumed = evaluate_grid(tiny_run, done=whole[:2], on_cell=got.append, **kw)
-    assert resumed == whole and got == whole[2:]  # only the cells after the stop ran
-    assert evaluate_grid(tiny_run, done=whole, on_cell=got.append, **kw) == whole and len(got) == 2
-    with pytest.raises(ValueError, match="is not the grid's"):
-        evaluate_grid(tiny_run, done=whole[1:2], **kw)  # the second cell where the first belongs
+    assert all(c.wall_s > 0 for c in whole)
+    path = tmp_path / "results.partial.json"
+    stopped = evaluate_grid(tiny_run, **{**kw, "drones": (1,)}, cache=CellCache(path))  # the first two cells, then a stop
+    assert stopped == whole[:2]
+    kept = CellCache(path)
+    first = next(iter(kept.data))
+    kept.put(first, {**kept.data[first], "crashes_per_episode": 99.0})  # a mark no evaluation makes
+    cache = CellCache(path)
+    resumed = evaluate_grid(tiny_run, cache=cache, **kw)
+    assert cache.hits == 2 and len(cache) == 4  # only the cells after the stop ran
+    assert resumed[0].crashes_per_episode == 99.0 and resumed[1:] == whole[1:]
+    other = CellCache(path)
+    evaluate_grid(tiny_run, cache=other, **{**kw, "seed": 6, "drones": (1,)})
+    assert other.hits == 0 and len(other) == 6  # another seed is another cell: nothing reused
 
 
 @pytest.mark.slow

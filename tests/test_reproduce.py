@@ -63,21 +63,31 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
     assert {p: p.stat().st_mtime_ns for p in root.rglob("final.pt")} == stamps
     assert not any("training" in m or "evaluating" in m for m in messages)
     # a table stopped after its first cell goes on from the second: the kept cell is not run again
+    from acemsl.evaluate import CellCache, evaluate_grid
+
     model = root / "a" / "stage2" / "final.pt"
-    made_by = {"model": str(model), "model_bytes": model.stat().st_size, "model_mtime_ns": model.stat().st_mtime_ns,
-               "episodes": 2, "seed": 0, "n_envs": 2, "tdls": [0.3], "drones": [1, 2], "rooms": ["5x5x3"]}
-    marked = {**tests["cells"][0], "crashes_per_episode": 99.0}  # a mark no evaluation makes
     partial = root / "a" / "eval" / "tests.partial.json"
-    for kept_by, reused in ((made_by, True), ({**made_by, "episodes": 3}, False)):
+    timeless = lambda cells: [{k: v for k, v in c.items() if k != "wall_s"} for c in cells]  # noqa: E731
+    for episodes, reused in ((2, True), (3, False)):
         (root / "a" / "eval" / "tests.json").unlink()
-        partial.write_text(json.dumps({"made_by": kept_by, "wall_s": 1.0, "cells": [marked]}))
+        partial.unlink(missing_ok=True)
+        first = evaluate_grid(model, tdls=(0.3,), drones=(1,), rooms=("5x5x3",), episodes=episodes, seed=0, n_envs=2,
+                              quiet=True, cache=CellCache(partial))[0]  # the table's first cell, then a stop
+        kept = CellCache(partial)
+        key = next(iter(kept.data))
+        kept.put(key, {**kept.data[key], "crashes_per_episode": 99.0})  # a mark no evaluation makes
         assert arm_status(exp, exp.arms[0], root)["evaluated"] == ["performance"]
         messages = []
         run(exp, root, log=messages.append)
-        assert any("1 cells done before" in m for m in messages) == reused, messages
-        assert any("discarded" in m for m in messages) != reused, messages
-        again = json.loads((root / "a" / "eval" / "tests.json").read_text())["cells"]
-        assert again == ([marked] if reused else tests["cells"][:1]) + tests["cells"][1:] and not partial.exists()
+        assert any("1 of 2 cells kept from before a stop" in m for m in messages) == reused, messages
+        again = json.loads((root / "a" / "eval" / "tests.json").read_text())
+        assert not partial.exists()
+        if reused:
+            assert again["cells"][0]["crashes_per_episode"] == 99.0
+            assert timeless(again["cells"][1:]) == timeless(tests["cells"][1:])
+            assert again["wall_s"] == pytest.approx(first.wall_s + again["cells"][1]["wall_s"])
+        else:
+            assert timeless(again["cells"]) == timeless(tests["cells"])
     # a machine that lost its run directories: the committed results.json keeps the finished arms
     import shutil
 
