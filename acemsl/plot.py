@@ -32,6 +32,15 @@ def band_limits(key: str, mean: np.ndarray, std: np.ndarray) -> tuple[np.ndarray
     return lo, hi
 
 
+def metric_rows(stage_dir: str | Path) -> list[dict[str, str]]:
+    """The rows of a stage's ``metrics.csv`` (one per update, as text); [] when it has none."""
+    path = Path(stage_dir) / "metrics.csv"
+    if not path.is_file():
+        return []
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
 def read_metrics(run: str | Path, stage: str | None = None) -> tuple[str, dict[str, np.ndarray]]:
     run = Path(run)
     if (run / "metrics.csv").exists():
@@ -49,8 +58,7 @@ def read_metrics(run: str | Path, stage: str | None = None) -> tuple[str, dict[s
             raise ConfigError(f"--stage: {run} has no stage {stage!r} with metrics (stages: {stages})")
         chosen = stage or [s for s in order if s in stages][-1]
         path, label = run / chosen / "metrics.csv", cfg.get("method", run.name)
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
+    rows = metric_rows(path.parent)
     if not rows:
         raise ConfigError(f"{path}: no rows yet; expected at least one PPO update's metrics")
     cols = {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0] if k != "stage"}

@@ -179,13 +179,9 @@ def _resolve_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, require_shar
 
 def _stage_steps(stage_dir: Path) -> tuple[int, float]:
     """(agent steps, wall seconds) of a stage so far, from its last metrics row."""
-    import csv
+    from acemsl.plot import metric_rows
 
-    path = stage_dir / "metrics.csv"
-    if not path.exists():
-        return 0, 0.0
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
+    rows = metric_rows(stage_dir)
     if not rows:
         return 0, 0.0
     return int(float(rows[-1]["steps"] or 0)), float(rows[-1]["wall_s"] or 0.0)

@@ -101,15 +101,11 @@ def _cell(c: dict) -> dict:
 def _curve_record(stage_dir: Path) -> dict | None:
     """The stage's learning-curve columns (:data:`CURVE_KEYS`), at most :data:`CURVE_POINTS` rows
     evenly spread over its metrics rows (the first and last kept); None without rows."""
-    import csv
-
     import numpy as np
 
-    path = stage_dir / "metrics.csv"
-    if not path.is_file():
-        return None
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
+    from acemsl.plot import metric_rows
+
+    rows = metric_rows(stage_dir)
     if not rows:
         return None
     keep = np.unique(np.linspace(0, len(rows) - 1, min(len(rows), CURVE_POINTS)).round().astype(int))
