@@ -187,6 +187,12 @@ def _stage_steps(stage_dir: Path) -> tuple[int, float]:
     return int(float(rows[-1]["steps"] or 0)), float(rows[-1]["wall_s"] or 0.0)
 
 
+def _curriculum_label(c) -> str:
+    if c.kind == "fixed":
+        return f"fixed {c.epsilon0:g}"
+    return c.kind + (f" (window {c.window})" if c.kind == "aec-sw" else "") + f" from {c.epsilon0:g}"
+
+
 def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path, recorded: dict[str, dict] | None = None) -> dict:
     """What an arm has done: per stage its budget, steps, wall seconds and whether it is finished
     (``final.pt``); ``state`` is ``done``, ``training``, ``waiting`` (on a shared stage) or ``new``.
@@ -205,7 +211,9 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path, recorded: dict
         if not all((root / arm.share.get(s, arm.name) / s / "final.pt").is_file() for s in stages):
             raise
         cfg = None  # a finished arm whose saved configuration this version no longer reads: its files still count
-    out = {"name": arm.name, "method": arm.method, "seed": arm.seed, "preset": preset, "stages": {}}
+    out = {"name": arm.name, "method": arm.method, "seed": arm.seed, "preset": preset, "stages": {},
+           # each stage's curriculum as its configuration gives it (kind, start, and the window of aec-sw)
+           "curricula": {} if cfg is None else {s.name: _curriculum_label(s.curriculum) for s in cfg.stages}}
     budgets = dict(arm.budget) if cfg is None else \
         {s.name: s.max_steps or (cfg.sac if s.algo == "sac" else cfg.ppo).max_steps for s in cfg.stages}
     for s in stages:

@@ -6,7 +6,8 @@
   ``episodes``, ``successes``, ``sr``, ``sr_ci`` (95 % Wilson), ``ttr_decisions``,
   ``ttr_paper_steps`` (decisions x decision_period: the paper's unit) and the plain-view / hidden split;
   per stage it trained, ``curves``: the learning-curve columns (``steps`` and the four panels'),
-  thinned to at most :data:`CURVE_POINTS` rows, from which the page's figures are drawn.
+  thinned to at most :data:`CURVE_POINTS` rows, from which the page's figures are drawn; per stage
+  its curriculum (``curricula``).
 * Recorded arms (``recorded``, read from an earlier results.json with :func:`recorded_arms`): an
   arm finished and evaluated there whose run directory is absent here (a machine that lost its
   runs) keeps its entry, tables and curves, marked ``"recorded": true``, as long as its
@@ -19,6 +20,8 @@
   the difference of success rates (Newcombe's hybrid score interval from the two Wilson
   intervals, episodes pooled over the seeds and TDLs that both arms have): above 0 holds, below 0
   does not hold, containing 0 cannot tell; a claim whose arms have not finished cannot be told.
+  Then the learning curves and, per stage, where its curriculum took the TDL (:func:`settled`)
+  beside what the paper reports.
 """
 
 from __future__ import annotations
@@ -154,6 +157,7 @@ def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
                  "shared": {s: v["shared_with"] for s, v in st["stages"].items() if "shared_with" in v},
                  "wall_s": sum(v["wall_s"] for v in st["stages"].values() if "shared_with" not in v),
                  "wall_s_with_shared": sum(v["wall_s"] for v in st["stages"].values()), "tables": {},
+                 "curricula": {k: v for k, v in st["curricula"].items() if k not in st["stages"] or "shared_with" not in st["stages"][k]},
                  "curves": {s: c for s, v in st["stages"].items() if "shared_with" not in v
                             and (c := _curve_record(root / arm.name / s)) is not None}}
         for table in st["evaluated"]:
@@ -338,6 +342,56 @@ def _curves(arms: list[dict], out_dir: Path, md_dir: Path) -> list[str]:
     return lines
 
 
+#: what the paper reports of where the TDL went in training (Figs. single-train and multi-train)
+PAPER_CURRICULUM = {
+    ("ppo-aec", "stage1"): "rose after the cumulative SR crossed 0.85 (4.5 M steps); 0.48 from 9.4 M, SR 0.80",
+    ("ppo-aec-sw", "stage1"): "rose faster, to 0.8, oscillating more",
+    ("td-a3c", "stage1"): "stayed at 0.1 (SR below 0.10)",
+    ("sac-aec", "stage1"): "stayed at 0.1 (SR below 0.10)",
+    ("acemsl", "stage2"): "above CM3's fixed 0.3",
+}
+#: a stage's TDL has settled where it stays within this of its mean over the last fifth of the stage
+SETTLED = 0.05
+
+
+def settled(steps, tdl) -> dict | None:
+    """Where a stage's TDL (the mean over environments, per update) went: its mean and range over
+    the last fifth of the rows, and the first step from which it stays within :data:`SETTLED` of
+    that mean to the end; None without values."""
+    import numpy as np
+
+    t = np.array([np.nan if v is None else v for v in tdl], dtype=float)
+    keep = np.isfinite(t)
+    if not keep.any():
+        return None
+    t, st = t[keep], np.asarray(steps, dtype=float)[keep]
+    tail = t[-max(1, len(t) // 5):]
+    mean = float(tail.mean())
+    near = np.abs(t - mean) <= SETTLED
+    i = len(t) - 1
+    while i > 0 and near[i - 1]:
+        i -= 1
+    return {"mean": mean, "min": float(tail.min()), "max": float(tail.max()), "since": float(st[i]), "start": float(t[0])}
+
+
+def _curriculum_rows(arms: list[dict]) -> list[str]:
+    lines = ["| arm | stage | curriculum | steps so far | TDL at the start | TDL over the last fifth: mean (min-max) "
+             f"| within {SETTLED} of it from | TDL spread over environments at the end | cumulative SR at the end | paper |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for m in ORDER:
+        for a in [x for x in arms if x["method"] == m]:
+            for stage, c in a.get("curves", {}).items():
+                got = settled(c.get("steps", []), c.get("tdl_mean", []))
+                if got is None:
+                    continue
+                spread, sr = (c.get("tdl_std") or [None])[-1], (c.get("cum_sr_mean") or [None])[-1]
+                lines.append(f"| {a['name']} | {stage} | {a.get('curricula', {}).get(stage, '-')} | {int(c['steps'][-1]):,} | "
+                             f"{got['start']:.2f} | {got['mean']:.2f} ({got['min']:.2f}-{got['max']:.2f}) | "
+                             f"{got['since'] / 1e6:.2f} M | {_fmt(spread, '.2f')} | {_fmt(sr, '.2f')} | "
+                             f"{PAPER_CURRICULUM.get((m, stage), '-')} |")
+    return lines if len(lines) > 2 else []
+
+
 def _runtime_rows(arms: list[dict]) -> list[str]:
     lines = ["| method | arm | state | agent steps | wall (h) | s per million steps | paper: s per million steps |",
              "|---|---|---|---|---|---|---|"]
@@ -404,6 +458,15 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
     if curves:
         md += ["## Learning curves (the paper's four panels; arms still training included as far as they got)", "",
                *curves]
+    curricula = _curriculum_rows(arms)
+    if curricula:
+        md += ["## Where the curriculum went (the TDL in training)", "",
+               "Per stage, from its learning curve: the TDL is the mean over the stage's environments, each of "
+               "which runs its own curriculum. With the cumulative SR (AEC, the paper's Algorithm 1) an "
+               "environment's TDL moves only while its SR since the start of the stage lies outside "
+               "[sr_l, sr_h] = [0.40, 0.85], and one more episode moves that SR by 1 / (episodes so far): once "
+               "inside the band, the TDL stays where it is for as long as the SR does. The paper's column gives "
+               "what its figures and text report.", "", *curricula, ""]
     gen = _generalisation_rows(arms)
     if gen:
         md += ["## Rooms never seen (held-out furniture layouts)", "",

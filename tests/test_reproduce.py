@@ -53,6 +53,9 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
     md = (tmp_path / "docs" / "results.md").read_text()
     assert "| ACEMSL beats CM3 (AEC in stage 2 over a fixed TDL) |" in md
     assert "79.3 / 107" in md  # the paper's figure beside ours
+    # where each stage's curriculum went, with the stage's own curriculum named (CM3's stage 2 is fixed)
+    assert "## Where the curriculum went" in md and "| a | stage1 | aec from 0.1 | " in md
+    assert "| c | stage2 | fixed 0.3 | " in md and "| c | stage1 |" not in md  # a shared stage is its owner's row
     # the paper's learning curves, ACEMSL's stage 1 and both arms' stage 2 (grouped by arm name less its seed)
     assert "![stage1-train](results/curves-stage1-train.png)" in md and "1 run(s): a)" in md
     assert "![multi-train](results/curves-multi-train.png)" in md and "2 run(s): a, c)" in md
@@ -218,3 +221,15 @@ def test_results_json_keeps_curves_thinned_to_their_first_and_last_rows(tmp_path
     assert _curve_record(tmp_path / "nothing") is None
     (stage / "metrics.csv").write_text(rows[0] + "\nstage1,100,nan,20,0.1,0.0,0.5,0.1,7\n")
     assert _curve_record(stage) == {**{k: [v] for k, v in zip(CURVE_KEYS, [100, None, 20, 0.1, 0.0, 0.5, 0.1])}}
+
+
+def test_a_curriculum_has_settled_from_the_first_step_it_stays_near_its_last_fifth():
+    from acemsl.results import settled
+
+    steps = [10, 20, 30, 40, 50, 60, 70, 80, 90, 100, 110]
+    tdl = [0.1, 0.2, 0.5, 0.3, 0.44, 0.46, 0.5, None, 0.48, 0.52, 0.48]  # a row without a value is left out
+    got = settled(steps, tdl)
+    assert got["mean"] == pytest.approx(0.50) and (got["min"], got["max"]) == (0.48, 0.52) and got["start"] == 0.1
+    # 0.5 at step 30 was near the end's 0.50 but left it (0.3); 0.44 is 0.06 from it, 0.46 stays within 0.05
+    assert got["since"] == 60
+    assert settled(steps, [None] * 11) is None
