@@ -33,7 +33,7 @@ import torch
 from acemsl.config import EnvConfig, validate
 
 __all__ = ["wilson_interval", "CellResult", "TorchPolicy", "load_eval_policy", "evaluate_cell", "evaluate_grid",
-           "paired_targets", "cell_dict", "cell_from_dict", "CellCache",
+           "paired_targets", "targets_digest", "cell_dict", "cell_from_dict", "CellCache",
            "write_tables"]
 
 
@@ -81,6 +81,11 @@ class CellResult:
     # seconds the cell took, from building its environments to its last episode (not compared:
     # two runs of one cell are equal when their episodes are)
     wall_s: float | None = field(default=None, compare=False)
+    # a paired cell's (``paired=True``) episodes in (environment, index) order: "V" / "v" a target in
+    # plain view reached / not, "H" / "h" a hidden one; ``targets``: :func:`targets_digest` of them. Two
+    # paired cells with equal ``targets`` met the same targets episode by episode.
+    outcomes: str | None = None
+    targets: str | None = None
 
     @property
     def ttr_paper_steps_mean(self) -> float | None:
@@ -223,7 +228,7 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
     quota = np.full(E, episodes // E)
     quota[: episodes % E] += 1
     done_count = np.zeros(E, dtype=np.int64)
-    results = []
+    results, seen = [], []
     obs, _ = env.reset(seed=seed)
     if paired:
         obs = paired_targets(env, np.arange(E), 0, seed, tdl)
@@ -245,9 +250,9 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
                 e = ep["env"]
                 if done_count[e] < quota[e]:
                     results.append(ep)
-                    if record is not None:
-                        record.append({**ep, "episode": (int(e), int(done_count[e])),
-                                       "target": np.asarray(env.world.target_pos)[e].tolist()})
+                    if record is not None or paired:
+                        seen.append({**ep, "episode": (int(e), int(done_count[e])),
+                                     "target": np.asarray(env.world.target_pos)[e].tolist()})
                     done_count[e] += 1
                     if progress is not None:
                         progress()
@@ -262,6 +267,13 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
                 mask[again] = True
                 memory[mask.reshape(B)] = 0.0
     env.close()
+    if record is not None:
+        record.extend(seen)
+    paired_fields = {}
+    if paired:
+        order = sorted(seen, key=lambda r: tuple(r["episode"]))
+        paired_fields = {"outcomes": "".join(("H" if r["hidden"] else "V") if r["success"] else ("h" if r["hidden"] else "v")
+                                             for r in order), "targets": targets_digest(seen)}
     succ = [r for r in results if r["success"]]
     lo, hi = wilson_interval(len(succ), len(results))
     steps = np.array([r["ttr_steps"] for r in succ], float)
@@ -277,7 +289,7 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
     cover = lambda rs: float(np.mean([r["coverage"] for r in rs])) if rs else None  # noqa: E731
     split["coverage_mean"] = cover(results)
     split["hidden_coverage_mean"] = cover([r for r in results if r["hidden"]])
-    return CellResult(**split,
+    return CellResult(**split, **paired_fields,
         tdl=float(tdl), drones=drones, room=room, layout_seed=int(env.cfg.sim.layout_seed), episodes=len(results), successes=len(succ),
         sr=100.0 * len(succ) / max(len(results), 1), sr_low=100.0 * lo, sr_high=100.0 * hi,
         ttr_steps_mean=stat(steps, np.mean), ttr_steps_std=stat(steps, np.std),
@@ -285,6 +297,15 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
         crashes_per_episode=float(np.mean([r["crashes"] for r in results])) if results else 0.0, mode=mode,
         decision_period=int(env.cfg.sim.decision_period), wall_s=time.perf_counter() - t0,
     )
+
+
+def targets_digest(record: list[dict]) -> str:
+    """A digest of recorded episodes' keys, target centres and kinds (hidden or not): equal for two
+    evaluations that met the same targets episode by episode."""
+    import hashlib
+
+    rows = sorted((tuple(r["episode"]), tuple(round(v, 9) for v in r["target"]), bool(r["hidden"])) for r in record)
+    return hashlib.sha1(repr(rows).encode()).hexdigest()[:16]
 
 
 @contextlib.contextmanager
@@ -301,26 +322,30 @@ def one_torch_thread():
 
 def evaluate_grid(model, tdls=(0.3, 0.5, 0.7, 0.9), drones=(1,), rooms=("5x5x3",), episodes: int = 500, seed: int = 0,
                   deterministic: bool = False, n_envs: int = 16, t_max: int | None = None, quiet: bool = False,
-                  layout_seeds=(0,), cache: CellCache | None = None) -> list[CellResult]:
+                  layout_seeds=(0,), cache: CellCache | None = None, paired: bool = False) -> list[CellResult]:
     """A cell per room x furniture layout (``layout_seeds``, SimConfig.layout_seed) x swarm size x
     TDL; cell i runs with seed ``seed + i`` in that order.
 
-    ``cache``: cells found there (made by this model file with every setting of the cell) are not
+    ``paired``: every cell meets :func:`paired_targets` (common random numbers) and keeps its
+    episodes' outcomes (``CellResult.outcomes``), so that two models' grids of the same settings can
+    be compared episode by episode. ``cache``: cells found there (made by this model file with every setting of the cell) are not
     run again, and each cell run is put there, so a grid stopped part-way goes on from the next
     cell. Every cell seeds the torch and environment generators from its own seed, so a
     checkpoint's (``.pt``) grid resumed this way equals one run without a stop (an ONNX policy's
     sampling stream runs on from cell to cell instead)."""
     with one_torch_thread():
         return _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, tuple(layout_seeds),
-                     cache)
+                     cache, paired)
 
 
-def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, layout_seeds=(0,), cache=None):
+def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_max, quiet, layout_seeds=(0,), cache=None,
+          paired=False):
     cells = [(t, n, r, k) for r in rooms for k in layout_seeds for n in drones for t in tdls]
     if t_max is None:
         t_max = _training_t_max(model)
     keys = [CellCache.key(model, table="grid", tdl=float(t), drones=int(n), room=r, layout_seed=int(k), episodes=episodes,
-                          seed=seed + i, policy_seed=seed, n_envs=n_envs, t_max=t_max, deterministic=deterministic)
+                          seed=seed + i, policy_seed=seed, n_envs=n_envs, t_max=t_max, deterministic=deterministic,
+                          paired=paired)
             for i, (t, n, r, k) in enumerate(cells)]
     out = [cache.get(key) if cache is not None else None for key in keys]
     out = [None if c is None else cell_from_dict(c) for c in out]
@@ -340,7 +365,7 @@ def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_m
                 continue
             cb = (lambda: bar.advance(task)) if bar else None
             out[i] = evaluate_cell(policy, t, n, r, episodes, seed + i, n_envs, t_max, progress=cb,
-                                   sim={"layout_seed": int(k)} if k else None)
+                                   sim={"layout_seed": int(k)} if k else None, paired=paired)
             if cache is not None:
                 cache.put(keys[i], cell_dict(out[i]))
     finally:

@@ -312,8 +312,9 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
             record = {"model": str(model), "cells": cells, "rows": rows}
         else:
             log(f"{arm.name}: evaluating Table {table} ({ev.episodes} episodes per cell)")
+            # paired targets: every arm meets the same targets, so the claims compare them episode by episode
             cells = [cell_dict(c) for c in evaluate_grid(model, episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs,
-                                                         quiet=True, cache=cache, **grid)]
+                                                         quiet=True, cache=cache, paired=True, **grid)]
             record = {"model": str(model), "cells": cells}
         # the table's evaluation time, a stop's lost cell aside: the sum of its cells' times
         record["wall_s"] = sum(c.get("wall_s") or 0.0 for c in cells)

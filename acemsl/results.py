@@ -17,9 +17,12 @@
 * results.md: Table performance and Table tests beside the paper's figures, the runtime table
   (seconds per million agent steps) beside the paper's Table runtime, and a verdict for each of
   the paper's claims: *holds*, *does not hold* or *cannot tell*, decided by the 95 % interval of
-  the difference of success rates (Newcombe's hybrid score interval from the two Wilson
-  intervals, episodes pooled over the seeds and TDLs that both arms have): above 0 holds, below 0
-  does not hold, containing 0 cannot tell; a claim whose arms have not finished cannot be told.
+  the difference of success rates: on paired episodes where both methods have them (arms of the
+  same seed, Table performance cells that met the same targets, pooled over seeds and TDLs;
+  Newcombe's interval for paired data, :func:`sr_difference_paired`, and McNemar's p), else
+  Newcombe's hybrid score interval from the two Wilson intervals of the pooled counts: above 0
+  holds, below 0 does not hold, containing 0 cannot tell; a claim whose arms have not finished
+  cannot be told.
   Then the learning curves and, per stage, where its curriculum took the TDL (:func:`settled`)
   beside what the paper reports.
 """
@@ -30,9 +33,11 @@ import json
 import math
 from pathlib import Path
 
+from acemsl.compare import mcnemar_p
 from acemsl.evaluate import wilson_interval
 
 __all__ = ["PAPER_PERFORMANCE", "PAPER_TESTS", "PAPER_RUNTIME", "CLAIMS", "collect", "write_results", "sr_difference",
+           "sr_difference_paired", "paired_counts", "settled",
            "recorded_arms", "CURVE_POINTS"]
 
 #: rows kept of each stage's learning curves in results.json
@@ -90,6 +95,40 @@ def sr_difference(s1: int, n1: int, s2: int, n2: int) -> tuple[float, float, flo
     return d, d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2), d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2)
 
 
+def sr_difference_paired(both: int, a_only: int, b_only: int, neither: int) -> tuple[float, float, float]:
+    """Difference p_A - p_B of two success rates measured on the same episodes (each episode reached
+    by both, by A only, by B only or by neither) with Newcombe's 95 % interval for paired data (his
+    method 10, with the correction of the correlation that Altman et al.'s "Statistics with
+    confidence" gives): the Wilson intervals (l1, u1), (l2, u2) of both rates and phi, the
+    correlation of the two outcomes, ``d - sqrt((p1-l1)^2 - 2 phi (p1-l1)(u2-p2) + (u2-p2)^2)`` to
+    ``d + sqrt((p2-l2)^2 - 2 phi (p2-l2)(u1-p1) + (u1-p1)^2)`` (as fractions). Positively correlated
+    outcomes make it narrower than :func:`sr_difference` on the same counts."""
+    n = both + a_only + b_only + neither
+    s1, s2 = both + a_only, both + b_only
+    p1, p2 = s1 / max(n, 1), s2 / max(n, 1)
+    l1, u1 = wilson_interval(s1, n)
+    l2, u2 = wilson_interval(s2, n)
+    phi = 0.0
+    margins = s1 * (n - s1) * s2 * (n - s2)
+    if margins > 0:
+        b = both * neither - a_only * b_only
+        c = b - n / 2 if b > n / 2 else (b if b < 0 else 0.0)
+        phi = c / math.sqrt(margins)
+    d = p1 - p2
+    lo = d - math.sqrt(max(0.0, (p1 - l1) ** 2 - 2 * phi * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2))
+    hi = d + math.sqrt(max(0.0, (p2 - l2) ** 2 - 2 * phi * (p2 - l2) * (u1 - p1) + (u1 - p1) ** 2))
+    return d, max(-1.0, lo), min(1.0, hi)
+
+
+def paired_counts(a: str, b: str) -> tuple[int, int, int, int]:
+    """(both, A only, B only, neither) of two paired cells' ``outcomes`` strings."""
+    if len(a) != len(b):
+        raise ValueError(f"paired_counts: {len(a)} episodes against {len(b)}")
+    won = [(x.isupper(), y.isupper()) for x, y in zip(a, b)]
+    return (sum(x and y for x, y in won), sum(x and not y for x, y in won), sum(y and not x for x, y in won),
+            sum(not x and not y for x, y in won))
+
+
 def _cell(c: dict) -> dict:
     return {
         "tdl": c["tdl"], "drones": c["drones"], "room": c["room"], "episodes": c["episodes"],
@@ -98,6 +137,8 @@ def _cell(c: dict) -> dict:
         "plain_view": {"episodes": c["visible_episodes"], "sr": c["visible_sr"], "ttr_decisions": c["visible_ttr_steps_mean"]},
         "hidden": {"episodes": c["hidden_episodes"], "sr": c["hidden_sr"], "ttr_decisions": c["hidden_ttr_steps_mean"]},
         "layout_seed": c.get("layout_seed", 0),
+        # a paired cell's episodes (acemsl.evaluate.CellResult.outcomes) and the digest of their targets
+        "outcomes": c.get("outcomes"), "targets": c.get("targets"),
     }
 
 
@@ -217,22 +258,50 @@ def _performance_rows(arms: list[dict], tdls: list[float]) -> list[str]:
     return lines
 
 
+def _paired(arms: list[dict], better: str, worse: str, tdls) -> tuple[list[int], list[float]] | None:
+    """Pooled (both, A only, B only, neither) over the TDLs and seeds where an arm of ``better`` and
+    an arm of ``worse`` of the same seed both have paired Table performance cells that met the same
+    targets; None where no such pair exists."""
+    def cells(method):
+        return {(a["seed"], c["tdl"]): c for a in arms if a["method"] == method and a["state"] == "done"
+                for c in a["tables"].get("performance", []) if c.get("outcomes") and (tdls is None or c["tdl"] in tdls)}
+
+    a, b = cells(better), cells(worse)
+    keys = sorted(k for k in set(a) & set(b) if a[k]["targets"] == b[k]["targets"])
+    if not keys:
+        return None
+    total = [0, 0, 0, 0]
+    for k in keys:
+        total = [x + y for x, y in zip(total, paired_counts(a[k]["outcomes"], b[k]["outcomes"]))]
+    return total, sorted({t for _, t in keys})
+
+
 def _verdicts(arms: list[dict], tdls: list[float]) -> list[str]:
+    """A verdict per claim: from the paired episodes where both methods have them (every arm of
+    :mod:`acemsl.reproduce` is evaluated on paired targets), else from the pooled success counts."""
     lines = ["| claim | verdict | SR difference, 95 % interval (points) | episodes |", "|---|---|---|---|"]
     for claim, better, worse in CLAIMS:
-        a, b = _pooled(arms, better), _pooled(arms, worse)
-        common = sorted(set(a) & set(b))
-        if not common:
-            lines.append(f"| {claim} | cannot tell (not yet trained and evaluated) | - | - |")
-            continue
-        s1, n1 = sum(a[t][0] for t in common), sum(a[t][1] for t in common)
-        s2, n2 = sum(b[t][0] for t in common), sum(b[t][1] for t in common)
-        d, lo, hi = sr_difference(s1, n1, s2, n2)
+        paired = _paired(arms, better, worse, None)
+        if paired is not None:
+            (both, a_only, b_only, neither), common = paired
+            d, lo, hi = sr_difference_paired(both, a_only, b_only, neither)
+            episodes = (f"{both + a_only + b_only + neither:,} paired: {LABEL[better]} alone {a_only}, "
+                        f"{LABEL[worse]} alone {b_only} (McNemar p {mcnemar_p(a_only, b_only):.2g})")
+        else:
+            a, b = _pooled(arms, better), _pooled(arms, worse)
+            common = sorted(set(a) & set(b))
+            if not common:
+                lines.append(f"| {claim} | cannot tell (not yet trained and evaluated) | - | - |")
+                continue
+            s1, n1 = sum(a[t][0] for t in common), sum(a[t][1] for t in common)
+            s2, n2 = sum(b[t][0] for t in common), sum(b[t][1] for t in common)
+            d, lo, hi = sr_difference(s1, n1, s2, n2)
+            episodes = f"{n1} vs {n2}"
         verdict = "holds" if lo > 0 else ("does not hold" if hi < 0 else "cannot tell")
         if verdict == "does not hold" or (verdict == "cannot tell" and d <= 0):
             verdict += f" ({LABEL[worse]} is {'better' if hi < 0 else 'not worse'} here)"
         lines.append(f"| {claim} | {verdict} | {100 * d:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over eps "
-                     f"{', '.join(f'{t:g}' for t in common)} | {n1} vs {n2} |")
+                     f"{', '.join(f'{t:g}' for t in common)} | {episodes} |")
     return lines
 
 

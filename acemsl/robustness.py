@@ -27,11 +27,10 @@ with the texture families training never draws; ``colours-held-out``, ``light-he
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 from acemsl.evaluate import (CellCache, cell_dict, cell_from_dict, evaluate_cell, load_eval_policy, one_torch_thread,
-                             wilson_interval, write_table)
+                             targets_digest, wilson_interval, write_table)
 from acemsl.sim.appearance import HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES, TRAINING_APPEARANCE
 from acemsl.sim.camera_effects import TRAINING_CAMERA
 
@@ -91,12 +90,6 @@ def _ci(successes: int, n: int) -> tuple[float, float]:
     return 100.0 * lo, 100.0 * hi
 
 
-def _digest(record: list[dict]) -> str:
-    """A digest of the episodes' keys, target centres and kinds (hidden or not)."""
-    rows = sorted((tuple(r["episode"]), tuple(round(v, 9) for v in r["target"]), bool(r["hidden"])) for r in record)
-    return hashlib.sha1(repr(rows).encode()).hexdigest()[:16]
-
-
 def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: float = 0.3, seed: int = 0,
                n_envs: int = 16, t_max: int = 1000, room: str = "5x5x3", progress=None,
                cache: CellCache | None = None) -> list[dict]:
@@ -130,7 +123,7 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
                     record: list[dict] = []
                     c = evaluate_cell(policy, tdl, n, room, episodes, seed, n_envs, t_max, paired=True, record=record,
                                       sim={"randomise": {"camera": camera, "appearance": appearance}})
-                    digest = _digest(record)
+                    digest = targets_digest(record)
                     if cache is not None:
                         cache.put(key, {"cell": cell_dict(c), "targets": digest})
                 first = first or digest

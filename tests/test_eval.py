@@ -145,6 +145,19 @@ def test_a_grid_resumed_from_its_cache_equals_one_run_without_a_stop(tiny_run, t
 
 
 @pytest.mark.slow
+def test_paired_grids_keep_each_episode_and_meet_the_same_targets_whatever_the_swarm(tiny_run):
+    kw = dict(tdls=(0.5, 0.9), episodes=5, seed=3, n_envs=2, t_max=15, quiet=True, paired=True)
+    one, two = evaluate_grid(tiny_run, drones=(1,), **kw), evaluate_grid(tiny_run, drones=(2,), **kw)
+    for c in one + two:
+        assert len(c.outcomes) == c.episodes == 5 and set(c.outcomes) <= set("VvHh")
+        assert sum(ch.isupper() for ch in c.outcomes) == c.successes
+        assert sum(ch in "Hh" for ch in c.outcomes) == c.hidden_episodes
+    # cell i of both grids meets the same targets; cells of other TDLs and seeds do not
+    assert [c.targets for c in one] == [c.targets for c in two] and one[0].targets != one[1].targets
+    assert evaluate_grid(tiny_run, drones=(1,), **{**kw, "paired": False})[0].outcomes is None
+
+
+@pytest.mark.slow
 def test_eval_cli(tiny_run, tmp_path, capsys):
     from acemsl.cli import main
 

@@ -52,6 +52,10 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
         assert cell["ttr_paper_steps"] == pytest.approx(5 * cell["ttr_decisions"])
     md = (tmp_path / "docs" / "results.md").read_text()
     assert "| ACEMSL beats CM3 (AEC in stage 2 over a fixed TDL) |" in md
+    # both arms met the same targets (paired evaluation), so the claim is decided on paired episodes
+    assert len(cell["outcomes"]) == 2 and cell["targets"]
+    claim = next(r for r in md.splitlines() if r.startswith("| ACEMSL beats CM3"))
+    assert "2 paired: ACEMSL alone" in claim, claim
     assert "79.3 / 107" in md  # the paper's figure beside ours
     # where each stage's curriculum went, with the stage's own curriculum named (CM3's stage 2 is fixed)
     assert "## Where the curriculum went" in md and "| a | stage1 | aec from 0.1 | " in md
@@ -75,7 +79,7 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
         (root / "a" / "eval" / "tests.json").unlink()
         partial.unlink(missing_ok=True)
         first = evaluate_grid(model, tdls=(0.3,), drones=(1,), rooms=("5x5x3",), episodes=episodes, seed=0, n_envs=2,
-                              quiet=True, cache=CellCache(partial))[0]  # the table's first cell, then a stop
+                              quiet=True, cache=CellCache(partial), paired=True)[0]  # the first cell, then a stop
         kept = CellCache(partial)
         key = next(iter(kept.data))
         kept.put(key, {**kept.data[key], "crashes_per_episode": 99.0})  # a mark no evaluation makes
@@ -233,3 +237,37 @@ def test_a_curriculum_has_settled_from_the_first_step_it_stays_near_its_last_fif
     # 0.5 at step 30 was near the end's 0.50 but left it (0.3); 0.44 is 0.06 from it, 0.46 stays within 0.05
     assert got["since"] == 60
     assert settled(steps, [None] * 11) is None
+
+
+def test_a_paired_sr_difference_is_newcombes_and_narrower_where_outcomes_agree():
+    from acemsl.results import paired_counts, sr_difference, sr_difference_paired
+
+    assert paired_counts("VVHhvH", "VvHHvh") == (2, 2, 1, 1)
+    with pytest.raises(ValueError, match="6 episodes against 2"):
+        paired_counts("VVHhvH", "Vv")
+    # uncorrelated outcomes (both x neither = A only x B only): the interval of two independent rates
+    assert sr_difference_paired(10, 10, 10, 10) == pytest.approx(sr_difference(20, 40, 20, 40))
+    # the same 400 episodes, most of them reached by both: paired, the 20 against 4 discordant episodes decide
+    d, lo, hi = sr_difference_paired(300, 20, 4, 76)
+    d0, lo0, hi0 = sr_difference(320, 400, 304, 400)
+    assert d == pytest.approx(0.04) == pytest.approx(d0) and lo0 < 0 < lo < d < hi < hi0
+    # two policies that reach exactly the same episodes differ by 0, within a point
+    d, lo, hi = sr_difference_paired(300, 0, 0, 200)
+    assert d == 0 and -0.01 < lo <= 0 <= hi < 0.01
+
+
+def test_claims_are_decided_on_paired_episodes_where_the_arms_have_them():
+    from acemsl.results import _verdicts
+
+    def arm(method, outcomes, targets="t0"):
+        cell = {"tdl": 0.3, "successes": sum(ch.isupper() for ch in outcomes), "episodes": len(outcomes),
+                "outcomes": outcomes, "targets": targets}
+        return {"method": method, "seed": 0, "state": "done", "tables": {"performance": [cell]}}
+
+    a = "V" * 300 + "V" * 20 + "v" * 4 + "v" * 76
+    b = "V" * 300 + "v" * 20 + "V" * 4 + "v" * 76
+    row = next(r for r in _verdicts([arm("ppo-aec", a), arm("ppo-no-aec", b)], [0.3]) if "PPO w/o AEC)" in r)
+    assert "| holds |" in row and "400 paired: PPO-AEC alone 20, PPO w/o AEC alone 4" in row
+    # other targets (another evaluation seed): not paired; the pooled counts cannot tell
+    row = next(r for r in _verdicts([arm("ppo-aec", a), arm("ppo-no-aec", b, "t1")], [0.3]) if "PPO w/o AEC)" in r)
+    assert "cannot tell" in row and "400 vs 400" in row
