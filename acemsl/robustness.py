@@ -30,7 +30,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from acemsl.evaluate import (CellCache, cell_dict, cell_from_dict, evaluate_cell, load_eval_policy, one_torch_thread,
-                             targets_digest, wilson_interval, write_table)
+                             wilson_interval, write_table)
 from acemsl.sim.appearance import HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES, TRAINING_APPEARANCE
 from acemsl.sim.camera_effects import TRAINING_CAMERA
 
@@ -97,7 +97,7 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
     SR, plain-view and hidden SR with 95 % Wilson intervals, the change of SR from the model's
     ``none`` row (when run) and ``same_targets`` (the episodes' targets equal those of the model's
     first set). ``drones``: one swarm size per model (or one for all). ``cache``: cells found there
-    (with their targets' digest) are not run again, and each cell run is put there."""
+    are not run again, and each cell run is put there."""
     models = [str(m) for m in models]
     drones = list(drones) if hasattr(drones, "__len__") else [drones]
     if len(drones) == 1:
@@ -117,15 +117,14 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
                                     room=room, tdl=tdl, episodes=episodes, seed=seed, n_envs=n_envs, t_max=t_max)
                 kept = cache.get(key) if cache is not None else None
                 if kept is not None:
-                    c, digest = cell_from_dict(kept["cell"]), kept["targets"]
+                    c = cell_from_dict(kept)
                 else:
                     policy = load_eval_policy(model, seed=seed)
-                    record: list[dict] = []
-                    c = evaluate_cell(policy, tdl, n, room, episodes, seed, n_envs, t_max, paired=True, record=record,
+                    c = evaluate_cell(policy, tdl, n, room, episodes, seed, n_envs, t_max, paired=True,
                                       sim={"randomise": {"camera": camera, "appearance": appearance}})
-                    digest = targets_digest(record)
                     if cache is not None:
-                        cache.put(key, {"cell": cell_dict(c), "targets": digest})
+                        cache.put(key, cell_dict(c))
+                digest = c.targets  # the digest of the episodes' targets: equal for every set of a model
                 first = first or digest
                 vis = round((c.visible_sr or 0.0) * c.visible_episodes / 100)
                 hid = round((c.hidden_sr or 0.0) * c.hidden_episodes / 100)

@@ -92,15 +92,16 @@ def test_a_stopped_table_goes_on_from_its_finished_cells(tmp_path):
     assert [r["successes"] for r in again] == [r["successes"] for r in rows]
     other = generalisation([MODEL], [1], cache=CellCache(path), **{**kw, "t_max": 21})  # other settings: run again
     assert all(c["crashes_per_episode"] != 99.0 for r in other for c in r["cells"])
-    # robustness keeps each cell's targets digest too: same_targets holds for reused cells
+    # robustness's cells keep their targets' digest: same_targets holds for reused cells
     rpath = tmp_path / "rob.json"
     first = robustness([MODEL], [1], sets=("none", "colour"), episodes=1, n_envs=1, t_max=20, cache=CellCache(rpath))
     kept = json.loads(rpath.read_text())
-    assert len(kept) == 2 and all(set(v) == {"cell", "targets"} for v in kept.values())
-    rpath.write_text(json.dumps({k: {**v, "cell": {**v["cell"], "crashes_per_episode": 99.0}} for k, v in kept.items()}))
+    assert len(kept) == 2 and all(v["targets"] and len(v["outcomes"]) == 1 for v in kept.values())
+    rpath.write_text(json.dumps({k: {**v, "crashes_per_episode": 99.0} for k, v in kept.items()}))
     second = robustness([MODEL], [1], sets=("none", "colour"), episodes=1, n_envs=1, t_max=20, cache=CellCache(rpath))
     assert [r["cell"]["crashes_per_episode"] for r in second] == [99.0, 99.0]
     assert [r["targets"] for r in second] == [r["targets"] for r in first] and all(r["same_targets"] for r in second)
+    assert first[0]["targets"] == first[1]["targets"]  # every set meets the same targets
     # the command keeps OUT/generalisation.partial.json while it runs and removes it once the table is written
     out = tmp_path / "gen"
     assert main(["generalisation", str(MODEL), "--room", "5x5x3", "--tdl", "0.3", "--held-out", "1001", "--episodes", "1",
