@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -347,8 +348,8 @@ def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_m
                           seed=seed + i, policy_seed=seed, n_envs=n_envs, t_max=t_max, deterministic=deterministic,
                           paired=paired)
             for i, (t, n, r, k) in enumerate(cells)]
-    out = [cache.get(key) if cache is not None else None for key in keys]
-    out = [None if c is None else cell_from_dict(c) for c in out]
+    cache = cache if cache is not None else CellCache(None)
+    out = [cache.kept(key) for key in keys]
     if all(c is not None for c in out):
         return out
     policy = load_eval_policy(model, deterministic=deterministic, seed=seed)
@@ -366,8 +367,7 @@ def _grid(model, tdls, drones, rooms, episodes, seed, deterministic, n_envs, t_m
             cb = (lambda: bar.advance(task)) if bar else None
             out[i] = evaluate_cell(policy, t, n, r, episodes, seed + i, n_envs, t_max, progress=cb,
                                    sim={"layout_seed": int(k)} if k else None, paired=paired)
-            if cache is not None:
-                cache.put(keys[i], cell_dict(out[i]))
+            cache.put(keys[i], cell_dict(out[i]))
     finally:
         if bar:
             bar.stop()
@@ -466,16 +466,17 @@ class CellCache:
     after every :meth:`put`; :meth:`remove` once the table is written. An unreadable file is
     started afresh (``discarded`` says so)."""
 
-    def __init__(self, path: str | Path):
-        self.path = Path(path)
+    def __init__(self, path: str | Path | None):
+        self.path = None if path is None else Path(path)  # None: kept in memory only
         self.data: dict[str, object] = {}
         self.discarded = False
-        self.hits = 0  # the cells :meth:`get` found
-        if self.path.exists():
+        self.hits = 0  # the cells :meth:`kept` found
+        if self.path is not None and self.path.exists():
             try:
                 data = json.loads(self.path.read_text())
-                if not isinstance(data, dict):
-                    raise ValueError("not an object")
+                # every key is a cell's key (a JSON object, :meth:`key`), every value a mapping
+                if not isinstance(data, dict) or not all(k.startswith("{") and isinstance(v, dict) for k, v in data.items()):
+                    raise ValueError("not a cell cache")
                 self.data = data
             except ValueError:
                 self.discarded = True
@@ -494,15 +495,33 @@ class CellCache:
             pass
         return json.dumps({"model": ident, **settings}, sort_keys=True)
 
-    def get(self, key: str):
+    def kept(self, key: str) -> CellResult | None:
+        """The cell kept under ``key``; None when there is none, or when the entry is not a cell of
+        this version (a file from an older one: the cell runs again)."""
         value = self.data.get(key)
-        self.hits += value is not None
-        return value
+        if value is None:
+            return None
+        try:
+            cell = cell_from_dict(value)
+        except TypeError:
+            return None
+        self.hits += 1
+        return cell
+
+    def cell(self, key: str, make: Callable[[], CellResult]) -> CellResult:
+        """The cell kept under ``key``, else ``make()``, then kept under ``key``."""
+        cell = self.kept(key)
+        if cell is None:
+            cell = make()
+            self.put(key, cell_dict(cell))
+        return cell
 
     def put(self, key: str, value) -> None:
         from acemsl.checkpoint import atomic_write
 
         self.data[key] = value
+        if self.path is None:
+            return
         text = json.dumps(self.data).encode()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(self.path, lambda f: f.write(text))
@@ -511,7 +530,8 @@ class CellCache:
         return len(self.data)
 
     def remove(self) -> None:
-        self.path.unlink(missing_ok=True)
+        if self.path is not None:
+            self.path.unlink(missing_ok=True)
 
 
 def write_tables(cells: list[CellResult], out_dir: str | Path, name: str = "model") -> dict[str, Path]:

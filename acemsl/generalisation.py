@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from acemsl.evaluate import (CellCache, cell_dict, cell_from_dict, evaluate_cell, load_eval_policy, one_torch_thread,
+from acemsl.evaluate import (CellCache, cell_dict, evaluate_cell, load_eval_policy, one_torch_thread,
                              wilson_interval, write_table)
 
 __all__ = ["FIRST_HELD_OUT", "HELD_OUT", "TeacherPolicy", "generalisation", "markdown_generalisation",
@@ -105,6 +105,7 @@ def generalisation(models, drones, rooms=("5x5x3", "8x8x3"), tdls=(0.3, 0.7), he
     if teacher_drones:
         entries.append(("teacher", int(teacher_drones), TeacherPolicy.name))
     rows = []
+    cache = cache if cache is not None else CellCache(None)
     with one_torch_thread():
         for model, n, name in entries:
             for room in rooms:
@@ -119,16 +120,14 @@ def generalisation(models, drones, rooms=("5x5x3", "8x8x3"), tdls=(0.3, 0.7), he
                             key = CellCache.key(model, table="generalisation", drones=n, room=room, tdl=tdl, episodes=k_eps,
                                                 seed=seed + i, policy_seed=seed, n_envs=n_envs, t_max=t_max,
                                                 layout_seed=int(layout), deterministic=deterministic)
-                            kept = cache.get(key) if cache is not None else None
-                            if kept is not None:
-                                c = cell_from_dict(kept)
-                            else:
+
+                            def run(layout=layout, i=i, model=model, n=n, room=room, tdl=tdl, k_eps=k_eps):
                                 policy = TeacherPolicy() if model == "teacher" else load_eval_policy(model, deterministic=deterministic, seed=seed)
                                 start = policy.start if model == "teacher" else None
-                                c = evaluate_cell(policy, tdl, n, room, k_eps, seed + i, n_envs, t_max, paired=True,
-                                                  start=start, sim={"layout_seed": int(layout)})
-                                if cache is not None:
-                                    cache.put(key, cell_dict(c))
+                                return evaluate_cell(policy, tdl, n, room, k_eps, seed + i, n_envs, t_max, paired=True,
+                                                     start=start, sim={"layout_seed": int(layout)})
+
+                            c = cache.cell(key, run)
                             for key, v in _counts(c).items():
                                 total[key] += v
                             cells.append(cell_dict(c))

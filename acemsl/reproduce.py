@@ -9,7 +9,7 @@ CONFIG (e.g. ``configs/experiments/paper.yaml``)::
     arms:
       - {name: ppo-aec-s0, method: ppo-aec, seed: 0}
       - {name: cm3-s0, method: cm3, seed: 0, share: {stage1: acemsl-s0}}
-      - {name: ppo-aec-e2e-s0, method: ppo-aec, seed: 0, overrides: [], replace_overrides: true}
+      - {name: ppo-aec-e2e-s0, method: ppo-aec, seed: 0, overrides: [], replace_overrides: true, group: ppo-aec-e2e}
 
 * An arm's budget per stage is its method file's ``max_steps`` (the paper's), unless the arm gives
   ``budget: {STAGE: STEPS}``.
@@ -62,6 +62,9 @@ class ArmConfig(_Strict):
     share: dict[str, str] = {}  # stage -> the arm whose final weights of that stage this arm starts from
     tests: bool = False  # also evaluate Table tests (swarm size x room)
     train: bool = True  # False: not trained by this grid (an arm kept for its shared stage only)
+    # the results page's row it is pooled into with the other seeds of its group (default: its
+    # method's); a variant of a method (the end-to-end control) names a group of its own
+    group: str | None = Field(None, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
 class EvaluationConfig(_Strict):
@@ -281,6 +284,17 @@ def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = N
     return "\n".join(lines)
 
 
+#: seeds of arms differ by this in their evaluation seeds (a table's cells take eval_seed + i)
+EVAL_SEED_STRIDE = 1000
+
+
+def eval_seed(ev: EvaluationConfig, arm: ArmConfig) -> int:
+    """The evaluation seed of an arm's tables: ``evaluation.seed`` + 1000 x the arm's training seed.
+    Arms of one seed meet the same targets (paired, episode by episode); the seeds of a method meet
+    different ones, so that pooling them over seeds pools independent episodes."""
+    return ev.seed + EVAL_SEED_STRIDE * arm.seed
+
+
 def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainConfig, log) -> None:
     from acemsl.evaluate import CellCache, cell_dict, evaluate_grid
 
@@ -307,16 +321,18 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
             log(f"{arm.name}: evaluating rooms never seen ({len(ev.held_out_layouts)} held-out layouts)")
             rows = generalisation([model], [cfg.stages[-1].n_drones], rooms=tuple(ev.held_out_rooms), tdls=tuple(ev.tdls),
                                   held_out=tuple(ev.held_out_layouts), episodes=ev.held_out_episodes,
-                                  base_episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs, cache=cache)
+                                  base_episodes=ev.episodes, seed=eval_seed(ev, arm), n_envs=ev.n_envs, cache=cache)
             cells = [c for r in rows for c in r.pop("cells")]
             record = {"model": str(model), "cells": cells, "rows": rows}
         else:
             log(f"{arm.name}: evaluating Table {table} ({ev.episodes} episodes per cell)")
-            # paired targets: every arm meets the same targets, so the claims compare them episode by episode
-            cells = [cell_dict(c) for c in evaluate_grid(model, episodes=ev.episodes, seed=ev.seed, n_envs=ev.n_envs,
-                                                         quiet=True, cache=cache, paired=True, **grid)]
+            # paired targets: the arms of one seed meet the same targets, so that the claims compare
+            # them episode by episode; another seed meets others (eval_seed)
+            cells = [cell_dict(c) for c in evaluate_grid(model, episodes=ev.episodes, seed=eval_seed(ev, arm),
+                                                         n_envs=ev.n_envs, quiet=True, cache=cache, paired=True, **grid)]
             record = {"model": str(model), "cells": cells}
-        # the table's evaluation time, a stop's lost cell aside: the sum of its cells' times
+        # the table's evaluation time, a stop's lost cell aside: the sum of its cells' times (cells kept
+        # by a version that did not time them count 0)
         record["wall_s"] = sum(c.get("wall_s") or 0.0 for c in cells)
         _write_json(path, record)
         cache.remove()

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 from acemsl.compare import mcnemar_p
@@ -71,7 +72,28 @@ PAPER_RUNTIME = {
 ORDER = ["td-a3c", "ppo-no-aec", "sac-aec", "ppo-aec", "ppo-aec-sw", "cm3", "direct", "acemsl"]
 LABEL = {"td-a3c": "TD-A3C", "ppo-no-aec": "PPO w/o AEC", "sac-aec": "SAC-AEC", "ppo-aec": "PPO-AEC",
          "ppo-aec-sw": "PPO-AEC-SW", "cm3": "CM3", "direct": "Direct", "acemsl": "ACEMSL"}
-#: the paper's claims decided by Table performance: (claim, better method, worse method)
+#: groups of arms that are not a method of the paper as its method file trains it (see :func:`group`)
+GROUP_LABEL = {"ppo-aec-e2e": "PPO-AEC end to end (control)"}
+
+
+def group(arm: dict) -> str:
+    """An arm's group (:class:`acemsl.reproduce.ArmConfig` ``group``, default its method): the
+    tables pool the seeds of a group; a group named after its method is that method's row, others
+    (``ppo-aec-e2e``, the end-to-end control) get rows of their own."""
+    return arm.get("group") or arm["method"]
+
+
+def _label(g: str) -> str:
+    return LABEL.get(g) or GROUP_LABEL.get(g) or g
+
+
+def _groups(arms: list[dict], method: str) -> list[str]:
+    """The groups of ``method``'s arms, the method's own first; the method alone when it has none."""
+    found = list(dict.fromkeys(group(a) for a in arms if a["method"] == method))
+    return sorted(found, key=lambda g: g != method) or [method]
+
+
+#: the paper's claims decided by Table performance: (claim, better group, worse group)
 CLAIMS = [
     ("AEC beats a fixed task difficulty (PPO-AEC over PPO w/o AEC)", "ppo-aec", "ppo-no-aec"),
     ("AEC-SW improves on AEC (PPO-AEC-SW over PPO-AEC)", "ppo-aec-sw", "ppo-aec"),
@@ -81,6 +103,8 @@ CLAIMS = [
     ("PPO beats SAC under AEC (PPO-AEC over SAC-AEC)", "ppo-aec", "sac-aec"),
     ("The pose input matters: PPO-AEC over the visual-only TD-A3C", "ppo-aec", "td-a3c"),
     ("Two searching drones beat one (ACEMSL over PPO-AEC-SW)", "acemsl", "ppo-aec-sw"),
+    ("Training the encoder end to end beats the frozen one (the control: PPO-AEC end to end over PPO-AEC)",
+     "ppo-aec-e2e", "ppo-aec"),
 ]
 
 
@@ -191,7 +215,8 @@ def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
         if st.get("recorded"):
             arms.append({**recorded[arm.name], "recorded": True})
             continue
-        entry = {"name": arm.name, "method": arm.method, "seed": arm.seed, "preset": st["preset"], "state": st["state"],
+        entry = {"name": arm.name, "method": arm.method, "group": arm.group or arm.method, "seed": arm.seed,
+                 "preset": st["preset"], "state": st["state"],
                  "definition": arm_definition(exp, arm),
                  "steps": {s: v["steps"] for s, v in st["stages"].items()},
                  "budget": {s: v["budget"] for s, v in st["stages"].items()},
@@ -208,11 +233,11 @@ def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
     return {"experiment": exp.name, "episodes_per_cell": exp.evaluation.episodes, "arms": arms}
 
 
-def _pooled(arms: list[dict], method: str, table: str = "performance", tdls=None) -> dict[float, tuple[int, int]]:
-    """TDL -> (successes, episodes) pooled over the finished, evaluated arms of ``method``."""
+def _pooled(arms: list[dict], g: str, table: str = "performance", tdls=None) -> dict[float, tuple[int, int]]:
+    """TDL -> (successes, episodes) pooled over the finished, evaluated arms of group ``g``."""
     out: dict[float, tuple[int, int]] = {}
     for a in arms:
-        if a["method"] != method or a["state"] != "done" or table not in a["tables"]:
+        if group(a) != g or a["state"] != "done" or table not in a["tables"]:
             continue
         for c in a["tables"][table]:
             if tdls is None or c["tdl"] in tdls:
@@ -228,9 +253,9 @@ def _fmt(v, spec=".1f", none="-"):
 def _performance_rows(arms: list[dict], tdls: list[float]) -> list[str]:
     head = "| method | seeds | " + " | ".join(f"eps {t:g}: ours | paper" for t in tdls) + " |"
     lines = [head, "|---|---|" + "---|---|" * len(tdls)]
-    for m in ORDER:
-        done = [a for a in arms if a["method"] == m and a["state"] == "done" and "performance" in a["tables"]]
-        running = [a for a in arms if a["method"] == m and a["state"] != "done"]
+    for m, g in [(m, g) for m in ORDER for g in _groups(arms, m)]:
+        done = [a for a in arms if group(a) == g and a["state"] == "done" and "performance" in a["tables"]]
+        running = [a for a in arms if group(a) == g and a["state"] != "done"]
         cells = []
         for t in tdls:
             ours = [c for a in done for c in a["tables"]["performance"] if c["tdl"] == t]
@@ -254,17 +279,17 @@ def _performance_rows(arms: list[dict], tdls: list[float]) -> list[str]:
                 cells.append(f"training ({steps:,} steps)" if steps else ("not started" if running else "-"))
             cells.append(paper)
         seeds = ", ".join(str(a["seed"]) for a in done) or "-"
-        lines.append(f"| {LABEL[m]} | {seeds} | " + " | ".join(cells) + " |")
+        lines.append(f"| {_label(g)} | {seeds} | " + " | ".join(cells) + " |")
     return lines
 
 
-def _paired(arms: list[dict], better: str, worse: str, tdls) -> tuple[list[int], list[float]] | None:
-    """Pooled (both, A only, B only, neither) over the TDLs and seeds where an arm of ``better`` and
-    an arm of ``worse`` of the same seed both have paired Table performance cells that met the same
-    targets; None where no such pair exists."""
-    def cells(method):
-        return {(a["seed"], c["tdl"]): c for a in arms if a["method"] == method and a["state"] == "done"
-                for c in a["tables"].get("performance", []) if c.get("outcomes") and (tdls is None or c["tdl"] in tdls)}
+def _paired(arms: list[dict], better: str, worse: str) -> tuple[list[int], list[float], list[int]] | None:
+    """Pooled (both, A only, B only, neither) over the TDLs and seeds where an arm of group
+    ``better`` and one of group ``worse`` of the same seed both have paired Table performance cells
+    that met the same targets, with those TDLs and seeds; None where no such pair exists."""
+    def cells(g):
+        return {(a["seed"], c["tdl"]): c for a in arms if group(a) == g and a["state"] == "done"
+                for c in a["tables"].get("performance", []) if c.get("outcomes")}
 
     a, b = cells(better), cells(worse)
     keys = sorted(k for k in set(a) & set(b) if a[k]["targets"] == b[k]["targets"])
@@ -273,20 +298,22 @@ def _paired(arms: list[dict], better: str, worse: str, tdls) -> tuple[list[int],
     total = [0, 0, 0, 0]
     for k in keys:
         total = [x + y for x, y in zip(total, paired_counts(a[k]["outcomes"], b[k]["outcomes"]))]
-    return total, sorted({t for _, t in keys})
+    return total, sorted({t for _, t in keys}), sorted({s for s, _ in keys})
 
 
 def _verdicts(arms: list[dict], tdls: list[float]) -> list[str]:
-    """A verdict per claim: from the paired episodes where both methods have them (every arm of
-    :mod:`acemsl.reproduce` is evaluated on paired targets), else from the pooled success counts."""
+    """A verdict per claim: from the paired episodes where both groups have them (the arms of
+    :mod:`acemsl.reproduce` of one seed are evaluated on the same targets), else from the pooled
+    success counts. The row names the seeds and TDLs it pooled."""
     lines = ["| claim | verdict | SR difference, 95 % interval (points) | episodes |", "|---|---|---|---|"]
     for claim, better, worse in CLAIMS:
-        paired = _paired(arms, better, worse, None)
+        paired = _paired(arms, better, worse)
         if paired is not None:
-            (both, a_only, b_only, neither), common = paired
+            (both, a_only, b_only, neither), common, seeds = paired
             d, lo, hi = sr_difference_paired(both, a_only, b_only, neither)
-            episodes = (f"{both + a_only + b_only + neither:,} paired: {LABEL[better]} alone {a_only}, "
-                        f"{LABEL[worse]} alone {b_only} (McNemar p {mcnemar_p(a_only, b_only):.2g})")
+            episodes = (f"{both + a_only + b_only + neither:,} paired (seeds {', '.join(map(str, seeds))}): "
+                        f"{_label(better)} alone {a_only}, {_label(worse)} alone {b_only} "
+                        f"(McNemar p {mcnemar_p(a_only, b_only):.2g})")
         else:
             a, b = _pooled(arms, better), _pooled(arms, worse)
             common = sorted(set(a) & set(b))
@@ -296,10 +323,10 @@ def _verdicts(arms: list[dict], tdls: list[float]) -> list[str]:
             s1, n1 = sum(a[t][0] for t in common), sum(a[t][1] for t in common)
             s2, n2 = sum(b[t][0] for t in common), sum(b[t][1] for t in common)
             d, lo, hi = sr_difference(s1, n1, s2, n2)
-            episodes = f"{n1} vs {n2}"
+            episodes = f"{n1} vs {n2}, not paired"
         verdict = "holds" if lo > 0 else ("does not hold" if hi < 0 else "cannot tell")
         if verdict == "does not hold" or (verdict == "cannot tell" and d <= 0):
-            verdict += f" ({LABEL[worse]} is {'better' if hi < 0 else 'not worse'} here)"
+            verdict += f" ({_label(worse)} is {'better' if hi < 0 else 'not worse'} here)"
         lines.append(f"| {claim} | {verdict} | {100 * d:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over eps "
                      f"{', '.join(f'{t:g}' for t in common)} | {episodes} |")
     return lines
@@ -387,8 +414,6 @@ FIGURES = {
 def _curves(arms: list[dict], out_dir: Path, md_dir: Path) -> list[str]:
     """The paper's four-panel figures from the arms' curves so far (mean and +-1 std over seeds;
     arms still training included, to where they are); markdown lines embedding them."""
-    import re
-
     import numpy as np
 
     from acemsl.plot import plot_curves
@@ -418,6 +443,9 @@ PAPER_CURRICULUM = {
     ("td-a3c", "stage1"): "stayed at 0.1 (SR below 0.10)",
     ("sac-aec", "stage1"): "stayed at 0.1 (SR below 0.10)",
     ("acemsl", "stage2"): "above CM3's fixed 0.3",
+    # ACEMSL's and CM3's shared stage 1 is PPO-AEC's first 3 M steps
+    ("acemsl", "stage1"): "PPO-AEC's TDL rose only after 4.5 M steps, beyond this stage",
+    ("cm3", "stage1"): "PPO-AEC's TDL rose only after 4.5 M steps, beyond this stage",
 }
 #: a stage's TDL has settled where it stays within this of its mean over the last fifth of the stage
 SETTLED = 0.05
@@ -425,8 +453,9 @@ SETTLED = 0.05
 
 def settled(steps, tdl) -> dict | None:
     """Where a stage's TDL (the mean over environments, per update) went: its mean and range over
-    the last fifth of the rows, and the first step from which it stays within :data:`SETTLED` of
-    that mean to the end; None without values."""
+    the last fifth of the rows, ``since``: the first step from which it stays within :data:`SETTLED`
+    of that mean to the end (None when even the last row is not: it has not settled), and
+    ``start``: its first row (after the first update); None without values."""
     import numpy as np
 
     t = np.array([np.nan if v is None else v for v in tdl], dtype=float)
@@ -440,11 +469,12 @@ def settled(steps, tdl) -> dict | None:
     i = len(t) - 1
     while i > 0 and near[i - 1]:
         i -= 1
-    return {"mean": mean, "min": float(tail.min()), "max": float(tail.max()), "since": float(st[i]), "start": float(t[0])}
+    since = float(st[i]) if near[-1] else None
+    return {"mean": mean, "min": float(tail.min()), "max": float(tail.max()), "since": since, "start": float(t[0])}
 
 
 def _curriculum_rows(arms: list[dict]) -> list[str]:
-    lines = ["| arm | stage | curriculum | steps so far | TDL at the start | TDL over the last fifth: mean (min-max) "
+    lines = ["| arm | stage | curriculum | steps so far | TDL after the first update | TDL over the last fifth: mean (min-max) "
              f"| within {SETTLED} of it from | TDL spread over environments at the end | cumulative SR at the end | paper |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for m in ORDER:
@@ -456,7 +486,8 @@ def _curriculum_rows(arms: list[dict]) -> list[str]:
                 spread, sr = (c.get("tdl_std") or [None])[-1], (c.get("cum_sr_mean") or [None])[-1]
                 lines.append(f"| {a['name']} | {stage} | {a.get('curricula', {}).get(stage, '-')} | {int(c['steps'][-1]):,} | "
                              f"{got['start']:.2f} | {got['mean']:.2f} ({got['min']:.2f}-{got['max']:.2f}) | "
-                             f"{got['since'] / 1e6:.2f} M | {_fmt(spread, '.2f')} | {_fmt(sr, '.2f')} | "
+                             f"{'never' if got['since'] is None else format(got['since'] / 1e6, '.2f') + ' M'} | "
+                             f"{_fmt(spread, '.2f')} | {_fmt(sr, '.2f')} | "
                              f"{PAPER_CURRICULUM.get((m, stage), '-')} |")
     return lines if len(lines) > 2 else []
 
@@ -530,12 +561,13 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
     curricula = _curriculum_rows(arms)
     if curricula:
         md += ["## Where the curriculum went (the TDL in training)", "",
-               "Per stage, from its learning curve: the TDL is the mean over the stage's environments, each of "
-               "which runs its own curriculum. With the cumulative SR (AEC, the paper's Algorithm 1) an "
-               "environment's TDL moves only while its SR since the start of the stage lies outside "
-               "[sr_l, sr_h] = [0.40, 0.85], and one more episode moves that SR by 1 / (episodes so far): once "
-               "inside the band, the TDL stays where it is for as long as the SR does. The paper's column gives "
-               "what its figures and text report.", "", *curricula, ""]
+               "Per stage, from its learning curve: the TDL is the mean over the stage's environments (each "
+               "runs its own curriculum unless `curriculum.shared` is set). With AEC (the cumulative SR, the "
+               "paper's Algorithm 1) an environment's TDL moves only while its SR since the start of the stage "
+               "lies outside [sr_l, sr_h] (the paper's [0.40, 0.85]), and one more episode moves that SR by "
+               "1 / (episodes so far): once inside the band, the TDL stays where it is for as long as the SR "
+               "does. AEC-SW's SR is that of its last `window` episodes, and a fixed curriculum never moves. "
+               "The paper's column gives what its figures and text report.", "", *curricula, ""]
     gen = _generalisation_rows(arms)
     if gen:
         md += ["## Rooms never seen (held-out furniture layouts)", "",

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from acemsl.evaluate import (CellCache, cell_dict, cell_from_dict, evaluate_cell, load_eval_policy, one_torch_thread,
+from acemsl.evaluate import (CellCache, cell_dict, evaluate_cell, load_eval_policy, one_torch_thread,
                              wilson_interval, write_table)
 from acemsl.sim.appearance import HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES, TRAINING_APPEARANCE
 from acemsl.sim.camera_effects import TRAINING_CAMERA
@@ -108,6 +108,7 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
     if unknown:
         raise ValueError(f"robustness: unknown sets {unknown}; known: {', '.join(DEFAULT_SETS)}")
     rows = []
+    cache = cache if cache is not None else CellCache(None)
     with one_torch_thread():
         for model, n in zip(models, drones):
             first, base = None, None
@@ -115,15 +116,12 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
                 camera, appearance, held_out, about = _perturbation(name)
                 key = CellCache.key(model, table="robustness", set=name, camera=camera, appearance=appearance, drones=n,
                                     room=room, tdl=tdl, episodes=episodes, seed=seed, n_envs=n_envs, t_max=t_max)
-                kept = cache.get(key) if cache is not None else None
-                if kept is not None:
-                    c = cell_from_dict(kept)
-                else:
-                    policy = load_eval_policy(model, seed=seed)
-                    c = evaluate_cell(policy, tdl, n, room, episodes, seed, n_envs, t_max, paired=True,
-                                      sim={"randomise": {"camera": camera, "appearance": appearance}})
-                    if cache is not None:
-                        cache.put(key, cell_dict(c))
+
+                def run(model=model, n=n, camera=camera, appearance=appearance):
+                    return evaluate_cell(load_eval_policy(model, seed=seed), tdl, n, room, episodes, seed, n_envs, t_max,
+                                         paired=True, sim={"randomise": {"camera": camera, "appearance": appearance}})
+
+                c = cache.cell(key, run)  # an entry of an older version's file (no cell of its own) runs again
                 digest = c.targets  # the digest of the episodes' targets: equal for every set of a model
                 first = first or digest
                 vis = round((c.visible_sr or 0.0) * c.visible_episodes / 100)

@@ -141,7 +141,17 @@ def test_a_grid_resumed_from_its_cache_equals_one_run_without_a_stop(tiny_run, t
     assert resumed[0].crashes_per_episode == 99.0 and resumed[1:] == whole[1:]
     other = CellCache(path)
     evaluate_grid(tiny_run, cache=other, **{**kw, "seed": 6, "drones": (1,)})
-    assert other.hits == 0 and len(other) == 6  # another seed is another cell: nothing reused
+    assert other.hits == 0 and len(other) == 6
+    paired = CellCache(path)
+    evaluate_grid(tiny_run, cache=paired, **{**kw, "drones": (1,), "paired": True})
+    assert paired.hits == 0 and len(paired) == 8  # paired targets are other cells
+    # a file that is not a cell cache (an older version's format) starts afresh, an entry that is not a cell runs again
+    path.write_text(json.dumps({"made_by": {"model": "x"}, "wall_s": 1.0, "cells": []}))
+    assert CellCache(path).discarded and not CellCache(path).data
+    key = next(iter(paired.data))
+    path.write_text(json.dumps({key: {"cell": paired.data[key], "targets": "t"}}))
+    old = CellCache(path)
+    assert not old.discarded and old.kept(key) is None and old.hits == 0  # another seed is another cell: nothing reused
 
 
 @pytest.mark.slow

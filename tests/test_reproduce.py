@@ -55,7 +55,7 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
     # both arms met the same targets (paired evaluation), so the claim is decided on paired episodes
     assert len(cell["outcomes"]) == 2 and cell["targets"]
     claim = next(r for r in md.splitlines() if r.startswith("| ACEMSL beats CM3"))
-    assert "2 paired: ACEMSL alone" in claim, claim
+    assert "2 paired (seeds 0): ACEMSL alone" in claim, claim
     assert "79.3 / 107" in md  # the paper's figure beside ours
     # where each stage's curriculum went, with the stage's own curriculum named (CM3's stage 2 is fixed)
     assert "## Where the curriculum went" in md and "| a | stage1 | aec from 0.1 | " in md
@@ -192,6 +192,11 @@ def test_the_papers_grid_loads():
     assert names[:8] == ["acemsl-s0", "ppo-aec-s0", "ppo-no-aec-s0", "ppo-aec-sw-s0", "cm3-s0", "direct-s0",
                          "td-a3c-s0", "sac-aec-s0"]
     assert exp.evaluation.episodes == 500 and names[-1] == "ppo-aec-e2e-s0"
+    # the control has a row of its own; every other arm is its method's
+    assert {a.name: a.group for a in exp.arms if a.group} == {"ppo-aec-e2e-s0": "ppo-aec-e2e"}
+    from acemsl.reproduce import eval_seed
+
+    assert [eval_seed(exp.evaluation, exp.arm(n)) for n in ("ppo-aec-s0", "cm3-s0", "ppo-aec-s2")] == [0, 0, 2000]
     from acemsl.reproduce import arm_config
 
     sac = arm_config(exp, exp.arm("sac-aec-s0"), Path("/nonexistent"))  # on the fast path, as every PPO arm
@@ -237,6 +242,8 @@ def test_a_curriculum_has_settled_from_the_first_step_it_stays_near_its_last_fif
     # 0.5 at step 30 was near the end's 0.50 but left it (0.3); 0.44 is 0.06 from it, 0.46 stays within 0.05
     assert got["since"] == 60
     assert settled(steps, [None] * 11) is None
+    # an oscillating TDL whose last row is far from the last fifth's mean has not settled
+    assert settled(list(range(10)), [0.3, 0.9] * 5)["since"] is None  # last fifth 0.3, 0.9: mean 0.6
 
 
 def test_a_paired_sr_difference_is_newcombes_and_narrower_where_outcomes_agree():
@@ -251,23 +258,44 @@ def test_a_paired_sr_difference_is_newcombes_and_narrower_where_outcomes_agree()
     d, lo, hi = sr_difference_paired(300, 20, 4, 76)
     d0, lo0, hi0 = sr_difference(320, 400, 304, 400)
     assert d == pytest.approx(0.04) == pytest.approx(d0) and lo0 < 0 < lo < d < hi < hi0
+    # the method on the example tables of Fagerland, Lydersen and Laake's paired 2x2 chapter (Bentur et al. 2009, Cavo
+    # et al. 2012), computed by hand through the formula of Altman et al.'s "Statistics with confidence"
+    assert sr_difference_paired(1, 1, 7, 12) == pytest.approx((-0.2857, -0.5069, -0.0256), abs=2e-4)
+    assert sr_difference_paired(59, 6, 16, 80) == pytest.approx((-0.0621, -0.1186, -0.0046), abs=2e-4)
     # two policies that reach exactly the same episodes differ by 0, within a point
     d, lo, hi = sr_difference_paired(300, 0, 0, 200)
     assert d == 0 and -0.01 < lo <= 0 <= hi < 0.01
 
 
 def test_claims_are_decided_on_paired_episodes_where_the_arms_have_them():
-    from acemsl.results import _verdicts
+    from acemsl.results import _performance_rows, _verdicts
 
-    def arm(method, outcomes, targets="t0"):
+    def arm(method, outcomes, targets="t0", seed=0, name=None, paired=True, group=None):
         cell = {"tdl": 0.3, "successes": sum(ch.isupper() for ch in outcomes), "episodes": len(outcomes),
-                "outcomes": outcomes, "targets": targets}
-        return {"method": method, "seed": 0, "state": "done", "tables": {"performance": [cell]}}
+                "outcomes": outcomes if paired else None, "targets": targets if paired else None, "sr": 0.0,
+                "ttr_paper_steps": None, "hidden": {"sr": None}}
+        return {"name": name or f"{method}-s{seed}", "method": method, "seed": seed, "state": "done", "group": group,
+                "tables": {"performance": [cell]}}
+
+    def claim(arms, text="PPO w/o AEC)"):
+        return next(r for r in _verdicts(arms, [0.3]) if text in r)
 
     a = "V" * 300 + "V" * 20 + "v" * 4 + "v" * 76
     b = "V" * 300 + "v" * 20 + "V" * 4 + "v" * 76
-    row = next(r for r in _verdicts([arm("ppo-aec", a), arm("ppo-no-aec", b)], [0.3]) if "PPO w/o AEC)" in r)
-    assert "| holds |" in row and "400 paired: PPO-AEC alone 20, PPO w/o AEC alone 4" in row
-    # other targets (another evaluation seed): not paired; the pooled counts cannot tell
-    row = next(r for r in _verdicts([arm("ppo-aec", a), arm("ppo-no-aec", b, "t1")], [0.3]) if "PPO w/o AEC)" in r)
-    assert "cannot tell" in row and "400 vs 400" in row
+    row = claim([arm("ppo-aec", a), arm("ppo-no-aec", b)])
+    assert "| holds |" in row and "400 paired (seeds 0): PPO-AEC alone 20, PPO w/o AEC alone 4" in row
+    # other targets (another evaluation seed), or a record without outcomes: not paired, and the pooled
+    # counts cannot tell
+    for other in (arm("ppo-no-aec", b, "t1"), arm("ppo-no-aec", b, paired=False)):
+        row = claim([arm("ppo-aec", a), other])
+        assert "cannot tell" in row and "400 vs 400, not paired" in row
+    # seeds pair with their own seed only, and the row names them
+    row = claim([arm("ppo-aec", a), arm("ppo-no-aec", b), arm("ppo-aec", a, seed=1), arm("ppo-no-aec", b, seed=2)])
+    assert "400 paired (seeds 0)" in row
+    # the end-to-end control is a group of its own: its own row, and the control's claim, not PPO-AEC's pool
+    arms = [arm("ppo-aec", a), arm("ppo-aec", b, name="ppo-aec-e2e-s0", group="ppo-aec-e2e")]
+    rows = _performance_rows(arms, [0.3])
+    assert any(r.startswith("| PPO-AEC | 0 | 80.0 ") for r in rows), rows
+    assert any(r.startswith("| PPO-AEC end to end (control) | 0 | 76.0 ") for r in rows), rows
+    row = claim(arms, "the control")
+    assert "does not hold (PPO-AEC is better here)" in row and "PPO-AEC end to end (control) alone 4, PPO-AEC alone 20" in row

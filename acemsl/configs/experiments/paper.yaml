@@ -34,4 +34,4 @@ arms:
   - {name: cm3-s2, method: cm3, seed: 2, share: {stage1: acemsl-s2}}
   - {name: direct-s2, method: direct, seed: 2}
   # the control: does the frozen encoder change the answer? PPO-AEC end to end (CNN trained)
-  - {name: ppo-aec-e2e-s0, method: ppo-aec, seed: 0, overrides: [], replace_overrides: true}
+  - {name: ppo-aec-e2e-s0, method: ppo-aec, seed: 0, overrides: [], replace_overrides: true, group: ppo-aec-e2e}
