@@ -190,10 +190,15 @@ def _stage_steps(stage_dir: Path) -> tuple[int, float]:
     return int(float(rows[-1]["steps"] or 0)), float(rows[-1]["wall_s"] or 0.0)
 
 
-def _curriculum_label(c) -> str:
-    if c.kind == "fixed":
-        return f"fixed {c.epsilon0:g}"
-    return c.kind + (f" (window {c.window})" if c.kind == "aec-sw" else "") + f" from {c.epsilon0:g}"
+def _curriculum(c, n_envs: int) -> dict:
+    """A stage's curriculum as the results page shows it: a label, and for AEC-SW its window and
+    the environments that each keep one (one shared window when ``shared``)."""
+    label = f"fixed {c.epsilon0:g}" if c.kind == "fixed" else \
+        c.kind + (f" (window {c.window})" if c.kind == "aec-sw" else "") + f" from {c.epsilon0:g}"
+    out = {"label": label, "kind": c.kind}
+    if c.kind == "aec-sw":
+        out.update(window=c.window, windows=1 if c.shared else n_envs)
+    return out
 
 
 def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path, recorded: dict[str, dict] | None = None) -> dict:
@@ -216,7 +221,7 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path, recorded: dict
         cfg = None  # a finished arm whose saved configuration this version no longer reads: its files still count
     out = {"name": arm.name, "method": arm.method, "seed": arm.seed, "preset": preset, "stages": {},
            # each stage's curriculum as its configuration gives it (kind, start, and the window of aec-sw)
-           "curricula": {} if cfg is None else {s.name: _curriculum_label(s.curriculum) for s in cfg.stages}}
+           "curricula": {} if cfg is None else {s.name: _curriculum(s.curriculum, cfg.env.sim.n_envs) for s in cfg.stages}}
     budgets = dict(arm.budget) if cfg is None else \
         {s.name: s.max_steps or (cfg.sac if s.algo == "sac" else cfg.ppo).max_steps for s in cfg.stages}
     for s in stages:

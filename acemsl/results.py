@@ -38,13 +38,13 @@ from acemsl.compare import mcnemar_p
 from acemsl.evaluate import wilson_interval
 
 __all__ = ["PAPER_PERFORMANCE", "PAPER_TESTS", "PAPER_RUNTIME", "CLAIMS", "collect", "write_results", "sr_difference",
-           "sr_difference_paired", "paired_counts", "settled",
+           "sr_difference_paired", "paired_counts", "settled", "window_full",
            "recorded_arms", "CURVE_POINTS"]
 
 #: rows kept of each stage's learning curves in results.json
 CURVE_POINTS = 300
 #: the learning-curve columns results.json keeps (the figures' panels and their spreads)
-CURVE_KEYS = ("steps", "reward", "episode_length", "tdl_mean", "tdl_std", "cum_sr_mean", "cum_sr_std")
+CURVE_KEYS = ("steps", "episodes", "reward", "episode_length", "tdl_mean", "tdl_std", "cum_sr_mean", "cum_sr_std")
 
 #: the paper's Table performance: method -> {TDL: (SR %, TTR in its steps)}, 500 episodes per cell
 PAPER_PERFORMANCE = {
@@ -424,7 +424,8 @@ def _curves(arms: list[dict], out_dir: Path, md_dir: Path) -> list[str]:
         for a in arms:
             c = a.get("curves", {}).get(stage)
             if a["method"] in methods and c and c.get("steps"):
-                cols = {k: np.array([np.nan if v is None else v for v in c[k]], dtype=float) for k in CURVE_KEYS}
+                cols = {k: np.array([np.nan if v is None else v for v in c.get(k) or [None] * len(c["steps"])], dtype=float)
+                        for k in CURVE_KEYS}  # a column an older record lacks is NaN
                 data.append((re.sub(r"-s\d+$", "", a["name"]), cols))
         if not data:
             (out_dir / f"curves-{name}.png").unlink(missing_ok=True)  # a figure of runs no longer here
@@ -473,6 +474,28 @@ def settled(steps, tdl) -> dict | None:
     return {"mean": mean, "min": float(tail.min()), "max": float(tail.max()), "since": since, "start": float(t[0])}
 
 
+def window_full(steps, episodes, window: int, windows: int) -> tuple[float | None, float]:
+    """AEC-SW: the first step at which the stage's episodes so far fill every window (``windows``
+    windows of ``window`` episodes, one per environment unless shared; None: never within the
+    curve), and the episodes per window at the end of the curve."""
+    per = [None if e is None else e / windows for e in episodes]
+    full = next((st for st, e in zip(steps, per) if e is not None and e >= window), None)
+    last = next((e for e in reversed(per) if e is not None), 0.0)
+    return (None if full is None else float(full)), float(last)
+
+
+def _curriculum_cell(cur, c: dict) -> str:
+    if cur is None:
+        return "-"
+    if isinstance(cur, str):  # an entry of an older results.json
+        return cur
+    if cur.get("kind") != "aec-sw" or not c.get("episodes"):
+        return cur["label"]
+    full, per = window_full(c["steps"], c["episodes"], cur["window"], cur["windows"])
+    return cur["label"] + ("; its window full from " + format(full / 1e6, ".2f") + " M steps" if full is not None else
+                           f"; its window never full ({per:.0f} of {cur['window']} episodes per window at the end)")
+
+
 def _curriculum_rows(arms: list[dict]) -> list[str]:
     lines = ["| arm | stage | curriculum | steps so far | TDL after the first update | TDL over the last fifth: mean (min-max) "
              f"| within {SETTLED} of it from | TDL spread over environments at the end | cumulative SR at the end | paper |",
@@ -484,7 +507,8 @@ def _curriculum_rows(arms: list[dict]) -> list[str]:
                 if got is None:
                     continue
                 spread, sr = (c.get("tdl_std") or [None])[-1], (c.get("cum_sr_mean") or [None])[-1]
-                lines.append(f"| {a['name']} | {stage} | {a.get('curricula', {}).get(stage, '-')} | {int(c['steps'][-1]):,} | "
+                lines.append(f"| {a['name']} | {stage} | {_curriculum_cell(a.get('curricula', {}).get(stage), c)} | "
+                             f"{int(c['steps'][-1]):,} | "
                              f"{got['start']:.2f} | {got['mean']:.2f} ({got['min']:.2f}-{got['max']:.2f}) | "
                              f"{'never' if got['since'] is None else format(got['since'] / 1e6, '.2f') + ' M'} | "
                              f"{_fmt(spread, '.2f')} | {_fmt(sr, '.2f')} | "

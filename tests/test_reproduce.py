@@ -229,7 +229,9 @@ def test_results_json_keeps_curves_thinned_to_their_first_and_last_rows(tmp_path
     assert rec["reward"][-1] is None and None not in rec["reward"][:-1]  # infinity as null (row 1 is not kept)
     assert _curve_record(tmp_path / "nothing") is None
     (stage / "metrics.csv").write_text(rows[0] + "\nstage1,100,nan,20,0.1,0.0,0.5,0.1,7\n")
-    assert _curve_record(stage) == {**{k: [v] for k, v in zip(CURVE_KEYS, [100, None, 20, 0.1, 0.0, 0.5, 0.1])}}
+    # a column the file lacks (episodes) is null
+    assert _curve_record(stage) == {"steps": [100], "episodes": [None], "reward": [None], "episode_length": [20],
+                                    "tdl_mean": [0.1], "tdl_std": [0.0], "cum_sr_mean": [0.5], "cum_sr_std": [0.1]}
 
 
 def test_a_curriculum_has_settled_from_the_first_step_it_stays_near_its_last_fifth():
@@ -299,3 +301,18 @@ def test_claims_are_decided_on_paired_episodes_where_the_arms_have_them():
     assert any(r.startswith("| PPO-AEC end to end (control) | 0 | 76.0 ") for r in rows), rows
     row = claim(arms, "the control")
     assert "does not hold (PPO-AEC is better here)" in row and "PPO-AEC end to end (control) alone 4, PPO-AEC alone 20" in row
+
+
+def test_an_aec_sw_window_is_full_once_every_environment_has_run_its_length():
+    from acemsl.results import _curriculum_cell, window_full
+
+    steps, episodes = [100, 200, 300, 400], [10, 35, 41, None]  # 4 environments, a window of 10 episodes each
+    assert window_full(steps, episodes, 10, 4) == (300.0, 41 / 4)
+    assert window_full(steps, episodes, 10, 1) == (100.0, 41.0)  # one shared window
+    assert window_full(steps, episodes, 20, 4) == (None, 41 / 4)
+    cur = {"label": "aec-sw (window 20) from 0.1", "kind": "aec-sw", "window": 20, "windows": 4}
+    assert _curriculum_cell(cur, {"steps": steps, "episodes": episodes}) == \
+        "aec-sw (window 20) from 0.1; its window never full (10 of 20 episodes per window at the end)"
+    assert _curriculum_cell({**cur, "window": 10, "label": "aec-sw (window 10) from 0.1"}, {"steps": [1e6, 2e6], "episodes": [20, 40]}) == \
+        "aec-sw (window 10) from 0.1; its window full from 2.00 M steps"
+    assert _curriculum_cell({"label": "aec from 0.1", "kind": "aec"}, {"steps": steps, "episodes": episodes}) == "aec from 0.1"
