@@ -235,14 +235,14 @@ def cmd_export(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     import time
 
-    from acemsl.evaluate import evaluate_grid, markdown_tables, write_tables
+    from acemsl.evaluate import evaluate_grid, markdown_tables, model_name, write_tables
 
     t0 = time.perf_counter()
     cache = _cell_cache(args.out, "results")
     cells = evaluate_grid(args.model, args.tdl, args.drones, args.room, args.episodes, args.seed,
                           args.deterministic, args.envs, args.t_max, quiet=args.quiet, layout_seeds=tuple(args.layout_seed),
                           cache=cache)
-    name = Path(args.model).stem if Path(args.model).suffix else Path(args.model).name
+    name = model_name(args.model)
     paths = write_tables(cells, args.out, name)
     cache.remove()
     print(markdown_tables(cells, name))

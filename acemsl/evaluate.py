@@ -34,7 +34,7 @@ import torch
 from acemsl.config import EnvConfig, validate
 
 __all__ = ["wilson_interval", "CellResult", "TorchPolicy", "load_eval_policy", "evaluate_cell", "evaluate_grid",
-           "paired_targets", "targets_digest", "cell_dict", "cell_from_dict", "CellCache",
+           "paired_targets", "targets_digest", "model_name", "cell_dict", "cell_from_dict", "CellCache",
            "write_tables"]
 
 
@@ -298,6 +298,20 @@ def evaluate_cell(policy, tdl: float, drones: int = 1, room: str = "5x5x3", epis
         crashes_per_episode=float(np.mean([r["crashes"] for r in results])) if results else 0.0, mode=mode,
         decision_period=int(env.cfg.sim.decision_period), wall_s=time.perf_counter() - t0,
     )
+
+
+def model_name(model) -> str:
+    """A model's name in tables: a file's stem (``acemsl-2drones``), a run directory's name, and for
+    a checkpoint inside a run (``RUN/STAGE/final.pt``, ``RUN/STAGE/checkpoints/ckpt_*.pt``) ``RUN/STAGE``,
+    so that two runs' ``final.pt`` do not share a name."""
+    path = Path(str(model))
+    if not path.suffix:
+        return path.name
+    if path.suffix == ".pt" and (path.stem == "final" or path.parent.name == "checkpoints"):
+        stage = path.parent.parent if path.parent.name == "checkpoints" else path.parent
+        if stage.parent.name:
+            return f"{stage.parent.name}/{stage.name}"
+    return path.stem
 
 
 def targets_digest(record: list[dict]) -> str:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from acemsl.evaluate import (CellCache, cell_dict, evaluate_cell, load_eval_policy, one_torch_thread,
+from acemsl.evaluate import (CellCache, cell_dict, evaluate_cell, model_name, load_eval_policy, one_torch_thread,
                              wilson_interval, write_table)
 
 __all__ = ["FIRST_HELD_OUT", "HELD_OUT", "TeacherPolicy", "generalisation", "markdown_generalisation",
@@ -101,7 +101,7 @@ def generalisation(models, drones, rooms=("5x5x3", "8x8x3"), tdls=(0.3, 0.7), he
         raise ValueError(f"generalisation: {len(models)} models but {len(drones)} swarm sizes")
     if any(k < FIRST_HELD_OUT for k in held_out):
         raise ValueError(f"generalisation: held-out layout seeds start at {FIRST_HELD_OUT}, got {sorted(held_out)}")
-    entries = [(m, n, Path(m).stem) for m, n in zip(models, drones)]
+    entries = [(m, n, model_name(m)) for m, n in zip(models, drones)]
     if teacher_drones:
         entries.append(("teacher", int(teacher_drones), TeacherPolicy.name))
     rows = []

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from acemsl.evaluate import (CellCache, cell_dict, evaluate_cell, load_eval_policy, one_torch_thread,
+from acemsl.evaluate import (CellCache, cell_dict, evaluate_cell, model_name, load_eval_policy, one_torch_thread,
                              wilson_interval, write_table)
 from acemsl.sim.appearance import HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES, TRAINING_APPEARANCE
 from acemsl.sim.camera_effects import TRAINING_CAMERA
@@ -126,7 +126,7 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
                 first = first or digest
                 vis = round((c.visible_sr or 0.0) * c.visible_episodes / 100)
                 hid = round((c.hidden_sr or 0.0) * c.hidden_episodes / 100)
-                row = {"model": model, "name": Path(model).stem, "drones": n, "set": name, "held_out": held_out,
+                row = {"model": model, "name": model_name(model), "drones": n, "set": name, "held_out": held_out,
                        "about": about, "camera": camera, "appearance": appearance, "episodes": c.episodes, "tdl": tdl, "seed": seed,
                        "sr": c.sr, "sr_ci": [c.sr_low, c.sr_high],
                        "visible_episodes": c.visible_episodes, "visible_sr": c.visible_sr, "visible_sr_ci": list(_ci(vis, c.visible_episodes)),

@@ -255,3 +255,14 @@ def test_compare_cli(tiny_run, tmp_path, capsys):
     assert row["paired"]["all"]["a_successes"] == row["a"]["successes"]
     with pytest.raises(SystemExit):
         main(["compare", str(tiny_run), str(tiny_run), "--drones", "0", "1"])
+
+
+def test_a_models_name_in_tables_tells_two_runs_final_checkpoints_apart():
+    from acemsl.evaluate import model_name
+
+    assert model_name("runs/rooms/teacher/ppo/stage2/final.pt") == "ppo/stage2"
+    assert model_name("runs/rooms/acemsl-rooms-s0/stage2/final.pt") == "acemsl-rooms-s0/stage2"
+    assert model_name("runs/x/stage1/checkpoints/ckpt_000000001024.pt") == "x/stage1"
+    assert model_name("acemsl/models/acemsl-2drones.onnx") == "acemsl-2drones"
+    assert model_name("runs/paper/acemsl-s0") == "acemsl-s0" and model_name("teacher") == "teacher"
+    assert model_name("elsewhere/policy.pt") == "policy"
