@@ -269,8 +269,11 @@ def _same_arm(rec: dict, st: dict, definition: dict) -> bool:
 
 
 def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = None) -> str:
-    """One line per arm and stage: budget, steps so far, wall time, state."""
+    """One line per arm and stage: budget, steps so far, wall time, state; last, the agent steps
+    left to train and the hours they take at the grid's rate so far (steps over wall time of the
+    stages trained here)."""
     lines = [f"experiment {exp.name}: {len(exp.arms)} arms in {root}"]
+    trained, wall, left = 0, 0.0, 0
     for arm in exp.arms:
         st = arm_status(exp, arm, root, recorded)
         if st.get("recorded"):
@@ -283,9 +286,16 @@ def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = N
         for s, v in st["stages"].items():
             if "shared_with" in v:
                 lines.append(f"  {s}: shared with {v['shared_with']} ({'done' if v['done'] else 'not done'})")
-            else:
-                b = f" of {v['budget']:,}" if v["budget"] else ""
-                lines.append(f"  {s}: {v['steps']:,}{b} steps, {v['wall_s'] / 3600:.1f} h" + (", done" if v["done"] else ""))
+                continue
+            b = f" of {v['budget']:,}" if v["budget"] else ""
+            lines.append(f"  {s}: {v['steps']:,}{b} steps, {v['wall_s'] / 3600:.1f} h" + (", done" if v["done"] else ""))
+            trained, wall = trained + v["steps"], wall + v["wall_s"]
+            if arm.train and not v["done"] and v["budget"]:
+                left += max(0, v["budget"] - v["steps"])
+    rate = trained / wall if wall > 0 else None
+    lines.append(f"left to train: {left:,} agent steps"
+                 + (f", about {left / rate / 3600:.1f} h at the {rate:.0f} agent-steps/s of the stages trained so far"
+                    if rate and left else ""))
     return "\n".join(lines)
 
 

@@ -26,7 +26,9 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
     exp = load_experiment(tmp_path / "grid.yaml")
     root = tmp_path / "runs"
     assert "c: cm3, seed 0, preset smoke: waiting" in plan(exp, root)
+    assert plan(exp, root).endswith("\nleft to train: 384 agent steps")  # a's two stages and c's stage 2
     assert run(exp, root, log=lambda m: None) == 0
+    assert plan(exp, root).endswith("\nleft to train: 0 agent steps")
     st = {a.name: arm_status(exp, a, root) for a in exp.arms}
     assert st["a"]["state"] == "done" and st["c"]["state"] == "done"
     assert st["a"]["stages"]["stage1"]["steps"] >= 128 and st["a"]["stages"]["stage2"]["done"]
@@ -143,6 +145,10 @@ def test_an_interrupted_arm_resumes_from_its_checkpoint(tmp_path):
     train(arm_config(exp, exp.arms[0], root), root / "a", until=128, quiet=True)  # stopped part-way
     st = arm_status(exp, exp.arms[0], root)
     assert st["state"] == "training" and 128 <= st["stages"]["stage1"]["steps"] < 384
+    done, wall = st["stages"]["stage1"]["steps"], st["stages"]["stage1"]["wall_s"]
+    left = 384 - done + 128 + 128  # the rest of a's stage 1, its stage 2 and c's stage 2
+    assert plan(exp, root).endswith(f"left to train: {left:,} agent steps, about {left / (done / wall) / 3600:.1f} h at the "
+                                    f"{done / wall:.0f} agent-steps/s of the stages trained so far")
     messages = []
     run(exp, root, evaluate=False, only=["a"], log=messages.append)
     assert any("stage1 128/384" in m or "stage1 2" in m for m in messages), messages
