@@ -194,8 +194,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     exp = reproduce.load_experiment(args.config)
     root = Path(args.runs) if args.runs else Path("runs") / exp.name
     out = Path(args.results_dir or exp.results_dir)
+    if args.rehearse:  # the whole campaign at a few hundred steps per stage, in its own directory
+        exp, root, out = reproduce.rehearsal(exp), Path(args.rehearse) / "runs", Path(args.rehearse)
     md, js = out / "results.md", out / "results" / "results.json"
-    recorded = recorded_arms(js) if args.keep_recorded else None
+    recorded = recorded_arms(js) if args.keep_recorded and not args.rehearse else None
     if args.plan:
         print(reproduce.plan(exp, root, recorded))
         return 0
@@ -211,6 +213,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                          log=lambda m: print(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {m}", flush=True))
     print(reproduce.plan(exp, root, recorded))
     results()
+    if args.rehearse and left == 0:
+        print(f"rehearsal passed: every arm trained, evaluated and written up ({md}); the campaign's code paths run")
     return 0 if left == 0 else 1
 
 
@@ -552,6 +556,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp_.add_argument("--plan", action="store_true", help="print the arms, their budgets and what is done; run nothing")
     rp_.add_argument("--runs", default=None, metavar="DIR", help="run directories (default: runs/NAME)")
     rp_.add_argument("--arms", nargs="+", default=None, metavar="ARM", help="only these arms")
+    rp_.add_argument("--rehearse", default=None, metavar="DIR",
+                     help="run the whole experiment at a few hundred steps per stage and 2 episodes per cell in DIR "
+                          "(minutes), to find a broken arm before the campaign")
     rp_.add_argument("--no-eval", action="store_true", help="train only")
     rp_.add_argument("--results", action="store_true",
                      help="only regenerate the results page (RESULTS_DIR/results.md, RESULTS_DIR/results/results.json)")

@@ -125,6 +125,29 @@ def load_experiment(path: str | Path) -> ExperimentConfig:
     return exp
 
 
+#: what a rehearsal (:func:`rehearsal`) sets in every arm, after the arm's own overrides
+REHEARSAL_OVERRIDES = ("env.sim.n_envs=2", "env.t_max=30", "ppo.buffer_size=256", "ppo.batch_size=128",
+                       "ppo.time_horizon=32", "ppo.sequence_length=16", "sac.log_every=128", "sac.warmup_steps=64",
+                       "sac.time_horizon=32")
+
+
+def rehearsal(exp: ExperimentConfig, steps: int = 256) -> ExperimentConfig:
+    """The experiment at the size of a rehearsal: every arm as it is (method, preset, overrides,
+    shared stages, tables), but each stage of its own trained for ``steps`` agent steps, with 2
+    environments, episodes of 30 decisions and a PPO buffer of 256 (:data:`REHEARSAL_OVERRIDES`),
+    and every table of 2 episodes per cell (1 held-out layout of 1 episode). Minutes on a CPU: it
+    runs every code path a long campaign will, so that a broken arm fails now and not hours in."""
+    arms = []
+    for arm in exp.arms:
+        own = [s for s in _stage_names(arm.method, arm.preset or exp.defaults.preset) if s not in arm.share]
+        arms.append(arm.model_copy(update={"budget": {s: steps for s in own},
+                                           "overrides": [*arm.overrides, *REHEARSAL_OVERRIDES]}))
+    ev = exp.evaluation
+    evaluation = ev.model_copy(update={"episodes": 2, "n_envs": 2, "held_out_layouts": ev.held_out_layouts[:1],
+                                       "held_out_episodes": 1})
+    return exp.model_copy(update={"arms": arms, "evaluation": evaluation})
+
+
 def _stage_names(method: str, preset: str) -> list[str]:
     from acemsl.registry import resolve_config
 
@@ -336,7 +359,8 @@ def _evaluate_arm(exp: ExperimentConfig, arm: ArmConfig, root: Path, cfg: TrainC
             log(f"{arm.name}: evaluating rooms never seen ({len(ev.held_out_layouts)} held-out layouts)")
             rows = generalisation([model], [cfg.stages[-1].n_drones], rooms=tuple(ev.held_out_rooms), tdls=tuple(ev.tdls),
                                   held_out=tuple(ev.held_out_layouts), episodes=ev.held_out_episodes,
-                                  base_episodes=ev.episodes, seed=eval_seed(ev, arm), n_envs=ev.n_envs, cache=cache)
+                                  base_episodes=ev.episodes, seed=eval_seed(ev, arm), n_envs=ev.n_envs,
+                                  t_max=cfg.env.t_max, cache=cache)  # the training T_max, as the other tables
             cells = [c for r in rows for c in r.pop("cells")]
             record = {"model": str(model), "cells": cells, "rows": rows}
         else:

@@ -322,3 +322,28 @@ def test_an_aec_sw_window_is_full_once_every_environment_has_run_its_length():
     assert _curriculum_cell({**cur, "window": 10, "label": "aec-sw (window 10) from 0.1"}, {"steps": [1e6, 2e6], "episodes": [20, 40]}) == \
         "aec-sw (window 10) from 0.1; its window full from 2.00 M steps"
     assert _curriculum_cell({"label": "aec from 0.1", "kind": "aec"}, {"steps": steps, "episodes": episodes}) == "aec from 0.1"
+
+
+@pytest.mark.slow
+def test_a_rehearsal_runs_every_arm_small_in_its_own_directory(tmp_path, capsys):
+    from acemsl.cli import main
+    from acemsl.reproduce import REHEARSAL_OVERRIDES, rehearsal
+
+    (tmp_path / "grid.yaml").write_text(GRID)
+    exp = load_experiment(tmp_path / "grid.yaml")
+    small = rehearsal(exp, steps=64)
+    assert [a.budget for a in small.arms] == [{"stage1": 64, "stage2": 64}, {"stage2": 64}]  # c's stage 1 is a's
+    assert all(a.overrides[-len(REHEARSAL_OVERRIDES):] == list(REHEARSAL_OVERRIDES) for a in small.arms)
+    assert small.evaluation.episodes == 2 and exp.evaluation.episodes == 2 and small.arms[0].tests
+    out = tmp_path / "rehearsal"
+    page = Path(exp.results_dir) / "results.md"  # the experiment's own page (docs/results.md, relative to here)
+    before = page.stat().st_mtime_ns if page.exists() else None
+    assert main(["reproduce", str(tmp_path / "grid.yaml"), "--rehearse", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "rehearsal passed" in printed and "left to train: 0 agent steps" in printed
+    assert (out / "runs" / "a" / "stage2" / "final.pt").is_file() and (out / "runs" / "c" / "eval" / "performance.json").is_file()
+    # nothing outside its directory: neither runs/tiny nor the experiment's results page
+    assert (out / "results.md").is_file() and not Path("runs/tiny").exists()
+    assert (page.stat().st_mtime_ns if page.exists() else None) == before
+    cfg = json.loads((out / "runs" / "a" / "eval" / "tests.json").read_text())
+    assert [c["episodes"] for c in cfg["cells"]] == [2, 2]
