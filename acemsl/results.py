@@ -564,6 +564,12 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
         "",
         "## The paper's claims",
         "",
+        "Each claim compares two groups on Table performance: holds where the 95 % interval of the SR "
+        "difference lies above 0, does not hold where it lies below, cannot tell otherwise. Arms of one seed "
+        "meet the same targets, so the difference is taken on paired episodes (Newcombe's interval for "
+        "paired rates, McNemar's p on the episodes one group reached and the other did not), pooled over "
+        "seeds and TDLs; without such pairs, on the pooled counts (not paired).",
+        "",
         *_verdicts(arms, tdls),
         "",
         "## Table tests (ACEMSL, eps 0.3: swarm size by room)",
