@@ -269,7 +269,7 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path, recorded: dict
     out["evaluated"] = sorted(p.stem for p in (run / "eval").glob("*.json") if not p.stem.endswith(".partial")) \
         if (run / "eval").exists() else []
     rec = (recorded or {}).get(arm.name)
-    if out["state"] != "done" and rec is not None and _same_arm(rec, out, arm_definition(exp, arm)):
+    if out["state"] != "done" and rec is not None and rec.get("state") == "done" and _same_arm(rec, out, arm_definition(exp, arm)):
         out.update(state="done", recorded=True, evaluated=sorted(rec["tables"]))
     return out
 
@@ -295,6 +295,8 @@ def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = N
     """One line per arm and stage: budget, steps so far, wall time, state; last, the agent steps
     left to train and the hours they take at the grid's rate so far (steps over wall time of the
     stages trained here)."""
+    from acemsl.results import _own_steps
+
     lines = [f"experiment {exp.name}: {len(exp.arms)} arms in {root}"]
     trained, wall, left = 0, 0.0, 0
     for arm in exp.arms:
@@ -303,8 +305,11 @@ def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = N
             lines.append(f"{arm.name}: {arm.method}, seed {arm.seed}, preset {st['preset']}: done, recorded "
                          f"(evaluated {', '.join(st['evaluated'])}; no finished run of it here)")
             continue
+        rec = (recorded or {}).get(arm.name)
+        lost = rec is not None and rec.get("state") == "training" and _same_arm(rec, st, arm_definition(exp, arm))
         lines.append(f"{arm.name}: {arm.method}, seed {arm.seed}, preset {st['preset']}: {st['state']}"
                      + (f"; evaluated {', '.join(st['evaluated'])}" if st["evaluated"] else "")
+                     + (f" (recorded training at {_own_steps(rec):,} agent steps; that run is not here)" if lost else "")
                      + ("" if arm.train else " (not trained by this grid)"))
         for s, v in st["stages"].items():
             if "shared_with" in v:

@@ -13,7 +13,9 @@
   runs) keeps its entry, tables and curves, marked ``"recorded": true``, as long as its
   ``definition`` (:func:`acemsl.reproduce.arm_definition`: method, seed, preset, overrides,
   budgets, shared stages, tables, evaluation settings) is the experiment's; its run directory,
-  when it holds a finished run, wins.
+  when it holds a finished run, wins. Likewise an arm recorded as ``training`` (a run lost before
+  it finished) keeps its recorded entry while the run here has trained fewer agent steps in the
+  arm's own stages, with ``steps_here`` and ``wall_s_here``: what the run here has done so far.
 * results.md: Table performance and Table tests beside the paper's figures, the runtime table
   (seconds per million agent steps) beside the paper's Table runtime, and a verdict for each of
   the paper's claims: *holds*, *does not hold* or *cannot tell*, decided by the 95 % interval of
@@ -187,9 +189,15 @@ def _curve_record(stage_dir: Path) -> dict | None:
     return {k: [num(rows[i].get(k)) for i in keep] for k in CURVE_KEYS}
 
 
+def _own_steps(entry: dict) -> int:
+    """The agent steps an arm's entry (results.json) trained in its own stages (shared ones excluded)."""
+    return sum(v for s, v in entry.get("steps", {}).items() if s not in entry.get("shared", {}))
+
+
 def recorded_arms(path: Path) -> dict[str, dict]:
     """The arms an earlier results.json (``path``) records as finished and evaluated (Table
-    performance at least): name -> its entry; {} when the file does not exist."""
+    performance at least), or as training with steps in their own stages: name -> its entry; {}
+    when the file does not exist."""
     from acemsl.config import ConfigError
 
     path = Path(path)
@@ -198,7 +206,8 @@ def recorded_arms(path: Path) -> dict[str, dict]:
     try:
         data = json.loads(path.read_text())
         arms = data["arms"]
-        return {a["name"]: a for a in arms if a.get("state") == "done" and a.get("tables", {}).get("performance")}
+        return {a["name"]: a for a in arms if (a.get("state") == "done" and a.get("tables", {}).get("performance"))
+                or (a.get("state") == "training" and _own_steps(a) > 0)}
     except (ValueError, KeyError, TypeError, AttributeError) as err:
         raise ConfigError(f"{path}: not a results.json of acemsl reproduce ({type(err).__name__}: {err}); "
                           "expected an object with a list 'arms'") from None
@@ -207,7 +216,7 @@ def recorded_arms(path: Path) -> dict[str, dict]:
 def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
     """Everything results.json holds, read from the run directories of ``exp`` (and, for arms that
     ``recorded`` holds and whose run directories are absent, from there; see the module docstring)."""
-    from acemsl.reproduce import arm_definition, arm_status
+    from acemsl.reproduce import _same_arm, arm_definition, arm_status
 
     arms = []
     for arm in exp.arms:
@@ -229,6 +238,11 @@ def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
         for table in st["evaluated"]:
             data = json.loads((root / arm.name / "eval" / f"{table}.json").read_text())
             entry["tables"][table] = [_cell(c) for c in data["cells"]]
+        rec = (recorded or {}).get(arm.name)
+        if (st["state"] != "done" and rec is not None and rec.get("state") == "training"
+                and _same_arm(rec, st, entry["definition"]) and _own_steps(rec) > _own_steps(entry)):
+            # a run lost before it finished, further than the one here: its record stands, with what runs now
+            entry = {**rec, "recorded": True, "steps_here": entry["steps"], "wall_s_here": entry["wall_s"]}
         arms.append(entry)
     return {"experiment": exp.name, "episodes_per_cell": exp.evaluation.episodes, "arms": arms}
 
@@ -525,7 +539,8 @@ def _runtime_rows(arms: list[dict]) -> list[str]:
             wall = a["wall_s_with_shared"]
             rate = f"{wall / steps * 1e6:.0f}" if steps else "-"
             p = PAPER_RUNTIME.get(m)
-            state = a["state"] + (", recorded" if a.get("recorded") else "") + ("" if not a["shared"] else f" (shares {', '.join(a['shared'])} with {', '.join(a['shared'].values())})")
+            state = a["state"] + (", recorded" if a.get("recorded") else "") \
+                + (f", {_own_steps({**a, 'steps': a['steps_here']}):,} steps so far here" if "steps_here" in a else "") + ("" if not a["shared"] else f" (shares {', '.join(a['shared'])} with {', '.join(a['shared'].values())})")
             lines.append(f"| {LABEL[m]} | {a['name']} | {state} | {steps:,} | {wall / 3600:.1f} | {rate} | "
                          f"{'-' if p is None else f'{p[1]:,} +- {p[2]:,}'} |")
     return lines
@@ -553,7 +568,13 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
         "",
         *([f"Recorded arms (finished and evaluated, their run directories not on this machine; entries, tables and "
            f"curves kept from the results.json this page replaces, `--keep-recorded`): "
-           f"{', '.join(a['name'] for a in arms if a.get('recorded'))}.", ""] if any(a.get("recorded") for a in arms) else []),
+           f"{', '.join(a['name'] for a in arms if a.get('recorded') and a['state'] == 'done')}.", ""]
+          if any(a.get("recorded") and a["state"] == "done" for a in arms) else []),
+        *([f"Recorded runs lost before they finished (their run directories not on this machine; steps, curves and "
+           f"curricula kept from the results.json this page replaces, `--keep-recorded`; each is training again "
+           f"from zero): " + "; ".join(f"{a['name']} recorded at {_own_steps(a):,} agent steps, "
+                                        f"{_own_steps({**a, 'steps': a['steps_here']}):,} so far here" for a in lost) + ".", ""]
+          if (lost := [a for a in arms if a.get("recorded") and a["state"] == "training"]) else []),
         "Our cells: SR in % over the evaluated episodes with its 95 % Wilson interval (pooled over seeds; "
         "with several seeds also their mean +- std), then TTR in the paper's steps (decisions x 5 physics steps "
         "of 0.02 s) over successful episodes, and the SR on hidden targets. The paper's: SR / TTR as printed.",

@@ -132,6 +132,24 @@ def test_grid_trains_each_arm_once_and_evaluates(tmp_path):
     bad.write_text("[1, 2]")
     with pytest.raises(ConfigError, match=r"bad\.json: not a results\.json of acemsl reproduce"):
         recorded_arms(bad)
+    # a run lost before it finished, further than the one here (a's stage1 only, 128 steps): its record stands
+    lost = {**before, "arms": [{**before["arms"][0], "state": "training", "steps": {"stage1": 10_000, "stage2": 5_000},
+                                "tables": {}}]}
+    js.write_text(json.dumps(lost))
+    rec = recorded_arms(js)
+    assert arm_status(exp, exp.arms[0], root, rec)["state"] == "training"  # still trained here, not done
+    assert "a: acemsl, seed 0, preset smoke: training (recorded training at 15,000 agent steps; that run is not here)" \
+        in plan(exp, root, rec)
+    kept = write_results(exp, root, tmp_path / "docs" / "results.md", js, "grid.yaml", rec)["arms"][0]
+    assert kept["recorded"] and kept["steps"] == {"stage1": 10_000, "stage2": 5_000}
+    assert kept["steps_here"] == {"stage1": 128, "stage2": 0} and kept["curves"] == before["arms"][0]["curves"]
+    md = (tmp_path / "docs" / "results.md").read_text()
+    assert "Recorded runs lost before they finished" in md and "a recorded at 15,000 agent steps, 128 so far here" in md
+    assert "| a | training, recorded, 128 steps so far here |" in md
+    # the run here once further than the record: the run here is the entry
+    js.write_text(json.dumps({**lost, "arms": [{**lost["arms"][0], "steps": {"stage1": 100, "stage2": 0}}]}))
+    kept = write_results(exp, root, tmp_path / "docs" / "results.md", js, "grid.yaml", recorded_arms(js))["arms"][0]
+    assert not kept.get("recorded") and kept["steps"] == {"stage1": 128, "stage2": 0}
 
 
 @pytest.mark.slow
