@@ -567,7 +567,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="arms that RESULTS_DIR/results/results.json records as finished and evaluated, with the same "
                           "definition (method, seed, preset, overrides, budgets, tables, evaluation settings), and that have "
                           "no finished run here, count as done: not trained again, their tables and curves kept "
-                          "(for a machine that lost its run directories)")
+                          "(for a machine that lost its run directories); an arm it records as training keeps its recorded "
+                          "steps and curves on the results page while the run here is behind them")
     rp_.set_defaults(func=cmd_reproduce)
     pl = sub.add_parser("plot", help="the paper's four-panel learning-curve figure from run directories")
     pl.add_argument("runs", nargs="+")
