@@ -3,7 +3,7 @@
 # appearance randomised at their training ranges (env.sim.randomise.*=training); the frozen encoder is
 # pretrained on frames of those rooms, randomised the same way. Every finished arm is evaluated in the
 # base room and on the held-out layouts 1001-1010 (never drawn in training) of 5x5x3 and 8x8x3.
-# experiments/rooms/run.sh makes the encoder, runs this grid, then the teacher's recipe across rooms.
+# experiments/rooms/run.sh runs the teacher's recipe across rooms, then makes the encoder and runs this grid.
 #   acemsl reproduce configs/experiments/rooms.yaml --plan
 name: rooms
 results_dir: experiments/rooms
