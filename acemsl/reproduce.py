@@ -86,6 +86,8 @@ class EvaluationConfig(_Strict):
 class ExperimentConfig(_Strict):
     name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
     results_dir: str = "docs"  # where --results writes results.md and results/results.json
+    # results.md also shows the shipped models' tables (acemsl.results.STANDALONE): the project's page
+    shipped_tables: bool = False
     defaults: ArmDefaults = ArmDefaults()
     evaluation: EvaluationConfig = EvaluationConfig()
     arms: list[ArmConfig]

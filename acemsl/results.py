@@ -407,12 +407,15 @@ STANDALONE = (
 )
 
 
-def _standalone_sections() -> list[str]:
+def _standalone_sections(md_dir: Path) -> list[str]:
+    import os
+
     out = []
     for title, rel in STANDALONE:
         path = Path(rel)
         if path.is_file():
-            out += [f"## {title}", "", f"From [{rel}](../{rel}); the command is its first line.", "",
+            link = Path(os.path.relpath(path.resolve(), Path(md_dir).resolve())).as_posix()
+            out += [f"## {title}", "", f"From [{rel}]({link}); the command is its first line.", "",
                     path.read_text().rstrip(), ""]
     return out
 
@@ -625,6 +628,7 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
                f"Held-out layout seeds {', '.join(map(str, exp.evaluation.held_out_layouts))}, "
                f"{exp.evaluation.held_out_episodes} episodes each; base: layout 0, {exp.evaluation.episodes} episodes.", "",
                *gen, ""]
-    md += _standalone_sections()
+    if exp.shipped_tables:
+        md += _standalone_sections(out_md.parent)
     out_md.write_text("\n".join(md))
     return data

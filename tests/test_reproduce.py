@@ -365,3 +365,24 @@ def test_a_rehearsal_runs_every_arm_small_in_its_own_directory(tmp_path, capsys)
     assert (page.stat().st_mtime_ns if page.exists() else None) == before
     cfg = json.loads((out / "runs" / "a" / "eval" / "tests.json").read_text())
     assert [c["episodes"] for c in cfg["cells"]] == [2, 2]
+
+
+def test_only_a_grid_that_asks_shows_the_shipped_models_tables_linked_from_its_own_page(tmp_path, monkeypatch):
+    import re
+
+    from acemsl.results import STANDALONE, write_results
+
+    repo = Path(__file__).parent.parent
+    monkeypatch.chdir(repo)  # STANDALONE's paths are the repository's
+    (tmp_path / "grid.yaml").write_text(GRID)
+    title, rel = STANDALONE[0]
+    out = tmp_path / "pages" / "grid"
+    for shipped in (False, True):
+        exp = load_experiment(tmp_path / "grid.yaml").model_copy(update={"shipped_tables": shipped})
+        write_results(exp, tmp_path / "runs", out / "results.md", out / "results" / "results.json", "grid.yaml")
+        md = (out / "results.md").read_text()
+        assert (f"## {title}" in md) == shipped
+        if shipped:
+            link = re.search(rf"From \[{re.escape(rel)}\]\(([^)]+)\)", md).group(1)
+            assert (out / link).resolve() == (repo / rel).resolve()
+    assert load_experiment(repo / "configs" / "experiments" / "paper.yaml").shipped_tables

@@ -7,6 +7,7 @@
 #   acemsl reproduce configs/experiments/paper.yaml --plan     # what is done, nothing run
 #   nohup acemsl reproduce configs/experiments/paper.yaml >> runs/paper.log 2>&1 &
 name: paper
+shipped_tables: true  # docs/results.md also shows the shipped models' generalisation and robustness tables
 defaults:
   preset: cpu
   overrides: [net.encoder.init=acemsl/models/encoder64.pt, net.encoder.freeze=true]
