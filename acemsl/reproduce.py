@@ -286,6 +286,11 @@ def arm_definition(exp: ExperimentConfig, arm: ArmConfig) -> dict:
                                   "evaluation": exp.evaluation.model_dump()}))
 
 
+def _own_steps(entry: dict) -> int:
+    """The agent steps an arm's entry (results.json) trained in its own stages (shared ones excluded)."""
+    return sum(v for s, v in entry.get("steps", {}).items() if s not in entry.get("shared", {}))
+
+
 def _same_arm(rec: dict, st: dict, definition: dict) -> bool:
     """Whether a recorded arm's entry is the arm of status ``st``: the same definition
     (:func:`arm_definition`) and budgets per stage."""
@@ -297,8 +302,6 @@ def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = N
     """One line per arm and stage: budget, steps so far, wall time, state; last, the agent steps
     left to train and the hours they take at the grid's rate so far (steps over wall time of the
     stages trained here)."""
-    from acemsl.results import _own_steps
-
     lines = [f"experiment {exp.name}: {len(exp.arms)} arms in {root}"]
     trained, wall, left = 0, 0.0, 0
     for arm in exp.arms:

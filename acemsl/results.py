@@ -189,16 +189,12 @@ def _curve_record(stage_dir: Path) -> dict | None:
     return {k: [num(rows[i].get(k)) for i in keep] for k in CURVE_KEYS}
 
 
-def _own_steps(entry: dict) -> int:
-    """The agent steps an arm's entry (results.json) trained in its own stages (shared ones excluded)."""
-    return sum(v for s, v in entry.get("steps", {}).items() if s not in entry.get("shared", {}))
-
-
 def recorded_arms(path: Path) -> dict[str, dict]:
     """The arms an earlier results.json (``path``) records as finished and evaluated (Table
     performance at least), or as training with steps in their own stages: name -> its entry; {}
     when the file does not exist."""
     from acemsl.config import ConfigError
+    from acemsl.reproduce import _own_steps
 
     path = Path(path)
     if not path.exists():
@@ -216,7 +212,7 @@ def recorded_arms(path: Path) -> dict[str, dict]:
 def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
     """Everything results.json holds, read from the run directories of ``exp`` (and, for arms that
     ``recorded`` holds and whose run directories are absent, from there; see the module docstring)."""
-    from acemsl.reproduce import _same_arm, arm_definition, arm_status
+    from acemsl.reproduce import _own_steps, _same_arm, arm_definition, arm_status
 
     arms = []
     for arm in exp.arms:
@@ -534,6 +530,8 @@ def _curriculum_rows(arms: list[dict]) -> list[str]:
 
 
 def _runtime_rows(arms: list[dict]) -> list[str]:
+    from acemsl.reproduce import _own_steps
+
     lines = ["| method | arm | state | agent steps | wall (h) | s per million steps | paper: s per million steps |",
              "|---|---|---|---|---|---|---|"]
     for m in ORDER:
@@ -553,6 +551,7 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
                   recorded: dict[str, dict] | None = None) -> dict:
     """Write results.json and results.md (see the module docstring); returns the collected data."""
     from acemsl.checkpoint import atomic_write
+    from acemsl.reproduce import _own_steps
 
     data = collect(exp, root, recorded)
     out_json.parent.mkdir(parents=True, exist_ok=True)
