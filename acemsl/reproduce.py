@@ -233,7 +233,8 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path, recorded: dict
     ``recorded`` (:func:`acemsl.results.recorded_arms` of an earlier results.json): an arm that it
     records as finished and evaluated, with this arm's definition (:func:`arm_definition`) and
     budgets, and whose run directory here holds no finished run (absent, or only a shared stage
-    trained again for another arm), is ``done`` with ``recorded: True``."""
+    trained again for another arm), is ``done`` with ``recorded: True``; one it records as still
+    training (a run lost before it finished) keeps its state here, with that entry as ``lost_record``."""
     preset = arm.preset or exp.defaults.preset
     stages = _stage_names(arm.method, preset)
     run = root / arm.name
@@ -271,8 +272,11 @@ def arm_status(exp: ExperimentConfig, arm: ArmConfig, root: Path, recorded: dict
     out["evaluated"] = sorted(p.stem for p in (run / "eval").glob("*.json") if not p.stem.endswith(".partial")) \
         if (run / "eval").exists() else []
     rec = (recorded or {}).get(arm.name)
-    if out["state"] != "done" and rec is not None and rec.get("state") == "done" and _same_arm(rec, out, arm_definition(exp, arm)):
-        out.update(state="done", recorded=True, evaluated=sorted(rec["tables"]))
+    if out["state"] != "done" and rec is not None and _same_arm(rec, out, arm_definition(exp, arm)):
+        if rec.get("state") == "done":
+            out.update(state="done", recorded=True, evaluated=sorted(rec["tables"]))
+        elif rec.get("state") == "training":
+            out["lost_record"] = rec  # a run of this arm lost before it finished
     return out
 
 
@@ -286,9 +290,9 @@ def arm_definition(exp: ExperimentConfig, arm: ArmConfig) -> dict:
                                   "evaluation": exp.evaluation.model_dump()}))
 
 
-def _own_steps(entry: dict) -> int:
-    """The agent steps an arm's entry (results.json) trained in its own stages (shared ones excluded)."""
-    return sum(v for s, v in entry.get("steps", {}).items() if s not in entry.get("shared", {}))
+def _own_steps(steps: dict[str, int], shared: dict[str, str]) -> int:
+    """The agent steps of ``steps`` (stage -> steps) in an arm's own stages (``shared`` ones excluded)."""
+    return sum(v for s, v in steps.items() if s not in shared)
 
 
 def _same_arm(rec: dict, st: dict, definition: dict) -> bool:
@@ -310,11 +314,11 @@ def plan(exp: ExperimentConfig, root: Path, recorded: dict[str, dict] | None = N
             lines.append(f"{arm.name}: {arm.method}, seed {arm.seed}, preset {st['preset']}: done, recorded "
                          f"(evaluated {', '.join(st['evaluated'])}; no finished run of it here)")
             continue
-        rec = (recorded or {}).get(arm.name)
-        lost = rec is not None and rec.get("state") == "training" and _same_arm(rec, st, arm_definition(exp, arm))
+        lost = st.get("lost_record")
         lines.append(f"{arm.name}: {arm.method}, seed {arm.seed}, preset {st['preset']}: {st['state']}"
                      + (f"; evaluated {', '.join(st['evaluated'])}" if st["evaluated"] else "")
-                     + (f" (recorded training at {_own_steps(rec):,} agent steps; that run is not here)" if lost else "")
+                     + (f" (recorded training at {_own_steps(lost['steps'], lost['shared']):,} agent steps; that run is not here)"
+                        if lost else "")
                      + ("" if arm.train else " (not trained by this grid)"))
         for s, v in st["stages"].items():
             if "shared_with" in v:

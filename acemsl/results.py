@@ -203,7 +203,7 @@ def recorded_arms(path: Path) -> dict[str, dict]:
         data = json.loads(path.read_text())
         arms = data["arms"]
         return {a["name"]: a for a in arms if (a.get("state") == "done" and a.get("tables", {}).get("performance"))
-                or (a.get("state") == "training" and _own_steps(a) > 0)}
+                or (a.get("state") == "training" and _own_steps(a["steps"], a.get("shared", {})) > 0)}
     except (ValueError, KeyError, TypeError, AttributeError) as err:
         raise ConfigError(f"{path}: not a results.json of acemsl reproduce ({type(err).__name__}: {err}); "
                           "expected an object with a list 'arms'") from None
@@ -212,7 +212,7 @@ def recorded_arms(path: Path) -> dict[str, dict]:
 def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
     """Everything results.json holds, read from the run directories of ``exp`` (and, for arms that
     ``recorded`` holds and whose run directories are absent, from there; see the module docstring)."""
-    from acemsl.reproduce import _own_steps, _same_arm, arm_definition, arm_status
+    from acemsl.reproduce import _own_steps, arm_definition, arm_status
 
     arms = []
     for arm in exp.arms:
@@ -234,11 +234,10 @@ def collect(exp, root: Path, recorded: dict[str, dict] | None = None) -> dict:
         for table in st["evaluated"]:
             data = json.loads((root / arm.name / "eval" / f"{table}.json").read_text())
             entry["tables"][table] = [_cell(c) for c in data["cells"]]
-        rec = (recorded or {}).get(arm.name)
-        if (st["state"] != "done" and rec is not None and rec.get("state") == "training"
-                and _same_arm(rec, st, entry["definition"]) and _own_steps(rec) > _own_steps(entry)):
+        lost = st.get("lost_record")
+        if lost is not None and _own_steps(lost["steps"], lost["shared"]) > _own_steps(entry["steps"], entry["shared"]):
             # a run lost before it finished, further than the one here: its record stands, with what runs now
-            entry = {**rec, "recorded": True, "steps_here": entry["steps"], "wall_s_here": entry["wall_s"]}
+            entry = {**lost, "recorded": True, "steps_here": entry["steps"], "wall_s_here": entry["wall_s"]}
         arms.append(entry)
     return {"experiment": exp.name, "episodes_per_cell": exp.evaluation.episodes, "arms": arms}
 
@@ -541,7 +540,7 @@ def _runtime_rows(arms: list[dict]) -> list[str]:
             rate = f"{wall / steps * 1e6:.0f}" if steps else "-"
             p = PAPER_RUNTIME.get(m)
             state = a["state"] + (", recorded" if a.get("recorded") else "") \
-                + (f", {_own_steps({**a, 'steps': a['steps_here']}):,} steps so far here" if "steps_here" in a else "") + ("" if not a["shared"] else f" (shares {', '.join(a['shared'])} with {', '.join(a['shared'].values())})")
+                + (f", {_own_steps(a['steps_here'], a['shared']):,} steps so far here" if "steps_here" in a else "") + ("" if not a["shared"] else f" (shares {', '.join(a['shared'])} with {', '.join(a['shared'].values())})")
             lines.append(f"| {LABEL[m]} | {a['name']} | {state} | {steps:,} | {wall / 3600:.1f} | {rate} | "
                          f"{'-' if p is None else f'{p[1]:,} +- {p[2]:,}'} |")
     return lines
@@ -574,8 +573,8 @@ def write_results(exp, root: Path, out_md: Path, out_json: Path, config_path: st
           if any(a.get("recorded") and a["state"] == "done" for a in arms) else []),
         *([f"Recorded runs lost before they finished (their run directories not on this machine; steps, curves and "
            f"curricula kept from the results.json this page replaces, `--keep-recorded`; each is training again "
-           f"from zero): " + "; ".join(f"{a['name']} recorded at {_own_steps(a):,} agent steps, "
-                                        f"{_own_steps({**a, 'steps': a['steps_here']}):,} so far here" for a in lost) + ".", ""]
+           f"from zero): " + "; ".join(f"{a['name']} recorded at {_own_steps(a['steps'], a['shared']):,} agent steps, "
+                                        f"{_own_steps(a['steps_here'], a['shared']):,} so far here" for a in lost) + ".", ""]
           if (lost := [a for a in arms if a.get("recorded") and a["state"] == "training"]) else []),
         "Our cells: SR in % over the evaluated episodes with its 95 % Wilson interval (pooled over seeds; "
         "with several seeds also their mean +- std), then TTR in the paper's steps (decisions x 5 physics steps "
