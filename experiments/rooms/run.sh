@@ -1,19 +1,34 @@
 #!/usr/bin/env bash
 # Training across rooms: every episode in a furniture layout drawn from seeds 1-32 of 5x5x3, the camera
 # and the room's appearance randomised at their training ranges. First the scripted teacher's recipe
-# across rooms, from the shipped 2-drone model (its frozen encoder): cloning + DAgger, then PPO with the
-# teacher's loss, then its tables beside the shipped model's; then the paper's recipe across rooms
+# across rooms, from the shipped 2-drone model (its frozen encoder): cloning + DAgger, the clone's tables
+# (the shipped model's settings: its tables are in experiments/generalisation and *-robustness), then PPO
+# with the teacher's loss and its tables beside the shipped model's; then the paper's recipe across rooms
 # (configs/experiments/rooms.yaml, on an encoder pretrained on frames of the randomised rooms).
 # Resumable: run it again after a stop; every step skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl
-A=.venv/bin/acemsl; E=experiments/rooms; R=runs/rooms; M=$R/teacher/ppo/stage2/final.pt
-SHIPPED=acemsl/models/acemsl-2drones.onnx
+A=.venv/bin/acemsl; E=experiments/rooms; R=runs/rooms; B=$R/teacher/bc/stage2/final.pt; M=$R/teacher/ppo/stage2/final.pt
+B1=$R/teacher/bc1/stage1/final.pt
+SHIPPED=acemsl/models/acemsl-2drones.onnx; SHIPPED1=acemsl/models/acemsl-stage1-1drone.onnx
 ROOMS=(--set "env.sim.layout_pool=[1, 32]" --set env.sim.randomise.camera=training --set env.sim.randomise.appearance=training)
+CAMERA=(none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out)
+LOOK=(none appearance textures-held-out colours-held-out light-held-out appearance-held-out)
 mkdir -p $R
-[ -f $R/teacher/bc/stage2/final.pt ] || $A imitate $R/teacher/bc --init-from $SHIPPED --method acemsl --preset cpu --seed 0 \
+[ -f $B ] || $A imitate $R/teacher/bc --init-from $SHIPPED --method acemsl --preset cpu --seed 0 \
   "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
+# the clones (2 drones, then 1 drone), on the episodes of the shipped models' tables
+[ -f $E/clone/generalisation/generalisation.json ] || $A generalisation $B --drones 2 --room 5x5x3 8x8x3 --tdl 0.3 0.7 \
+  --episodes 10 --base-episodes 100 --out $E/clone/generalisation
+[ -f $E/clone/camera/robustness.json ] || $A robustness $B --drones 2 --episodes 48 --tdl 0.3 --sets "${CAMERA[@]}" \
+  --out $E/clone/camera
+[ -f $E/clone/appearance/robustness.json ] || $A robustness $B --drones 2 --episodes 48 --tdl 0.3 --sets "${LOOK[@]}" \
+  --out $E/clone/appearance
+[ -f $B1 ] || $A imitate $R/teacher/bc1 --init-from $SHIPPED1 --method acemsl --stage stage1 --preset cpu --seed 0 \
+  "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
+[ -f $E/clone-1drone/generalisation/generalisation.json ] || $A generalisation $B1 --drones 1 --room 5x5x3 8x8x3 \
+  --tdl 0.3 0.7 --episodes 10 --base-episodes 100 --out $E/clone-1drone/generalisation
 [ -f $M ] || $A train --config $E/teacher-ppo.yaml --run-dir $R/teacher/ppo --resume
 [ -f $E/generalisation/generalisation.json ] || $A generalisation $M $SHIPPED --drones 2 --teacher-drones 2 \
   --room 5x5x3 8x8x3 --tdl 0.3 0.7 --episodes 20 --base-episodes 200 --out $E/generalisation
