@@ -175,10 +175,12 @@ def cmd_pretrain_encoder(args: argparse.Namespace) -> int:
     enc, report = pretrain_encoder(size=args.size, frames=args.frames, epochs=args.epochs, seed=args.seed,
                                    epsilon=args.epsilon, face=args.face, near=args.near, room=args.room,
                                    layout_seeds=layouts,
-                                   randomise={"camera": "training", "appearance": "training"} if args.randomise == "training" else None)
+                                   randomise={"camera": "training", "appearance": "training"} if args.randomise == "training" else None,
+                                   depth_grid=args.depth_grid)
     command = (f"acemsl pretrain-encoder --out {args.out} --size {args.size} --frames {args.frames} --epochs {args.epochs}"
                f" --seed {args.seed} --epsilon {args.epsilon:g} --face {args.face:g} --near {args.near:g} --room {args.room}"
-               f" --layout-seed {' '.join(str(x) for x in layouts)}" + (" --randomise training" if args.randomise == "training" else ""))
+               f" --layout-seed {' '.join(str(x) for x in layouts)}" + (" --randomise training" if args.randomise == "training" else "")
+               + (f" --depth-grid {args.depth_grid}" if args.depth_grid else ""))
     save_encoder(args.out, enc, args.size, note=command + "\n" + "\n".join(report.lines()))
     for line in report.lines():
         print(line)
@@ -549,6 +551,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="training: the frames through the camera's effects and the room's appearance at their training ranges")
     pe.add_argument("--layout-seed", type=_layout_seed, nargs="+", default=[0], metavar="K",
                     help="furniture layouts the frames are split over (0: the base room)")
+    pe.add_argument("--depth-grid", type=_number(int, 0, 16), default=0, metavar="G",
+                    help="also learn the frame's depth on a GxG grid (nearest surface per cell, clipped at 3 m), "
+                         "so that the features see the furniture (0: off)")
     pe.set_defaults(func=cmd_pretrain_encoder)
     rp_ = sub.add_parser("reproduce", help="train every arm of an experiment grid (YAML) to its budget, resumably, "
                          "then evaluate them")

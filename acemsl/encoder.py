@@ -8,9 +8,12 @@ by supervision from the simulator to see where the target is, for PPO's fast pat
 target pixels in the segmentation; where in view, the target's direction in the camera frame,
 left and up, and its distance / 5 m: :meth:`acemsl.env.cts.CTSVecEnv.target_label`), and trains a
 fresh :class:`~acemsl.nn.NatureCNN` with a linear head on the first 80 % of the scenes (Adam,
-half of every batch mirrored left-right with "left" negated). It reports, on the held-out 20 %:
-the balanced accuracy of "in view" (0.5 = chance) and R^2 of left / up / distance on the frames
-in view (0 = no better than the mean, 1 = exact). The file is what ``net.encoder.init`` reads;
+half of every batch mirrored left-right with "left" negated). With ``depth_grid`` G > 0 the head
+also learns the frame's depth on a G x G grid (:func:`coarse_depth`: the nearest surface in each
+cell, clipped at :data:`DEPTH_MAX` m), so that the features see the furniture as well as the
+target. It reports, on the held-out 20 %: the balanced accuracy of "in view" (0.5 = chance), R^2
+of left / up / distance on the frames in view (0 = no better than the mean, 1 = exact), and with
+a depth grid the R^2 of its cells. The file is what ``net.encoder.init`` reads;
 with ``net.encoder.freeze=true`` PPO encodes every frame once and trains on the features.
 """
 
@@ -27,9 +30,11 @@ from acemsl.config import ConfigError, EnvConfig, SimConfig
 from acemsl.nn import NatureCNN
 
 __all__ = ["render_dataset", "train_encoder", "pretrain_encoder", "EncoderReport", "LABELS", "r_squared",
-           "balanced_accuracy"]
+           "balanced_accuracy", "coarse_depth", "DEPTH_MAX"]
 
 LABELS = ("left", "up", "distance")
+#: metres: the depth grid's cells are clipped here and divided by it (labels in [0, 1])
+DEPTH_MAX = 3.0
 FACE_HALF_ANGLE = np.deg2rad(40.0)
 
 
@@ -56,15 +61,30 @@ def near_poses(world, rng: np.random.Generator, free: np.ndarray, tries: int = 6
     return np.where(ok.any(1)[:, None], cand[np.arange(len(t)), first], free)
 
 
+def coarse_depth(depth: np.ndarray, grid: int) -> np.ndarray:
+    """``[..., H, W]`` metres -> ``[..., grid * grid]`` in [0, 1]: the nearest surface in each cell of
+    a ``grid`` x ``grid`` split of the frame (row-major, top row first), clipped at
+    :data:`DEPTH_MAX` m and divided by it. H and W must be multiples of ``grid``."""
+    *lead, h, w = depth.shape
+    if grid < 1 or h % grid or w % grid:
+        raise ConfigError(f"depth grid (--depth-grid): {grid} must divide the image size {h}x{w}")
+    cells = depth.reshape(*lead, grid, h // grid, grid, w // grid).min(axis=(-3, -1))
+    return (np.clip(cells, 0.0, DEPTH_MAX) / DEPTH_MAX).reshape(*lead, grid * grid).astype(np.float32)
+
+
 def render_dataset(frames: int, size: int, epsilon: float, seed: int, envs: int = 16, face: float = 0.5,
-                   near: float = 0.0, room: str = "5x5x3", layout_seed: int = 0, randomise: dict | None = None):
+                   near: float = 0.0, room: str = "5x5x3", layout_seed: int = 0, randomise: dict | None = None,
+                   depth_grid: int = 0):
     """-> images [M, 3, S, S] uint8, the target's pixels in the segmentation [M], their centroid
     [M, 2] (column, row in [-1, 1]; 0 where none), labels [M, 4] (the camera-frame unit direction:
     forward, left, up; distance / 5 m), scene [M] (frames of one scene share the targets), hidden
-    [M] (the target is on a spot of C). A share ``near`` of the poses is 0.5-2 m from the target
+    [M] (the target is on a spot of C), depth [M, G * G] (:func:`coarse_depth` of the frame with
+    ``depth_grid`` G; [M, 0] with none). A share ``near`` of the poses is 0.5-2 m from the target
     (:func:`near_poses`), the others anywhere free; ``face`` of all of them turn toward it.
     ``randomise``: a ``SimConfig.randomise`` (the room's appearance, the camera's effects on the
     frames; still poses: no motion blur)."""
+    if depth_grid:
+        coarse_depth(np.zeros((size, size)), depth_grid)  # the grid must divide the frame
     from acemsl.env.cts import CTSVecEnv
 
     cfg = EnvConfig(epsilon=epsilon, sim=SimConfig(n_envs=envs, n_drones=1, image_size=size, room=room,
@@ -73,7 +93,7 @@ def render_dataset(frames: int, size: int, epsilon: float, seed: int, envs: int 
     env.reset(seed=seed)
     w, rng = env.world, np.random.default_rng(seed)
     tg = w.index.target_geom
-    images, pixels, centroid, labels, scene, hidden = [], [], [], [], [], []
+    images, pixels, centroid, labels, scene, hidden, depth = [], [], [], [], [], [], []
     axis = (np.arange(size) - (size - 1) / 2) / (size / 2)
     batches = -(-frames // envs)
     for b in range(batches):
@@ -85,7 +105,7 @@ def render_dataset(frames: int, size: int, epsilon: float, seed: int, envs: int 
         toward = np.arctan2(to_target[:, 1], to_target[:, 0]) + rng.uniform(-FACE_HALF_ANGLE, FACE_HALF_ANGLE, envs)
         yaw = np.where(rng.random(envs) < face, toward, rng.uniform(-np.pi, np.pi, envs))
         w.place_drones(pos[:, None], yaw[:, None])
-        views = w.render(segmentation=True, channels_first=True)
+        views = w.render(segmentation=True, depth=bool(depth_grid), channels_first=True)
         images.append(env._frames(views["rgb"], np.arange(envs))[:, 0])  # as the policy would see them
         mask = views["segmentation"][:, 0] == tg
         n = mask.sum((1, 2))
@@ -94,9 +114,10 @@ def render_dataset(frames: int, size: int, epsilon: float, seed: int, envs: int 
         labels.append(env.target_label()[:, 0])
         scene.append(np.full(envs, b // 4))
         hidden.append(np.asarray(w.target_spot) > 0)
+        depth.append(coarse_depth(views["depth"][:, 0], depth_grid) if depth_grid else np.zeros((envs, 0), np.float32))
     env.close()
     cat = np.concatenate
-    return tuple(cat(x)[:frames] for x in (images, pixels, centroid, labels, scene, hidden))
+    return tuple(cat(x)[:frames] for x in (images, pixels, centroid, labels, scene, hidden, depth))
 
 
 def balanced_accuracy(pred: np.ndarray, truth: np.ndarray) -> float:
@@ -109,14 +130,23 @@ def r_squared(pred: np.ndarray, label: np.ndarray) -> np.ndarray:
     return 1.0 - ((pred - label) ** 2).mean(0) / np.maximum(label.var(0), 1e-12)
 
 
-def train_encoder(images, seen, labels, fit, size: int, epochs: int, seed: int, batch: int = 128):
-    """A new NatureCNN + linear head (in view logit, 3 labels), trained on the ``fit`` frames. Half
-    of every batch is mirrored left-right, with the label "left" negated (twice the data)."""
+def train_encoder(images, seen, labels, fit, size: int, epochs: int, seed: int, batch: int = 128, depth=None):
+    """A new NatureCNN + linear head (in view logit, 3 labels, then the ``depth`` grid's cells if
+    given: [M, G * G]), trained on the ``fit`` frames. Half of every batch is mirrored left-right,
+    with the label "left" negated and the depth grid's columns reversed (twice the data). Losses:
+    binary cross-entropy of "in view", squared error of the 3 labels on the frames in view, and
+    the squared error of the depth cells (summed over the cells) on every frame."""
     torch.manual_seed(seed)
     enc = NatureCNN(size)
-    head = nn.Linear(512, 1 + labels.shape[1])
+    g = 0 if depth is None else int(round(np.sqrt(depth.shape[1])))
+    head = nn.Linear(512, 1 + labels.shape[1] + g * g)
     opt = torch.optim.Adam([*enc.parameters(), *head.parameters()], lr=3e-4)
     x, s, y = torch.from_numpy(images[fit]), torch.from_numpy(seen[fit]).float(), torch.from_numpy(labels[fit])
+    dep = None if not g else torch.from_numpy(np.asarray(depth, np.float32)[fit])
+    k = 1 + labels.shape[1]
+    if g:  # the depth cells start at their mean over the frames fitted
+        with torch.no_grad():
+            head.bias[k:] = dep.mean(0)
     gen = torch.Generator().manual_seed(seed)
     for _ in range(epochs):
         for idx in torch.randperm(len(x), generator=gen).split(batch):
@@ -127,7 +157,11 @@ def train_encoder(images, seen, labels, fit, size: int, epochs: int, seed: int, 
             out = head(enc(img))
             m = s[idx]
             loss = nn.functional.binary_cross_entropy_with_logits(out[:, 0], m)
-            loss = loss + (((out[:, 1:] - lab) ** 2).sum(1) * m).sum() / m.sum().clamp(min=1.0)
+            loss = loss + (((out[:, 1:k] - lab) ** 2).sum(1) * m).sum() / m.sum().clamp(min=1.0)
+            if g:
+                d = dep[idx].view(-1, g, g).clone()
+                d[flip] = d[flip].flip(-1)
+                loss = loss + ((out[:, k:] - d.view(-1, g * g)) ** 2).sum(1).mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -146,20 +180,28 @@ class EncoderReport:
     hidden_in_view_balanced_accuracy: float
     render_s: float
     train_s: float
+    depth_grid: int = 0
+    depth_r2: float | None = None  # R^2 of the depth grid's cells on the held-out frames (pooled)
 
     def lines(self) -> list[str]:
         r2 = " ".join(f"{k} {v:+.2f}" for k, v in self.r2.items())
-        return [f"{self.frames} frames (rendered in {self.render_s:.0f} s), trained in {self.train_s:.0f} s",
-                f"held out: {self.test_frames} frames, {self.test_in_view} with the target in view",
-                f"in view: balanced accuracy {self.in_view_balanced_accuracy:.2f} (hidden targets: "
-                f"{self.hidden_in_view_balanced_accuracy:.2f}); R^2 on frames in view: {r2}"]
+        out = [f"{self.frames} frames (rendered in {self.render_s:.0f} s), trained in {self.train_s:.0f} s",
+               f"held out: {self.test_frames} frames, {self.test_in_view} with the target in view",
+               f"in view: balanced accuracy {self.in_view_balanced_accuracy:.2f} (hidden targets: "
+               f"{self.hidden_in_view_balanced_accuracy:.2f}); R^2 on frames in view: {r2}"]
+        if self.depth_grid:
+            out.append(f"depth on a {self.depth_grid}x{self.depth_grid} grid: R^2 {self.depth_r2:+.2f} (held-out frames)")
+        return out
 
 
 def pretrain_encoder(size: int = 64, frames: int = 64000, epochs: int = 20, seed: int = 1, epsilon: float = 0.5,
                      face: float = 0.8, near: float = 0.0, min_pixels: int = 6, room: str = "5x5x3",
-                     layout_seeds: tuple[int, ...] = (0,), log=print, randomise: dict | None = None) -> tuple[NatureCNN, EncoderReport]:
+                     layout_seeds: tuple[int, ...] = (0,), log=print, randomise: dict | None = None,
+                     depth_grid: int = 0) -> tuple[NatureCNN, EncoderReport]:
     """Render, label and train (see the module docstring); ``frames`` split evenly over ``layout_seeds``;
-    ``randomise``: see :func:`render_dataset`."""
+    ``randomise``: see :func:`render_dataset`; ``depth_grid``: G > 0 adds the G x G depth labels."""
+    if depth_grid:
+        coarse_depth(np.zeros((size, size)), depth_grid)  # refused before any rendering
     if frames < 160 * len(layout_seeds):
         raise ConfigError(f"frames (--frames): at least 160 per furniture layout (10 batches of 16 poses), "
                           f"{160 * len(layout_seeds)} for {len(layout_seeds)} layout(s); got {frames}")
@@ -168,20 +210,21 @@ def pretrain_encoder(size: int = 64, frames: int = 64000, epochs: int = 20, seed
     for i, ls in enumerate(layout_seeds):
         n = frames // len(layout_seeds) + (1 if i < frames % len(layout_seeds) else 0)
         parts.append(render_dataset(n, size, epsilon, seed + 1000 * i, face=face, near=near, room=room, layout_seed=ls,
-                                    randomise=randomise))
+                                    randomise=randomise, depth_grid=depth_grid))
         log(f"rendered {n} frames of layout {ls} ({time.time() - t0:.0f} s)")
     scene_offset, scenes = 0, []
     for p in parts:  # scenes numbered across layouts; the held-out 20 % are the last of each layout
         scenes.append(p[4] + scene_offset)
         scene_offset += int(p[4].max()) + 1
-    images, pixels, _, labels, _, hidden = (np.concatenate([p[k] for p in parts]) for k in range(6))
+    images, pixels, _, labels, _, hidden, depth = (np.concatenate([p[k] for p in parts]) for k in range(7))
     test = np.concatenate([p[4] >= np.quantile(p[4], 0.8) for p in parts])
     render_s = time.time() - t0
     seen = pixels >= min_pixels
     labels = labels[:, 1:]  # left, up, distance: "forward" is nearly 1 wherever the target is in view
     fit = ~test
     t1 = time.time()
-    enc, head = train_encoder(images, seen, labels.astype(np.float32), fit, size, epochs, seed)
+    enc, head = train_encoder(images, seen, labels.astype(np.float32), fit, size, epochs, seed,
+                              depth=depth if depth_grid else None)
     with torch.no_grad():
         out = torch.cat([head(enc(torch.from_numpy(images[i:i + 512]))) for i in range(0, len(images), 512)]).numpy()
     v = test & seen
@@ -190,6 +233,7 @@ def pretrain_encoder(size: int = 64, frames: int = 64000, epochs: int = 20, seed
     report = EncoderReport(
         frames=len(images), test_frames=int(test.sum()), test_in_view=int(v.sum()),
         in_view_balanced_accuracy=balanced_accuracy(out[test, 0] > 0, seen[test]),
-        r2={k: float(x) for k, x in zip(LABELS, r_squared(out[v, 1:], labels[v]))},
-        hidden_in_view_balanced_accuracy=acc_h, render_s=render_s, train_s=time.time() - t1)
+        r2={k: float(x) for k, x in zip(LABELS, r_squared(out[v, 1:4], labels[v]))},
+        hidden_in_view_balanced_accuracy=acc_h, render_s=render_s, train_s=time.time() - t1, depth_grid=depth_grid,
+        depth_r2=float(r_squared(out[test, 4:].reshape(-1, 1), depth[test].reshape(-1, 1))[0]) if depth_grid else None)
     return enc, report

@@ -203,6 +203,7 @@ def test_the_console_command_prints_one_line_and_exits_2(tmp_path):
     (["render", "--size", "8"], ("--size", "[16, 512]")),
     (["demo", "--seed", "-1"], ("--seed", "2147483647")),
     (["pretrain-encoder", "--out", "e.pt", "--frames", "256", "--layout-seed", "1", "2"], ("--frames", "320", "256")),
+    (["pretrain-encoder", "--out", "e.pt", "--depth-grid", "5"], ("--depth-grid", "5", "64x64")),
 ])
 def test_numbers_out_of_range_name_the_flag(capsys, argv, names):
     _fails(capsys, argv, *names)

@@ -75,7 +75,7 @@ def test_the_encoder_probe_labels_what_the_camera_sees(tmp_path):
     truth = np.array([True, True, False, False, False])
     # 1 of 2 in view found, 2 of 3 not in view found: (1/2 + 2/3) / 2
     assert abs(probe.balanced_accuracy(np.array([True, False, False, True, False]), truth) - 7 / 12) < 1e-12
-    images, pixels, centroid, labels, scene, hidden = probe.render_dataset(frames=96, size=36, epsilon=0.0, seed=2, envs=16)
+    images, pixels, centroid, labels, scene, hidden, _ = probe.render_dataset(frames=96, size=36, epsilon=0.0, seed=2, envs=16)
     seen = pixels >= 4
     assert not hidden.any()  # epsilon 0: every target in plain view
     assert images.shape == (96, 3, 36, 36) and images.dtype == np.uint8 and labels.shape == (96, 4)
@@ -97,7 +97,7 @@ def test_the_encoder_probe_labels_what_the_camera_sees(tmp_path):
 
 def test_the_encoder_probe_can_put_the_camera_near_hidden_targets():
     probe = _load("probe_encoder")
-    _, _, _, labels, _, hidden = probe.render_dataset(frames=64, size=36, epsilon=1.0, seed=4, envs=16, near=1.0, face=1.0)
+    _, _, _, labels, _, hidden, _ = probe.render_dataset(frames=64, size=36, epsilon=1.0, seed=4, envs=16, near=1.0, face=1.0)
     assert hidden.all()  # epsilon 1: every target on a spot of C
     dist = labels[:, 3] * 5.0  # metres
     # 0.5-2 m horizontally, at most 0.8 m above or 0.2 m below (or the room's free fallback where none fits)
@@ -116,3 +116,38 @@ def test_the_encoders_frames_can_be_randomised_as_training_sees_them():
     # textures, sensor noise and the codec: many more distinct colours in a frame than the flat-shaded room's
     colours = lambda images: np.mean([len(np.unique(im.reshape(3, -1), axis=1).T) for im in images])  # noqa: E731
     assert colours(rand[0]) > 2 * colours(plain[0])
+
+
+def test_the_depth_grid_keeps_the_nearest_surface_of_each_cell_clipped_and_in_order():
+    from acemsl.config import ConfigError
+    from acemsl.encoder import DEPTH_MAX, coarse_depth
+
+    d = np.full((2, 4, 4), 10.0)  # two frames, everything beyond the clip
+    d[0, 0, 3] = 0.6  # top row, right column: the top-right cell of a 2x2 grid
+    d[0, 3, 0], d[0, 2, 1] = 2.4, 1.2  # bottom-left cell: its nearest is 1.2 m
+    d[1] = 1.5
+    g = coarse_depth(d, 2)
+    assert g.shape == (2, 4) and g.dtype == np.float32
+    np.testing.assert_allclose(g[0], [1.0, 0.6 / DEPTH_MAX, 1.2 / DEPTH_MAX, 1.0])  # row-major, top row first
+    np.testing.assert_allclose(g[1], 1.5 / DEPTH_MAX)
+    assert coarse_depth(d, 1).shape == (2, 1) and np.isclose(coarse_depth(d, 1)[0, 0], 0.6 / DEPTH_MAX)
+    with pytest.raises(ConfigError, match="--depth-grid.*3.*4x4"):
+        coarse_depth(d, 3)
+
+
+@pytest.mark.slow
+def test_the_encoder_learns_the_depth_of_the_room_as_well_as_the_target():
+    import torch
+
+    from acemsl.encoder import pretrain_encoder, render_dataset
+
+    *_, depth = render_dataset(frames=32, size=32, epsilon=0.0, seed=5, envs=16, depth_grid=4)
+    assert depth.shape == (32, 16) and (depth >= 0).all() and (depth <= 1).all()
+    # walls and furniture are nearer than 3 m somewhere in almost every frame of a 5x5x3 room, and the
+    # nearest surface differs from frame to frame
+    assert np.mean(depth.min(1) < 1.0) > 0.9 and depth.std(0).mean() > 0.05
+    assert render_dataset(frames=16, size=32, epsilon=0.0, seed=5, envs=16)[6].shape == (16, 0)
+    enc, rep = pretrain_encoder(size=36, frames=640, epochs=20, seed=1, depth_grid=4, log=lambda *_: None)
+    assert rep.depth_grid == 4 and rep.depth_r2 > 0.15  # better than the cells' mean on held-out scenes (0.33 here)
+    assert any("depth on a 4x4 grid" in line for line in rep.lines())
+    assert enc(torch.zeros(1, 3, 36, 36, dtype=torch.uint8)).shape == (1, 512)

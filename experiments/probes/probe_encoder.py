@@ -88,7 +88,7 @@ def main(argv=None) -> int:
     if args.frames < 160:
         ap.error("--frames: at least 160 (10 batches of 16 poses; a scene is 4 batches)")
     t0 = time.time()
-    images, pixels, centroid, labels, scene, hidden = render_dataset(args.frames, args.size, args.epsilon, args.seed,
+    images, pixels, centroid, labels, scene, hidden, _ = render_dataset(args.frames, args.size, args.epsilon, args.seed,
                                                                      face=args.face, near=args.near)
     seen = pixels >= args.min_pixels
     labels = labels[:, 1:]  # left, up, distance: "forward" is nearly 1 wherever the target is in view
