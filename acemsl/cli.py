@@ -162,6 +162,9 @@ def cmd_imitate(args: argparse.Namespace) -> int:
 
     given = {f.name: getattr(args, f.name) for f in dataclasses.fields(CloneConfig)}
     cc = CloneConfig(**{k: v for k, v in given.items() if v is not None})
+    if args.init_from is None and not any(o.split("=", 1)[0].strip() == "net.encoder.init" for o in args.overrides):
+        raise ConfigError("imitate: give --init-from MODEL or --set net.encoder.init=FILE (the student's frozen "
+                          "encoder needs trained weights)")
     final = clone(args.run_dir, args.init_from, args.method, args.preset, args.seed, args.overrides, cc, stage=args.stage)
     print(f"acemsl imitate: wrote {final}")
     return 0
@@ -526,7 +529,8 @@ def build_parser() -> argparse.ArgumentParser:
     im = sub.add_parser("imitate", help="behaviour cloning + DAgger from the scripted search teacher (an extension) "
                                         "into RUN/STAGE/final.pt; run it again to resume")
     im.add_argument("run_dir", metavar="RUN")
-    im.add_argument("--init-from", required=True, help="the student's start: a checkpoint (*.pt) or exported policy (*.onnx)")
+    im.add_argument("--init-from", default=None, help="the student's start: a checkpoint (*.pt) or exported policy (*.onnx); "
+                    "without it, a fresh policy on the encoder of --set net.encoder.init=FILE")
     im.add_argument("--method", default="acemsl")
     im.add_argument("--preset", default="cpu")
     im.add_argument("--seed", type=_SEED, default=0)

@@ -1,8 +1,9 @@
 """Behaviour cloning with DAgger from the scripted search teacher (an extension, not in the paper).
 
 ``clone(run_dir, init_from)`` starts a policy from a checkpoint or exported ONNX file (e.g. the
-shipped 2-drone model), keeps its image encoder frozen, and fits its policy trunk (dense layers,
-LSTM) and action head to the actions of :class:`acemsl.teacher.SearchTeacher`:
+shipped 2-drone model; ``None``: a fresh policy, its CNNs from ``net.encoder.init`` when that is
+set), keeps its image encoder frozen, and fits its policy trunk (dense layers, LSTM) and action
+head to the actions of :class:`acemsl.teacher.SearchTeacher`:
 
 * round 0: the teacher flies every environment; later rounds: the student flies a growing share
   of the episodes (``1 - beta0 * beta_decay ** r``, drawn per episode) while the teacher labels
@@ -50,7 +51,8 @@ def clone_record(cc: CloneConfig, init_from, method: str, preset: str, seed: int
     d = CloneConfig()
     args = [f"--{k.replace('_', '-')} {v}" for k, v in asdict(cc).items() if v != getattr(d, k)]
     sets = [f"--set {o}" for o in overrides or []]
-    cmd = " ".join(["acemsl imitate RUN", f"--init-from {init_from}", f"--method {method}", f"--preset {preset}",
+    cmd = " ".join(["acemsl imitate RUN", *([f"--init-from {init_from}"] if init_from is not None else []),
+                    f"--method {method}", f"--preset {preset}",
                     f"--seed {seed}", *([f"--stage {stage}"] if stage else []), *sets, *args])
     return {**asdict(cc), "init_from": None if init_from is None else str(init_from), "method": method,
             "preset": preset, "seed": seed, "overrides": list(overrides or []), "stage": stage, "command": cmd}
@@ -182,6 +184,12 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     net = build_net(cfg, stage, env_cfg)
     if init_from is not None:
         net.load_state_dict(fit_extensions(net, load_init_weights(cfg, stage, init_from)))
+    elif cfg.net.encoder is not None and cfg.net.encoder.init:  # a fresh policy on a pretrained encoder
+        from acemsl.checkpoint import load_encoder
+
+        enc = load_encoder(cfg.net.encoder.init, env_cfg.sim.image_size, cfg.net.hidden_units)
+        for cnn in net.encoders():
+            cnn.load_state_dict(enc)
     for cnn in net.encoders():
         cnn.requires_grad_(False)
     net.eval()

@@ -45,7 +45,7 @@ def test_clone_fits_the_teacher_and_resumes(tmp_path):
 
     phase = lineage(final)[-1]  # the model card names the phase as cloning, with its command
     assert phase["imitate"] is True and phase["rounds"] == 1
-    assert phase["command"].startswith("acemsl imitate RUN --init-from None --method acemsl --preset smoke")
+    assert phase["command"].startswith("acemsl imitate RUN --method acemsl --preset smoke")  # no --init-from
     assert "--epochs 20" in phase["command"] and "--set env.t_max=200" in phase["command"]
     d = torch.load(run / "imitate" / "round_00.pt", weights_only=True)
     fitted = _fit_error(net, d["data"])
@@ -125,3 +125,30 @@ def test_acemsl_imitate_passes_every_option_to_the_clone(monkeypatch, tmp_path):
     assert seen["seed"] == 3 and seen["overrides"] == ["env.sim.layout_pool=[1,32]"]
     want = CloneConfig(rounds=12, beta_decay=0.7, teammate_clearance=0.6)
     assert seen["cc"] == want and want.epochs == CloneConfig().epochs
+
+
+@pytest.mark.slow
+def test_a_fresh_student_starts_from_the_pretrained_encoder_it_is_given(tmp_path, capsys):
+    """Without --init-from the student is fresh but its frozen CNNs are net.encoder.init's; the
+    command line refuses a start with neither, by name."""
+    from acemsl.checkpoint import save_encoder
+    from acemsl.cli import main
+    from acemsl.nn import NatureCNN
+    from acemsl.registry import resolve_config
+
+    cfg = resolve_config("acemsl", "smoke", 0)
+    size = cfg.env.sim.image_size
+    torch.manual_seed(5)
+    enc = NatureCNN(size, cfg.net.hidden_units)
+    save_encoder(tmp_path / "enc.pt", enc, size, note="test")
+    run = tmp_path / "bc"
+    final = clone(run, None, preset="smoke", overrides=["env.t_max=100", f"net.encoder.init={tmp_path / 'enc.pt'}"],
+                  cc=CloneConfig(rounds=1, **{**TINY, "epochs": 1}))
+    net = load_policy_net(final)
+    for cnn in net.encoders():
+        for k, v in enc.state_dict().items():
+            assert torch.equal(cnn.state_dict()[k], v), k
+    assert main(["imitate", str(tmp_path / "none")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--init-from MODEL or --set net.encoder.init=FILE" in err[0]
+    assert not (tmp_path / "none").exists()  # refused before anything is written
