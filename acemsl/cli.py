@@ -179,7 +179,7 @@ def cmd_pretrain_encoder(args: argparse.Namespace) -> int:
                                    epsilon=args.epsilon, face=args.face, near=args.near, room=args.room,
                                    layout_seeds=layouts,
                                    randomise={"camera": "training", "appearance": "training"} if args.randomise == "training" else None,
-                                   depth_grid=args.depth_grid)
+                                   depth_grid=args.depth_grid, work_dir=args.work_dir)
     command = (f"acemsl pretrain-encoder --out {args.out} --size {args.size} --frames {args.frames} --epochs {args.epochs}"
                f" --seed {args.seed} --epsilon {args.epsilon:g} --face {args.face:g} --near {args.near:g} --room {args.room}"
                f" --layout-seed {' '.join(str(x) for x in layouts)}" + (" --randomise training" if args.randomise == "training" else "")
@@ -558,6 +558,8 @@ def build_parser() -> argparse.ArgumentParser:
     pe.add_argument("--depth-grid", type=_number(int, 0, 16), default=0, metavar="G",
                     help="also learn the frame's depth on a GxG grid (nearest surface per cell, clipped at 3 m), "
                          "so that the features see the furniture (0: off)")
+    pe.add_argument("--work-dir", default=None, metavar="DIR",
+                    help="keep the rendered frames and a checkpoint per epoch here; the same command again resumes")
     pe.set_defaults(func=cmd_pretrain_encoder)
     rp_ = sub.add_parser("reproduce", help="train every arm of an experiment grid (YAML) to its budget, resumably, "
                          "then evaluate them")

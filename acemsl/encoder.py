@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -130,12 +131,15 @@ def r_squared(pred: np.ndarray, label: np.ndarray) -> np.ndarray:
     return 1.0 - ((pred - label) ** 2).mean(0) / np.maximum(label.var(0), 1e-12)
 
 
-def train_encoder(images, seen, labels, fit, size: int, epochs: int, seed: int, batch: int = 128, depth=None):
+def train_encoder(images, seen, labels, fit, size: int, epochs: int, seed: int, batch: int = 128, depth=None,
+                  checkpoint=None, log=None):
     """A new NatureCNN + linear head (in view logit, 3 labels, then the ``depth`` grid's cells if
     given: [M, G * G]), trained on the ``fit`` frames. Half of every batch is mirrored left-right,
     with the label "left" negated and the depth grid's columns reversed (twice the data). Losses:
     binary cross-entropy of "in view", squared error of the 3 labels on the frames in view, and
-    the squared error of the depth cells (summed over the cells) on every frame."""
+    the squared error of the depth cells (summed over the cells) on every frame. ``checkpoint``: a
+    file written after every epoch (weights, optimiser, random state) that a later call with the same
+    data resumes from, with the same result as an uninterrupted one."""
     torch.manual_seed(seed)
     enc = NatureCNN(size)
     g = 0 if depth is None else int(round(np.sqrt(depth.shape[1])))
@@ -148,7 +152,19 @@ def train_encoder(images, seen, labels, fit, size: int, epochs: int, seed: int, 
         with torch.no_grad():
             head.bias[k:] = dep.mean(0)
     gen = torch.Generator().manual_seed(seed)
-    for _ in range(epochs):
+    start = 0
+    if checkpoint is not None and Path(checkpoint).exists():
+        from acemsl.checkpoint import load_weights_file
+
+        state = load_weights_file(checkpoint, "an encoder's training checkpoint (acemsl pretrain-encoder)")
+        enc.load_state_dict(state["enc"])
+        head.load_state_dict(state["head"])
+        opt.load_state_dict(state["opt"])
+        gen.set_state(state["gen"])
+        start = int(state["epoch"])
+        if log:
+            log(f"resumed after epoch {start} of {epochs}")
+    for epoch in range(start, epochs):
         for idx in torch.randperm(len(x), generator=gen).split(batch):
             img, lab = x[idx].clone(), y[idx].clone()
             flip = torch.rand(len(idx), generator=gen) < 0.5
@@ -165,6 +181,13 @@ def train_encoder(images, seen, labels, fit, size: int, epochs: int, seed: int, 
             opt.zero_grad()
             loss.backward()
             opt.step()
+        if checkpoint is not None:
+            from acemsl.checkpoint import save_checkpoint
+
+            save_checkpoint(Path(checkpoint), {"enc": enc.state_dict(), "head": head.state_dict(),
+                                               "opt": opt.state_dict(), "gen": gen.get_state(), "epoch": epoch + 1})
+            if log:
+                log(f"epoch {epoch + 1} of {epochs}")
     return enc.eval(), head.eval()
 
 
@@ -197,20 +220,46 @@ class EncoderReport:
 def pretrain_encoder(size: int = 64, frames: int = 64000, epochs: int = 20, seed: int = 1, epsilon: float = 0.5,
                      face: float = 0.8, near: float = 0.0, min_pixels: int = 6, room: str = "5x5x3",
                      layout_seeds: tuple[int, ...] = (0,), log=print, randomise: dict | None = None,
-                     depth_grid: int = 0) -> tuple[NatureCNN, EncoderReport]:
+                     depth_grid: int = 0, work_dir=None) -> tuple[NatureCNN, EncoderReport]:
     """Render, label and train (see the module docstring); ``frames`` split evenly over ``layout_seeds``;
-    ``randomise``: see :func:`render_dataset`; ``depth_grid``: G > 0 adds the G x G depth labels."""
+    ``randomise``: see :func:`render_dataset`; ``depth_grid``: G > 0 adds the G x G depth labels.
+    ``work_dir``: keeps each layout's rendered frames and a checkpoint per epoch, so that a call
+    with the same arguments after an interruption goes on where it stopped (a folder written for
+    other arguments is refused)."""
     if depth_grid:
         coarse_depth(np.zeros((size, size)), depth_grid)  # refused before any rendering
     if frames < 160 * len(layout_seeds):
         raise ConfigError(f"frames (--frames): at least 160 per furniture layout (10 batches of 16 poses), "
                           f"{160 * len(layout_seeds)} for {len(layout_seeds)} layout(s); got {frames}")
     t0 = time.time()
+    work = None if work_dir is None else Path(work_dir)
+    if work is not None:
+        import json
+
+        args = json.dumps({"size": size, "frames": frames, "epochs": epochs, "seed": seed, "epsilon": epsilon,
+                           "face": face, "near": near, "min_pixels": min_pixels, "room": room,
+                           "layout_seeds": list(layout_seeds), "randomise": randomise, "depth_grid": depth_grid},
+                          sort_keys=True)
+        work.mkdir(parents=True, exist_ok=True)
+        stamp = work / "arguments.json"
+        if stamp.exists() and stamp.read_text() != args:
+            raise ConfigError(f"{work}: holds the work of a pretraining with other arguments ({stamp}); "
+                              f"give another folder or remove it")
+        stamp.write_text(args)
     parts = []
     for i, ls in enumerate(layout_seeds):
         n = frames // len(layout_seeds) + (1 if i < frames % len(layout_seeds) else 0)
+        kept = None if work is None else work / f"frames_{i:03d}.npz"
+        if kept is not None and kept.exists():
+            with np.load(kept) as z:
+                parts.append(tuple(z[f"a{j}"] for j in range(7)))
+            continue
         parts.append(render_dataset(n, size, epsilon, seed + 1000 * i, face=face, near=near, room=room, layout_seed=ls,
                                     randomise=randomise, depth_grid=depth_grid))
+        if kept is not None:
+            from acemsl.checkpoint import atomic_write
+
+            atomic_write(kept, lambda f, p=parts[-1]: np.savez(f, **{f"a{j}": a for j, a in enumerate(p)}))
         log(f"rendered {n} frames of layout {ls} ({time.time() - t0:.0f} s)")
     scene_offset, scenes = 0, []
     for p in parts:  # scenes numbered across layouts; the held-out 20 % are the last of each layout
@@ -224,7 +273,8 @@ def pretrain_encoder(size: int = 64, frames: int = 64000, epochs: int = 20, seed
     fit = ~test
     t1 = time.time()
     enc, head = train_encoder(images, seen, labels.astype(np.float32), fit, size, epochs, seed,
-                              depth=depth if depth_grid else None)
+                              depth=depth if depth_grid else None,
+                              checkpoint=None if work is None else work / "training.pt", log=log)
     with torch.no_grad():
         out = torch.cat([head(enc(torch.from_numpy(images[i:i + 512]))) for i in range(0, len(images), 512)]).numpy()
     v = test & seen

@@ -151,3 +151,32 @@ def test_the_encoder_learns_the_depth_of_the_room_as_well_as_the_target():
     assert rep.depth_grid == 4 and rep.depth_r2 > 0.15  # better than the cells' mean on held-out scenes (0.33 here)
     assert any("depth on a 4x4 grid" in line for line in rep.lines())
     assert enc(torch.zeros(1, 3, 36, 36, dtype=torch.uint8)).shape == (1, 512)
+
+
+@pytest.mark.slow
+def test_encoder_pretraining_resumes_where_it_stopped_with_the_same_result(tmp_path):
+    import torch
+
+    from acemsl.config import ConfigError
+    from acemsl.encoder import pretrain_encoder, render_dataset, train_encoder
+
+    images, pixels, _, labels, _, _, depth = render_dataset(frames=64, size=36, epsilon=0.0, seed=3, envs=16, depth_grid=2)
+    args = (images, pixels >= 4, labels[:, 1:].astype(np.float32), np.ones(64, bool), 36)
+    whole, _ = train_encoder(*args, epochs=3, seed=1, batch=16, depth=depth)
+    ck, logs = tmp_path / "training.pt", []
+    train_encoder(*args, epochs=2, seed=1, batch=16, depth=depth, checkpoint=ck)  # stopped after epoch 2
+    resumed, _ = train_encoder(*args, epochs=3, seed=1, batch=16, depth=depth, checkpoint=ck, log=logs.append)
+    assert "resumed after epoch 2 of 3" in logs
+    for (k, a), b in zip(whole.state_dict().items(), resumed.state_dict().values()):
+        torch.testing.assert_close(a, b, msg=k)
+    # the whole command: frames kept per layout, and a second call renders and trains nothing
+    work, logs = tmp_path / "work", []
+    first, _ = pretrain_encoder(size=36, frames=320, epochs=1, seed=1, layout_seeds=(0, 1), work_dir=work, log=logs.append)
+    assert sorted(p.name for p in work.iterdir()) == ["arguments.json", "frames_000.npz", "frames_001.npz", "training.pt"]
+    logs.clear()
+    again, _ = pretrain_encoder(size=36, frames=320, epochs=1, seed=1, layout_seeds=(0, 1), work_dir=work, log=logs.append)
+    assert not any("rendered" in line for line in logs)
+    for a, b in zip(first.state_dict().values(), again.state_dict().values()):
+        assert torch.equal(a, b)
+    with pytest.raises(ConfigError, match=f"{work}: holds the work of a pretraining with other arguments"):
+        pretrain_encoder(size=36, frames=320, epochs=2, seed=1, layout_seeds=(0, 1), work_dir=work)
