@@ -2,15 +2,16 @@
 # Training across rooms: every episode in a furniture layout drawn from seeds 1-32 of 5x5x3, the camera
 # and the room's appearance randomised at their training ranges. First the scripted teacher's recipe
 # across rooms, from the shipped 2-drone model (its frozen encoder): cloning + DAgger, the clone's tables
-# (the shipped model's settings: its tables are in experiments/generalisation and *-robustness), then PPO
-# with the teacher's loss and its tables beside the shipped model's; then the paper's recipe across rooms
-# (configs/experiments/rooms.yaml, on an encoder pretrained on frames of the randomised rooms).
+# (the shipped model's settings: its tables are in experiments/generalisation and *-robustness); an
+# encoder pretrained on frames of the randomised rooms, taught their depth too, and a fresh clone on it,
+# with its tables; a 1-drone clone; then PPO with the teacher's loss and its tables beside the shipped
+# model's; then the paper's recipe across rooms (configs/experiments/rooms.yaml, on that encoder).
 # Resumable: run it again after a stop; every step skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl
 A=.venv/bin/acemsl; E=experiments/rooms; R=runs/rooms; B=$R/teacher/bc/stage2/final.pt; M=$R/teacher/ppo/stage2/final.pt
-B1=$R/teacher/bc1/stage1/final.pt
+B1=$R/teacher/bc1/stage1/final.pt; BE=$R/teacher/bc-enc/stage2/final.pt; ENC=$R/encoder64-rooms.pt
 SHIPPED=acemsl/models/acemsl-2drones.onnx; SHIPPED1=acemsl/models/acemsl-stage1-1drone.onnx
 ROOMS=(--set "env.sim.layout_pool=[1, 32]" --set env.sim.randomise.camera=training --set env.sim.randomise.appearance=training)
 CAMERA=(none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out)
@@ -25,6 +26,17 @@ mkdir -p $R
   --out $E/clone/camera
 [ -f $E/clone/appearance/robustness.json ] || $A robustness $B --drones 2 --episodes 48 --tdl 0.3 --sets "${LOOK[@]}" \
   --out $E/clone/appearance
+# an encoder of the randomised rooms that also learns the frames' depth, and a fresh student on it
+[ -f $ENC ] || $A pretrain-encoder --out $ENC --randomise training --layout-seed $(seq 1 32) --depth-grid 4 \
+  --work-dir $R/encoder64-rooms.work
+[ -f $BE ] || $A imitate $R/teacher/bc-enc --method acemsl --preset cpu --seed 0 --set net.encoder.init=$ENC \
+  "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
+[ -f $E/clone-rooms-encoder/generalisation/generalisation.json ] || $A generalisation $BE --drones 2 --room 5x5x3 8x8x3 \
+  --tdl 0.3 0.7 --episodes 10 --base-episodes 100 --out $E/clone-rooms-encoder/generalisation
+[ -f $E/clone-rooms-encoder/camera/robustness.json ] || $A robustness $BE --drones 2 --episodes 48 --tdl 0.3 \
+  --sets "${CAMERA[@]}" --out $E/clone-rooms-encoder/camera
+[ -f $E/clone-rooms-encoder/appearance/robustness.json ] || $A robustness $BE --drones 2 --episodes 48 --tdl 0.3 \
+  --sets "${LOOK[@]}" --out $E/clone-rooms-encoder/appearance
 [ -f $B1 ] || $A imitate $R/teacher/bc1 --init-from $SHIPPED1 --method acemsl --stage stage1 --preset cpu --seed 0 \
   "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 [ -f $E/clone-1drone/generalisation/generalisation.json ] || $A generalisation $B1 --drones 1 --room 5x5x3 8x8x3 \
@@ -33,5 +45,4 @@ mkdir -p $R
 [ -f $E/generalisation/generalisation.json ] || $A generalisation $M $SHIPPED --drones 2 --teacher-drones 2 \
   --room 5x5x3 8x8x3 --tdl 0.3 0.7 --episodes 20 --base-episodes 200 --out $E/generalisation
 [ -f $E/robustness/robustness.json ] || $A robustness $M $SHIPPED --drones 2 --episodes 200 --out $E/robustness
-[ -f $R/encoder64-rooms.pt ] || $A pretrain-encoder --out $R/encoder64-rooms.pt --randomise training --layout-seed $(seq 1 32)
 $A reproduce configs/experiments/rooms.yaml --keep-recorded

@@ -1,7 +1,7 @@
 # Training across rooms (an extension of the paper): every episode in a furniture layout drawn from
 # the layout seeds 1-32 of 5x5x3 (env.sim.layout_pool), with the camera's effects and the room's
 # appearance randomised at their training ranges (env.sim.randomise.*=training); the frozen encoder is
-# pretrained on frames of those rooms, randomised the same way. Every finished arm is evaluated in the
+# pretrained on frames of those rooms, randomised the same way, and taught their depth (--depth-grid 4). Every finished arm is evaluated in the
 # base room and on the held-out layouts 1001-1010 (never drawn in training) of 5x5x3 and 8x8x3.
 # experiments/rooms/run.sh runs the teacher's recipe across rooms, then makes the encoder and runs this grid.
 #   acemsl reproduce configs/experiments/rooms.yaml --plan
