@@ -27,7 +27,7 @@ mkdir -p $R
 [ -f $E/clone/appearance/robustness.json ] || $A robustness $B --drones 2 --episodes 48 --tdl 0.3 --sets "${LOOK[@]}" \
   --out $E/clone/appearance
 # an encoder of the randomised rooms that also learns the frames' depth, and a fresh student on it
-[ -f $ENC ] || $A pretrain-encoder --out $ENC --randomise training --layout-seed $(seq 1 32) --depth-grid 4 \
+[ -f $ENC ] || $A pretrain-encoder --out $ENC --randomise training --layout-seed $(seq 1 32) --depth-grid 4 --epochs 10 \
   --work-dir $R/encoder64-rooms.work
 [ -f $BE ] || $A imitate $R/teacher/bc-enc --method acemsl --preset cpu --seed 0 --set net.encoder.init=$ENC \
   "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
