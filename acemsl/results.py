@@ -399,6 +399,13 @@ STANDALONE = (
     ("Rooms never seen: the shipped models and the scripted teacher", "experiments/generalisation/shipped/generalisation.md"),
     ("Camera robustness: the shipped 2-drone model", "experiments/camera-robustness/2drones-48s0/robustness.md"),
     ("Appearance robustness: the shipped 2-drone model", "experiments/appearance-robustness/2drones-48s0/robustness.md"),
+    # training across rooms (experiments/rooms, an extension): the clones, on the same episodes as the rows above
+    *((f"{what}: {who} (training across rooms, an extension)", f"experiments/rooms/{name}/{part}")
+      for name, who in (("clone", "the 2-drone clone of the teacher, from the shipped model"),
+                        ("clone-rooms-encoder", "the 2-drone clone of the teacher, on the rooms' encoder"),
+                        ("clone-1drone", "the 1-drone clone of the teacher, from the shipped model"))
+      for what, part in (("Rooms never seen", "generalisation/generalisation.md"), ("Camera robustness", "camera/robustness.md"),
+                         ("Appearance robustness", "appearance/robustness.md"))),
 )
 
 
