@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Training across rooms: every episode in a furniture layout drawn from seeds 1-32 of 5x5x3, the camera
-# and the room's appearance randomised at their training ranges. First the scripted teacher's recipe
-# across rooms, from the shipped 2-drone model (its frozen encoder): cloning + DAgger, the clone's tables
-# (the shipped model's settings: its tables are in experiments/generalisation and *-robustness); an
-# encoder pretrained on frames of the randomised rooms, taught their depth too, and a fresh clone on it,
-# with its tables; a 1-drone clone; then PPO with the teacher's loss and its tables beside the shipped
-# model's; then the paper's recipe across rooms (configs/experiments/rooms.yaml, on that encoder).
+# and the room's appearance randomised at their training ranges. The scripted teacher's recipe
+# across rooms (cloning + DAgger): an encoder pretrained on frames of the randomised rooms, taught their
+# depth too, and a fresh clone on it, with its tables; a 1-drone clone from the shipped 1-drone model; a
+# clone from the shipped 2-drone model (its frozen encoder) with its tables (on the shipped models'
+# episodes: their tables are in experiments/generalisation and *-robustness); then PPO with the
+# teacher's loss from it and its tables beside the shipped model's; then the paper's recipe across rooms
+# (configs/experiments/rooms.yaml, on that encoder).
 # Resumable: run it again after a stop; every step skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -17,15 +18,6 @@ ROOMS=(--set "env.sim.layout_pool=[1, 32]" --set env.sim.randomise.camera=traini
 CAMERA=(none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out)
 LOOK=(none appearance textures-held-out colours-held-out light-held-out appearance-held-out)
 mkdir -p $R
-[ -f $B ] || $A imitate $R/teacher/bc --init-from $SHIPPED --method acemsl --preset cpu --seed 0 \
-  "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
-# the clones (2 drones, then 1 drone), on the episodes of the shipped models' tables
-[ -f $E/clone/generalisation/generalisation.json ] || $A generalisation $B --drones 2 --room 5x5x3 8x8x3 --tdl 0.3 0.7 \
-  --episodes 10 --base-episodes 100 --out $E/clone/generalisation
-[ -f $E/clone/camera/robustness.json ] || $A robustness $B --drones 2 --episodes 48 --tdl 0.3 --sets "${CAMERA[@]}" \
-  --out $E/clone/camera
-[ -f $E/clone/appearance/robustness.json ] || $A robustness $B --drones 2 --episodes 48 --tdl 0.3 --sets "${LOOK[@]}" \
-  --out $E/clone/appearance
 # an encoder of the randomised rooms that also learns the frames' depth, and a fresh student on it
 [ -f $ENC ] || $A pretrain-encoder --out $ENC --randomise training --layout-seed $(seq 1 32) --depth-grid 4 --epochs 10 \
   --work-dir $R/encoder64-rooms.work
@@ -41,6 +33,15 @@ mkdir -p $R
   "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 [ -f $E/clone-1drone/generalisation/generalisation.json ] || $A generalisation $B1 --drones 1 --room 5x5x3 8x8x3 \
   --tdl 0.3 0.7 --episodes 10 --base-episodes 100 --out $E/clone-1drone/generalisation
+# the clone from the shipped 2-drone model, and its tables, then PPO from it with the teacher's loss
+[ -f $B ] || $A imitate $R/teacher/bc --init-from $SHIPPED --method acemsl --preset cpu --seed 0 \
+  "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
+[ -f $E/clone/generalisation/generalisation.json ] || $A generalisation $B --drones 2 --room 5x5x3 8x8x3 --tdl 0.3 0.7 \
+  --episodes 10 --base-episodes 100 --out $E/clone/generalisation
+[ -f $E/clone/camera/robustness.json ] || $A robustness $B --drones 2 --episodes 48 --tdl 0.3 --sets "${CAMERA[@]}" \
+  --out $E/clone/camera
+[ -f $E/clone/appearance/robustness.json ] || $A robustness $B --drones 2 --episodes 48 --tdl 0.3 --sets "${LOOK[@]}" \
+  --out $E/clone/appearance
 [ -f $M ] || $A train --config $E/teacher-ppo.yaml --run-dir $R/teacher/ppo --resume
 [ -f $E/generalisation/generalisation.json ] || $A generalisation $M $SHIPPED --drones 2 --teacher-drones 2 \
   --room 5x5x3 8x8x3 --tdl 0.3 0.7 --episodes 20 --base-episodes 200 --out $E/generalisation
