@@ -140,36 +140,38 @@ def _geometry_key(model, geoms=None) -> str:
 class _NextVoxel:
     """``table[goal, flat]``: the flat index of the neighbour of voxel ``flat`` with the shortest
     way on to goal ``goal`` (the voxel itself at the goal or where no way leads on), from the
-    distance fields ``[G, X, Y, Z]``; ties go to the first of the 26 moves in ``_OFFSETS``. Computed
-    where asked and kept."""
+    distance fields ``[G, X, Y, Z]``; ties go to the first of the 26 moves in ``_OFFSETS``. A goal's
+    pointers are computed for the whole grid the first time it is asked for (26 shifted views of
+    its field), then every ask is a lookup."""
 
     def __init__(self, fields: np.ndarray):
-        self.shape = np.array(fields.shape[1:])
-        self.fields = fields.reshape(fields.shape[0], -1)
-        self.table = np.full(self.fields.shape, -1, dtype=np.int64)
+        self.shape = tuple(int(v) for v in fields.shape[1:])
+        self.fields = fields
+        self.table = np.empty((fields.shape[0], int(np.prod(self.shape))), dtype=np.int32)  # pages touched per goal
+        self.ready = np.zeros(fields.shape[0], dtype=bool)
+
+    def _compute(self, g: int) -> None:
+        f = self.fields[g]
+        idx = np.arange(f.size, dtype=np.int32).reshape(self.shape)
+        best = np.full(self.shape, np.inf)
+        nxt = idx.copy()
+        for o, c in zip(_OFFSETS, _COSTS):
+            # voxels whose neighbour o lies inside the grid (dst) and those neighbours (src)
+            dst = tuple(slice(max(0, -k), n - max(0, k)) for k, n in zip(o, self.shape))
+            src = tuple(slice(max(0, k), n - max(0, -k)) for k, n in zip(o, self.shape))
+            cand = f[src] + c
+            better = cand < best[dst] - 1e-9
+            np.copyto(best[dst], cand, where=better)
+            np.copyto(nxt[dst], idx[src], where=better)
+        nxt[f == 0] = idx[f == 0]  # the goal voxel stays
+        self.table[g] = nxt.reshape(-1)
+        self.ready[g] = True
 
     def __getitem__(self, key):
         goal, flat = np.broadcast_arrays(*(np.asarray(k, dtype=np.int64) for k in key))
-        out = self.table[goal, flat]
-        todo = out < 0
-        if todo.any():
-            g, f = goal[todo], flat[todo]
-            ijk = np.stack(np.unravel_index(f, tuple(self.shape)), -1)
-            best = np.full(len(f), np.inf)
-            nxt = f.copy()
-            for o, c in zip(_OFFSETS, _COSTS):
-                nb = ijk + o
-                inside = ((nb >= 0) & (nb < self.shape)).all(-1)
-                nbf = np.ravel_multi_index(tuple(np.clip(nb, 0, self.shape - 1).T), tuple(self.shape))
-                cand = np.where(inside, self.fields[g, nbf] + c, np.inf)
-                better = cand < best - 1e-9
-                best = np.where(better, cand, best)
-                nxt = np.where(better, nbf, nxt)
-            nxt = np.where(self.fields[g, f] == 0, f, nxt)  # the goal voxel stays
-            self.table[g, f] = nxt
-            out = out.copy()
-            out[todo] = nxt
-        return out
+        for g in np.unique(goal[~self.ready[goal]]):
+            self._compute(int(g))
+        return self.table[goal, flat].astype(np.int64)
 
 
 class SearchTeacher:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import acemsl
-from acemsl.teacher import SearchTeacher, distance_field, segments_hit_boxes
+from acemsl.teacher import SearchTeacher, _NextVoxel, distance_field, distance_fields, segments_hit_boxes
 
 
 def test_distance_field_goes_around_a_wall():
@@ -23,6 +23,46 @@ def test_distance_field_goes_around_a_wall():
     assert np.isinf(distance_field(closed, (0, 0, 0))[6, 0, 0])
     with pytest.raises(ValueError, match="goal voxel"):
         distance_field(closed, (3, 6, 0))
+
+
+def test_next_voxel_steps_down_the_distance_field():
+    """Every pointer leads to the neighbour with the least (path so far + field), ties to the first
+    move in itertools.product order, the goal and cut-off voxels to themselves: checked by hand in
+    pure Python on a small grid with walls, for two goals asked in any order."""
+    import itertools
+
+    rng = np.random.default_rng(3)
+    free = rng.random((6, 5, 4)) > 0.3
+    free[0, 0, 0] = free[5, 4, 3] = True
+    fields = distance_fields(free, [(0, 0, 0), (5, 4, 3)])
+    nv = _NextVoxel(fields)
+    X, Y, Z = free.shape
+    moves = [o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)]
+    goals, flats, expect = [], [], []
+    for g in (1, 0):
+        for i, j, k in itertools.product(range(X), range(Y), range(Z)):
+            here = (i * Y + j) * Z + k
+            best, out = np.inf, here
+            if fields[g, i, j, k] != 0:
+                for a, b, c in moves:
+                    n = (i + a, j + b, k + c)
+                    if all(0 <= n[d] < free.shape[d] for d in range(3)):
+                        cand = fields[(g, *n)] + np.sqrt(a * a + b * b + c * c)
+                        if cand < best - 1e-9:
+                            best, out = cand, (n[0] * Y + n[1]) * Z + n[2]
+            goals.append(g), flats.append(here), expect.append(out)
+    got = nv[np.array(goals), np.array(flats)]
+    assert got.tolist() == expect
+    # following the pointers from a voxel that reaches the goal gets there in the field's length
+    start = np.ravel_multi_index(tuple(np.argwhere(np.isfinite(fields[0]) & (fields[0] > 3))[0]), free.shape)
+    at, length = start, 0.0
+    for _ in range(50):
+        nxt = int(nv[0, at])
+        if nxt == at:
+            break
+        length += float(np.linalg.norm(np.subtract(np.unravel_index(nxt, free.shape), np.unravel_index(at, free.shape))))
+        at = nxt
+    assert at == 0 and length == pytest.approx(fields[(0, *np.unravel_index(start, free.shape))])
 
 
 def test_segments_hit_boxes():
