@@ -5,8 +5,9 @@
 # on it (cloning + DAgger), its tables, then PPO from it with the teacher's loss and its tables; a 1-drone
 # clone from the shipped 1-drone model; a clone from the shipped 2-drone model (its frozen base-room
 # encoder; its tables are recorded). Every table is on the episodes of the shipped models' tables
-# (experiments/generalisation and *-robustness). Then the paper's recipe across rooms
-# (configs/experiments/rooms.yaml). Resumable: run it again after a stop; every step skips what is done.
+# (experiments/generalisation and *-robustness). `run.sh teacher-ppo` stops after PPO's tables. The
+# paper's recipe across rooms (configs/experiments/rooms.yaml) is experiments/queue.sh's.
+# Resumable: run it again after a stop; every step skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl
@@ -33,6 +34,7 @@ tables $BE $E/clone-rooms-encoder 2
 # PPO from it, the teacher's loss on, 2 M agent steps
 [ -f $M ] || $A train --config $E/teacher-ppo.yaml --run-dir $R/teacher/ppo --resume
 tables $M $E/clone-rooms-encoder-ppo 2
+[ "${1:-}" = teacher-ppo ] && exit 0  # run.sh teacher-ppo: stop here
 # the 1-drone clone
 [ -f $B1 ] || $A imitate $R/teacher/bc1 --init-from $SHIPPED1 --method acemsl --stage stage1 --preset cpu --seed 0 \
   "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
@@ -42,4 +44,3 @@ tables $M $E/clone-rooms-encoder-ppo 2
 [ -f $B ] || [ -f $E/clone/appearance/robustness.json ] || $A imitate $R/teacher/bc --init-from $SHIPPED --method acemsl \
   --preset cpu --seed 0 "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 tables $B $E/clone 2
-$A reproduce configs/experiments/rooms.yaml --keep-recorded
