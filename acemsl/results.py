@@ -407,6 +407,11 @@ STANDALONE = (
                         ("clone-1drone", "the 1-drone clone of the teacher, from the shipped model"))
       for what, part in (("Rooms never seen", "generalisation/generalisation.md"), ("Camera robustness", "camera/robustness.md"),
                          ("Appearance robustness", "appearance/robustness.md"))),
+    # the shipped model fine-tuned with the camera and appearance randomised (experiments/robust-finetune)
+    *((f"{what}: the shipped 2-drone model fine-tuned with the camera and appearance randomised (an extension)",
+       f"experiments/robust-finetune/{part}")
+      for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
+                         ("Rooms never seen", "generalisation/generalisation.md"))),
 )
 
 
