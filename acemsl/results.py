@@ -403,7 +403,7 @@ STANDALONE = (
     *((f"{what}: {who} (training across rooms, an extension)", f"experiments/rooms/{name}/{part}")
       for name, who in (("clone", "the 2-drone clone of the teacher, from the shipped model"),
                         ("clone-rooms-encoder", "the 2-drone clone of the teacher, on the rooms' encoder"),
-                        ("clone-rooms-encoder-ppo", "that clone after 2 M PPO steps with the teacher's loss"),
+                        ("clone-rooms-encoder-ppo", "the clone on the rooms' encoder after 2 M PPO steps with the teacher's loss"),
                         ("clone-1drone", "the 1-drone clone of the teacher, from the shipped model"))
       for what, part in (("Rooms never seen", "generalisation/generalisation.md"), ("Camera robustness", "camera/robustness.md"),
                          ("Appearance robustness", "appearance/robustness.md"))),
