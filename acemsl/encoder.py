@@ -62,13 +62,17 @@ def near_poses(world, rng: np.random.Generator, free: np.ndarray, tries: int = 6
     return np.where(ok.any(1)[:, None], cand[np.arange(len(t)), first], free)
 
 
+def _check_depth_grid(grid: int, h: int, w: int) -> None:
+    if grid < 1 or h % grid or w % grid:
+        raise ConfigError(f"depth grid (--depth-grid): {grid} must divide the image size {h}x{w}")
+
+
 def coarse_depth(depth: np.ndarray, grid: int) -> np.ndarray:
     """``[..., H, W]`` metres -> ``[..., grid * grid]`` in [0, 1]: the nearest surface in each cell of
     a ``grid`` x ``grid`` split of the frame (row-major, top row first), clipped at
     :data:`DEPTH_MAX` m and divided by it. H and W must be multiples of ``grid``."""
     *lead, h, w = depth.shape
-    if grid < 1 or h % grid or w % grid:
-        raise ConfigError(f"depth grid (--depth-grid): {grid} must divide the image size {h}x{w}")
+    _check_depth_grid(grid, h, w)
     cells = depth.reshape(*lead, grid, h // grid, grid, w // grid).min(axis=(-3, -1))
     return (np.clip(cells, 0.0, DEPTH_MAX) / DEPTH_MAX).reshape(*lead, grid * grid).astype(np.float32)
 
@@ -85,7 +89,7 @@ def render_dataset(frames: int, size: int, epsilon: float, seed: int, envs: int 
     ``randomise``: a ``SimConfig.randomise`` (the room's appearance, the camera's effects on the
     frames; still poses: no motion blur)."""
     if depth_grid:
-        coarse_depth(np.zeros((size, size)), depth_grid)  # the grid must divide the frame
+        _check_depth_grid(depth_grid, size, size)
     from acemsl.env.cts import CTSVecEnv
 
     cfg = EnvConfig(epsilon=epsilon, sim=SimConfig(n_envs=envs, n_drones=1, image_size=size, room=room,
@@ -227,7 +231,7 @@ def pretrain_encoder(size: int = 64, frames: int = 64000, epochs: int = 20, seed
     with the same arguments after an interruption goes on where it stopped (a folder written for
     other arguments is refused)."""
     if depth_grid:
-        coarse_depth(np.zeros((size, size)), depth_grid)  # refused before any rendering
+        _check_depth_grid(depth_grid, size, size)  # refused before any rendering
     if frames < 160 * len(layout_seeds):
         raise ConfigError(f"frames (--frames): at least 160 per furniture layout (10 batches of 16 poses), "
                           f"{160 * len(layout_seeds)} for {len(layout_seeds)} layout(s); got {frames}")

@@ -163,7 +163,7 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     from acemsl.teacher import SearchTeacher
     from acemsl.checkpoint import CKPT_FORMAT, save_checkpoint
     from acemsl.registry import build_net, resolve_config, stage_env_config
-    from acemsl.trainer import fit_extensions, load_init_weights
+    from acemsl.trainer import load_init_weights, start_weights
 
     cc = cc or CloneConfig()
     run_dir = Path(run_dir)
@@ -182,14 +182,7 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
         raise ConfigError(f"stage: {name!r} of method {method!r} is not a recurrent PPO stage to clone into")
     env_cfg = stage_env_config(cfg, stage).model_copy(update={"epsilon": cc.tdl})
     net = build_net(cfg, stage, env_cfg)
-    if init_from is not None:
-        net.load_state_dict(fit_extensions(net, load_init_weights(cfg, stage, init_from)))
-    elif cfg.net.encoder is not None and cfg.net.encoder.init:  # a fresh policy on a pretrained encoder
-        from acemsl.checkpoint import load_encoder
-
-        enc = load_encoder(cfg.net.encoder.init, env_cfg.sim.image_size, cfg.net.hidden_units)
-        for cnn in net.encoders():
-            cnn.load_state_dict(enc)
+    start_weights(net, cfg, env_cfg.sim.image_size, None if init_from is None else load_init_weights(cfg, stage, init_from))
     for cnn in net.encoders():
         cnn.requires_grad_(False)
     net.eval()

@@ -111,6 +111,16 @@ def fit_extensions(net, weights: dict) -> dict:
     return out
 
 
+def start_weights(net, cfg: TrainConfig, image_size: int, init_weights: dict | None) -> None:
+    """A fresh network's first weights: ``init_weights`` (fitted to its extensions), or else the
+    pretrained CNNs of ``net.encoder.init`` when that is set, or else its own initialisation."""
+    if init_weights is not None:
+        net.load_state_dict(fit_extensions(net, init_weights))
+    elif cfg.net.encoder is not None and cfg.net.encoder.init:
+        enc = load_encoder(cfg.net.encoder.init, image_size, cfg.net.hidden_units)
+        for cnn in net.encoders():
+            cnn.load_state_dict(enc)
+
 # ---------------------------------------------------------------------------- the trainer
 class Trainer:
     """Runs one stage: collection, PPO updates, curriculum, metrics and checkpoints."""
@@ -280,12 +290,7 @@ class Trainer:
         else:
             if (self.dir / "metrics.csv").exists():  # rows of a start that wrote no checkpoint are stale too
                 (self.dir / "metrics.csv").unlink()
-            if init_weights is not None:
-                self.net.load_state_dict(fit_extensions(self.net, init_weights))
-            elif self.cfg.net.encoder is not None and self.cfg.net.encoder.init:
-                enc = load_encoder(self.cfg.net.encoder.init, self.env_cfg.sim.image_size, self.cfg.net.hidden_units)
-                for cnn in self.net.encoders():
-                    cnn.load_state_dict(enc)
+            start_weights(self.net, self.cfg, self.env_cfg.sim.image_size, init_weights)
             if self.ray is None:
                 obs, _ = self.env.reset(seed=int(np.random.SeedSequence([self.cfg.seed, 7]).generate_state(1)[0]))
                 self.learner.start(self.env, obs)
