@@ -7,7 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl
 A=.venv/bin/acemsl; E=experiments/robust-finetune; R=runs/robust-finetune; M=$R/stage2/final.pt
-[ -f $M ] || $A train --config $E/ppo.yaml --run-dir $R --resume --quiet
+[ -f $M ] || { [ -f $E/camera/robustness.json ] && [ -f $E/appearance/robustness.json ] && \
+  [ -f $E/generalisation/generalisation.json ]; } || $A train --config $E/ppo.yaml --run-dir $R --resume --quiet
 [ -f $E/camera/robustness.json ] || $A robustness $M acemsl/models/acemsl-2drones.onnx --drones 2 --episodes 200 --tdl 0.3 \
   --sets none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out --out $E/camera
 [ -f $E/appearance/robustness.json ] || $A robustness $M acemsl/models/acemsl-2drones.onnx --drones 2 --episodes 200 --tdl 0.3 \

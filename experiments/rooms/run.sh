@@ -18,6 +18,8 @@ ROOMS=(--set "env.sim.layout_pool=[1, 32]" --set env.sim.randomise.camera=traini
 CAMERA=(none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out)
 LOOK=(none appearance textures-held-out colours-held-out light-held-out appearance-held-out)
 mkdir -p $R
+have() { [ -f $1/generalisation/generalisation.json ] && [ -f $1/camera/robustness.json ] && [ -f $1/appearance/robustness.json ]; }
+# a model is trained only where it or a table it feeds is missing (a run directory lost, its tables committed)
 tables() {  # tables MODEL DIR DRONES: generalisation, camera and appearance robustness
   [ -f $2/generalisation/generalisation.json ] || $A generalisation $1 --drones $3 --room 5x5x3 8x8x3 --tdl 0.3 0.7 \
     --episodes 10 --base-episodes 100 --out $2/generalisation
@@ -26,21 +28,21 @@ tables() {  # tables MODEL DIR DRONES: generalisation, camera and appearance rob
     --out $2/appearance
 }
 # an encoder of the randomised rooms that also learns the frames' depth, and a fresh student on it
-[ -f $ENC ] || $A pretrain-encoder --out $ENC --randomise training --layout-seed $(seq 1 32) --depth-grid 4 --epochs 10 \
+[ -f $ENC ] || { have $E/clone-rooms-encoder && have $E/clone-rooms-encoder-ppo; } || $A pretrain-encoder --out $ENC --randomise training --layout-seed $(seq 1 32) --depth-grid 4 --epochs 10 \
   --work-dir $R/encoder64-rooms.work
-[ -f $BE ] || $A imitate $R/teacher/bc-enc --method acemsl --preset cpu --seed 0 --set net.encoder.init=$ENC \
+[ -f $BE ] || { have $E/clone-rooms-encoder && { [ -f $M ] || have $E/clone-rooms-encoder-ppo; }; } || $A imitate $R/teacher/bc-enc --method acemsl --preset cpu --seed 0 --set net.encoder.init=$ENC \
   "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 tables $BE $E/clone-rooms-encoder 2
 # PPO from it, the teacher's loss on, 2 M agent steps
-[ -f $M ] || $A train --config $E/teacher-ppo.yaml --run-dir $R/teacher/ppo --resume
+[ -f $M ] || have $E/clone-rooms-encoder-ppo || $A train --config $E/teacher-ppo.yaml --run-dir $R/teacher/ppo --resume
 tables $M $E/clone-rooms-encoder-ppo 2
 [ "${1:-}" = teacher-ppo ] && exit 0  # run.sh teacher-ppo: stop here
 # the 1-drone clone
-[ -f $B1 ] || $A imitate $R/teacher/bc1 --init-from $SHIPPED1 --method acemsl --stage stage1 --preset cpu --seed 0 \
+[ -f $B1 ] || [ -f $E/clone-1drone/generalisation/generalisation.json ] || $A imitate $R/teacher/bc1 --init-from $SHIPPED1 --method acemsl --stage stage1 --preset cpu --seed 0 \
   "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 [ -f $E/clone-1drone/generalisation/generalisation.json ] || $A generalisation $B1 --drones 1 --room 5x5x3 8x8x3 \
   --tdl 0.3 0.7 --episodes 10 --base-episodes 100 --out $E/clone-1drone/generalisation
 # the clone from the shipped 2-drone model (trained only where its tables are missing)
-[ -f $B ] || [ -f $E/clone/appearance/robustness.json ] || $A imitate $R/teacher/bc --init-from $SHIPPED --method acemsl \
+[ -f $B ] || have $E/clone || $A imitate $R/teacher/bc --init-from $SHIPPED --method acemsl \
   --preset cpu --seed 0 "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 tables $B $E/clone 2
