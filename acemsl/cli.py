@@ -328,7 +328,8 @@ def cmd_generalisation(args: argparse.Namespace) -> int:
         "generalisation",
         lambda: generalisation(args.model, args.drones, args.room, args.tdl, tuple(args.held_out or HELD_OUT),
                                args.episodes, args.base_episodes, args.teacher_drones, args.seed, args.envs,
-                               args.t_max or 1000, progress=say, deterministic=args.deterministic, cache=cache),
+                               args.t_max or 1000, progress=say, deterministic=args.deterministic, cache=cache,
+                               teacher_route=args.teacher_route),
         lambda rows, command: write_generalisation(rows, args.out, command), markdown_generalisation)
     cache.remove()
     return rc
@@ -629,6 +630,8 @@ def build_parser() -> argparse.ArgumentParser:
     ge.add_argument("model", nargs="*", help="models (ONNX, checkpoint or run directory); none: the teacher only")
     ge.add_argument("--drones", nargs="+", type=_positive_int, default=[1], help="swarm size per model (one for all)")
     ge.add_argument("--teacher-drones", type=_positive_int, default=None, help="add the scripted search teacher with N drones")
+    ge.add_argument("--teacher-route", choices=("spots", "sweep"), default="spots",
+                    help="the teacher's route: every hiding place (spots) or a lawnmower through fixed viewpoints (sweep)")
     ge.add_argument("--room", type=_room, nargs="+", default=["5x5x3", "8x8x3"])
     ge.add_argument("--tdl", type=_SHARE, nargs="+", default=[0.3, 0.7])
     ge.add_argument("--held-out", type=_layout_seed, nargs="+", default=None, metavar="K",

@@ -789,6 +789,11 @@ class TeacherConfig(_Extension):
     lookahead: int = Field(6, **_range(1, 40))  # voxels ahead on its path that the teacher steers at
     # m: the teacher steers away from a teammate nearer than this (0 = off); a faster teacher needs it
     clearance: float = Field(0.0, **_range(0.0, 2.0))
+    # the teacher's route: every hiding place's reach point ("spots"), or a lawnmower through fixed
+    # viewpoints `sweep_spacing` m apart, turning at `spin` of its top yaw rate ("sweep"; acemsl.teacher)
+    route: Literal["spots", "sweep"] = "spots"
+    sweep_spacing: float = Field(1.25, **_range(0.3, 5.0))
+    spin: float = Field(0.5, **_range(0.01, 1.0))
 
 
 class PPOConfig(_Strict):
@@ -974,13 +979,20 @@ class CloneConfig:
     speed: float = 0.6  # m/s: the teacher's top speed
     lookahead: int = 6  # voxels ahead on its path that the teacher steers at
     teammate_clearance: float = 0.0  # m: the teacher steers away from a nearer teammate (0 = off)
+    # the teacher's route (acemsl.teacher): "spots", every hiding place's reach point; "sweep", a
+    # lawnmower through fixed viewpoints, `sweep_spacing` m apart, turning at `spin` of its top yaw rate
+    route: str = "spots"
+    sweep_spacing: float = 1.25
+    spin: float = 0.5
 
     def __post_init__(self):
         checks = {"rounds": (1, 100), "round_steps": (16, 100000), "epochs": (1, 100), "seq_len": (2, 1024),
                   "batch_seqs": (1, 4096), "learning_rate": (1e-6, 1.0), "tdl": (0.0, 1.0), "beta0": (0.0, 1.0),
                   "beta_decay": (0.0, 1.0), "action_noise": (0.0, 1.0), "log_std_min": (-10.0, 0.0), "voxel": (0.02, 0.5), "margin": (0.0, 0.3),
                   "teacher_arrive": (0.05, 1.0), "student_arrive": (0.05, 1.0), "speed": (0.1, 2.0),
-                  "lookahead": (1, 40), "teammate_clearance": (0.0, 2.0)}
+                  "lookahead": (1, 40), "teammate_clearance": (0.0, 2.0), "sweep_spacing": (0.3, 5.0), "spin": (0.01, 1.0)}
+        if self.route not in ("spots", "sweep"):
+            raise ConfigError(f"imitate.route: {self.route!r} is not one of 'spots', 'sweep'")
         for name, (lo, hi) in checks.items():
             v = getattr(self, name)
             if not lo <= v <= hi:

@@ -84,13 +84,14 @@ def _rates(n: dict) -> dict:
 def generalisation(models, drones, rooms=("5x5x3", "8x8x3"), tdls=(0.3, 0.7), held_out=HELD_OUT,
                    episodes: int = 10, base_episodes: int = 100, teacher_drones: int | None = None,
                    seed: int = 0, n_envs: int = 16, t_max: int = 1000, progress=None,
-                   deterministic: bool = False, cache: CellCache | None = None) -> list[dict]:
+                   deterministic: bool = False, cache: CellCache | None = None, teacher_route: str = "spots") -> list[dict]:
     """One row per model (then the teacher, with ``teacher_drones`` drones, when given), room, TDL
     and kind of layout ("base": ``base_episodes`` episodes in layout 0; "held-out": ``episodes``
     episodes in each layout of ``held_out``, pooled). Each row keeps its cells (``cells``, one per
     layout seed). ``drones``: one swarm size per model, or one for all. ``cache``: cells found there
     are not run again, and each cell run is put there (a stopped table goes on from the next cell;
-    every cell seeds its own generators, so the table is the one made without a stop)."""
+    every cell seeds its own generators, so the table is the one made without a stop). ``teacher_route``:
+    the teacher's route (:class:`~acemsl.teacher.SearchTeacher`'s ``route``)."""
     models = [str(m) for m in models]
     if not models and not teacher_drones:
         raise ValueError("generalisation: nothing to evaluate; give a model or --teacher-drones N")
@@ -103,7 +104,8 @@ def generalisation(models, drones, rooms=("5x5x3", "8x8x3"), tdls=(0.3, 0.7), he
         raise ValueError(f"generalisation: held-out layout seeds start at {FIRST_HELD_OUT}, got {sorted(held_out)}")
     entries = [(m, n, model_name(m)) for m, n in zip(models, drones)]
     if teacher_drones:
-        entries.append(("teacher", int(teacher_drones), TeacherPolicy.name))
+        entries.append(("teacher", int(teacher_drones),
+                        TeacherPolicy.name + ("" if teacher_route == "spots" else f" ({teacher_route})")))
     rows = []
     cache = cache if cache is not None else CellCache(None)
     with one_torch_thread():
@@ -119,10 +121,11 @@ def generalisation(models, drones, rooms=("5x5x3", "8x8x3"), tdls=(0.3, 0.7), he
                         for i, layout in enumerate(seeds):
                             key = CellCache.key(model, table="generalisation", drones=n, room=room, tdl=tdl, episodes=k_eps,
                                                 seed=seed + i, policy_seed=seed, n_envs=n_envs, t_max=t_max,
-                                                layout_seed=int(layout), deterministic=deterministic)
+                                                layout_seed=int(layout), deterministic=deterministic,
+                                                **({} if model != "teacher" or teacher_route == "spots" else {"route": teacher_route}))
 
                             def run(layout=layout, i=i, model=model, n=n, room=room, tdl=tdl, k_eps=k_eps):
-                                policy = TeacherPolicy() if model == "teacher" else load_eval_policy(model, deterministic=deterministic, seed=seed)
+                                policy = TeacherPolicy(route=teacher_route) if model == "teacher" else load_eval_policy(model, deterministic=deterministic, seed=seed)
                                 start = policy.start if model == "teacher" else None
                                 return evaluate_cell(policy, tdl, n, room, k_eps, seed + i, n_envs, t_max, paired=True,
                                                      start=start, sim={"layout_seed": int(layout)})

@@ -199,7 +199,8 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     env = CTSVecEnv(env_cfg, seed=seed)
     t0 = time.time()
     teacher = SearchTeacher(env, voxel=cc.voxel, margin=cc.margin, speed=cc.speed, lookahead=cc.lookahead,
-                            teammate_clearance=cc.teammate_clearance)
+                            teammate_clearance=cc.teammate_clearance, route=cc.route,
+                            sweep_spacing=cc.sweep_spacing, spin=cc.spin)
     log(f"teacher ready in {time.time() - t0:.0f} s (spots without a reach point: {teacher.skipped or 'none'})")
     params = [p for p in net.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cc.learning_rate)

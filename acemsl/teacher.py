@@ -24,6 +24,14 @@ and kept for the process (a teacher of a layout seen before is ready at once), a
 steers at a point ``lookahead`` voxels ahead on its path, its next voxels looked up where it flies.
 Everything is batched over environments and drones. ``bench/teacher_map.py`` times the map.
 
+``route="sweep"`` (an extension of the extension) keeps the map but not the hiding places for the
+route: each drone flies a lawnmower through fixed viewpoints of the room (a grid of ``sweep_spacing``
+m at the heights ``sweep_heights``, its own half of the room first; a viewpoint in furniture moves to
+the nearest free point reachable from the start), turning at a constant ``spin`` share of its top yaw
+rate, so that it looks every way from every point of its route. Its choices then depend on the room's
+size and the drone's pose only, not on where the hiding places are: a route a camera-only student can
+learn in rooms it never saw (it still diverts to a target in view, to the spot's reach point).
+
 Used by ``experiments/probes/teacher_rollout.py`` (how well the teacher searches) and by behaviour cloning
 (:mod:`acemsl.imitate`), whose student sees only its own observation.
 """
@@ -186,7 +194,16 @@ class SearchTeacher:
 
     def __init__(self, env, speed: float = 0.6, margin: float = 0.02, voxel: float = 0.05, lookahead: int = 6,
                  view_distance: float = 3.0, arrive: float = 0.15, fov_margin_deg: float = 8.0,
-                 teammate_clearance: float = 0.0):
+                 teammate_clearance: float = 0.0, route: str = "spots", sweep_spacing: float = 1.25,
+                 sweep_heights=(0.4, 1.2), spin: float = 0.5):
+        if route not in ("spots", "sweep"):
+            raise ValueError(f"teacher route: {route!r} is not one of 'spots', 'sweep'")
+        if not 0.3 <= sweep_spacing <= 5.0:
+            raise ValueError(f"teacher sweep_spacing: {sweep_spacing} m is outside [0.3, 5]")
+        if not 0.0 < spin <= 1.0:
+            raise ValueError(f"teacher spin: {spin} is outside (0, 1]")
+        self.route, self.spin = route, float(spin)
+        self.sweep_spacing, self.sweep_heights = float(sweep_spacing), tuple(float(h) for h in sweep_heights)
         self.env = env
         w = self.world = env.world
         self.E, self.N = env.E, env.N
@@ -219,12 +236,13 @@ class SearchTeacher:
         spread = min(0.3, lay.sphere_radius * 0.6)
         side = np.sign(starts[:, 1] - starts[:, 1].mean())
         passes = ct[None] + np.stack([np.zeros(self.N), side * spread * (self.N > 1), np.zeros(self.N)], -1)
-        key = (_geometry_key(w.model, colliders), tuple(lay.size), float(w.cfg.collision_radius + margin), float(voxel),
+        views = self._sweep_points(lay) if self.route == "sweep" else np.zeros((0, 3))
+        key = (np.round(views, 9).tobytes(), _geometry_key(w.model, colliders), tuple(lay.size), float(w.cfg.collision_radius + margin), float(voxel),
                np.round(starts, 9).tobytes(), np.round(passes, 9).tobytes(), np.round(spot_centres, 9).tobytes(),
                float(reach))
         self.spot_centres = spot_centres
         if key not in _MAPS:
-            _MAPS[key] = self._build_map(w, lay, margin, voxel, starts, passes, reach, colliders)
+            _MAPS[key] = self._build_map(w, lay, margin, voxel, starts, passes, reach, colliders, views)
         m = _MAPS[key]
         keep = m["keep"]
         room = {"free": m["free"], "lo": m["lo"], "shape": np.array(m["free"].shape),
@@ -239,6 +257,14 @@ class SearchTeacher:
         flat_goals = np.array([np.ravel_multi_index(tuple(g), room["free"].shape) for g in goals])
         cost = fields.reshape(G, -1)[:, flat_goals]  # cost[i, j]: from goal j to goal i
         routes = []
+        if self.route == "sweep":  # own pass, own half's viewpoints in their fixed order, the other half's
+            V = len(views)
+            for n in range(self.N):
+                mine = [v for v in range(V) if self.N == 1 or np.sign(views[v, 1]) == side[n] or side[n] == 0]
+                rest = [v for v in range(V) if v not in mine]
+                routes.append([n] + [self.N + K + v for v in mine + rest] + [n])
+            room["routes"] = np.array(routes, dtype=np.int64)
+            return room
         for n in range(self.N):
             mine = [k for k in range(K) if self.N == 1 or np.sign(room["spot_centres"][k, 1] - starts[:, 1].mean()) == side[n]
                     or (side[n] == 0)]
@@ -256,9 +282,29 @@ class SearchTeacher:
             if k != "skipped" or len(self.maps) == 1:
                 setattr(self, k, v)
 
-    def _build_map(self, w, lay, margin, voxel, starts, passes, reach, colliders=None) -> dict:
+    def _sweep_points(self, lay) -> np.ndarray:
+        """``[V, 3]`` the sweep's viewpoints in their order: columns of the grid from the start's wall
+        (x) across, each column along y one way and the next the other, the heights at each point
+        alternating low-high and high-low."""
+        w, l, _ = lay.size
+        sp = self.sweep_spacing
+        xs = (np.arange(max(1, round(w / sp))) - (max(1, round(w / sp)) - 1) / 2) * sp  # centred in the room
+        ys = (np.arange(max(1, round(l / sp))) - (max(1, round(l / sp)) - 1) / 2) * sp
+        if lay.start_center[0] > 0:
+            xs = xs[::-1]
+        out, k = [], 0
+        for i, x in enumerate(xs):
+            for y in (ys if i % 2 == 0 else ys[::-1]):
+                hs = self.sweep_heights if k % 2 == 0 else self.sweep_heights[::-1]
+                out.extend([x, y, h] for h in hs)
+                k += 1
+        return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+    def _build_map(self, w, lay, margin, voxel, starts, passes, reach, colliders=None, views=()) -> dict:
         """The map of a layout (shared through ``_MAPS`` by every teacher of the same geometry);
-        ``colliders``: the layout's static geoms in a model of several layouts."""
+        ``colliders``: the layout's static geoms in a model of several layouts; ``views``: the sweep's
+        viewpoints (goals after the hiding spots', each at the free voxel nearest to it that the start
+        reaches)."""
         near, self.lo = _near_grid(w.model, lay.size, w.cfg.collision_radius + margin, voxel, geoms=colliders)
         self.free = ~near
         goals = [self._nearest_free(p) for p in passes]
@@ -276,6 +322,8 @@ class SearchTeacher:
                 continue
             keep.append(k)
             goals.append(ijk[near_ones[np.argmin(from_start[tuple(ijk[near_ones].T)])]])
+        for p in views:
+            goals.append(ijk[int(np.argmin(np.linalg.norm(centres - p, axis=1)))])
         fields = distance_fields(self.free, goals)  # [G, X, Y, Z]
         return {"free": self.free, "lo": self.lo, "skipped": skipped, "keep": np.array(keep, dtype=np.int64),
                 "goals": goals, "goal_points": np.array([self._centre(g) for g in goals]), "fields": fields,
@@ -465,7 +513,9 @@ class SearchTeacher:
         v = np.where(done_route[..., None] & ~diverted[..., None], 0.0, v)
         v = v + push
         # look at the spot of the current goal (or the target once diverted)
-        look = np.where((goal >= N)[..., None], self.spot_centres[np.clip(goal - N, 0, None)], aim)
+        K = len(self.spot_centres)
+        to_spot = (goal >= N) & (goal < N + K)
+        look = np.where(to_spot[..., None], self.spot_centres[np.clip(goal - N, 0, max(K - 1, 0))], aim) if K else aim
         look = np.where(diverted[..., None], tpos[:, None], look)
         rel = look - pos
         want = np.arctan2(rel[..., 1], rel[..., 0])
@@ -474,5 +524,7 @@ class SearchTeacher:
         body = np.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1], v[..., 2]], -1)
         dyn = w.dynamics.params
         turn = np.clip(1.5 * err / dyn.yaw_rate_max, -1.0, 1.0)
+        if self.route == "sweep":  # the sweep turns at a constant rate, except toward a target it saw
+            turn = np.where(diverted | done_route, turn, self.spin)
         out = np.concatenate([body / dyn.v_max, turn[..., None]], -1)
         return np.clip(out, -1.0, 1.0).astype(np.float32)

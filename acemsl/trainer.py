@@ -176,7 +176,7 @@ class Trainer:
                 t0 = time.time()
                 self.teacher = self.learner.teacher = SearchTeacher(
                     self.env, arrive=tc.arrive, voxel=tc.voxel, speed=tc.speed, lookahead=tc.lookahead,
-                    teammate_clearance=tc.clearance)
+                    teammate_clearance=tc.clearance, route=tc.route, sweep_spacing=tc.sweep_spacing, spin=tc.spin)
                 self._log(f"search teacher ready in {time.time() - t0:.0f} s (ppo.teacher.weight = {tc.weight:g}, "
                           f"spots without a reach point: {self.teacher.skipped or 'none'})")
             self.report_every = cfg.ppo.buffer_size

@@ -126,7 +126,8 @@ def test_legacy_flat_keys_migrate_to_the_sub_configs():
                                "teacher_voxel": 0.1, "teacher_speed": 1.0, "teacher_lookahead": 12, "teacher_clearance": 0.6})
     assert ppo.aux_target.weight == 2.0
     assert ppo.teacher.model_dump() == {"weight": 1.0, "schedule": "linear", "arrive": 0.3, "voxel": 0.1, "speed": 1.0,
-                                        "lookahead": 12, "clearance": 0.6}
+                                        "lookahead": 12, "clearance": 0.6, "route": "spots", "sweep_spacing": 1.25,
+                                        "spin": 0.5}
     # off (0) with the old defaults beside it: None, silently (saved configs carry every field)
     off = validate(PPOConfig, {"aux_target": 0.0, "teacher_bc": 0.0, "teacher_bc_schedule": "constant", "teacher_speed": 0.6})
     assert off.aux_target is None and off.teacher is None and off == PPOConfig()

@@ -196,3 +196,56 @@ def test_the_teacher_of_a_layout_pool_flies_each_environment_by_its_own_rooms_ma
         np.testing.assert_allclose(alone.act()[0], acts[e], atol=1e-6)
         one.close()
     pool.close()
+
+
+@pytest.mark.slow
+def test_the_sweep_route_is_the_rooms_grid_in_every_room_and_finds_hidden_targets():
+    """route="sweep": every drone's route is the same lawnmower through the room's grid in every
+    layout (a viewpoint moves only where furniture stands on it), and it finds the hidden targets of
+    a room whose hiding places it was never told about."""
+    rooms = {}
+    for seed in (1003, 1005):
+        env = acemsl.make_env({"sim": {"n_envs": 6, "n_drones": 2, "image_size": 16, "layout_seed": seed},
+                               "t_max": 1000, "epsilon": 1.0}, seed=seed)
+        env.reset(seed=seed)
+        rooms[seed] = (env, SearchTeacher(env, voxel=0.1, margin=0.03, route="sweep"))
+    env, teacher = rooms[1003]
+    nominal = teacher._sweep_points(env.world.layout)
+    assert nominal.shape == (32, 3)  # 4 x 4 points at 1.25 m, two heights
+    step = np.abs(np.diff(nominal, axis=0))
+    # the lawnmower moves one grid step in x or y, or changes height, at every step
+    assert np.all((np.isclose(step, [1.25, 0, 0]) | np.isclose(step, [0, 1.25, 0]) | np.isclose(step, [0, 0, 0.8])).all(1)
+                  | np.isclose(step[:, :2], 0).all(1))
+    N, K = env.N, len(teacher.spot_numbers)
+    for n, route in enumerate(teacher.routes):
+        assert route[0] == n and route[-1] == n
+        assert sorted(route[1:-1]) == list(range(N + K, N + K + len(nominal)))
+        own = nominal[route[1:1 + len(nominal) // 2] - N - K]
+        assert np.all(np.sign(own[:, 1]) == np.sign(own[0, 1]))  # its own half of the room first
+    other_env, other = rooms[1005]
+    a = teacher.goal_points[N + K:]
+    b = other.goal_points[N + len(other.spot_numbers):]
+    moved = (np.linalg.norm(a - nominal, axis=1) > 0.15) | (np.linalg.norm(b - nominal, axis=1) > 0.15)
+    assert moved.sum() < len(nominal) // 2
+    np.testing.assert_allclose(a[~moved], b[~moved], atol=0.1 + 1e-9)  # the same point, up to a voxel's tie
+    teacher.reset_envs(np.arange(env.E))
+    eps = _fly(env, teacher, 12)
+    assert all(e["spot"] > 0 for e in eps)
+    assert sum(e["success"] for e in eps) >= 10, [(e["spot"], e["success"]) for e in eps]
+    for e, _ in rooms.values():
+        e.close()
+
+
+def test_the_teachers_route_is_checked():
+    from acemsl.config import CloneConfig, ConfigError, TeacherConfig, validate
+
+    with pytest.raises(ConfigError, match="imitate.route"):
+        CloneConfig(route="frontier")
+    with pytest.raises(ConfigError, match="imitate.spin"):
+        CloneConfig(route="sweep", spin=2.0)
+    with pytest.raises(Exception, match="route"):
+        validate(TeacherConfig, {"weight": 1.0, "route": "frontier"})
+    env = acemsl.make_env({"sim": {"n_envs": 1, "n_drones": 1, "image_size": 16}}, seed=0)
+    with pytest.raises(ValueError, match="teacher route"):
+        SearchTeacher(env, route="frontier")
+    env.close()
