@@ -92,6 +92,7 @@ def test_reaching_the_target_pays_every_active_drone():
     assert all(rr[0, 2] == 0.0 for rr in rewards[crashed_at + 1:])
     assert (info["final_obs"]["image"][0, 2] == 0).all()
     assert ep["crashed_drones"] == [2] and ep["crash_with"] == ["floor"]
+    assert ep["crash_steps"] == [crashed_at + 1]  # the decision (counted from 1) that ended in the crash
 
 
 def _two_drones_the_first_crashed():

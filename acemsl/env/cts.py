@@ -373,6 +373,7 @@ class CTSVecEnv:
             "crashes": int(len(crashed)),
             "crashed_drones": crashed.tolist(),
             "crash_with": [CATEGORY_NAMES[int(c)] for c in self.crash_category[e, crashed]],
+            "crash_steps": self.crash_step[e, crashed].tolist(),  # the decision step of each of those crashes
             "epsilon": float(self.episode_epsilon[e]),
             "hidden": bool(self.hidden[e]),
             "spot": int(np.asarray(self.world.target_spot)[e]),

@@ -1,0 +1,79 @@
+"""What the drones crash into, and when: in the base room and in held-out rooms.
+
+Usage: .venv/bin/python experiments/probes/crashes.py MODEL [MODEL ...] [--teacher] [--drones 2] [--tdl 0.7]
+       [--episodes 10] [--layout-seed K ...] [--room 5x5x3] [--seed 0]
+
+Flies every model (and, with ``--teacher``, the scripted search teacher) ``--episodes`` episodes in each
+layout of ``--layout-seed`` (default: the held-out layouts of the generalisation table, 1001-1010), on the
+table's episodes (``evaluate_cell(paired=True)``, the same seeds), and counts each episode's crashes by
+what the drone hit (furniture, wall, floor, ceiling, teammate, target), split by plain-view and hidden
+targets, with the share of episodes that lost a drone in their first 100 decisions (10 s) and the
+median decision of a crash.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+from acemsl.evaluate import evaluate_cell, load_eval_policy, one_torch_thread  # noqa: E402
+from acemsl.generalisation import HELD_OUT, TeacherPolicy  # noqa: E402
+from acemsl.sim.model import CATEGORY_NAMES  # noqa: E402
+
+
+def crash_counts(model: str, drones: int, tdl: float, episodes: int, layouts, room: str, seed: int) -> dict:
+    """Per kind of target ("plain", "hidden"): episodes, successes, crashes per episode by what was
+    hit, and the share of episodes with a crash in their first 100 decisions."""
+    out = {k: {"episodes": 0, "successes": 0, "hit": collections.Counter(), "early": 0, "steps": []}
+           for k in ("plain", "hidden")}
+    for i, layout in enumerate(layouts):
+        policy = TeacherPolicy() if model == "teacher" else load_eval_policy(model, seed=seed)
+        record: list = []
+        evaluate_cell(policy, tdl, drones, room, episodes, seed + i, 16, 1000, paired=True, record=record,
+                      start=policy.start if model == "teacher" else None, sim={"layout_seed": int(layout)})
+        for ep in record:
+            o = out["hidden" if ep["hidden"] else "plain"]
+            o["episodes"] += 1
+            o["successes"] += int(ep["success"])
+            o["hit"].update(ep["crash_with"])
+            o["early"] += int(any(s <= 100 for s in ep["crash_steps"]))
+            o["steps"] += ep["crash_steps"]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("models", nargs="*")
+    ap.add_argument("--teacher", action="store_true")
+    ap.add_argument("--drones", type=int, default=2)
+    ap.add_argument("--tdl", type=float, default=0.7)
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--layout-seed", type=int, nargs="+", default=list(HELD_OUT))
+    ap.add_argument("--room", default="5x5x3")
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args()
+    models = list(a.models) + (["teacher"] if a.teacher else [])
+    if not models:
+        ap.error("give a model or --teacher")
+    kinds = [c for c in CATEGORY_NAMES if c != "none"]
+    print(f"layouts {a.layout_seed}, {a.episodes} episodes each, eps {a.tdl:g}, {a.drones} drones; crashes per episode by what was hit\n")
+    print("| model | targets | episodes | SR | crashes | " + " | ".join(kinds) + " | a crash by decision 100 | median crash decision |")
+    print("|---|---|---|---|---|" + "---|" * (len(kinds) + 2))
+    with one_torch_thread():
+        for m in models:
+            res = crash_counts(m, a.drones, a.tdl, a.episodes, a.layout_seed, a.room, a.seed)
+            for kind, o in res.items():
+                n = max(o["episodes"], 1)
+                per = [o["hit"][c] / n for c in kinds]
+                print(f"| {m} | {kind} | {o['episodes']} | {100 * o['successes'] / n:.1f} % | {sum(per):.2f} | "
+                      + " | ".join(f"{v:.2f}" for v in per) + f" | {100 * o['early'] / n:.0f} % | "
+                      + (f"{np.median(o['steps']):.0f}" if o["steps"] else "-") + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# What the swarms crash into in the held-out rooms (layouts 1001-1010, 10 episodes each, eps 0.7, the
+# generalisation table's episodes), and the shipped model in its own room (100 episodes, layout 0)
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+export MUJOCO_GL=egl
+P=experiments/probes/crashes.py; O=experiments/rooms/crashes
+.venv/bin/python $P acemsl/models/acemsl-2drones.onnx runs/rooms/teacher/bc-enc/stage2/final.pt \
+  runs/rooms/teacher/ppo/stage2/final.pt runs/sweep-teacher/bc/stage2/final.pt --teacher --tdl 0.7 > $O/held-out.md
+.venv/bin/python $P acemsl/models/acemsl-2drones.onnx runs/rooms/teacher/bc-enc/stage2/final.pt --teacher --tdl 0.7 \
+  --layout-seed 0 --episodes 100 > $O/base.md
