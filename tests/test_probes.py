@@ -180,3 +180,61 @@ def test_encoder_pretraining_resumes_where_it_stopped_with_the_same_result(tmp_p
         assert torch.equal(a, b)
     with pytest.raises(ConfigError, match=f"{work}: holds the work of a pretraining with other arguments"):
         pretrain_encoder(size=36, frames=320, epochs=2, seed=1, layout_seeds=(0, 1), work_dir=work)
+
+
+def test_the_crash_probe_counts_what_the_drones_hit():
+    crashes = _load("crashes")
+
+    class Dive:  # every drone flies down into the floor
+        mode, image_size, vector_size, name = "scripted", 16, 17, "dive"
+
+        def initial_memory(self, batch):
+            return np.zeros((batch, 1), np.float32)
+
+        def __call__(self, image, vector, memory):
+            act = np.zeros((len(image), 4), np.float32)
+            act[:, 2] = -1.0
+            return act, memory
+
+    res = crashes.crash_counts(Dive, 2, 0.5, 4, [0], "5x5x3", 0)
+    assert res["plain"]["episodes"] + res["hidden"]["episodes"] == 4
+    for o in res.values():  # both drones of every episode end on the floor, descending, within 10 s
+        if o["episodes"]:
+            assert o["hit"] == {"floor": 2 * o["episodes"]} and o["early"] == o["episodes"]
+            assert len(o["steps"]) == len(o["z"]) == 2 * o["episodes"] and all(o["down"])
+            assert max(o["z"]) < 0.2
+
+
+def test_the_depth_shield_slows_only_forward_flight_toward_a_near_surface():
+    shield_mod = _load("depth_shield")
+    import torch
+
+    class Constant:
+        mode, image_size, vector_size = "stochastic", 16, 17
+
+        def initial_memory(self, batch):
+            return np.zeros((batch, 1), np.float32)
+
+        def __call__(self, image, vector, memory):
+            return np.tile(np.array([[0.8, 0.3, -0.2, 0.1]], np.float32), (len(image), 1)), memory
+
+    from acemsl.nn import NatureCNN
+
+    enc = NatureCNN(36)
+    head = torch.nn.Linear(512, 20)
+    with torch.no_grad():
+        head.weight.zero_()
+        head.bias.fill_(1.0)  # 3 m everywhere ...
+    shield = shield_mod.Shielded(Constant(), enc, head, stop=0.4, slow=0.9)
+    img = np.zeros((2, 3, 36, 36), np.uint8)
+    np.testing.assert_allclose(shield(img, None, None)[0], Constant()(img, None, None)[0])
+    with torch.no_grad():
+        head.bias[4 + 5] = 0.65 / 3.0  # ... but 0.65 m in one central cell: half speed ahead
+    act = shield(img, None, None)[0]
+    np.testing.assert_allclose(act[:, 0], 0.4, atol=1e-5)
+    np.testing.assert_allclose(act[:, 1:], [[0.3, -0.2, 0.1]] * 2, atol=1e-6)
+    with torch.no_grad():
+        head.bias[4 + 5] = 0.2 / 3.0  # nearer than stop: no forward flight; backward flight is let through
+    assert np.all(shield(img, None, None)[0][:, 0] == 0.0)
+    shield.policy = lambda image, vector, memory: (np.array([[-0.5, 0, 0, 0]] * 2, np.float32), memory)
+    assert np.all(shield(img, None, None)[0][:, 0] == -0.5)

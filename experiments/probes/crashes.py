@@ -7,8 +7,8 @@ Flies every model (and, with ``--teacher``, the scripted search teacher) ``--epi
 layout of ``--layout-seed`` (default: the held-out layouts of the generalisation table, 1001-1010), on the
 table's episodes (``evaluate_cell(paired=True)``, the same seeds), and counts each episode's crashes by
 what the drone hit (furniture, wall, floor, ceiling, teammate, target), split by plain-view and hidden
-targets, with the share of episodes that lost a drone in their first 100 decisions (10 s) and the
-median decision of a crash.
+targets, with the share of episodes that lost a drone in their first 100 decisions (10 s), the
+median decision and altitude of a crash, and the share of crashes with the drone commanding a descent.
 """
 
 from __future__ import annotations
@@ -26,16 +26,33 @@ from acemsl.generalisation import HELD_OUT, TeacherPolicy  # noqa: E402
 from acemsl.sim.model import CATEGORY_NAMES  # noqa: E402
 
 
-def crash_counts(model: str, drones: int, tdl: float, episodes: int, layouts, room: str, seed: int) -> dict:
+def crash_counts(model, drones: int, tdl: float, episodes: int, layouts, room: str, seed: int) -> dict:
     """Per kind of target ("plain", "hidden"): episodes, successes, crashes per episode by what was
-    hit, and the share of episodes with a crash in their first 100 decisions."""
-    out = {k: {"episodes": 0, "successes": 0, "hit": collections.Counter(), "early": 0, "steps": []}
+    hit, the episodes with a crash in their first 100 decisions, and every crash's decision.
+    ``model``: a file, "teacher", or a function of no argument that returns a fresh policy."""
+    out = {k: {"episodes": 0, "successes": 0, "hit": collections.Counter(), "early": 0, "steps": [], "z": [], "down": []}
            for k in ("plain", "hidden")}
     for i, layout in enumerate(layouts):
-        policy = TeacherPolicy() if model == "teacher" else load_eval_policy(model, seed=seed)
+        policy = (TeacherPolicy() if model == "teacher" else model() if callable(model)
+                  else load_eval_policy(model, seed=seed))
         record: list = []
-        evaluate_cell(policy, tdl, drones, room, episodes, seed + i, 16, 1000, paired=True, record=record,
+        at_crash: list = []  # (environment, its episode's hidden flag, altitude, last action's vz)
+
+        def on_step(env, info):
+            c = np.asarray(info["crashed"])
+            if c.any():
+                e, n = np.nonzero(c)
+                z = np.asarray(env.world.drone_pos)[e, n, 2]
+                vz = np.asarray(env.last_action)[e, n, 2]
+                hid = np.asarray(env.hidden)[e]
+                at_crash.extend(zip(hid.tolist(), z.tolist(), vz.tolist()))
+
+        evaluate_cell(policy, tdl, drones, room, episodes, seed + i, 16, 1000, paired=True, record=record, on_step=on_step,
                       start=policy.start if model == "teacher" else None, sim={"layout_seed": int(layout)})
+        for hid, z, vz in at_crash:
+            o = out["hidden" if hid else "plain"]
+            o["z"].append(z)
+            o["down"].append(vz < 0)
         for ep in record:
             o = out["hidden" if ep["hidden"] else "plain"]
             o["episodes"] += 1
@@ -60,19 +77,28 @@ def main() -> None:
     models = list(a.models) + (["teacher"] if a.teacher else [])
     if not models:
         ap.error("give a model or --teacher")
-    kinds = [c for c in CATEGORY_NAMES if c != "none"]
     print(f"layouts {a.layout_seed}, {a.episodes} episodes each, eps {a.tdl:g}, {a.drones} drones; crashes per episode by what was hit\n")
-    print("| model | targets | episodes | SR | crashes | " + " | ".join(kinds) + " | a crash by decision 100 | median crash decision |")
-    print("|---|---|---|---|---|" + "---|" * (len(kinds) + 2))
+    print_header("model")
     with one_torch_thread():
         for m in models:
-            res = crash_counts(m, a.drones, a.tdl, a.episodes, a.layout_seed, a.room, a.seed)
-            for kind, o in res.items():
-                n = max(o["episodes"], 1)
-                per = [o["hit"][c] / n for c in kinds]
-                print(f"| {m} | {kind} | {o['episodes']} | {100 * o['successes'] / n:.1f} % | {sum(per):.2f} | "
-                      + " | ".join(f"{v:.2f}" for v in per) + f" | {100 * o['early'] / n:.0f} % | "
-                      + (f"{np.median(o['steps']):.0f}" if o["steps"] else "-") + " |", flush=True)
+            print_rows(m, crash_counts(m, a.drones, a.tdl, a.episodes, a.layout_seed, a.room, a.seed))
+
+
+def print_header(title: str) -> None:
+    kinds = [c for c in CATEGORY_NAMES if c != "none"]
+    print(f"| {title} | targets | episodes | SR | crashes | " + " | ".join(kinds) + " | a crash by decision 100 | median crash decision | median crash altitude (m) | crashes descending |")
+    print("|---|---|---|---|---|" + "---|" * (len(kinds) + 4))
+
+
+def print_rows(name: str, res: dict) -> None:
+    kinds = [c for c in CATEGORY_NAMES if c != "none"]
+    for kind, o in res.items():
+        n = max(o["episodes"], 1)
+        per = [o["hit"][c] / n for c in kinds]
+        print(f"| {name} | {kind} | {o['episodes']} | {100 * o['successes'] / n:.1f} % | {sum(per):.2f} | "
+              + " | ".join(f"{v:.2f}" for v in per) + f" | {100 * o['early'] / n:.0f} % | "
+              + (f"{np.median(o['steps']):.0f}" if o["steps"] else "-") + " | "
+              + (f"{np.median(o['z']):.2f} | {100 * np.mean(o['down']):.0f} %" if o["z"] else "- | -") + " |", flush=True)
 
 
 if __name__ == "__main__":

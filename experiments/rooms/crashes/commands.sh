@@ -9,3 +9,6 @@ P=experiments/probes/crashes.py; O=experiments/rooms/crashes
   runs/rooms/teacher/ppo/stage2/final.pt runs/sweep-teacher/bc/stage2/final.pt --teacher --tdl 0.7 > $O/held-out.md
 .venv/bin/python $P acemsl/models/acemsl-2drones.onnx runs/rooms/teacher/bc-enc/stage2/final.pt --teacher --tdl 0.7 \
   --layout-seed 0 --episodes 100 > $O/base.md
+# a depth shield from the rooms' encoder (its depth head; an evaluation-time probe) on the spots clone
+.venv/bin/python experiments/probes/depth_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt \
+  --head runs/rooms/encoder64-rooms.work/training.pt --tdl 0.7 > $O/depth-shield.md
