@@ -24,7 +24,7 @@ and kept for the process (a teacher of a layout seen before is ready at once), a
 steers at a point ``lookahead`` voxels ahead on its path, its next voxels looked up where it flies.
 Everything is batched over environments and drones. ``bench/teacher_map.py`` times the map.
 
-``route="sweep"`` (an extension of the extension) keeps the map but not the hiding places for the
+``route="sweep"`` (another extension) keeps the map but not the hiding places for the
 route: each drone flies a lawnmower through fixed viewpoints of the room (a grid of ``sweep_spacing``
 m at the heights ``sweep_heights``, its own half of the room first; a viewpoint in furniture moves to
 the nearest free point reachable from the start), turning at a constant ``spin`` share of its top yaw
@@ -237,8 +237,8 @@ class SearchTeacher:
         side = np.sign(starts[:, 1] - starts[:, 1].mean())
         passes = ct[None] + np.stack([np.zeros(self.N), side * spread * (self.N > 1), np.zeros(self.N)], -1)
         views = self._sweep_points(lay) if self.route == "sweep" else np.zeros((0, 3))
-        key = (np.round(views, 9).tobytes(), _geometry_key(w.model, colliders), tuple(lay.size), float(w.cfg.collision_radius + margin), float(voxel),
-               np.round(starts, 9).tobytes(), np.round(passes, 9).tobytes(), np.round(spot_centres, 9).tobytes(),
+        key = (np.round(views, 9).tobytes(), _geometry_key(w.model, colliders), tuple(lay.size),
+               float(w.cfg.collision_radius + margin), float(voxel), np.round(starts, 9).tobytes(), np.round(passes, 9).tobytes(), np.round(spot_centres, 9).tobytes(),
                float(reach))
         self.spot_centres = spot_centres
         if key not in _MAPS:
