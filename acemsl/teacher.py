@@ -238,8 +238,8 @@ class SearchTeacher:
         passes = ct[None] + np.stack([np.zeros(self.N), side * spread * (self.N > 1), np.zeros(self.N)], -1)
         views = self._sweep_points(lay) if self.route == "sweep" else np.zeros((0, 3))
         key = (np.round(views, 9).tobytes(), _geometry_key(w.model, colliders), tuple(lay.size),
-               float(w.cfg.collision_radius + margin), float(voxel), np.round(starts, 9).tobytes(), np.round(passes, 9).tobytes(), np.round(spot_centres, 9).tobytes(),
-               float(reach))
+               float(w.cfg.collision_radius + margin), float(voxel), np.round(starts, 9).tobytes(),
+               np.round(passes, 9).tobytes(), np.round(spot_centres, 9).tobytes(), float(reach))
         self.spot_centres = spot_centres
         if key not in _MAPS:
             _MAPS[key] = self._build_map(w, lay, margin, voxel, starts, passes, reach, colliders, views)
