@@ -412,6 +412,15 @@ STANDALONE = (
        f"experiments/robust-finetune/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
                          ("Rooms never seen", "generalisation/generalisation.md"))),
+    # the teacher's sweep route (experiments/sweep-teacher, an extension): the teacher, then its clone across rooms
+    ("Rooms never seen: the scripted teacher's sweep route (an extension)", "experiments/sweep-teacher/teacher/generalisation.md"),
+    ("Rooms never seen: the 2-drone clone of the sweep teacher across rooms (an extension)",
+     "experiments/sweep-teacher/clone/generalisation/generalisation.md"),
+    # the shipped recipe's teacher steps on a randomised encoder (experiments/robust-clone, an extension)
+    *((f"{what}: the shipped recipe's teacher steps on an encoder pretrained with the camera and appearance randomised (an extension)",
+       f"experiments/robust-clone/{part}")
+      for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
+                         ("Rooms never seen", "generalisation/generalisation.md"))),
 )
 
 
