@@ -3,7 +3,8 @@
 # pretrained on frames of the base room with the camera and appearance randomised at their training
 # ranges (and taught the frames' depth), a fresh clone on it (cloning + DAgger, the same randomisation),
 # PPO from it with the teacher's loss (ppo.yaml), then the robustness tables beside the shipped model's
-# (200 episodes per set, the same for both) and the generalisation table.
+# (200 episodes per set, the same for both) and the generalisation table; then a second PPO phase
+# (ppo-more.yaml, 2 M steps) and its tables.
 # Resumable: run it again after a stop; every step skips what is done (a model is not trained again
 # once the tables it feeds are written).
 set -euo pipefail
@@ -30,3 +31,16 @@ fi
   --sets none appearance textures-held-out colours-held-out light-held-out appearance-held-out --out $E/appearance
 [ -f $E/generalisation/generalisation.json ] || $A generalisation $M --drones 2 --room 5x5x3 8x8x3 --tdl 0.3 0.7 \
   --episodes 10 --base-episodes 100 --out $E/generalisation
+# a second PPO phase (ppo-more.yaml), then its tables beside the shipped model's, as above
+M2=$R/ppo-more/stage2/final.pt; E2=$E/more
+done_more() { [ -f $E2/camera/robustness.json ] && [ -f $E2/appearance/robustness.json ] && [ -f $E2/generalisation/generalisation.json ]; }
+if [ ! -f $M2 ] && ! done_more; then
+  if [ -f $M ]; then $A train --config $E/ppo-more.yaml --run-dir $R/ppo-more --resume --quiet
+  else echo "robust-clone: $M is gone (its tables are written); remove $E/camera to train it again"; exit 0; fi
+fi
+[ -f $E2/camera/robustness.json ] || $A robustness $M2 $SHIPPED --drones 2 --episodes 200 --tdl 0.3 \
+  --sets none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out --out $E2/camera
+[ -f $E2/appearance/robustness.json ] || $A robustness $M2 $SHIPPED --drones 2 --episodes 200 --tdl 0.3 \
+  --sets none appearance textures-held-out colours-held-out light-held-out appearance-held-out --out $E2/appearance
+[ -f $E2/generalisation/generalisation.json ] || $A generalisation $M2 --drones 2 --room 5x5x3 8x8x3 --tdl 0.3 0.7 \
+  --episodes 10 --base-episodes 100 --out $E2/generalisation
