@@ -238,3 +238,33 @@ def test_the_depth_shield_slows_only_forward_flight_toward_a_near_surface():
     assert np.all(shield(img, None, None)[0][:, 0] == 0.0)
     shield.policy = lambda image, vector, memory: (np.array([[-0.5, 0, 0, 0]] * 2, np.float32), memory)
     assert np.all(shield(img, None, None)[0][:, 0] == -0.5)
+
+
+def test_the_map_shield_stops_a_dive_into_the_floor_and_lets_level_flight_through():
+    shield_mod = _load("map_shield")
+
+    class Dive:
+        mode, image_size, vector_size = "stochastic", 16, 17
+
+        def initial_memory(self, batch):
+            return np.zeros((batch, 1), np.float32)
+
+        def __call__(self, image, vector, memory):
+            return np.tile(np.array([[0.3, 0.0, -1.0, 0.2]], np.float32), (len(image), 1)), memory
+
+    env = acemsl.make_env({"sim": {"n_envs": 2, "n_drones": 1, "image_size": 16}, "epsilon": 0.0, "autoreset": False}, seed=0)
+    env.reset(seed=0)
+    shield = shield_mod.MapShielded(Dive(), ahead=0.3, voxel=0.1)
+    shield.start(env, np.arange(2))
+    w = env.world
+    # drone 0 at 1 m (the dive is free for 0.3 s), drone 1 at 0.2 m (the floor is within 0.3 s)
+    w.place_drones(np.array([[[-1.5, 0.0, 1.0]], [[-1.5, 0.0, 0.2]]]), np.zeros((2, 1)))
+    act = shield(np.zeros((2, 3, 16, 16), np.uint8), None, None)[0]
+    np.testing.assert_allclose(act[0], [0.3, 0.0, -1.0, 0.2])
+    np.testing.assert_allclose(act[1], [0.3, 0.0, 0.0, 0.2])  # the descent dropped, the rest kept
+    crashes, img = 0, np.zeros((2, 3, 16, 16), np.uint8)  # Dive does not look at its images
+    for _ in range(30):  # 3 s of the dive with the shield on: neither drone reaches the floor
+        *_, info = env.step(shield(img, None, None)[0].reshape(2, 1, 4))
+        crashes += int(np.asarray(info["crashed"]).sum())
+    assert crashes == 0
+    env.close()

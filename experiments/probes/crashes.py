@@ -48,7 +48,7 @@ def crash_counts(model, drones: int, tdl: float, episodes: int, layouts, room: s
                 at_crash.extend(zip(hid.tolist(), z.tolist(), vz.tolist()))
 
         evaluate_cell(policy, tdl, drones, room, episodes, seed + i, 16, 1000, paired=True, record=record, on_step=on_step,
-                      start=policy.start if model == "teacher" else None, sim={"layout_seed": int(layout)})
+                      start=getattr(policy, "start", None), sim={"layout_seed": int(layout)})
         for hid, z, vz in at_crash:
             o = out["hidden" if hid else "plain"]
             o["z"].append(z)

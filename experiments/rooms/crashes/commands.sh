@@ -12,3 +12,6 @@ P=experiments/probes/crashes.py; O=experiments/rooms/crashes
 # a depth shield from the rooms' encoder (its depth head; an evaluation-time probe) on the spots clone
 .venv/bin/python experiments/probes/depth_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt \
   --head runs/rooms/encoder64-rooms.work/training.pt --tdl 0.7 > $O/depth-shield.md
+# an oracle shield from the teacher's map (privileged; an evaluation-time probe) on the spots and sweep clones
+.venv/bin/python experiments/probes/map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 > $O/map-shield.md
+.venv/bin/python experiments/probes/map_shield.py runs/sweep-teacher/bc/stage2/final.pt --tdl 0.7 > $O/map-shield-sweep.md
