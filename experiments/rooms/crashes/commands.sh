@@ -15,3 +15,4 @@ P=experiments/probes/crashes.py; O=experiments/rooms/crashes
 # an oracle shield from the teacher's map (privileged; an evaluation-time probe) on the spots and sweep clones
 .venv/bin/python experiments/probes/map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 > $O/map-shield.md
 .venv/bin/python experiments/probes/map_shield.py runs/sweep-teacher/bc/stage2/final.pt --tdl 0.7 > $O/map-shield-sweep.md
+.venv/bin/python experiments/probes/map_shield.py acemsl/models/acemsl-2drones.onnx --tdl 0.7 > $O/map-shield-shipped.md
