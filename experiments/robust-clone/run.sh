@@ -15,16 +15,8 @@ ENC=$R/encoder64-robust.pt; BC=$R/bc/stage2/final.pt; M=$R/ppo/stage2/final.pt
 SHIPPED=acemsl/models/acemsl-2drones.onnx
 RND=(--set env.sim.randomise.camera=training --set env.sim.randomise.appearance=training)
 mkdir -p $R
-have() { [ -f $1/camera/robustness.json ] && [ -f $1/appearance/robustness.json ] && [ -f $1/generalisation/generalisation.json ]; }
-tables() {  # tables MODEL DIR: camera and appearance robustness beside the shipped model's, generalisation
-  [ -f $2/camera/robustness.json ] || $A robustness $1 $SHIPPED --drones 2 --episodes 200 --tdl 0.3 \
-    --sets none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out --out $2/camera
-  [ -f $2/appearance/robustness.json ] || $A robustness $1 $SHIPPED --drones 2 --episodes 200 --tdl 0.3 \
-    --sets none appearance textures-held-out colours-held-out light-held-out appearance-held-out --out $2/appearance
-  [ -f $2/generalisation/generalisation.json ] || $A generalisation $1 --drones 2 --room 5x5x3 8x8x3 --tdl 0.3 0.7 \
-    --episodes 10 --base-episodes 100 --out $2/generalisation
-}
-if ! have $E; then
+source experiments/tables.sh
+if ! have_tables $E; then
   [ -f $ENC ] || [ -f $M ] || [ -f $BC ] || $A pretrain-encoder --out $ENC --randomise training --layout-seed 0 \
     --depth-grid 4 --epochs 10 --work-dir $R/encoder64-robust.work
   [ -f $BC ] || [ -f $M ] || $A imitate $R/bc --method acemsl --preset cpu --seed 0 --set net.encoder.init=$ENC \
@@ -33,11 +25,11 @@ if ! have $E; then
     --sets none colour-held-out all-held-out appearance-held-out --out $E/clone
   [ -f $M ] || $A train --config $E/ppo.yaml --run-dir $R/ppo --resume --quiet
 fi
-tables $M $E
+tables $M $E 2 200 $SHIPPED
 # a second PPO phase (ppo-more.yaml), then its tables in more/
 M2=$R/ppo-more/stage2/final.pt
-if [ ! -f $M2 ] && ! have $E/more; then
+if [ ! -f $M2 ] && ! have_tables $E/more; then
   if [ -f $M ]; then $A train --config $E/ppo-more.yaml --run-dir $R/ppo-more --resume --quiet
   else echo "robust-clone: $M is gone (its tables are written); remove $E/camera to train it again"; exit 0; fi
 fi
-tables $M2 $E/more
+tables $M2 $E/more 2 200 $SHIPPED

@@ -15,27 +15,19 @@ A=.venv/bin/acemsl; E=experiments/rooms; R=runs/rooms; B=$R/teacher/bc/stage2/fi
 B1=$R/teacher/bc1/stage1/final.pt; BE=$R/teacher/bc-enc/stage2/final.pt; ENC=$R/encoder64-rooms.pt
 SHIPPED=acemsl/models/acemsl-2drones.onnx; SHIPPED1=acemsl/models/acemsl-stage1-1drone.onnx
 ROOMS=(--set "env.sim.layout_pool=[1, 32]" --set env.sim.randomise.camera=training --set env.sim.randomise.appearance=training)
-CAMERA=(none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out)
-LOOK=(none appearance textures-held-out colours-held-out light-held-out appearance-held-out)
+source experiments/tables.sh
 mkdir -p $R
-have() { [ -f $1/generalisation/generalisation.json ] && [ -f $1/camera/robustness.json ] && [ -f $1/appearance/robustness.json ]; }
 # a model is trained only where it or a table it feeds is missing (a run directory lost, its tables committed)
-tables() {  # tables MODEL DIR DRONES: generalisation, camera and appearance robustness
-  [ -f $2/generalisation/generalisation.json ] || $A generalisation $1 --drones $3 --room 5x5x3 8x8x3 --tdl 0.3 0.7 \
-    --episodes 10 --base-episodes 100 --out $2/generalisation
-  [ -f $2/camera/robustness.json ] || $A robustness $1 --drones $3 --episodes 48 --tdl 0.3 --sets "${CAMERA[@]}" --out $2/camera
-  [ -f $2/appearance/robustness.json ] || $A robustness $1 --drones $3 --episodes 48 --tdl 0.3 --sets "${LOOK[@]}" \
-    --out $2/appearance
-}
 # an encoder of the randomised rooms that also learns the frames' depth, and a fresh student on it
-[ -f $ENC ] || { have $E/clone-rooms-encoder && have $E/clone-rooms-encoder-ppo; } || $A pretrain-encoder --out $ENC --randomise training --layout-seed $(seq 1 32) --depth-grid 4 --epochs 10 \
+[ -f $ENC ] || { have_tables $E/clone-rooms-encoder && have_tables $E/clone-rooms-encoder-ppo; } || \
+  $A pretrain-encoder --out $ENC --randomise training --layout-seed $(seq 1 32) --depth-grid 4 --epochs 10 \
   --work-dir $R/encoder64-rooms.work
-[ -f $BE ] || { have $E/clone-rooms-encoder && { [ -f $M ] || have $E/clone-rooms-encoder-ppo; }; } || $A imitate $R/teacher/bc-enc --method acemsl --preset cpu --seed 0 --set net.encoder.init=$ENC \
-  "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
-tables $BE $E/clone-rooms-encoder 2
+[ -f $BE ] || { have_tables $E/clone-rooms-encoder && { [ -f $M ] || have_tables $E/clone-rooms-encoder-ppo; }; } || \
+  $A imitate $R/teacher/bc-enc --method acemsl --preset cpu --seed 0 --set net.encoder.init=$ENC "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
+tables $BE $E/clone-rooms-encoder 2 48
 # PPO from it, the teacher's loss on, 2 M agent steps
-[ -f $M ] || have $E/clone-rooms-encoder-ppo || $A train --config $E/teacher-ppo.yaml --run-dir $R/teacher/ppo --resume
-tables $M $E/clone-rooms-encoder-ppo 2
+[ -f $M ] || have_tables $E/clone-rooms-encoder-ppo || $A train --config $E/teacher-ppo.yaml --run-dir $R/teacher/ppo --resume
+tables $M $E/clone-rooms-encoder-ppo 2 48
 [ "${1:-}" = teacher-ppo ] && exit 0  # run.sh teacher-ppo: stop here
 # the 1-drone clone
 [ -f $B1 ] || [ -f $E/clone-1drone/generalisation/generalisation.json ] || $A imitate $R/teacher/bc1 --init-from $SHIPPED1 --method acemsl --stage stage1 --preset cpu --seed 0 \
@@ -43,6 +35,6 @@ tables $M $E/clone-rooms-encoder-ppo 2
 [ -f $E/clone-1drone/generalisation/generalisation.json ] || $A generalisation $B1 --drones 1 --room 5x5x3 8x8x3 \
   --tdl 0.3 0.7 --episodes 10 --base-episodes 100 --out $E/clone-1drone/generalisation
 # the clone from the shipped 2-drone model (trained only where its tables are missing)
-[ -f $B ] || have $E/clone || $A imitate $R/teacher/bc --init-from $SHIPPED --method acemsl \
+[ -f $B ] || have_tables $E/clone || $A imitate $R/teacher/bc --init-from $SHIPPED --method acemsl \
   --preset cpu --seed 0 "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
-tables $B $E/clone 2
+tables $B $E/clone 2 48

@@ -15,26 +15,13 @@ ROOMS=(--set "env.sim.layout_pool=[1, 32]" --set env.sim.randomise.camera=traini
 mkdir -p $R
 [ -f $E/teacher/generalisation.json ] || $A generalisation --teacher-drones 2 --teacher-route sweep --room 5x5x3 \
   --tdl 0.3 0.7 --episodes 10 --base-episodes 100 --out $E/teacher
-have() { [ -f $E/clone/generalisation/generalisation.json ] && [ -f $E/clone/camera/robustness.json ] && \
-  [ -f $E/clone/appearance/robustness.json ]; }
-[ -f $ENC ] || have || $A pretrain-encoder --out $ENC --randomise training --layout-seed $(seq 1 32) --depth-grid 4 \
-  --epochs 10 --work-dir runs/rooms/encoder64-rooms.work  # the rooms' encoder, as experiments/rooms/run.sh makes it
-[ -f $S ] || have || $A imitate $R/bc --method acemsl --preset cpu --seed 0 --set net.encoder.init=$ENC "${ROOMS[@]}" \
-  --route sweep --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
-[ -f $E/clone/generalisation/generalisation.json ] || $A generalisation $S --drones 2 --room 5x5x3 8x8x3 --tdl 0.3 0.7 \
-  --episodes 10 --base-episodes 100 --out $E/clone/generalisation
-[ -f $E/clone/camera/robustness.json ] || $A robustness $S --drones 2 --episodes 48 --tdl 0.3 \
-  --sets none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out --out $E/clone/camera
-[ -f $E/clone/appearance/robustness.json ] || $A robustness $S --drones 2 --episodes 48 --tdl 0.3 \
-  --sets none appearance textures-held-out colours-held-out light-held-out appearance-held-out --out $E/clone/appearance
+source experiments/tables.sh
+[ -f $ENC ] || have_tables $E/clone || $A pretrain-encoder --out $ENC --randomise training --layout-seed $(seq 1 32) \
+  --depth-grid 4 --epochs 10 --work-dir runs/rooms/encoder64-rooms.work  # the rooms' encoder, as experiments/rooms/run.sh makes it
+[ -f $S ] || have_tables $E/clone || $A imitate $R/bc --method acemsl --preset cpu --seed 0 --set net.encoder.init=$ENC \
+  "${ROOMS[@]}" --route sweep --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
+tables $S $E/clone 2 48
 # PPO from the student with the sweep teacher's loss (ppo.yaml), then its tables
 M=$R/ppo/stage2/final.pt
-havep() { [ -f $E/clone-ppo/generalisation/generalisation.json ] && [ -f $E/clone-ppo/camera/robustness.json ] && \
-  [ -f $E/clone-ppo/appearance/robustness.json ]; }
-[ -f $M ] || havep || $A train --config $E/ppo.yaml --run-dir $R/ppo --resume --quiet
-[ -f $E/clone-ppo/generalisation/generalisation.json ] || $A generalisation $M --drones 2 --room 5x5x3 8x8x3 --tdl 0.3 0.7 \
-  --episodes 10 --base-episodes 100 --out $E/clone-ppo/generalisation
-[ -f $E/clone-ppo/camera/robustness.json ] || $A robustness $M --drones 2 --episodes 48 --tdl 0.3 \
-  --sets none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out --out $E/clone-ppo/camera
-[ -f $E/clone-ppo/appearance/robustness.json ] || $A robustness $M --drones 2 --episodes 48 --tdl 0.3 \
-  --sets none appearance textures-held-out colours-held-out light-held-out appearance-held-out --out $E/clone-ppo/appearance
+[ -f $M ] || have_tables $E/clone-ppo || $A train --config $E/ppo.yaml --run-dir $R/ppo --resume --quiet
+tables $M $E/clone-ppo 2 48

@@ -1,0 +1,20 @@
+# The tables of a trained model, shared by the experiments' run.sh (sourced after `A=.venv/bin/acemsl`):
+#   tables MODEL OUT DRONES EPISODES [BESIDE ...]   each of OUT's tables not yet written: rooms never seen
+#     (held-out layouts 1001-1010, 10 episodes each, 100 in the base room), then the camera and appearance
+#     robustness sets (EPISODES per set, eps 0.3), BESIDE the models evaluated on the same episodes
+#   have_tables OUT                                 all three are written
+CAMERA_SETS=(none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out)
+LOOK_SETS=(none appearance textures-held-out colours-held-out light-held-out appearance-held-out)
+have_tables() {
+  [ -f $1/generalisation/generalisation.json ] && [ -f $1/camera/robustness.json ] && [ -f $1/appearance/robustness.json ]
+}
+tables() {
+  local model=$1 out=$2 drones=$3 episodes=$4
+  shift 4
+  [ -f $out/generalisation/generalisation.json ] || $A generalisation $model --drones $drones --room 5x5x3 8x8x3 \
+    --tdl 0.3 0.7 --episodes 10 --base-episodes 100 --out $out/generalisation
+  [ -f $out/camera/robustness.json ] || $A robustness $model "$@" --drones $drones --episodes $episodes --tdl 0.3 \
+    --sets "${CAMERA_SETS[@]}" --out $out/camera
+  [ -f $out/appearance/robustness.json ] || $A robustness $model "$@" --drones $drones --episodes $episodes --tdl 0.3 \
+    --sets "${LOOK_SETS[@]}" --out $out/appearance
+}
