@@ -121,6 +121,7 @@ def start_weights(net, cfg: TrainConfig, image_size: int, init_weights: dict | N
         for cnn in net.encoders():
             cnn.load_state_dict(enc)
 
+
 # ---------------------------------------------------------------------------- the trainer
 class Trainer:
     """Runs one stage: collection, PPO updates, curriculum, metrics and checkpoints."""

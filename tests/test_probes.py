@@ -182,21 +182,24 @@ def test_encoder_pretraining_resumes_where_it_stopped_with_the_same_result(tmp_p
         pretrain_encoder(size=36, frames=320, epochs=2, seed=1, layout_seeds=(0, 1), work_dir=work)
 
 
+class _Fixed:
+    """A policy that gives every drone the same normalised action ``act``, whatever it sees."""
+
+    mode, image_size, vector_size, name = "scripted", 16, 17, "fixed"
+
+    def __init__(self, act):
+        self.act = np.asarray(act, np.float32)
+
+    def initial_memory(self, batch):
+        return np.zeros((batch, 1), np.float32)
+
+    def __call__(self, image, vector, memory):
+        return np.tile(self.act, (len(image), 1)), memory
+
+
 def test_the_crash_probe_counts_what_the_drones_hit():
     crashes = _load("crashes")
-
-    class Dive:  # every drone flies down into the floor
-        mode, image_size, vector_size, name = "scripted", 16, 17, "dive"
-
-        def initial_memory(self, batch):
-            return np.zeros((batch, 1), np.float32)
-
-        def __call__(self, image, vector, memory):
-            act = np.zeros((len(image), 4), np.float32)
-            act[:, 2] = -1.0
-            return act, memory
-
-    res = crashes.crash_counts(Dive, 2, 0.5, 4, [0], "5x5x3", 0)
+    res = crashes.crash_counts(lambda: _Fixed([0.0, 0.0, -1.0, 0.0]), 2, 0.5, 4, [0], "5x5x3", 0)  # down into the floor
     assert res["plain"]["episodes"] + res["hidden"]["episodes"] == 4
     for o in res.values():  # both drones of every episode end on the floor, descending, within 10 s
         if o["episodes"]:
@@ -209,15 +212,6 @@ def test_the_depth_shield_slows_only_forward_flight_toward_a_near_surface():
     shield_mod = _load("depth_shield")
     import torch
 
-    class Constant:
-        mode, image_size, vector_size = "stochastic", 16, 17
-
-        def initial_memory(self, batch):
-            return np.zeros((batch, 1), np.float32)
-
-        def __call__(self, image, vector, memory):
-            return np.tile(np.array([[0.8, 0.3, -0.2, 0.1]], np.float32), (len(image), 1)), memory
-
     from acemsl.nn import NatureCNN
 
     enc = NatureCNN(36)
@@ -225,9 +219,10 @@ def test_the_depth_shield_slows_only_forward_flight_toward_a_near_surface():
     with torch.no_grad():
         head.weight.zero_()
         head.bias.fill_(1.0)  # 3 m everywhere ...
-    shield = shield_mod.Shielded(Constant(), enc, head, stop=0.4, slow=0.9)
+    constant = _Fixed([0.8, 0.3, -0.2, 0.1])
+    shield = shield_mod.Shielded(constant, enc, head, stop=0.4, slow=0.9)
     img = np.zeros((2, 3, 36, 36), np.uint8)
-    np.testing.assert_allclose(shield(img, None, None)[0], Constant()(img, None, None)[0])
+    np.testing.assert_allclose(shield(img, None, None)[0], constant(img, None, None)[0])
     with torch.no_grad():
         head.bias[4 + 5] = 0.65 / 3.0  # ... but 0.65 m in one central cell: half speed ahead
     act = shield(img, None, None)[0]
@@ -242,19 +237,9 @@ def test_the_depth_shield_slows_only_forward_flight_toward_a_near_surface():
 
 def test_the_map_shield_stops_a_dive_into_the_floor_and_lets_level_flight_through():
     shield_mod = _load("map_shield")
-
-    class Dive:
-        mode, image_size, vector_size = "stochastic", 16, 17
-
-        def initial_memory(self, batch):
-            return np.zeros((batch, 1), np.float32)
-
-        def __call__(self, image, vector, memory):
-            return np.tile(np.array([[0.3, 0.0, -1.0, 0.2]], np.float32), (len(image), 1)), memory
-
     env = acemsl.make_env({"sim": {"n_envs": 2, "n_drones": 1, "image_size": 16}, "epsilon": 0.0, "autoreset": False}, seed=0)
     env.reset(seed=0)
-    shield = shield_mod.MapShielded(Dive(), ahead=0.3, voxel=0.1)
+    shield = shield_mod.MapShielded(_Fixed([0.3, 0.0, -1.0, 0.2]), ahead=0.3, voxel=0.1)
     shield.start(env, np.arange(2))
     w = env.world
     # drone 0 at 1 m (the dive is free for 0.3 s), drone 1 at 0.2 m (the floor is within 0.3 s)
@@ -262,7 +247,7 @@ def test_the_map_shield_stops_a_dive_into_the_floor_and_lets_level_flight_throug
     act = shield(np.zeros((2, 3, 16, 16), np.uint8), None, None)[0]
     np.testing.assert_allclose(act[0], [0.3, 0.0, -1.0, 0.2])
     np.testing.assert_allclose(act[1], [0.3, 0.0, 0.0, 0.2])  # the descent dropped, the rest kept
-    crashes, img = 0, np.zeros((2, 3, 16, 16), np.uint8)  # Dive does not look at its images
+    crashes, img = 0, np.zeros((2, 3, 16, 16), np.uint8)  # the policy does not look at its images
     for _ in range(30):  # 3 s of the dive with the shield on: neither drone reaches the floor
         *_, info = env.step(shield(img, None, None)[0].reshape(2, 1, 4))
         crashes += int(np.asarray(info["crashed"]).sum())

@@ -63,16 +63,50 @@ def crash_counts(model, drones: int, tdl: float, episodes: int, layouts, room: s
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("models", nargs="*")
-    ap.add_argument("--teacher", action="store_true")
+class Shield:
+    """A policy whose actions ``cut(act, image)`` changes (the shields of depth_shield.py and map_shield.py);
+    everything else is the policy's."""
+
+    def __init__(self, policy):
+        self.policy = policy
+        for k in ("mode", "image_size", "vector_size", "name"):
+            if hasattr(policy, k):
+                setattr(self, k, getattr(policy, k))
+        self.initial_memory = policy.initial_memory
+
+    def cut(self, act: np.ndarray, image) -> np.ndarray:
+        raise NotImplementedError
+
+    def __call__(self, image, vector, memory):
+        act, memory = self.policy(image, vector, memory)
+        return self.cut(np.array(act, dtype=np.float32, copy=True), image), memory
+
+
+def episode_options(ap: argparse.ArgumentParser) -> None:
+    """The options of which episodes to fly, shared by the crash probes."""
     ap.add_argument("--drones", type=int, default=2)
     ap.add_argument("--tdl", type=float, default=0.7)
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--layout-seed", type=int, nargs="+", default=list(HELD_OUT))
     ap.add_argument("--room", default="5x5x3")
     ap.add_argument("--seed", type=int, default=0)
+
+
+def with_and_without(a: argparse.Namespace, shield, what: str) -> None:
+    """Fly ``a.model`` as trained and wrapped in ``shield(policy)`` on the same episodes; print both."""
+    print(f"{a.model}; layouts {a.layout_seed}, {a.episodes} episodes each, eps {a.tdl:g}, {a.drones} drones; {what}\n")
+    print_header("policy")
+    with one_torch_thread():
+        for name, make in (("as trained", lambda: load_eval_policy(a.model, seed=a.seed)),
+                           (f"with the {what.split(':')[0]}", lambda: shield(load_eval_policy(a.model, seed=a.seed)))):
+            print_rows(name, crash_counts(make, a.drones, a.tdl, a.episodes, a.layout_seed, a.room, a.seed))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("models", nargs="*")
+    ap.add_argument("--teacher", action="store_true")
+    episode_options(ap)
     a = ap.parse_args()
     models = list(a.models) + (["teacher"] if a.teacher else [])
     if not models:

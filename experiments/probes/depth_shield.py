@@ -25,33 +25,27 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from acemsl.encoder import DEPTH_MAX  # noqa: E402
-from acemsl.evaluate import load_eval_policy, one_torch_thread  # noqa: E402
-from acemsl.generalisation import HELD_OUT  # noqa: E402
+from acemsl.evaluate import load_eval_policy  # noqa: E402
 from acemsl.nn import NatureCNN  # noqa: E402
-from crashes import crash_counts, print_header, print_rows  # noqa: E402
+from crashes import Shield, episode_options, with_and_without  # noqa: E402
 
 CENTRE = [5, 6, 9, 10]  # the central 2 x 2 cells of the 4 x 4 grid, row-major
 
 
-class Shielded:
+class Shielded(Shield):
     """``policy`` with its forward velocity scaled down where the predicted depth ahead is short."""
 
     def __init__(self, policy, enc: NatureCNN, head: torch.nn.Linear, stop: float, slow: float):
-        self.policy, self.enc, self.head, self.stop, self.slow = policy, enc, head, stop, slow
-        for k in ("mode", "image_size", "vector_size", "name"):
-            if hasattr(policy, k):
-                setattr(self, k, getattr(policy, k))
-        self.initial_memory = policy.initial_memory
+        super().__init__(policy)
+        self.enc, self.head, self.stop, self.slow = enc, head, stop, slow
 
-    def __call__(self, image, vector, memory):
-        act, memory = self.policy(image, vector, memory)
+    def cut(self, act: np.ndarray, image) -> np.ndarray:
         with torch.no_grad():
             out = self.head(self.enc(torch.as_tensor(np.asarray(image))))
         depth = out[:, -16:].numpy()[:, CENTRE].min(1) * DEPTH_MAX
         scale = np.clip((depth - self.stop) / (self.slow - self.stop), 0.0, 1.0)
-        act = np.array(act, dtype=np.float32, copy=True)
         act[:, 0] = np.where(act[:, 0] > 0, act[:, 0] * scale, act[:, 0])
-        return act, memory
+        return act
 
 
 def main() -> None:
@@ -60,31 +54,20 @@ def main() -> None:
     ap.add_argument("--head", required=True)
     ap.add_argument("--stop", type=float, default=0.4)
     ap.add_argument("--slow", type=float, default=0.9)
-    ap.add_argument("--drones", type=int, default=2)
-    ap.add_argument("--tdl", type=float, default=0.7)
-    ap.add_argument("--episodes", type=int, default=10)
-    ap.add_argument("--layout-seed", type=int, nargs="+", default=list(HELD_OUT))
-    ap.add_argument("--seed", type=int, default=0)
+    episode_options(ap)
     a = ap.parse_args()
     if not 0 <= a.stop < a.slow:
         ap.error(f"--stop {a.stop} must be >= 0 and below --slow {a.slow}")
     state = torch.load(a.head, weights_only=True)
     if "enc" not in state or "head" not in state or state["head"]["weight"].shape[0] < 16:
         sys.exit(f"{a.head}: expected an encoder checkpoint with a depth head (pretrain-encoder --depth-grid 4 --work-dir)")
-    probe = load_eval_policy(a.model, seed=a.seed)
-    enc = NatureCNN(probe.image_size)
+    enc = NatureCNN(load_eval_policy(a.model, seed=a.seed).image_size)
     enc.load_state_dict(state["enc"])
     head = torch.nn.Linear(512, state["head"]["weight"].shape[0])
     head.load_state_dict(state["head"])
     enc.eval(), head.eval()
-    print(f"{a.model}; layouts {a.layout_seed}, {a.episodes} episodes each, eps {a.tdl:g}, {a.drones} drones; "
-          f"shield: stop {a.stop:g} m, slow {a.slow:g} m\n")
-    print_header("policy")
-    with one_torch_thread():
-        for name, make in (("as trained", lambda: load_eval_policy(a.model, seed=a.seed)),
-                           ("with the depth shield", lambda: Shielded(load_eval_policy(a.model, seed=a.seed), enc, head,
-                                                                       a.stop, a.slow))):
-            print_rows(name, crash_counts(make, a.drones, a.tdl, a.episodes, a.layout_seed, "5x5x3", a.seed))
+    with_and_without(a, lambda p: Shielded(p, enc, head, a.stop, a.slow),
+                     f"depth shield: stop {a.stop:g} m, slow {a.slow:g} m")
 
 
 if __name__ == "__main__":
