@@ -253,3 +253,35 @@ def test_the_map_shield_stops_a_dive_into_the_floor_and_lets_level_flight_throug
         crashes += int(np.asarray(info["crashed"]).sum())
     assert crashes == 0
     env.close()
+
+
+def test_the_crash_probe_says_where_the_contact_was():
+    crashes = _load("crashes")
+    res = crashes.crash_counts(lambda: _Fixed([0.0, 0.0, -1.0, 0.0]), 1, 0.5, 2, [0], "5x5x3", 0)  # straight down
+    below = [b for o in res.values() for b in o["below"]]
+    ahead = [a for o in res.values() for a in o["ahead"]]
+    assert len(below) == 2 and all(below) and not any(ahead)
+
+
+def test_the_tof_shield_stops_a_descent_only_where_the_ranger_reads_little():
+    shield_mod = _load("tof_shield")
+    env = acemsl.make_env({"sim": {"n_envs": 2, "n_drones": 1, "image_size": 16}, "epsilon": 0.0, "autoreset": False}, seed=0)
+    env.reset(seed=0)
+    shield = shield_mod.TofShielded(_Fixed([0.3, 0.0, -1.0, 0.2]), clearance=0.3)
+    shield.start(env, np.arange(2))
+    # drone 0 at 1 m over the floor, drone 1 at 0.2 m over it
+    env.world.place_drones(np.array([[[-1.5, 0.0, 1.0]], [[-1.5, 0.0, 0.2]]]), np.zeros((2, 1)))
+    img = np.zeros((2, 3, 16, 16), np.uint8)
+    act = shield(img, None, None)[0]
+    np.testing.assert_allclose(act[0], [0.3, 0.0, -1.0, 0.2])
+    np.testing.assert_allclose(act[1], [0.3, 0.0, 0.0, 0.2])
+    shield.policy = _Fixed([0.0, 0.0, 0.5, 0.0])  # a climb is let through
+    np.testing.assert_allclose(shield(img, None, None)[0][:, 2], 0.5)
+    env.close()
+
+
+def test_the_reach_probe_counts_spots_left_without_a_reach_point():
+    probe = _load("reach_margin")
+    spots, none_at_default = probe.unreached(0, 0.02)
+    _, none_wide = probe.unreached(0, 0.3)
+    assert spots == 9 and none_wide > none_at_default  # the base room's 9 spots; a wide berth leaves some out

@@ -1,6 +1,6 @@
 """What the drones crash into, and when: in the base room and in held-out rooms.
 
-Usage: .venv/bin/python experiments/probes/crashes.py MODEL [MODEL ...] [--teacher] [--drones 2] [--tdl 0.7]
+Usage: .venv/bin/python experiments/probes/crashes.py MODEL [MODEL ...] [--teacher [--teacher-margin M ...]] [--drones 2] [--tdl 0.7]
        [--episodes 10] [--layout-seed K ...] [--room 5x5x3] [--seed 0]
 
 Flies every model (and, with ``--teacher``, the scripted search teacher) ``--episodes`` episodes in each
@@ -8,7 +8,9 @@ layout of ``--layout-seed`` (default: the held-out layouts of the generalisation
 table's episodes (``evaluate_cell(paired=True)``, the same seeds), and counts each episode's crashes by
 what the drone hit (furniture, wall, floor, ceiling, teammate, target), split by plain-view and hidden
 targets, with the share of episodes that lost a drone in their first 100 decisions (10 s), the
-median decision and altitude of a crash, and the share of crashes with the drone commanding a descent.
+median decision and altitude of a crash, the share of crashes with the drone commanding a descent, and
+where the contact was: below the drone (the contact point lower than it is far to the side) or ahead
+of it (in front of the camera, within 45 degrees of its heading).
 """
 
 from __future__ import annotations
@@ -26,33 +28,42 @@ from acemsl.generalisation import HELD_OUT, TeacherPolicy  # noqa: E402
 from acemsl.sim.model import CATEGORY_NAMES  # noqa: E402
 
 
-def crash_counts(model, drones: int, tdl: float, episodes: int, layouts, room: str, seed: int) -> dict:
+def crash_counts(model, drones: int, tdl: float, episodes: int, layouts, room: str, seed: int,
+                 teacher_margin: float = 0.02) -> dict:
     """Per kind of target ("plain", "hidden"): episodes, successes, crashes per episode by what was
     hit, the episodes with a crash in their first 100 decisions, and every crash's decision.
-    ``model``: a file, "teacher", or a function of no argument that returns a fresh policy."""
-    out = {k: {"episodes": 0, "successes": 0, "hit": collections.Counter(), "early": 0, "steps": [], "z": [], "down": []}
-           for k in ("plain", "hidden")}
+    ``model``: a file, "teacher" (its map keeps ``teacher_margin`` m beyond the drone's collision radius
+    clear), or a function of no argument that returns a fresh policy."""
+    out = {k: {"episodes": 0, "successes": 0, "hit": collections.Counter(), "early": 0, "steps": [], "z": [], "down": [],
+               "below": [], "ahead": []} for k in ("plain", "hidden")}
     for i, layout in enumerate(layouts):
-        policy = (TeacherPolicy() if model == "teacher" else model() if callable(model)
+        policy = (TeacherPolicy(margin=teacher_margin) if model == "teacher" else model() if callable(model)
                   else load_eval_policy(model, seed=seed))
         record: list = []
-        at_crash: list = []  # (environment, its episode's hidden flag, altitude, last action's vz)
+        at_crash: list = []  # (its episode's hidden flag, altitude, last action's vz, contact below, contact ahead)
 
         def on_step(env, info):
             c = np.asarray(info["crashed"])
             if c.any():
                 e, n = np.nonzero(c)
-                z = np.asarray(env.world.drone_pos)[e, n, 2]
+                p = np.asarray(env.world.drone_pos)[e, n]
                 vz = np.asarray(env.last_action)[e, n, 2]
                 hid = np.asarray(env.hidden)[e]
-                at_crash.extend(zip(hid.tolist(), z.tolist(), vz.tolist()))
+                d = np.asarray(info["contact_pos"])[e, n] - p
+                side = np.hypot(d[:, 0], d[:, 1])
+                yaw = np.asarray(env.world.drone_yaw)[e, n]
+                fwd = np.cos(yaw) * d[:, 0] + np.sin(yaw) * d[:, 1]
+                at_crash.extend(zip(hid.tolist(), p[:, 2].tolist(), vz.tolist(), (-d[:, 2] > side).tolist(),
+                                    ((fwd > side / np.sqrt(2)) & (-d[:, 2] <= side)).tolist()))
 
         evaluate_cell(policy, tdl, drones, room, episodes, seed + i, 16, 1000, paired=True, record=record, on_step=on_step,
                       start=getattr(policy, "start", None), sim={"layout_seed": int(layout)})
-        for hid, z, vz in at_crash:
+        for hid, z, vz, below, ahead in at_crash:
             o = out["hidden" if hid else "plain"]
             o["z"].append(z)
             o["down"].append(vz < 0)
+            o["below"].append(below)
+            o["ahead"].append(ahead)
         for ep in record:
             o = out["hidden" if ep["hidden"] else "plain"]
             o["episodes"] += 1
@@ -106,22 +117,29 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("models", nargs="*")
     ap.add_argument("--teacher", action="store_true")
+    ap.add_argument("--teacher-margin", type=float, nargs="+", default=[0.02],
+                    help="m its map keeps clear beyond the collision radius (one row each)")
     episode_options(ap)
     a = ap.parse_args()
-    models = list(a.models) + (["teacher"] if a.teacher else [])
+    models = list(a.models) + ([("teacher", m) for m in a.teacher_margin] if a.teacher else [])
     if not models:
         ap.error("give a model or --teacher")
     print(f"layouts {a.layout_seed}, {a.episodes} episodes each, eps {a.tdl:g}, {a.drones} drones; crashes per episode by what was hit\n")
     print_header("model")
     with one_torch_thread():
         for m in models:
-            print_rows(m, crash_counts(m, a.drones, a.tdl, a.episodes, a.layout_seed, a.room, a.seed))
+            if isinstance(m, tuple):
+                print_rows(f"teacher, margin {m[1]:g} m",
+                           crash_counts("teacher", a.drones, a.tdl, a.episodes, a.layout_seed, a.room, a.seed, m[1]))
+            else:
+                print_rows(m, crash_counts(m, a.drones, a.tdl, a.episodes, a.layout_seed, a.room, a.seed))
 
 
 def print_header(title: str) -> None:
     kinds = [c for c in CATEGORY_NAMES if c != "none"]
-    print(f"| {title} | targets | episodes | SR | crashes | " + " | ".join(kinds) + " | a crash by decision 100 | median crash decision | median crash altitude (m) | crashes descending |")
-    print("|---|---|---|---|---|" + "---|" * (len(kinds) + 4))
+    print(f"| {title} | targets | episodes | SR | crashes | " + " | ".join(kinds) + " | a crash by decision 100 | median crash decision | median crash altitude (m) | crashes descending "
+          "| contact below | contact ahead |")
+    print("|---|---|---|---|---|" + "---|" * (len(kinds) + 6))
 
 
 def print_rows(name: str, res: dict) -> None:
@@ -132,7 +150,8 @@ def print_rows(name: str, res: dict) -> None:
         print(f"| {name} | {kind} | {o['episodes']} | {100 * o['successes'] / n:.1f} % | {sum(per):.2f} | "
               + " | ".join(f"{v:.2f}" for v in per) + f" | {100 * o['early'] / n:.0f} % | "
               + (f"{np.median(o['steps']):.0f}" if o["steps"] else "-") + " | "
-              + (f"{np.median(o['z']):.2f} | {100 * np.mean(o['down']):.0f} %" if o["z"] else "- | -") + " |", flush=True)
+              + (f"{np.median(o['z']):.2f} | {100 * np.mean(o['down']):.0f} % | {100 * np.mean(o['below']):.0f} % | "
+                 f"{100 * np.mean(o['ahead']):.0f} %" if o["z"] else "- | - | - | -") + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -16,3 +16,12 @@ P=experiments/probes/crashes.py; O=experiments/rooms/crashes
 .venv/bin/python experiments/probes/map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 > $O/map-shield.md
 .venv/bin/python experiments/probes/map_shield.py runs/sweep-teacher/bc/stage2/final.pt --tdl 0.7 > $O/map-shield-sweep.md
 .venv/bin/python experiments/probes/map_shield.py acemsl/models/acemsl-2drones.onnx --tdl 0.7 > $O/map-shield-shipped.md
+# the spots clone in rooms it trained on (layouts 1-10 of its 1-32), beside the teacher
+.venv/bin/python $P runs/rooms/teacher/bc-enc/stage2/final.pt --teacher --tdl 0.7 --layout-seed 1 2 3 4 5 6 7 8 9 10 > $O/train-layouts.md
+# a shield from the Tello's own downward ranger (acemsl.sim.rangefinder): no descent under 0.3 m, 0.5 m
+.venv/bin/python experiments/probes/tof_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 --clearance 0.3 > $O/tof-shield.md
+.venv/bin/python experiments/probes/tof_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 --clearance 0.5 > $O/tof-shield-0.5.md
+.venv/bin/python experiments/probes/tof_shield.py acemsl/models/acemsl-2drones.onnx --tdl 0.7 --clearance 0.3 > $O/tof-shield-shipped.md
+# the teacher with a wider berth around the furniture
+.venv/bin/python $P --teacher --teacher-margin 0.02 0.06 0.1 0.15 --tdl 0.7 > $O/teacher-margin.md
+.venv/bin/python experiments/probes/reach_margin.py > $O/reach-margin.md
