@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from acemsl.config import CloneConfig, ConfigError, parse_room
+from acemsl.config import CloneConfig, ConfigError, DistillConfig, parse_room
 
 
 def _positive_int(text: str) -> int:
@@ -154,6 +154,17 @@ def cmd_train(args: argparse.Namespace) -> int:
     train(cfg, run_dir, resume=args.resume, quiet=args.quiet, ray=ray, until=args.until)
     paused = any(not (run_dir / s.name / "final.pt").exists() for s in cfg.stages)
     print(f"paused at --until {args.until}: {run_dir} (--resume continues)" if paused else f"done: {run_dir}")
+    return 0
+
+
+def cmd_distill_encoder(args: argparse.Namespace) -> int:
+    from acemsl.distill import distill
+
+    given = {f.name: getattr(args, f.name) for f in dataclasses.fields(DistillConfig) if f.name != "randomise"}
+    rand = tuple((k, v) for k, v in (("camera", args.camera), ("appearance", args.appearance)) if v != "off")
+    dc = DistillConfig(**{k: v for k, v in given.items() if v is not None}, randomise=rand)
+    final = distill(args.model, args.out, dc, args.method, args.preset, args.stage, args.overrides)
+    print(f"acemsl distill-encoder: wrote {final}")
     return 0
 
 
@@ -541,6 +552,23 @@ def build_parser() -> argparse.ArgumentParser:
     for f in dataclasses.fields(CloneConfig):  # one option per field; defaults and checks are CloneConfig's
         im.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=None, help=f"default {f.default}")
     im.set_defaults(func=cmd_imitate)
+    de = sub.add_parser("distill-encoder", help="a policy with its CNN distilled to see through the camera's and the room's "
+                        "randomisation what it saw clean (an extension) into OUT/STAGE/final.pt; run it again to resume")
+    de.add_argument("model", help="the policy: an exported model (*.onnx) or a checkpoint (*.pt)")
+    de.add_argument("--out", required=True, metavar="OUT")
+    de.add_argument("--method", default="acemsl")
+    de.add_argument("--preset", default="cpu")
+    de.add_argument("--stage", default=None, help="the method's stage the policy belongs to (default: its last)")
+    de.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
+                    help="config override (repeatable)")
+    de.add_argument("--camera", default="training", help="the camera's randomisation (SimConfig.randomise.camera): "
+                    "a set name or 'off' (default training)")
+    de.add_argument("--appearance", default="training", help="the room's appearance (SimConfig.randomise.appearance): "
+                    "a set name or 'off' (default training)")
+    for f in dataclasses.fields(DistillConfig):  # one option per field; defaults and checks are DistillConfig's
+        if f.name != "randomise":
+            de.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=None, help=f"default {f.default}")
+    de.set_defaults(func=cmd_distill_encoder)
     pe = sub.add_parser("pretrain-encoder", help="train the image encoder from the simulator by supervision (for "
                         "net.encoder.init with net.encoder.freeze: PPO's fast path; an extension)")
     pe.add_argument("--out", required=True, metavar="FILE.pt")

@@ -952,6 +952,33 @@ class RecipeConfig(_Strict):
     until: int | None = Field(None, ge=1, json_schema_extra={"allowed": ">= 1"})  # pause at this many agent steps
 
 
+# ----------------------------------------------------------------------------- encoder distillation
+@dataclass(frozen=True)
+class DistillConfig:
+    """``acemsl distill-encoder``'s settings (:mod:`acemsl.distill`)."""
+
+    episodes: int = 64  # episodes flown by the model for the pairs
+    stride: int = 2  # one pair per drone every `stride` decisions
+    tdl: float = 0.5
+    epochs: int = 6
+    batch: int = 128
+    learning_rate: float = 1e-4
+    randomise: tuple = (("camera", "training"), ("appearance", "training"))  # SimConfig.randomise, as pairs
+    layout_seed: int = 0
+    n_envs: int = 16
+    seed: int = 0
+
+    def __post_init__(self):
+        checks = {"episodes": (2, 100000), "stride": (1, 100), "tdl": (0.0, 1.0), "epochs": (1, 200),
+                  "batch": (2, 4096), "learning_rate": (1e-7, 1.0), "n_envs": (1, 256)}
+        for name, (lo, hi) in checks.items():
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise ConfigError(f"distill.{name}: {v} is outside [{lo}, {hi}]")
+        if not self.randomise:
+            raise ConfigError("distill.randomise: expected the randomisation to distil against (--camera or --appearance not off)")
+
+
 # ----------------------------------------------------------------------------- behaviour cloning
 @dataclass(frozen=True)
 class CloneConfig:

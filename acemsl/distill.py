@@ -1,0 +1,202 @@
+"""A policy's image encoder distilled for a real camera (an extension, not in the paper).
+
+``distill(model, out)`` keeps a trained policy whole (its LSTM, dense layers and action head) and
+replaces its CNN with one that maps frames under the camera's and the room's randomisation
+(``SimConfig.randomise``, at its training ranges by default) to the features the original CNN gives
+the same view rendered clean. The policy then meets, under a changed camera, the features it
+learned to search with; nothing of its search is retrained. It is feature distillation between
+two renderings of one state (paired frames), a known recipe for invariance to appearance.
+
+1. **Paired frames.** ``model`` flies its own room as it was trained (``acemsl.evaluate``'s
+   episodes, at TDL ``tdl``); after every ``stride``-th decision a second world with the
+   randomisation on is put in the same state (the drones' poses, the target, and a new appearance
+   and camera draw with each new episode) and renders what each active drone sees, with the motion
+   blur of its move during the decision. Pairs: (clean frame, randomised frame).
+2. **Features.** The original CNN's features of the clean frames are the targets. A copy of the
+   CNN is trained (Adam, ``epochs`` passes, mini-batches of ``batch``) on the first 80 % of the
+   episodes to give them for the randomised frames and for the clean ones (mean squared error,
+   both halves weighted alike); the other 20 % are held out.
+3. **The policy.** The original policy with the distilled CNN (the critic's too) is written as
+   ``OUT/STAGE/final.pt`` in the training format (``acemsl eval``, ``acemsl robustness``,
+   ``acemsl export`` take it), with ``OUT/distill.json``: the held-out feature error, as a share of
+   the clean features' variance, of the original CNN and of the distilled one on the randomised
+   frames (and of the distilled one on the clean frames, which should stay near 0).
+
+An interrupted run resumes: the pairs are drawn again from the same seeds (the same frames), and
+training continues after the last epoch saved in ``OUT/distill/epoch.pt`` (a larger ``epochs`` trains
+on from there; other settings are refused for that ``OUT``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from acemsl.config import ConfigError, DistillConfig
+
+__all__ = ["DistillConfig", "paired_frames", "distill"]
+
+
+def paired_frames(model, dc: DistillConfig, drones: int, log=print) -> dict[str, np.ndarray]:
+    """Fly ``model`` (a file) clean and render every visited state clean and randomised (see the
+    module docstring) -> ``clean``, ``randomised`` uint8 ``[M, 3, S, S]``, ``episode`` ``[M]``
+    (which of the model's episodes, for the held-out split)."""
+    from acemsl.config import SimConfig, validate
+    from acemsl.env.cts import CTSVecEnv
+    from acemsl.evaluate import evaluate_cell, load_eval_policy, one_torch_thread
+
+    policy = load_eval_policy(model, seed=dc.seed)
+    state: dict = {}
+    clean, rand, episode = [], [], []
+
+    def on_step(env, info):
+        w = env.world
+        if "rand" not in state:
+            sim = validate(SimConfig, {**env.cfg.sim.model_dump(), "randomise": dict(dc.randomise)})
+            r = CTSVecEnv(env.cfg.model_copy(update={"sim": sim}), seed=dc.seed + 1)
+            r.reset(seed=dc.seed + 1)
+            state.update(rand=r, target=np.full((env.E, 3), np.nan), count=np.zeros(env.E, np.int64),
+                         ep=np.zeros(env.E, np.int64), step=0, pose=None)
+        r, s = state["rand"], state
+        tp = np.asarray(w.target_pos)
+        new = np.flatnonzero(~np.all(np.isclose(tp, s["target"]), axis=1))
+        if len(new):  # a new episode: a new appearance and camera draw, the clean world's target
+            r.reset_envs(new)
+            for e in new:
+                r.world.set_target(int(e), tp[e], float(w.target_yaw[e]), float(w.target_edge[e]), int(w.target_spot[e]))
+            s["target"][new] = tp[new]
+            s["ep"][new] = s["count"][new]
+            s["count"][new] += 1
+        before = s["pose"]  # the poses put there at the last decision (None at the first)
+        r.world.place_drones(np.asarray(w.drone_pos), np.asarray(w.drone_yaw))
+        now = (np.asarray(r.world.drone_pos).copy(), np.asarray(r.world.drone_quat).copy())
+        if before is None:
+            before = now
+        elif len(new):  # no motion blur from the jump to a new episode's start
+            before[0][new], before[1][new] = now[0][new], now[1][new]
+        s["pose"] = now
+        s["step"] += 1
+        if s["step"] % dc.stride:
+            return
+        ids = np.arange(env.E)
+        views = r.world.render(channels_first=True)["rgb"]
+        frames = r._frames(views, ids, before)
+        act = np.asarray(w.active)
+        e, n = np.nonzero(act)
+        clean.append(np.asarray(env._images)[e, n])
+        rand.append(frames[e, n])
+        episode.append(s["ep"][e] * env.E + e)
+
+    t0 = time.time()
+    with one_torch_thread():
+        evaluate_cell(policy, dc.tdl, drones, "5x5x3", dc.episodes, dc.seed, dc.n_envs, 1000, on_step=on_step,
+                      sim={"layout_seed": dc.layout_seed})
+    if "rand" in state:
+        state["rand"].close()
+    if not clean:
+        raise RuntimeError("distill: the model's episodes gave no frames")
+    out = {"clean": np.concatenate(clean), "randomised": np.concatenate(rand), "episode": np.concatenate(episode)}
+    log(f"{len(out['clean'])} paired frames from {dc.episodes} episodes in {time.time() - t0:.0f} s")
+    return out
+
+
+def _features(cnn, images: np.ndarray, batch: int = 512) -> torch.Tensor:
+    with torch.no_grad():
+        return torch.cat([cnn(torch.from_numpy(images[i:i + batch])) for i in range(0, len(images), batch)])
+
+
+def _share(pred: torch.Tensor, target: torch.Tensor) -> float:
+    """Mean squared error as a share of the target features' variance (0: exact; 1: no better than their mean)."""
+    return float(((pred - target) ** 2).sum() / ((target - target.mean(0)) ** 2).sum())
+
+
+def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None, method: str = "acemsl",
+            preset: str = "cpu", stage: str | None = None, overrides: list[str] | None = None, log=print) -> Path:
+    """Distil ``model``'s encoder (see the module docstring); returns ``OUT/STAGE/final.pt``."""
+    from acemsl.checkpoint import CKPT_FORMAT, atomic_write, load_checkpoint, save_checkpoint
+    from acemsl.registry import build_net, resolve_config, stage_env_config
+    from acemsl.trainer import load_init_weights, start_weights
+
+    dc = dc or DistillConfig()
+    out = Path(out)
+    over = ["net.encoder.freeze=true", *(overrides or [])]
+    names = [s.name for s in resolve_config(method, preset, dc.seed, overrides=over).stages]
+    stage = stage or names[-1]
+    if stage not in names:
+        raise ConfigError(f"stage: unknown {stage!r} for method {method!r} (allowed: {names})")
+    cfg = resolve_config(method, preset, dc.seed, overrides=over, stages=[stage], init_from=str(model))
+    st = cfg.stages[0]
+    env_cfg = stage_env_config(cfg, st)
+    net = build_net(cfg, st, env_cfg)
+    start_weights(net, cfg, env_cfg.sim.image_size, load_init_weights(cfg, st, model))
+    net.eval()
+    drones = env_cfg.sim.n_drones
+    torch.manual_seed(dc.seed)
+    pairs = paired_frames(model, dc, drones, log)
+    ep = pairs["episode"]
+    held = np.isin(ep, np.unique(ep)[int(0.8 * len(np.unique(ep))):])
+    teacher = net.pi_encoder
+    student = type(teacher)(env_cfg.sim.image_size, cfg.net.hidden_units)
+    student.load_state_dict(teacher.state_dict())
+    target = _features(teacher, pairs["clean"])
+    opt = torch.optim.Adam(student.parameters(), lr=dc.learning_rate)
+    work = out / "distill"
+    work.mkdir(parents=True, exist_ok=True)
+    record = {**asdict(dc), "model": str(model), "method": method, "preset": preset, "stage": stage,
+              "overrides": list(overrides or [])}
+    same = json.dumps({k: v for k, v in record.items() if k != "epochs"}, sort_keys=True)  # more epochs may follow
+    start = 0
+    if (work / "epoch.pt").exists():
+        d = torch.load(work / "epoch.pt", map_location="cpu", weights_only=True)
+        if d["record"] != same:
+            raise ConfigError(f"{work}: holds the work of a distillation with other arguments; give another --out")
+        student.load_state_dict(d["student"])
+        opt.load_state_dict(d["opt"])
+        start = int(d["epoch"]) + 1
+        log(f"resumed after epoch {start - 1}")
+    train = np.flatnonzero(~held)
+    for epoch in range(start, dc.epochs):
+        erng = np.random.default_rng([dc.seed, epoch])  # the same batches with or without a resume
+        order = erng.permutation(train)
+        student.train()
+        total, t0 = 0.0, time.time()
+        for i in range(0, len(order) - dc.batch + 1, dc.batch):
+            b = order[i:i + dc.batch]
+            x = torch.from_numpy(np.concatenate([pairs["randomised"][b], pairs["clean"][b]]))
+            loss = ((student(x) - torch.cat([target[b], target[b]])) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(b)
+        student.eval()
+        log(f"epoch {epoch}: loss {total / max(len(order), 1):.5f} in {time.time() - t0:.0f} s")
+        save_checkpoint(work / "epoch.pt", {"student": student.state_dict(), "opt": opt.state_dict(), "epoch": epoch,
+                                            "record": same})
+    h = np.flatnonzero(held)
+    report = {
+        "pairs": int(len(ep)), "held_out_pairs": int(len(h)),
+        "original_on_randomised": _share(_features(teacher, pairs["randomised"][h]), target[h]),
+        "distilled_on_randomised": _share(_features(student, pairs["randomised"][h]), target[h]),
+        "distilled_on_clean": _share(_features(student, pairs["clean"][h]), target[h]),
+    }
+    log("held-out feature error (share of the clean features' variance): "
+        + ", ".join(f"{k} {v:.3f}" for k, v in report.items() if isinstance(v, float)))
+    for cnn in net.encoders():
+        cnn.load_state_dict(student.state_dict())
+    final = out / st.name / "final.pt"
+    final.parent.mkdir(parents=True, exist_ok=True)
+    src = load_checkpoint(model) if Path(model).suffix != ".onnx" else {}
+    command = (f"acemsl distill-encoder {model} --out OUT --episodes {dc.episodes} --stride {dc.stride} --tdl {dc.tdl} "
+               f"--epochs {dc.epochs} --learning-rate {dc.learning_rate} --seed {dc.seed}")
+    save_checkpoint(final, {"format": CKPT_FORMAT, "method": cfg.method, "stage": st.name, "config": cfg.model_dump_json(),
+                            "net": net.state_dict(), "steps": int(src.get("steps", 0)), "episodes": 0,
+                            "distill": {**record, "report": report, "command": command}})
+    text = json.dumps({**record, "report": report, "command": command}, indent=1).encode()
+    atomic_write(out / "distill.json", lambda f: f.write(text))
+    log(f"wrote {final}")
+    return final

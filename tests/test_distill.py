@@ -1,0 +1,72 @@
+"""Encoder distillation (acemsl.distill): paired frames of one state, the policy kept but its CNN,
+resume, settings checked."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from acemsl.checkpoint import load_checkpoint
+from acemsl.config import ConfigError, DistillConfig
+
+SHIPPED = Path(__file__).resolve().parent.parent / "acemsl" / "models" / "acemsl-2drones.onnx"
+
+
+def _small(**kw) -> DistillConfig:
+    return DistillConfig(**{"episodes": 4, "n_envs": 2, "epochs": 2, "batch": 16, **kw})
+
+
+def test_the_pairs_show_one_state_clean_and_randomised():
+    from acemsl.distill import paired_frames
+
+    pairs = paired_frames(SHIPPED, _small(randomise=(("camera", "training"),)), drones=2, log=lambda *_: None)
+    clean, rand = pairs["clean"].astype(np.float32), pairs["randomised"].astype(np.float32)
+    assert clean.shape == rand.shape and clean.shape[1:] == (3, 64, 64) and len(clean) > 50
+    assert len(pairs["episode"]) == len(clean) and len(np.unique(pairs["episode"])) >= 4
+    assert np.mean(np.abs(clean - rand).mean((1, 2, 3)) > 1.0) > 0.9  # the camera's effects changed the frames ...
+
+    def corr(a, b):  # of the grey images, per pair (exposure and white balance do not change it much)
+        a, b = a.mean(1).reshape(len(a), -1), b.mean(1).reshape(len(b), -1)
+        a, b = a - a.mean(1, keepdims=True), b - b.mean(1, keepdims=True)
+        return (a * b).sum(1) / np.sqrt((a * a).sum(1) * (b * b).sum(1) + 1e-9)
+
+    assert np.median(corr(clean, rand)) > 0.9  # ... of the same view
+    assert np.median(corr(clean, np.roll(rand, len(rand) // 2, axis=0))) < 0.5
+
+
+def test_the_policy_keeps_everything_but_its_cnn_and_a_rerun_resumes(tmp_path):
+    from acemsl.distill import distill
+    from acemsl.registry import build_net, resolve_config, stage_env_config
+    from acemsl.trainer import load_init_weights, start_weights
+
+    log: list[str] = []
+    final = distill(SHIPPED, tmp_path, _small(), log=log.append)
+    net = load_checkpoint(final)["net"]
+    cfg = resolve_config("acemsl", "cpu", 0, overrides=["net.encoder.freeze=true"], stages=["stage2"], init_from=str(SHIPPED))
+    st = cfg.stages[0]
+    ref = build_net(cfg, st, stage_env_config(cfg, st))
+    start_weights(ref, cfg, 64, load_init_weights(cfg, st, SHIPPED))
+    ref = ref.state_dict()
+    enc = [k for k in ref if "encoder" in k]
+    assert enc and any(not torch.equal(net[k], ref[k]) for k in enc)
+    assert all(torch.equal(net[k], ref[k]) for k in ref if k not in enc)
+    report = json.loads((tmp_path / "distill.json").read_text())["report"]
+    assert 0 <= report["distilled_on_clean"] < report["original_on_randomised"]
+    first = {k: v.clone() for k, v in net.items()}
+    final.unlink()  # interrupted after the last epoch: the rerun draws the same pairs and trains no more
+    log.clear()
+    distill(SHIPPED, tmp_path, _small(), log=log.append)
+    assert any("resumed after epoch 1" in line for line in log)
+    assert all(torch.equal(first[k], v) for k, v in load_checkpoint(final)["net"].items())
+    with pytest.raises(ConfigError, match="distillation with other arguments"):
+        distill(SHIPPED, tmp_path, _small(learning_rate=1e-3), log=log.append)
+
+
+@pytest.mark.parametrize("field,value", [("episodes", 1), ("stride", 0), ("tdl", 1.5), ("randomise", ())])
+def test_bad_settings_name_their_field(field, value):
+    with pytest.raises(ConfigError, match=f"distill.{field}"):
+        DistillConfig(**{field: value})
