@@ -964,6 +964,9 @@ class DistillConfig:
     batch: int = 128
     learning_rate: float = 1e-4
     randomise: tuple = (("camera", "training"), ("appearance", "training"))  # SimConfig.randomise, as pairs
+    # the camera's effects drawn afresh for every mini-batch on frames rendered with the room's
+    # appearance only (False: the one draw of each frame's episode, as the randomised world gave it)
+    augment: bool = True
     layout_seed: int = 0
     n_envs: int = 16
     seed: int = 0

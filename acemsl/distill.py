@@ -11,7 +11,10 @@ two renderings of one state (paired frames), a known recipe for invariance to ap
    episodes, at TDL ``tdl``); after every ``stride``-th decision a second world with the
    randomisation on is put in the same state (the drones' poses, the target, and a new appearance
    and camera draw with each new episode) and renders what each active drone sees, with the motion
-   blur of its move during the decision. Pairs: (clean frame, randomised frame).
+   blur of its move during the decision. Pairs: (clean frame, randomised frame). With ``augment``
+   (the default) the randomised world draws the room's appearance only and the camera's effects
+   are drawn afresh for every mini-batch (with each frame's own motion), so that no two epochs
+   show a frame through the same camera; the held-out frames get one fixed draw.
 2. **Features.** The original CNN's features of the clean frames are the targets. A copy of the
    CNN is trained (Adam, ``epochs`` passes, mini-batches of ``batch``) on the first 80 % of the
    episodes to give them for the randomised frames and for the clean ones (mean squared error,
@@ -45,19 +48,26 @@ __all__ = ["DistillConfig", "paired_frames", "distill"]
 def paired_frames(model, dc: DistillConfig, drones: int, log=print) -> dict[str, np.ndarray]:
     """Fly ``model`` (a file) clean and render every visited state clean and randomised (see the
     module docstring) -> ``clean``, ``randomised`` uint8 ``[M, 3, S, S]``, ``episode`` ``[M]``
-    (which of the model's episodes, for the held-out split)."""
+    (which of the model's episodes, for the held-out split), ``motion`` ``[M, 2]`` (each camera's
+    image-plane velocity during the decision, px/s: :func:`acemsl.sim.camera_effects.image_motion`).
+    With ``dc.augment`` the randomised frames carry the room's appearance only (the camera's effects
+    are drawn at training time: :func:`camera_augment`)."""
     from acemsl.config import SimConfig, validate
     from acemsl.env.cts import CTSVecEnv
+    from acemsl.sim.camera import TELLO_FOVY_DEG
     from acemsl.evaluate import evaluate_cell, load_eval_policy, one_torch_thread
 
     policy = load_eval_policy(model, seed=dc.seed)
     state: dict = {}
-    clean, rand, episode = [], [], []
+    clean, rand, episode, motion = [], [], [], []
+    randomise = dict(dc.randomise)
+    if dc.augment:  # the camera's effects come at training time, drawn afresh for every mini-batch
+        randomise.pop("camera", None)
 
     def on_step(env, info):
         w = env.world
         if "rand" not in state:
-            sim = validate(SimConfig, {**env.cfg.sim.model_dump(), "randomise": dict(dc.randomise)})
+            sim = validate(SimConfig, {**env.cfg.sim.model_dump(), "randomise": randomise})
             r = CTSVecEnv(env.cfg.model_copy(update={"sim": sim}), seed=dc.seed + 1)
             r.reset(seed=dc.seed + 1)
             state.update(rand=r, target=np.full((env.E, 3), np.nan), count=np.zeros(env.E, np.int64),
@@ -91,7 +101,12 @@ def paired_frames(model, dc: DistillConfig, drones: int, log=print) -> dict[str,
         clean.append(np.asarray(env._images)[e, n])
         rand.append(frames[e, n])
         episode.append(s["ep"][e] * env.E + e)
+        motion.append(image_motion(before[0], before[1], now[0], now[1], env.decision_dt, focal, blur_depth)[e, n])
 
+    from acemsl.sim.camera_effects import focal_px, image_motion
+
+    camera = SimConfig(randomise=dict(dc.randomise)).randomise.camera
+    focal, blur_depth = focal_px(policy.image_size, TELLO_FOVY_DEG), camera.blur_depth
     t0 = time.time()
     with one_torch_thread():
         evaluate_cell(policy, dc.tdl, drones, "5x5x3", dc.episodes, dc.seed, dc.n_envs, 1000, on_step=on_step,
@@ -100,9 +115,32 @@ def paired_frames(model, dc: DistillConfig, drones: int, log=print) -> dict[str,
         state["rand"].close()
     if not clean:
         raise RuntimeError("distill: the model's episodes gave no frames")
-    out = {"clean": np.concatenate(clean), "randomised": np.concatenate(rand), "episode": np.concatenate(episode)}
+    out = {"clean": np.concatenate(clean), "randomised": np.concatenate(rand), "episode": np.concatenate(episode),
+           "motion": np.concatenate(motion).astype(np.float32)}
     log(f"{len(out['clean'])} paired frames from {dc.episodes} episodes in {time.time() - t0:.0f} s")
     return out
+
+
+def camera_augment(dc: DistillConfig, size: int, batch: int, seed):
+    """``f(frames [B, 3, S, S], motion [B, 2]) -> frames`` through the camera's effects of
+    ``dc.randomise`` (their training ranges by default), a fresh draw of every effect per call
+    (``seed``: the draws' stream); None when the camera is not randomised or ``dc.augment`` is off."""
+    from acemsl.config import SimConfig
+    from acemsl.sim.camera_effects import CameraEffects
+
+    cam = SimConfig(randomise=dict(dc.randomise)).randomise.camera
+    if not (dc.augment and cam.enabled):
+        return None
+    if cam.render_scale > 1:
+        raise ConfigError("distill: --augment renders the policy's size; a camera with render_scale > 1 needs --no-augment")
+    fx = CameraEffects(cam, batch, 1, size, rng=np.random.default_rng(seed))
+
+    def apply(frames: np.ndarray, motion: np.ndarray) -> np.ndarray:
+        k = len(frames)
+        fx.draw(np.arange(k))
+        return fx.apply(frames[:, None], np.arange(k), motion[:, None] if fx.needs_motion else None)[:, 0]
+
+    return apply
 
 
 def _features(cnn, images: np.ndarray, batch: int = 512) -> torch.Tensor:
@@ -160,14 +198,22 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
         start = int(d["epoch"]) + 1
         log(f"resumed after epoch {start - 1}")
     train = np.flatnonzero(~held)
+    size = env_cfg.sim.image_size
+    h = np.flatnonzero(held)
+    shown = pairs["randomised"][h]  # the held-out frames, with one fixed draw of the camera's effects
+    if (augment := camera_augment(dc, size, 512, [dc.seed, 2])) is not None:
+        for i in range(0, len(h), 512):
+            shown[i:i + 512] = augment(shown[i:i + 512], pairs["motion"][h[i:i + 512]])
     for epoch in range(start, dc.epochs):
         erng = np.random.default_rng([dc.seed, epoch])  # the same batches with or without a resume
         order = erng.permutation(train)
+        batch_fx = camera_augment(dc, size, dc.batch, [dc.seed, 3, epoch])
         student.train()
         total, t0 = 0.0, time.time()
         for i in range(0, len(order) - dc.batch + 1, dc.batch):
             b = order[i:i + dc.batch]
-            x = torch.from_numpy(np.concatenate([pairs["randomised"][b], pairs["clean"][b]]))
+            seen = pairs["randomised"][b] if batch_fx is None else batch_fx(pairs["randomised"][b], pairs["motion"][b])
+            x = torch.from_numpy(np.concatenate([seen, pairs["clean"][b]]))
             loss = ((student(x) - torch.cat([target[b], target[b]])) ** 2).mean()
             opt.zero_grad()
             loss.backward()
@@ -177,11 +223,10 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
         log(f"epoch {epoch}: loss {total / max(len(order), 1):.5f} in {time.time() - t0:.0f} s")
         save_checkpoint(work / "epoch.pt", {"student": student.state_dict(), "opt": opt.state_dict(), "epoch": epoch,
                                             "record": same})
-    h = np.flatnonzero(held)
     report = {
         "pairs": int(len(ep)), "held_out_pairs": int(len(h)),
-        "original_on_randomised": _share(_features(teacher, pairs["randomised"][h]), target[h]),
-        "distilled_on_randomised": _share(_features(student, pairs["randomised"][h]), target[h]),
+        "original_on_randomised": _share(_features(teacher, shown), target[h]),
+        "distilled_on_randomised": _share(_features(student, shown), target[h]),
         "distilled_on_clean": _share(_features(student, pairs["clean"][h]), target[h]),
     }
     log("held-out feature error (share of the clean features' variance): "

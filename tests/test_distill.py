@@ -23,7 +23,7 @@ def _small(**kw) -> DistillConfig:
 def test_the_pairs_show_one_state_clean_and_randomised():
     from acemsl.distill import paired_frames
 
-    pairs = paired_frames(SHIPPED, _small(randomise=(("camera", "training"),)), drones=2, log=lambda *_: None)
+    pairs = paired_frames(SHIPPED, _small(randomise=(("camera", "training"),), augment=False), drones=2, log=lambda *_: None)
     clean, rand = pairs["clean"].astype(np.float32), pairs["randomised"].astype(np.float32)
     assert clean.shape == rand.shape and clean.shape[1:] == (3, 64, 64) and len(clean) > 50
     assert len(pairs["episode"]) == len(clean) and len(np.unique(pairs["episode"])) >= 4
@@ -36,6 +36,20 @@ def test_the_pairs_show_one_state_clean_and_randomised():
 
     assert np.median(corr(clean, rand)) > 0.9  # ... of the same view
     assert np.median(corr(clean, np.roll(rand, len(rand) // 2, axis=0))) < 0.5
+
+
+def test_the_camera_augmentation_draws_afresh_every_call_and_is_off_without_a_camera():
+    from acemsl.distill import camera_augment
+
+    rng = np.random.default_rng(0)
+    frames = rng.integers(40, 200, (8, 3, 64, 64)).astype(np.uint8)
+    motion = np.zeros((8, 2), np.float32)
+    fx = camera_augment(_small(), 64, 8, [0, 1])
+    a, b = fx(frames, motion), fx(frames, motion)
+    assert a.shape == frames.shape and a.dtype == np.uint8
+    assert np.abs(a.astype(int) - frames).mean() > 1 and np.abs(a.astype(int) - b).mean() > 1
+    assert camera_augment(_small(randomise=(("appearance", "training"),)), 64, 8, 0) is None
+    assert camera_augment(_small(augment=False), 64, 8, 0) is None
 
 
 def test_the_policy_keeps_everything_but_its_cnn_and_a_rerun_resumes(tmp_path):
