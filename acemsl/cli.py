@@ -567,8 +567,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "a set name or 'off' (default training)")
     de.add_argument("--no-augment", dest="augment", action="store_const", const=False, default=None,
                     help="the camera's effects as the randomised world drew them per episode, not afresh per mini-batch")
+    de.add_argument("--appearance-per-episode", dest="fresh_appearance", action="store_const", const=False, default=None,
+                    help="draw the room's appearance once per episode, not afresh for every rendered decision")
     for f in dataclasses.fields(DistillConfig):  # one option per field; defaults and checks are DistillConfig's
-        if f.name not in ("randomise", "augment"):
+        if f.name not in ("randomise", "augment", "fresh_appearance"):
             de.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=None, help=f"default {f.default}")
     de.set_defaults(func=cmd_distill_encoder)
     pe = sub.add_parser("pretrain-encoder", help="train the image encoder from the simulator by supervision (for "

@@ -967,6 +967,8 @@ class DistillConfig:
     # the camera's effects drawn afresh for every mini-batch on frames rendered with the room's
     # appearance only (False: the one draw of each frame's episode, as the randomised world gave it)
     augment: bool = True
+    # the room's appearance drawn afresh for every rendered decision (False: once per episode)
+    fresh_appearance: bool = True
     layout_seed: int = 0
     n_envs: int = 16
     seed: int = 0

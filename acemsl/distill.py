@@ -14,7 +14,9 @@ two renderings of one state (paired frames), a known recipe for invariance to ap
    blur of its move during the decision. Pairs: (clean frame, randomised frame). With ``augment``
    (the default) the randomised world draws the room's appearance only and the camera's effects
    are drawn afresh for every mini-batch (with each frame's own motion), so that no two epochs
-   show a frame through the same camera; the held-out frames get one fixed draw.
+   show a frame through the same camera; the held-out frames get one fixed draw. With
+   ``fresh_appearance`` (the default) the room's appearance is drawn afresh for every rendered
+   decision, not once per episode, so that the pairs show as many looks of the room as decisions.
 2. **Features.** The original CNN's features of the clean frames are the targets. A copy of the
    CNN is trained (Adam, ``epochs`` passes, mini-batches of ``batch``) on the first 80 % of the
    episodes to give them for the randomised frames and for the clean ones (mean squared error,
@@ -94,6 +96,9 @@ def paired_frames(model, dc: DistillConfig, drones: int, log=print) -> dict[str,
         if s["step"] % dc.stride:
             return
         ids = np.arange(env.E)
+        if dc.fresh_appearance and r.world.appearance is not None:  # a new look of the room for every pair
+            r.world.appearance.draw(r.world.rng, ids)
+            r.world.appearance.apply(r.world.models, ids)
         views = r.world.render(channels_first=True)["rgb"]
         frames = r._frames(views, ids, before)
         act = np.asarray(w.active)

@@ -38,6 +38,19 @@ def test_the_pairs_show_one_state_clean_and_randomised():
     assert np.median(corr(clean, np.roll(rand, len(rand) // 2, axis=0))) < 0.5
 
 
+def test_a_fresh_look_of_the_room_for_every_pair_or_one_per_episode():
+    from acemsl.distill import paired_frames
+
+    def change(fresh: bool) -> float:
+        dc = _small(randomise=(("appearance", "training"),), fresh_appearance=fresh, n_envs=1, episodes=2, stride=1)
+        p = paired_frames(SHIPPED, dc, drones=2, log=lambda *_: None)
+        c, r = p["clean"][::2].astype(np.float32), p["randomised"][::2].astype(np.float32)  # drone 0's frames
+        # how much the randomised frames change from one decision to the next, beside the clean ones
+        return float(np.abs(np.diff(r, axis=0)).mean() / np.abs(np.diff(c, axis=0)).mean())
+
+    assert change(True) > 2.0 * change(False)
+
+
 def test_the_camera_augmentation_draws_afresh_every_call_and_is_off_without_a_camera():
     from acemsl.distill import camera_augment
 
