@@ -58,6 +58,9 @@ def lineage(path: str | Path) -> list[dict]:
         entry["teacher_bc"] = {"weight": t.weight, "schedule": t.schedule, "speed": t.speed}
     if "imitate" in data:  # behaviour cloning (acemsl.imitate), not PPO
         entry.update(imitate=True, command=data["imitate"]["command"], rounds=data["imitate"]["rounds"])
+    if "distill" in data:  # the CNN distilled (acemsl.distill), nothing else trained
+        d = data["distill"]
+        entry.update(distill=True, command=d["command"], pairs=d["report"]["pairs"], epochs=d["epochs"])
     src = stage.init_from
     before: list[dict] = []
     here = Path(path).resolve().parent

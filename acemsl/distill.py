@@ -190,6 +190,14 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
     opt = torch.optim.Adam(student.parameters(), lr=dc.learning_rate)
     work = out / "distill"
     work.mkdir(parents=True, exist_ok=True)
+    if Path(model).suffix == ".onnx":  # the start's lineage as it is now (the file may be replaced by what this makes)
+        from acemsl.checkpoint import ONNX_LINEAGE, onnx_lineage
+
+        rec = out / st.name / ONNX_LINEAGE
+        if not rec.exists():
+            rec.parent.mkdir(parents=True, exist_ok=True)
+            text = json.dumps(onnx_lineage(model), indent=1).encode()
+            atomic_write(rec, lambda f: f.write(text))
     record = {**asdict(dc), "model": str(model), "method": method, "preset": preset, "stage": stage,
               "overrides": list(overrides or [])}
     same = json.dumps({k: v for k, v in record.items() if k != "epochs"}, sort_keys=True)  # more epochs may follow

@@ -40,6 +40,11 @@ def _phase_lines(phases: list[dict]) -> str:
             lines.append(f"  {i}. behaviour cloning + DAgger from the scripted search teacher (an extension), "
                          f"{p['rounds']} rounds, {p['steps']} agent steps of data: `{p.get('command') or p.get('recipe_step')}`")
             continue
+        if p.get("distill"):
+            lines.append(f"  {i}. the CNN distilled to give, under the camera's and the room's randomisation, the features "
+                         f"it gave the clean view (an extension; the rest of the policy unchanged), {p['pairs']} paired "
+                         f"frames, {p['epochs']} epochs: `{p.get('command') or p.get('recipe_step')}`")
+            continue
         cur = p["curriculum"]
         kind = f"`{cur['kind']}`" + (f" (window {cur['window']})" if cur["kind"] == "aec-sw" else "")
         bc = p.get("teacher_bc")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from acemsl.checkpoint import load_checkpoint
+from acemsl.checkpoint import lineage, load_checkpoint
 from acemsl.config import ConfigError, DistillConfig
 
 SHIPPED = Path(__file__).resolve().parent.parent / "acemsl" / "models" / "acemsl-2drones.onnx"
@@ -81,6 +81,10 @@ def test_the_policy_keeps_everything_but_its_cnn_and_a_rerun_resumes(tmp_path):
     enc = [k for k in ref if "encoder" in k]
     assert enc and any(not torch.equal(net[k], ref[k]) for k in enc)
     assert all(torch.equal(net[k], ref[k]) for k in ref if k not in enc)
+    phases = lineage(final)  # the shipped model's phases, then this one
+    assert phases[-1]["distill"] and phases[-1]["command"].startswith("acemsl distill-encoder")
+    assert phases[-2].get("onnx") and phases[-2]["checkpoint"].endswith("acemsl-2drones.onnx")
+    assert any(p.get("stage") == "stage2" and p.get("teacher_bc") for p in phases[:-2])  # the shipped model's own phases
     report = json.loads((tmp_path / "distill.json").read_text())["report"]
     assert 0 <= report["distilled_on_clean"] < report["original_on_randomised"]
     first = {k: v.clone() for k, v in net.items()}
