@@ -969,6 +969,7 @@ class DistillConfig:
     augment: bool = True
     # the room's appearance drawn afresh for every rendered decision (False: once per episode)
     fresh_appearance: bool = True
+    student_init: str = ""  # an encoder file to start the distilled CNN from (default: a copy of the policy's)
     layout_seed: int = 0
     n_envs: int = 16
     seed: int = 0

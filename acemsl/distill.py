@@ -18,7 +18,7 @@ two renderings of one state (paired frames), a known recipe for invariance to ap
    ``fresh_appearance`` (the default) the room's appearance is drawn afresh for every rendered
    decision, not once per episode, so that the pairs show as many looks of the room as decisions.
 2. **Features.** The original CNN's features of the clean frames are the targets. A copy of the
-   CNN is trained (Adam, ``epochs`` passes, mini-batches of ``batch``) on the first 80 % of the
+   CNN (or, with ``student_init``, an encoder file such as ``acemsl pretrain-encoder --randomise`` writes) is trained (Adam, ``epochs`` passes, mini-batches of ``batch``) on the first 80 % of the
    episodes to give them for the randomised frames and for the clean ones (mean squared error,
    both halves weighted alike); the other 20 % are held out.
 3. **The policy.** The original policy with the distilled CNN (the critic's too) is written as
@@ -180,12 +180,17 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
     net.eval()
     drones = env_cfg.sim.n_drones
     torch.manual_seed(dc.seed)
+    teacher = net.pi_encoder
+    student = type(teacher)(env_cfg.sim.image_size, cfg.net.hidden_units)
+    if dc.student_init:  # e.g. an encoder pretrained on randomised frames (acemsl pretrain-encoder --randomise)
+        from acemsl.checkpoint import load_encoder
+
+        student.load_state_dict(load_encoder(dc.student_init, env_cfg.sim.image_size, cfg.net.hidden_units, "distill.student_init"))
+    else:
+        student.load_state_dict(teacher.state_dict())
     pairs = paired_frames(model, dc, drones, log)
     ep = pairs["episode"]
     held = np.isin(ep, np.unique(ep)[int(0.8 * len(np.unique(ep))):])
-    teacher = net.pi_encoder
-    student = type(teacher)(env_cfg.sim.image_size, cfg.net.hidden_units)
-    student.load_state_dict(teacher.state_dict())
     target = _features(teacher, pairs["clean"])
     opt = torch.optim.Adam(student.parameters(), lr=dc.learning_rate)
     work = out / "distill"

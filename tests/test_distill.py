@@ -101,3 +101,10 @@ def test_the_policy_keeps_everything_but_its_cnn_and_a_rerun_resumes(tmp_path):
 def test_bad_settings_name_their_field(field, value):
     with pytest.raises(ConfigError, match=f"distill.{field}"):
         DistillConfig(**{field: value})
+
+
+def test_a_missing_student_encoder_is_named(tmp_path):
+    from acemsl.distill import distill
+
+    with pytest.raises(ConfigError, match="distill.student_init: .*nothing.pt does not exist"):
+        distill(SHIPPED, tmp_path, _small(student_init=str(tmp_path / "nothing.pt")), log=lambda *_: None)
