@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The distillation variants tried before run.sh's (each NAME.json is its OUT/distill.json), then the quick
+# robustness check of each (100 episodes per set, eps 0.3; the shipped v6 beside the first two).
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+export MUJOCO_GL=egl
+A=.venv/bin/acemsl; M=acemsl/models/acemsl-2drones.onnx; R=runs/distill; V=experiments/distilled-encoder/variants
+$A distill-encoder $M --out $R/shipped --episodes 256 --epochs 8 --no-augment --appearance-per-episode
+$A distill-encoder $M --out $R/shipped-long --episodes 512 --epochs 40 --learning-rate 0.0003 --no-augment --appearance-per-episode
+$A distill-encoder $M --out $R/aug --episodes 1536 --epochs 20 --learning-rate 0.0003 --appearance-per-episode
+$A distill-encoder $M --out $R/fresh --episodes 1536 --epochs 30 --learning-rate 0.0003
+$A distill-encoder $M --out $R/robinit --episodes 1536 --epochs 30 --learning-rate 0.0003 --student-init runs/robust-clone/encoder64-robust.pt
+$A robustness $R/shipped/stage2/final.pt $R/shipped-long/stage2/final.pt $M --drones 2 --episodes 100 --tdl 0.3 \
+  --sets none colour-held-out appearance-held-out --out $V/8-and-40-epochs --quiet
+for v in aug:camera-per-batch fresh:fresh-look robinit:robust-init; do
+  $A robustness $R/${v%%:*}/stage2/final.pt --drones 2 --episodes 100 --tdl 0.3 \
+    --sets none colour-held-out appearance-held-out all-held-out --out $V/${v##*:} --quiet
+done
