@@ -396,19 +396,24 @@ def _generalisation_rows(arms: list[dict]) -> list[str]:
 #: tables of standalone experiments that the results page shows when their files exist (paths from
 #: the repository's root): title, file
 STANDALONE = (
-    ("Rooms never seen: the shipped models and the scripted teacher", "experiments/generalisation/shipped/generalisation.md"),
-    ("Camera robustness: the shipped 2-drone model", "experiments/camera-robustness/2drones-48s0/robustness.md"),
-    ("Appearance robustness: the shipped 2-drone model", "experiments/appearance-robustness/2drones-48s0/robustness.md"),
+    ("Rooms never seen: the shipped models (2drones-v6, 1drone-v4) and the scripted teacher", "experiments/generalisation/shipped/generalisation.md"),
+    ("Camera robustness: 2drones-v6", "experiments/camera-robustness/2drones-48s0/robustness.md"),
+    ("Appearance robustness: 2drones-v6", "experiments/appearance-robustness/2drones-48s0/robustness.md"),
+    # the shipped 2-drone model, 2drones-v7: v6 with its CNN distilled (experiments/distilled-encoder, an extension)
+    *((f"{what}: the shipped 2-drone model (2drones-v7: v6 with its CNN distilled, an extension) beside 2drones-v6",
+       f"experiments/distilled-encoder/{part}")
+      for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
+                         ("Rooms never seen", "generalisation/generalisation.md"))),
     # training across rooms (experiments/rooms, an extension): the clones, on the same episodes as the rows above
     *((f"{what}: {who} (training across rooms, an extension)", f"experiments/rooms/{name}/{part}")
-      for name, who in (("clone", "the 2-drone clone of the teacher, from the shipped model"),
+      for name, who in (("clone", "the 2-drone clone of the teacher, from 2drones-v6"),
                         ("clone-rooms-encoder", "the 2-drone clone of the teacher, on the rooms' encoder"),
                         ("clone-rooms-encoder-ppo", "the clone on the rooms' encoder after 2 M PPO steps with the teacher's loss"),
-                        ("clone-1drone", "the 1-drone clone of the teacher, from the shipped model"))
+                        ("clone-1drone", "the 1-drone clone of the teacher, from 1drone-v4"))
       for what, part in (("Rooms never seen", "generalisation/generalisation.md"), ("Camera robustness", "camera/robustness.md"),
                          ("Appearance robustness", "appearance/robustness.md"))),
     # the shipped model fine-tuned with the camera and appearance randomised (experiments/robust-finetune)
-    *((f"{what}: the shipped 2-drone model fine-tuned with the camera and appearance randomised (an extension)",
+    *((f"{what}: 2drones-v6 fine-tuned with the camera and appearance randomised (an extension)",
        f"experiments/robust-finetune/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
                          ("Rooms never seen", "generalisation/generalisation.md"))),
@@ -417,7 +422,7 @@ STANDALONE = (
     ("Rooms never seen: the 2-drone clone of the sweep teacher across rooms (an extension)",
      "experiments/sweep-teacher/clone/generalisation/generalisation.md"),
     # the shipped recipe's teacher steps on a randomised encoder (experiments/robust-clone, an extension)
-    *((f"{what}: the shipped recipe's teacher steps on an encoder pretrained with the camera and appearance randomised (an extension)",
+    *((f"{what}: the 2drones-v6 recipe's teacher steps on an encoder pretrained with the camera and appearance randomised (an extension)",
        f"experiments/robust-clone/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
                          ("Rooms never seen", "generalisation/generalisation.md"))),

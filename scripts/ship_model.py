@@ -33,7 +33,7 @@ def _phase_lines(phases: list[dict]) -> str:
             lines.append(f"  {i}. weights from `{p['checkpoint']}` (file no longer present)")
             continue
         if p.get("onnx"):
-            lines.append(f"  {i}. policy read back from the exported `{p['checkpoint']}` (`--init-from`; the critic "
+            lines.append(f"  {i}. policy read back from the exported `{p.get('checkpoint') or p.get('recipe_step')}` (`--init-from`; the critic "
                          "started fresh)")
             continue
         if p.get("imitate"):

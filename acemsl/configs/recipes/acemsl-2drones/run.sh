@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Rebuilds acemsl-2drones from the repository alone (the encoder, then steps 1-5, then the card);
+# Rebuilds acemsl-2drones from the repository alone (the encoder, then steps 1-6, then the card);
 # every step writes under runs/recipes/acemsl-2drones/. A re-run gives a model of the same kind, not
 # the shipped file bit for bit (see its card).
 set -euo pipefail
@@ -15,4 +15,7 @@ $A imitate $O/3 --init-from $O/2.onnx --method acemsl --preset cpu --seed 0 \
 $A train --config $R/4-stage2-teacher.yaml --run-dir $O/4
 $A export $O/4 --out $O/4.onnx
 $A train --config $R/5-stage2-fast-teacher.yaml --run-dir $O/5
-.venv/bin/python scripts/ship_model.py $O/5 --drones 2 --name acemsl-2drones --recipe $R --tdl 0.3 0.5 0.7 0.9
+# 6. the CNN distilled for the camera's and the room's randomisation (training ranges), the rest kept
+export MUJOCO_GL=${MUJOCO_GL:-egl}
+$A distill-encoder $O/5/stage2/final.pt --out $O/6 --episodes 1536 --epochs 30 --learning-rate 0.0003
+.venv/bin/python scripts/ship_model.py $O/6 --drones 2 --name acemsl-2drones --recipe $R --tdl 0.3 0.5 0.7 0.9
