@@ -113,6 +113,21 @@ def with_and_without(a: argparse.Namespace, shield, what: str) -> None:
             print_rows(name, crash_counts(make, a.drones, a.tdl, a.episodes, a.layout_seed, a.room, a.seed))
 
 
+def shield_main(doc: str, name: str, default: float, lo: float, hi: float, unit: str, make, what) -> None:
+    """The command line of a shield probe: MODEL, the shield's one setting ``--NAME`` (checked to lie in
+    ``[lo, hi]``, ``unit``), the episodes' options; flies MODEL with and without ``make(policy, value)``,
+    the shield described by ``what(value)``."""
+    ap = argparse.ArgumentParser(description=doc.split("\n")[0])
+    ap.add_argument("model")
+    ap.add_argument(f"--{name}", type=float, default=default)
+    episode_options(ap)
+    a = ap.parse_args()
+    v = getattr(a, name)
+    if not lo <= v <= hi:
+        ap.error(f"--{name} {v}: expected {unit} in [{lo:g}, {hi:g}]")
+    with_and_without(a, lambda p: make(p, v), what(v))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("models", nargs="*")

@@ -12,7 +12,6 @@ rate is kept). Flies MODEL with and without the shield on the same episodes (cra
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from pathlib import Path
@@ -23,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 
 from acemsl.teacher import SearchTeacher  # noqa: E402
-from crashes import Shield, episode_options, with_and_without  # noqa: E402
+from crashes import Shield, shield_main  # noqa: E402
 
 
 class MapShielded(Shield):
@@ -58,14 +57,7 @@ class MapShielded(Shield):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("model")
-    ap.add_argument("--ahead", type=float, default=0.3)
-    episode_options(ap)
-    a = ap.parse_args()
-    if not 0 < a.ahead <= 2:
-        ap.error(f"--ahead {a.ahead}: expected seconds in (0, 2]")
-    with_and_without(a, lambda p: MapShielded(p, a.ahead), f"map shield: {a.ahead:g} s ahead")
+    shield_main(__doc__, "ahead", 0.3, 0.01, 2.0, "seconds", MapShielded, lambda v: f"map shield: {v:g} s ahead")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,6 @@ and without the shield on the same episodes (crashes.py's table).
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from pathlib import Path
@@ -23,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 
 from acemsl.sim.rangefinder import DownwardRange, world_range  # noqa: E402
-from crashes import Shield, episode_options, with_and_without  # noqa: E402
+from crashes import Shield, shield_main  # noqa: E402
 
 
 class TofShielded(Shield):
@@ -47,14 +46,7 @@ class TofShielded(Shield):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("model")
-    ap.add_argument("--clearance", type=float, default=0.3)
-    episode_options(ap)
-    a = ap.parse_args()
-    if not 0.1 <= a.clearance <= 2:
-        ap.error(f"--clearance {a.clearance}: expected metres in [0.1, 2]")
-    with_and_without(a, lambda p: TofShielded(p, a.clearance), f"tof shield: no descent under {a.clearance:g} m")
+    shield_main(__doc__, "clearance", 0.3, 0.1, 2.0, "metres", TofShielded, lambda v: f"tof shield: no descent under {v:g} m")
 
 
 if __name__ == "__main__":
