@@ -404,6 +404,10 @@ STANDALONE = (
        f"experiments/distilled-encoder/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
                          ("Rooms never seen", "generalisation/generalisation.md"))),
+    *((f"{what}: the shipped 1-drone model (1drone-v5: v4 with its CNN distilled, an extension) beside 1drone-v4",
+       f"experiments/distilled-encoder/1drone/{part}")
+      for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
+                         ("Rooms never seen", "generalisation/generalisation.md"))),
     # training across rooms (experiments/rooms, an extension): the clones, on the same episodes as the rows above
     *((f"{what}: {who} (training across rooms, an extension)", f"experiments/rooms/{name}/{part}")
       for name, who in (("clone", "the 2-drone clone of the teacher, from 2drones-v6"),
