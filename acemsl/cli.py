@@ -157,13 +157,17 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def distill_config(args: argparse.Namespace) -> DistillConfig:
+    """The :class:`DistillConfig` of ``acemsl distill-encoder``'s options."""
+    given = {f.name: getattr(args, f.name) for f in dataclasses.fields(DistillConfig) if f.name != "randomise"}
+    rand = tuple((k, v) for k, v in (("camera", args.camera), ("appearance", args.appearance)) if v != "off")
+    return DistillConfig(**{k: v for k, v in given.items() if v is not None}, randomise=rand)
+
+
 def cmd_distill_encoder(args: argparse.Namespace) -> int:
     from acemsl.distill import distill
 
-    given = {f.name: getattr(args, f.name) for f in dataclasses.fields(DistillConfig) if f.name != "randomise"}
-    rand = tuple((k, v) for k, v in (("camera", args.camera), ("appearance", args.appearance)) if v != "off")
-    dc = DistillConfig(**{k: v for k, v in given.items() if v is not None}, randomise=rand)
-    final = distill(args.model, args.out, dc, args.method, args.preset, args.stage, args.overrides)
+    final = distill(args.model, args.out, distill_config(args), args.method, args.preset, args.stage, args.overrides)
     print(f"acemsl distill-encoder: wrote {final}")
     return 0
 

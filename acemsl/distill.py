@@ -148,6 +148,21 @@ def camera_augment(dc: DistillConfig, size: int, batch: int, seed):
     return apply
 
 
+def distill_command(model, dc: DistillConfig, method: str, preset: str, stage: str, overrides) -> str:
+    """The ``acemsl distill-encoder`` command that repeats a distillation (into ``OUT``)."""
+    d = DistillConfig()
+    rand = dict(dc.randomise)
+    args = [f"--{k.replace('_', '-')} {getattr(dc, k)}" for k in ("episodes", "stride", "tdl", "epochs", "batch", "learning_rate",
+                                                                  "layout_seed", "n_envs", "seed")
+            if getattr(dc, k) != getattr(d, k) or k in ("episodes", "epochs", "learning_rate", "seed")]
+    args += [f"--{k} {rand.get(k, 'off')}" for k in ("camera", "appearance") if rand.get(k, "off") != dict(d.randomise)[k]]
+    args += ["--no-augment"] * (not dc.augment) + ["--appearance-per-episode"] * (not dc.fresh_appearance)
+    args += [f"--student-init {dc.student_init}"] * bool(dc.student_init)
+    head = [f"acemsl distill-encoder {model} --out OUT"] + [f"--method {method}"] * (method != "acemsl")
+    head += [f"--preset {preset}"] * (preset != "cpu") + [f"--stage {stage}"] + [f"--set {o}" for o in overrides or []]
+    return " ".join(head + args)
+
+
 def _features(cnn, images: np.ndarray, batch: int = 512) -> torch.Tensor:
     with torch.no_grad():
         return torch.cat([cnn(torch.from_numpy(images[i:i + batch])) for i in range(0, len(images), batch)])
@@ -254,8 +269,7 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
     final = out / st.name / "final.pt"
     final.parent.mkdir(parents=True, exist_ok=True)
     src = load_checkpoint(model) if Path(model).suffix != ".onnx" else {}
-    command = (f"acemsl distill-encoder {model} --out OUT --episodes {dc.episodes} --stride {dc.stride} --tdl {dc.tdl} "
-               f"--epochs {dc.epochs} --learning-rate {dc.learning_rate} --seed {dc.seed}")
+    command = distill_command(model, dc, method, preset, stage, overrides)
     save_checkpoint(final, {"format": CKPT_FORMAT, "method": cfg.method, "stage": st.name, "config": cfg.model_dump_json(),
                             "net": net.state_dict(), "steps": int(src.get("steps", 0)), "episodes": 0,
                             "distill": {**record, "report": report, "command": command}})

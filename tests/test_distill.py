@@ -108,3 +108,15 @@ def test_a_missing_student_encoder_is_named(tmp_path):
 
     with pytest.raises(ConfigError, match="distill.student_init: .*nothing.pt does not exist"):
         distill(SHIPPED, tmp_path, _small(student_init=str(tmp_path / "nothing.pt")), log=lambda *_: None)
+
+
+def test_the_recorded_command_repeats_the_settings():
+    from acemsl.cli import build_parser, distill_config
+    from acemsl.distill import distill_command
+
+    dc = DistillConfig(episodes=10, stride=3, epochs=3, augment=False, fresh_appearance=False, student_init="e.pt",
+                       randomise=(("camera", "training"),))
+    cmd = distill_command("m.onnx", dc, "ppo-aec", "cpu", "stage1", ["env.t_max=50"])
+    args = build_parser().parse_args(cmd.replace("OUT", "o").split()[1:])
+    assert distill_config(args) == dc
+    assert (args.model, args.method, args.stage, args.overrides) == ("m.onnx", "ppo-aec", "stage1", ["env.t_max=50"])
