@@ -76,7 +76,8 @@ def main() -> None:
     cells = evaluate_grid(onnx_path, tdls=args.tdl, drones=(args.drones,), rooms=("5x5x3",), episodes=args.episodes,
                           seed=args.seed, quiet=True, t_max=int(cfg["env"]["t_max"]))
     stage = ck["stage"]
-    train_cmd = phases[-1]["command"] + f"  (stage {stage}, checkpoint at {steps} agent steps)"
+    train_cmd = phases[-1]["command"] + (f"  (stage {stage}, its CNN distilled; no agent steps)" if phases[-1].get("distill")
+                                         else f"  (stage {stage}, checkpoint at {steps} agent steps)")
     total = sum(p.get("steps", 0) for p in phases)
     ev = [{k: getattr(c, k) for k in ("tdl", "drones", "room", "episodes", "sr", "sr_low", "sr_high",
                                       "ttr_steps_mean", "ttr_steps_std", "ttr_seconds_mean", "ttr_seconds_std", "mode",
