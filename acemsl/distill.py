@@ -47,8 +47,9 @@ from acemsl.config import ConfigError, DistillConfig
 __all__ = ["DistillConfig", "paired_frames", "distill"]
 
 
-def paired_frames(model, dc: DistillConfig, drones: int, log=print) -> dict[str, np.ndarray]:
-    """Fly ``model`` (a file) clean and render every visited state clean and randomised (see the
+def paired_frames(model, dc: DistillConfig, drones: int, log=print, room: str = "5x5x3", t_max: int = 1000) -> dict[str, np.ndarray]:
+    """Fly ``model`` (a file) clean in ``room`` (episodes of at most ``t_max`` decisions; the distillation
+    passes its stage's) and render every visited state clean and randomised (see the
     module docstring) -> ``clean``, ``randomised`` uint8 ``[M, 3, S, S]``, ``episode`` ``[M]``
     (which of the model's episodes, for the held-out split), ``motion`` ``[M, 2]`` (each camera's
     image-plane velocity during the decision, px/s: :func:`acemsl.sim.camera_effects.image_motion`).
@@ -114,7 +115,7 @@ def paired_frames(model, dc: DistillConfig, drones: int, log=print) -> dict[str,
     focal, blur_depth = focal_px(policy.image_size, TELLO_FOVY_DEG), camera.blur_depth
     t0 = time.time()
     with one_torch_thread():
-        evaluate_cell(policy, dc.tdl, drones, "5x5x3", dc.episodes, dc.seed, dc.n_envs, 1000, on_step=on_step,
+        evaluate_cell(policy, dc.tdl, drones, room, dc.episodes, dc.seed, dc.n_envs, t_max, on_step=on_step,
                       sim={"layout_seed": dc.layout_seed})
     if "rand" in state:
         state["rand"].close()
@@ -203,7 +204,7 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
         student.load_state_dict(load_encoder(dc.student_init, env_cfg.sim.image_size, cfg.net.hidden_units, "distill.student_init"))
     else:
         student.load_state_dict(teacher.state_dict())
-    pairs = paired_frames(model, dc, drones, log)
+    pairs = paired_frames(model, dc, drones, log, env_cfg.sim.room, env_cfg.t_max)
     ep = pairs["episode"]
     held = np.isin(ep, np.unique(ep)[int(0.8 * len(np.unique(ep))):])
     target = _features(teacher, pairs["clean"])
