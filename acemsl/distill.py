@@ -85,9 +85,8 @@ def paired_frames(model, dc: DistillConfig, drones: int, log=print, room: str = 
             s["target"][new] = tp[new]
             s["ep"][new] = s["count"][new]
             s["count"][new] += 1
-        before = s["pose"]  # the poses put there at the last decision (None at the first)
-        r.world.place_drones(np.asarray(w.drone_pos), np.asarray(w.drone_yaw))
-        now = (np.asarray(r.world.drone_pos).copy(), np.asarray(r.world.drone_quat).copy())
+        before = s["pose"]  # the drones' poses at the last decision (None at the first)
+        now = (np.asarray(w.drone_pos).copy(), np.asarray(w.drone_quat).copy())
         if before is None:
             before = now
         elif len(new):  # no motion blur from the jump to a new episode's start
@@ -96,6 +95,7 @@ def paired_frames(model, dc: DistillConfig, drones: int, log=print, room: str = 
         s["step"] += 1
         if s["step"] % dc.stride:
             return
+        r.world.place_drones(now[0], np.asarray(w.drone_yaw))  # only where a frame is rendered
         ids = np.arange(env.E)
         if dc.fresh_appearance and r.world.appearance is not None:  # a new look of the room for every pair
             r.world.appearance.draw(r.world.rng, ids)
@@ -178,21 +178,12 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
             preset: str = "cpu", stage: str | None = None, overrides: list[str] | None = None, log=print) -> Path:
     """Distil ``model``'s encoder (see the module docstring); returns ``OUT/STAGE/final.pt``."""
     from acemsl.checkpoint import CKPT_FORMAT, atomic_write, load_checkpoint, save_checkpoint
-    from acemsl.registry import build_net, resolve_config, stage_env_config
-    from acemsl.trainer import load_init_weights, start_weights
+    from acemsl.trainer import stage_network
 
     dc = dc or DistillConfig()
     out = Path(out)
-    over = ["net.encoder.freeze=true", *(overrides or [])]
-    names = [s.name for s in resolve_config(method, preset, dc.seed, overrides=over).stages]
-    stage = stage or names[-1]
-    if stage not in names:
-        raise ConfigError(f"stage: unknown {stage!r} for method {method!r} (allowed: {names})")
-    cfg = resolve_config(method, preset, dc.seed, overrides=over, stages=[stage], init_from=str(model))
-    st = cfg.stages[0]
-    env_cfg = stage_env_config(cfg, st)
-    net = build_net(cfg, st, env_cfg)
-    start_weights(net, cfg, env_cfg.sim.image_size, load_init_weights(cfg, st, model))
+    cfg, st, env_cfg, net, _ = stage_network(method, preset, dc.seed, overrides, stage, model)
+    stage = st.name
     net.eval()
     drones = env_cfg.sim.n_drones
     torch.manual_seed(dc.seed)

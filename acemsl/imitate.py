@@ -162,27 +162,15 @@ def clone(run_dir: str | Path, init_from: str | Path | None, method: str = "acem
     from acemsl.env.cts import CTSVecEnv
     from acemsl.teacher import SearchTeacher
     from acemsl.checkpoint import CKPT_FORMAT, save_checkpoint
-    from acemsl.registry import build_net, resolve_config, stage_env_config
-    from acemsl.trainer import load_init_weights, start_weights
+    from acemsl.trainer import stage_network
 
     cc = cc or CloneConfig()
     run_dir = Path(run_dir)
-    over = ["net.encoder.freeze=true", *(overrides or [])]
-    cfg = resolve_config(method, preset, seed, overrides=over)  # the whole method (kept for a fresh network, in tests)
-    names = [s.name for s in cfg.stages]
-    if stage is None:
-        stage = names[-1]
-    elif stage not in names:
-        raise ConfigError(f"stage: unknown {stage!r} for method {method!r} (allowed: {names})")
-    if init_from is not None:
-        cfg = resolve_config(method, preset, seed, overrides=over, stages=[stage], init_from=str(init_from))
-    named = stage if stage != names[-1] else None  # in the recorded command
-    name, stage = stage, next(s for s in cfg.stages if s.name == stage)
+    cfg, stage, env_cfg, net, named = stage_network(method, preset, seed, overrides, stage, init_from)
+    name = stage.name
     if stage.algo != "ppo" or not cfg.net.use_lstm:
         raise ConfigError(f"stage: {name!r} of method {method!r} is not a recurrent PPO stage to clone into")
-    env_cfg = stage_env_config(cfg, stage).model_copy(update={"epsilon": cc.tdl})
-    net = build_net(cfg, stage, env_cfg)
-    start_weights(net, cfg, env_cfg.sim.image_size, None if init_from is None else load_init_weights(cfg, stage, init_from))
+    env_cfg = env_cfg.model_copy(update={"epsilon": cc.tdl})
     for cnn in net.encoders():
         cnn.requires_grad_(False)
     net.eval()

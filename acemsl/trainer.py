@@ -122,6 +122,29 @@ def start_weights(net, cfg: TrainConfig, image_size: int, init_weights: dict | N
             cnn.load_state_dict(enc)
 
 
+def stage_network(method: str, preset: str, seed: int, overrides, stage: str | None, init_from=None):
+    """One stage of a method as a network with the encoders frozen (``net.encoder.freeze``) and its first
+    weights (:func:`start_weights`; from ``init_from``, a checkpoint or exported policy, when given) ->
+    ``(config, stage config, its env config, network, the stage's name if it is not the method's last)``.
+    ``stage`` None: the method's last. With ``init_from`` the config holds that stage only. For the
+    methods that train on an existing policy outside PPO (``acemsl imitate``, ``acemsl distill-encoder``)."""
+    from acemsl.registry import build_net, resolve_config, stage_env_config
+
+    over = ["net.encoder.freeze=true", *(overrides or [])]
+    cfg = resolve_config(method, preset, seed, overrides=over)  # the whole method (kept for a fresh network)
+    names = [s.name for s in cfg.stages]
+    stage = names[-1] if stage is None else stage
+    if stage not in names:
+        raise ConfigError(f"stage: unknown {stage!r} for method {method!r} (allowed: {names})")
+    if init_from is not None:
+        cfg = resolve_config(method, preset, seed, overrides=over, stages=[stage], init_from=str(init_from))
+    st = next(s for s in cfg.stages if s.name == stage)
+    env_cfg = stage_env_config(cfg, st)
+    net = build_net(cfg, st, env_cfg)
+    start_weights(net, cfg, env_cfg.sim.image_size, None if init_from is None else load_init_weights(cfg, st, init_from))
+    return cfg, st, env_cfg, net, (stage if stage != names[-1] else None)
+
+
 # ---------------------------------------------------------------------------- the trainer
 class Trainer:
     """Runs one stage: collection, PPO updates, curriculum, metrics and checkpoints."""

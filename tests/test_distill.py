@@ -67,16 +67,12 @@ def test_the_camera_augmentation_draws_afresh_every_call_and_is_off_without_a_ca
 
 def test_the_policy_keeps_everything_but_its_cnn_and_a_rerun_resumes(tmp_path):
     from acemsl.distill import distill
-    from acemsl.registry import build_net, resolve_config, stage_env_config
-    from acemsl.trainer import load_init_weights, start_weights
+    from acemsl.trainer import stage_network
 
     log: list[str] = []
     final = distill(SHIPPED, tmp_path, _small(), log=log.append)
     net = load_checkpoint(final)["net"]
-    cfg = resolve_config("acemsl", "cpu", 0, overrides=["net.encoder.freeze=true"], stages=["stage2"], init_from=str(SHIPPED))
-    st = cfg.stages[0]
-    ref = build_net(cfg, st, stage_env_config(cfg, st))
-    start_weights(ref, cfg, 64, load_init_weights(cfg, st, SHIPPED))
+    ref = stage_network("acemsl", "cpu", 0, None, "stage2", SHIPPED)[3]
     ref = ref.state_dict()
     enc = [k for k in ref if "encoder" in k]
     assert enc and any(not torch.equal(net[k], ref[k]) for k in enc)
