@@ -720,6 +720,10 @@ class NetworkConfig(_Strict):
     use_lstm: bool = True
     shared_encoder: bool = False  # False: ML-Agents' separate critic; True: critic reuses the CNN
     normalize: bool = True
+    # an extension, not in the paper ("none" = the paper's CNN): "channel" standardises each frame's
+    # colour channels over its pixels before the CNN (acemsl.nn.standardise_channels), which undoes a
+    # camera's exposure, white balance and brightness offset; acemsl distill-encoder --input-norm
+    input_norm: Literal["none", "channel"] = "none"
     # an extension (None = off = the paper's CNNs): a pretrained and/or frozen image encoder
     encoder: EncoderConfig | None = None
     # an extension, not in the paper: an asymmetric critic (Pinto et al. 2018, "Asymmetric Actor
@@ -933,6 +937,9 @@ class TrainConfig(_Strict):
                              "the replay storing its features)")
         if self.net.critic_target:
             raise ValueError(f"net.critic_target: stage {sac.name!r} trains SAC; it is for PPO stages only")
+        if self.net.input_norm != "none":
+            raise ValueError(f"net.input_norm: stage {sac.name!r} trains SAC, whose CNNs take the frames as rendered; "
+                             "it is for PPO stages only")
         if self.ppo.teacher is not None:
             raise ValueError(f"ppo.teacher: stage {sac.name!r} trains SAC; the teacher's loss is for PPO stages only")
         return self
@@ -970,6 +977,11 @@ class DistillConfig:
     # the room's appearance drawn afresh for every rendered decision (False: once per episode)
     fresh_appearance: bool = True
     student_init: str = ""  # an encoder file to start the distilled CNN from (default: a copy of the policy's)
+    # "channel": the distilled CNN standardises each frame's channels first (NetworkConfig.input_norm)
+    input_norm: str = "none"
+    # the share of the randomised frames of every mini-batch seen through a random 3x3 colour-mixing
+    # convolution drawn per frame (Lee et al. 2020, "Network Randomization"); 0: none
+    random_conv: float = 0.0
     layout_seed: int = 0
     n_envs: int = 16
     seed: int = 0
@@ -981,6 +993,10 @@ class DistillConfig:
             v = getattr(self, name)
             if not lo <= v <= hi:
                 raise ConfigError(f"distill.{name}: {v} is outside [{lo}, {hi}]")
+        if self.input_norm not in ("none", "channel"):
+            raise ConfigError(f"distill.input_norm: expected 'none' or 'channel', got {self.input_norm!r}")
+        if not 0.0 <= self.random_conv <= 1.0:
+            raise ConfigError(f"distill.random_conv: {self.random_conv} is outside [0, 1]")
         if not self.randomise:
             raise ConfigError("distill.randomise: expected the randomisation to distil against (--camera or --appearance not off)")
 

@@ -44,7 +44,7 @@ import torch
 
 from acemsl.config import ConfigError, DistillConfig
 
-__all__ = ["DistillConfig", "paired_frames", "distill"]
+__all__ = ["DistillConfig", "paired_frames", "distill", "random_conv", "channel_stats"]
 
 
 def paired_frames(model, dc: DistillConfig, drones: int, log=print, room: str = "5x5x3", t_max: int = 1000) -> dict[str, np.ndarray]:
@@ -154,7 +154,7 @@ def distill_command(model, dc: DistillConfig, method: str, preset: str, stage: s
     d = DistillConfig()
     rand = dict(dc.randomise)
     args = [f"--{k.replace('_', '-')} {getattr(dc, k)}" for k in ("episodes", "stride", "tdl", "epochs", "batch", "learning_rate",
-                                                                  "layout_seed", "n_envs", "seed")
+                                                                  "input_norm", "random_conv", "layout_seed", "n_envs", "seed")
             if getattr(dc, k) != getattr(d, k) or k in ("episodes", "epochs", "learning_rate", "seed")]
     args += [f"--{k} {rand.get(k, 'off')}" for k in ("camera", "appearance") if rand.get(k, "off") != dict(d.randomise)[k]]
     args += ["--no-augment"] * (not dc.augment) + ["--appearance-per-episode"] * (not dc.fresh_appearance)
@@ -162,6 +162,33 @@ def distill_command(model, dc: DistillConfig, method: str, preset: str, stage: s
     head = [f"acemsl distill-encoder {model} --out OUT"] + [f"--method {method}"] * (method != "acemsl")
     head += [f"--preset {preset}"] * (preset != "cpu") + [f"--stage {stage}"] + [f"--set {o}" for o in overrides or []]
     return " ".join(head + args)
+
+
+def random_conv(x: torch.Tensor, share: float, gen: torch.Generator) -> torch.Tensor:
+    """``x`` (float ``[B, 3, S, S]``) with a share ``share`` of its frames (chosen at random) passed through
+    a random 3x3 convolution of their own (3 -> 3 channels, Xavier-normal weights, no bias, the size
+    kept; Lee et al. 2020): a new mix of the colours and of their neighbourhoods for every frame."""
+    b = len(x)
+    pick = torch.rand(b, generator=gen) < share
+    k = int(pick.sum())
+    if not k:
+        return x
+    w = torch.randn(3 * k, 3, 3, 3, generator=gen) * (2.0 / (27 + 27)) ** 0.5
+    y = torch.nn.functional.conv2d(x[pick].reshape(1, 3 * k, *x.shape[2:]), w, padding=1, groups=k)
+    out = x.clone()
+    out[pick] = y.reshape(k, 3, *x.shape[2:])
+    return out
+
+
+def channel_stats(images: np.ndarray, sample: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+    """The mean over (up to ``sample``, evenly spaced) frames of each frame's per-channel mean and of its
+    standard deviation as :func:`acemsl.nn.standardise_channels` divides by ([0, 1] scale)."""
+    from acemsl.nn import INPUT_NORM_FLOOR
+
+    x = images[:: max(1, len(images) // sample)].astype(np.float32) / 255.0
+    mean = x.mean(axis=(2, 3))
+    std = np.sqrt(x.var(axis=(2, 3)) + INPUT_NORM_FLOOR**2)
+    return mean.mean(0), std.mean(0)
 
 
 def _features(cnn, images: np.ndarray, batch: int = 512) -> torch.Tensor:
@@ -188,7 +215,9 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
     drones = env_cfg.sim.n_drones
     torch.manual_seed(dc.seed)
     teacher = net.pi_encoder
-    student = type(teacher)(env_cfg.sim.image_size, cfg.net.hidden_units)
+    if teacher.input_norm == "channel" and dc.input_norm != "channel":
+        raise ConfigError("distill.input_norm: the policy's CNN standardises its input channels; give --input-norm channel")
+    student = type(teacher)(env_cfg.sim.image_size, cfg.net.hidden_units, teacher.input_norm)
     if dc.student_init:  # e.g. an encoder pretrained on randomised frames (acemsl pretrain-encoder --randomise)
         from acemsl.checkpoint import load_encoder
 
@@ -196,6 +225,8 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
     else:
         student.load_state_dict(teacher.state_dict())
     pairs = paired_frames(model, dc, drones, log, env_cfg.sim.room, env_cfg.t_max)
+    if dc.input_norm == "channel" and student.input_norm != "channel":  # the same output on a typical clean frame
+        student.fold_standardisation(*channel_stats(pairs["clean"]))
     ep = pairs["episode"]
     held = np.isin(ep, np.unique(ep)[int(0.8 * len(np.unique(ep))):])
     target = _features(teacher, pairs["clean"])
@@ -233,12 +264,16 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
         erng = np.random.default_rng([dc.seed, epoch])  # the same batches with or without a resume
         order = erng.permutation(train)
         batch_fx = camera_augment(dc, size, dc.batch, [dc.seed, 3, epoch])
+        gen = torch.Generator().manual_seed(int(erng.integers(2**62)))
         student.train()
         total, t0 = 0.0, time.time()
         for i in range(0, len(order) - dc.batch + 1, dc.batch):
             b = order[i:i + dc.batch]
             seen = pairs["randomised"][b] if batch_fx is None else batch_fx(pairs["randomised"][b], pairs["motion"][b])
             x = torch.from_numpy(np.concatenate([seen, pairs["clean"][b]]))
+            if dc.random_conv:
+                x = x.float() * (1.0 / 255.0)
+                x[:len(b)] = random_conv(x[:len(b)], dc.random_conv, gen)
             loss = ((student(x) - torch.cat([target[b], target[b]])) ** 2).mean()
             opt.zero_grad()
             loss.backward()
@@ -258,6 +293,9 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
         + ", ".join(f"{k} {v:.3f}" for k, v in report.items() if isinstance(v, float)))
     for cnn in net.encoders():
         cnn.load_state_dict(student.state_dict())
+        cnn.input_norm = student.input_norm
+    if student.input_norm != cfg.net.input_norm:  # the checkpoint's config builds the distilled network
+        cfg = cfg.model_copy(update={"net": cfg.net.model_copy(update={"input_norm": student.input_norm})})
     final = out / st.name / "final.pt"
     final.parent.mkdir(parents=True, exist_ok=True)
     src = load_checkpoint(model) if Path(model).suffix != ".onnx" else {}

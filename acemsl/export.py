@@ -357,6 +357,11 @@ def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -
         w = c(node, 1)
         return (w if attr(node, "transB", 0) else w.T), c(node, 2)
 
+    standardised = bool(ops("ReduceMean"))  # NetworkConfig.input_norm="channel": the frames' channels standardised
+    if standardised != (net.pi_encoder.input_norm == "channel"):
+        want = "channel" if standardised else "none"
+        raise ValueError(f"{path}: its CNN {'standardises' if standardised else 'does not standardise'} the frames' "
+                         f"channels; the config has net.input_norm={net.pi_encoder.input_norm!r} (set net.input_norm={want})")
     new: dict[str, np.ndarray] = {}
     convs = ops("Conv")
     if len(convs) != 3:

@@ -30,7 +30,7 @@ from torch import nn
 
 from acemsl.config import NetworkConfig
 
-__all__ = ["NetConfig", "NatureCNN", "Normalizer", "Trunk", "ActorCritic", "squash_action", "cloning_error", "gaussian_log_prob",
+__all__ = ["NetConfig", "NatureCNN", "standardise_channels", "Normalizer", "Trunk", "ActorCritic", "squash_action", "cloning_error", "gaussian_log_prob",
            "gaussian_log_prob_per_dim", "gaussian_entropy", "copy_leading_columns"]
 
 LOG_2PI = math.log(2 * math.pi)
@@ -54,6 +54,7 @@ class NetConfig:
     use_lstm: bool = _NET.use_lstm
     shared_encoder: bool = _NET.shared_encoder
     normalize: bool = _NET.normalize
+    input_norm: str = _NET.input_norm
     aux_dim: int = 0  # outputs of the auxiliary head on the policy trunk (0: none; PPOConfig.aux_target)
     critic_extra: int = 0  # privileged inputs of the critic only (0: none; NetworkConfig.critic_target)
 
@@ -68,9 +69,30 @@ class NetConfig:
         return self.memory_size // 2
 
 
+#: ``NetworkConfig.input_norm="channel"``: the floor of a frame's per-channel standard deviation
+#: (images in [0, 1]), so that a plain wall filling the frame is not blown up into its noise
+INPUT_NORM_FLOOR = 0.05
+
+
+def standardise_channels(x: torch.Tensor, floor: float = INPUT_NORM_FLOOR) -> torch.Tensor:
+    """Each image's channels to mean 0 and standard deviation 1 over its pixels (``x`` ``[..., C, H, W]``
+    float): ``(x - mean) / sqrt(var + floor^2)``. A camera's exposure, white-balance gains and
+    brightness offset change a channel by ``a x + b``, which this undoes (up to clipping)."""
+    mean = x.mean(dim=(-2, -1), keepdim=True)
+    d = x - mean
+    return d / torch.sqrt((d * d).mean(dim=(-2, -1), keepdim=True) + floor * floor)
+
+
 class NatureCNN(nn.Module):
-    def __init__(self, size: int, out: int = 512):
+    """ML-Agents' ``nature_cnn``. With ``input_norm="channel"`` (an extension, not in the paper:
+    ``NetworkConfig.input_norm``) each frame's channels are first standardised
+    (:func:`standardise_channels`), a parameter-free step that the exported graph holds too."""
+
+    def __init__(self, size: int, out: int = 512, input_norm: str = "none"):
         super().__init__()
+        if input_norm not in ("none", "channel"):
+            raise ValueError(f"input_norm: expected 'none' or 'channel', got {input_norm!r}")
+        self.input_norm = input_norm
         if size < 36:
             raise ValueError(f"nature_cnn needs images of at least 36x36, got {size}x{size}")
         self.conv = nn.Sequential(
@@ -85,7 +107,22 @@ class NatureCNN(nn.Module):
 
     def forward(self, img: torch.Tensor) -> torch.Tensor:
         x = img.float() * (1.0 / 255.0) if img.dtype == torch.uint8 else img
+        if self.input_norm == "channel":
+            x = standardise_channels(x)
         return self.dense(self.conv(x))
+
+    def fold_standardisation(self, mean, std) -> None:
+        """Turn this CNN's first layer, trained on raw frames, into one for standardised frames that gives
+        the same output on a frame whose channels have ``mean`` and ``std`` (per channel, [0, 1] scale,
+        e.g. the averages over a data set): ``W' = W std``, ``b' = b + sum W mean``; sets
+        ``input_norm="channel"``."""
+        conv = self.conv[0]
+        m = torch.as_tensor(mean, dtype=conv.weight.dtype).view(1, -1, 1, 1)
+        s = torch.as_tensor(std, dtype=conv.weight.dtype).view(1, -1, 1, 1)
+        with torch.no_grad():
+            conv.bias += (conv.weight * m).sum(dim=(1, 2, 3))
+            conv.weight *= s
+        self.input_norm = "channel"
 
 
 class Normalizer(nn.Module):
@@ -150,8 +187,8 @@ class ActorCritic(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.normalizer = Normalizer(cfg.vector_size) if (cfg.normalize and cfg.vector_size) else None
-        self.pi_encoder = NatureCNN(cfg.image_size, cfg.hidden_units)
-        self.v_encoder = None if cfg.shared_encoder else NatureCNN(cfg.image_size, cfg.hidden_units)
+        self.pi_encoder = NatureCNN(cfg.image_size, cfg.hidden_units, cfg.input_norm)
+        self.v_encoder = None if cfg.shared_encoder else NatureCNN(cfg.image_size, cfg.hidden_units, cfg.input_norm)
         self.pi = Trunk(cfg, self.pi_encoder)
         self.v = Trunk(cfg, self.v_encoder, cfg.critic_extra)
         self.mu = nn.Linear(self.pi.out, cfg.action_dim)

@@ -166,6 +166,7 @@ def test_the_sub_configs_name_their_ranges_and_fields():
     validate(TrainConfig, {**sac, "net": {"encoder": {"init": "enc.pt", "freeze": True}}})  # frozen: SAC shares it
     for extra, words in (({"net": {"encoder": {"init": "enc.pt"}}}, "net.encoder: stage 's' trains SAC.*must be frozen"),
                          ({"net": {"critic_target": True}}, "net.critic_target: stage 's' trains SAC"),
+                         ({"net": {"input_norm": "channel"}}, "net.input_norm: stage 's' trains SAC"),
                          ({"ppo": {"teacher": {"weight": 1}}}, "ppo.teacher: stage 's' trains SAC")):
         with pytest.raises(ConfigError, match=words):
             validate(TrainConfig, {**sac, **extra})

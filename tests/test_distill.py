@@ -93,7 +93,8 @@ def test_the_policy_keeps_everything_but_its_cnn_and_a_rerun_resumes(tmp_path):
         distill(SHIPPED, tmp_path, _small(learning_rate=1e-3), log=log.append)
 
 
-@pytest.mark.parametrize("field,value", [("episodes", 1), ("stride", 0), ("tdl", 1.5), ("randomise", ())])
+@pytest.mark.parametrize("field,value", [("episodes", 1), ("stride", 0), ("tdl", 1.5), ("randomise", ()), ("input_norm", "grey"),
+                                         ("random_conv", 1.5)])
 def test_bad_settings_name_their_field(field, value):
     with pytest.raises(ConfigError, match=f"distill.{field}"):
         DistillConfig(**{field: value})
@@ -111,8 +112,49 @@ def test_the_recorded_command_repeats_the_settings():
     from acemsl.distill import distill_command
 
     dc = DistillConfig(episodes=10, stride=3, epochs=3, augment=False, fresh_appearance=False, student_init="e.pt",
-                       randomise=(("camera", "training"),))
+                       input_norm="channel", random_conv=0.25, randomise=(("camera", "training"),))
     cmd = distill_command("m.onnx", dc, "ppo-aec", "cpu", "stage1", ["env.t_max=50"])
     args = build_parser().parse_args(cmd.replace("OUT", "o").split()[1:])
     assert distill_config(args) == dc
     assert (args.model, args.method, args.stage, args.overrides) == ("m.onnx", "ppo-aec", "stage1", ["env.t_max=50"])
+
+
+def test_random_conv_mixes_a_share_of_the_frames_each_through_its_own_kernel():
+    from acemsl.distill import random_conv
+
+    x = torch.rand(1, 3, 16, 16).repeat(64, 1, 1, 1)
+    gen = torch.Generator().manual_seed(0)
+    assert torch.equal(random_conv(x, 0.0, gen), x)
+    y = random_conv(x, 0.5, gen)
+    changed = (y - x).abs().flatten(1).amax(1) > 1e-3
+    assert y.shape == x.shape and 16 < int(changed.sum()) < 48  # about half of them
+    z = y[changed]
+    assert (z[1:] - z[:1]).abs().flatten(1).amax(1).min() > 1e-3  # no two frames through one kernel
+
+
+def test_a_standardising_student_keeps_the_policy_and_its_config_says_so(tmp_path):
+    from acemsl.distill import distill
+    from acemsl.evaluate import load_eval_policy
+    from acemsl.export import export_onnx, import_onnx_policy, load_policy_net
+
+    final = distill(SHIPPED, tmp_path, _small(input_norm="channel", random_conv=0.5), log=lambda *_: None)
+    data = load_checkpoint(final)
+    assert json.loads(data["config"])["net"]["input_norm"] == "channel"
+    assert "--input-norm channel --random-conv 0.5" in data["distill"]["command"]
+    net = load_policy_net(final)
+    assert net.pi_encoder.input_norm == "channel"
+    img = torch.randint(30, 200, (2, 3, 64, 64), dtype=torch.uint8)
+    gains = torch.tensor([0.8, 1.0, 1.15]).view(1, 3, 1, 1)  # a white balance and exposure change, no clipping
+    with torch.no_grad():
+        a = net.pi_encoder(img)
+        b = net.pi_encoder(img.float() / 255.0 * gains + 0.05)
+    assert torch.allclose(a, b, atol=2e-2 * float(a.abs().max()))
+    export_onnx(net, tmp_path / "m.onnx")
+    load_eval_policy(tmp_path / "m.onnx")  # the file passes the interface checks
+    from acemsl.trainer import stage_network
+
+    again = stage_network("acemsl", "cpu", 0, ["net.input_norm=channel"], "stage2", tmp_path / "m.onnx")[3]
+    assert torch.allclose(again.pi_encoder.conv[0].weight, net.pi_encoder.conv[0].weight, atol=1e-6)
+    plain = stage_network("acemsl", "cpu", 0, None, "stage2")[3]
+    with pytest.raises(ValueError, match="standardises the frames' channels; .*set net.input_norm=channel"):
+        import_onnx_policy(tmp_path / "m.onnx", plain)

@@ -167,3 +167,28 @@ def test_import_check_catches_a_graph_it_misreads(tmp_path):
     net = ActorCritic(NetConfig(image_size=36, vector_size=17, hidden_units=32, memory_size=32))
     with pytest.raises(ValueError, match="do not reproduce the file's outputs"):
         import_onnx_policy(tmp_path / "odd.onnx", net)
+
+
+def test_channel_standardisation_undoes_gains_and_offsets_and_folding_keeps_a_cnn():
+    from acemsl.nn import NatureCNN, standardise_channels
+
+    torch.manual_seed(0)
+    x = torch.rand(4, 3, 64, 64) * 0.5 + 0.2
+    y = x * torch.tensor([0.7, 1.0, 1.3]).view(1, 3, 1, 1) + torch.tensor([0.1, -0.05, 0.0]).view(1, 3, 1, 1)
+    sx, sy = standardise_channels(x), standardise_channels(y)
+    assert torch.allclose(sx.mean((2, 3)), torch.zeros(4, 3), atol=1e-5)
+    assert (sx - sy).abs().max() < 0.1 and (x - y).abs().max() > 0.1  # nearly the same (the floor keeps a little)
+    flat = standardise_channels(torch.full((1, 3, 8, 8), 0.4) + 0.01 * torch.randn(1, 3, 8, 8))
+    assert flat.abs().max() < 1.0  # a plain wall's noise is not blown up
+    raw = NatureCNN(64)
+    folded = NatureCNN(64)
+    folded.load_state_dict(raw.state_dict())
+    m, s = x.mean((0, 2, 3)), torch.sqrt(x.var((2, 3)).mean(0) + 0.05**2)
+    folded.fold_standardisation(m, s)
+    assert folded.input_norm == "channel"
+    # on a frame whose channels have exactly that mean and spread, the folded CNN gives the raw one's output
+    z = standardise_channels(x[:1]) * s.view(1, 3, 1, 1) + m.view(1, 3, 1, 1)
+    with torch.no_grad():
+        assert torch.allclose(folded(x[:1]), raw(z), atol=1e-4)
+    with pytest.raises(ValueError, match="input_norm"):
+        NatureCNN(64, input_norm="grey")
