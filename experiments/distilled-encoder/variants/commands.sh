@@ -16,3 +16,13 @@ for v in aug:camera-per-batch fresh:fresh-look robinit:robust-init; do
   $A robustness $R/${v%%:*}/stage2/final.pt --drones 2 --episodes 100 --tdl 0.3 \
     --sets none colour-held-out appearance-held-out all-held-out --out $V/${v##*:} --quiet
 done
+# the CNN standardising each frame's colour channels first (--input-norm channel), with and without random
+# colour-mixing convolutions on half the randomised frames (--random-conv 0.5), from 2drones-v6 as run.sh
+V6=runs/2drones-v6.onnx
+[ -f $V6 ] || git show c3906eb:acemsl/models/acemsl-2drones.onnx > $V6
+$A distill-encoder $V6 --out $R/norm --episodes 1536 --epochs 30 --learning-rate 0.0003 --input-norm channel
+$A distill-encoder $V6 --out $R/norm-rc --episodes 1536 --epochs 30 --learning-rate 0.0003 --input-norm channel --random-conv 0.5
+for v in norm:input-norm norm-rc:input-norm-random-conv; do
+  $A robustness $R/${v%%:*}/stage2/final.pt --drones 2 --episodes 100 --tdl 0.3 \
+    --sets none colour-held-out appearance-held-out all-held-out --out $V/${v##*:} --quiet
+done
