@@ -722,8 +722,9 @@ class NetworkConfig(_Strict):
     normalize: bool = True
     # an extension, not in the paper ("none" = the paper's CNN): "channel" standardises each frame's
     # colour channels over its pixels before the CNN (acemsl.nn.standardise_channels), which undoes a
-    # camera's exposure, white balance and brightness offset; acemsl distill-encoder --input-norm
-    input_norm: Literal["none", "channel"] = "none"
+    # camera's exposure, white balance and brightness offset; "both": the CNN's first layer reads the frame
+    # as rendered and standardised (6 channels); acemsl distill-encoder --input-norm
+    input_norm: Literal["none", "channel", "both"] = "none"
     # an extension (None = off = the paper's CNNs): a pretrained and/or frozen image encoder
     encoder: EncoderConfig | None = None
     # an extension, not in the paper: an asymmetric critic (Pinto et al. 2018, "Asymmetric Actor
@@ -977,7 +978,8 @@ class DistillConfig:
     # the room's appearance drawn afresh for every rendered decision (False: once per episode)
     fresh_appearance: bool = True
     student_init: str = ""  # an encoder file to start the distilled CNN from (default: a copy of the policy's)
-    # "channel": the distilled CNN standardises each frame's channels first (NetworkConfig.input_norm)
+    # "channel": the distilled CNN standardises each frame's channels first; "both": it reads them as
+    # rendered and standardised (NetworkConfig.input_norm)
     input_norm: str = "none"
     # the share of the randomised frames of every mini-batch seen through a random 3x3 colour-mixing
     # convolution drawn per frame (Lee et al. 2020, "Network Randomization"); 0: none
@@ -993,8 +995,8 @@ class DistillConfig:
             v = getattr(self, name)
             if not lo <= v <= hi:
                 raise ConfigError(f"distill.{name}: {v} is outside [{lo}, {hi}]")
-        if self.input_norm not in ("none", "channel"):
-            raise ConfigError(f"distill.input_norm: expected 'none' or 'channel', got {self.input_norm!r}")
+        if self.input_norm not in ("none", "channel", "both"):
+            raise ConfigError(f"distill.input_norm: expected 'none', 'channel' or 'both', got {self.input_norm!r}")
         if not 0.0 <= self.random_conv <= 1.0:
             raise ConfigError(f"distill.random_conv: {self.random_conv} is outside [0, 1]")
         if not self.randomise:

@@ -27,6 +27,13 @@ two renderings of one state (paired frames), a known recipe for invariance to ap
    the clean features' variance, of the original CNN and of the distilled one on the randomised
    frames (and of the distilled one on the clean frames, which should stay near 0).
 
+Options (extensions of the recipe): ``input_norm`` "channel" gives the distilled CNN a first step that
+standardises each frame's colour channels (``NetworkConfig.input_norm``; the copied CNN's first layer
+folded so that it starts near the original's output), "both" a first layer that reads the frame as
+rendered and standardised (the new channels' weights start at 0: exactly the original's output);
+``random_conv`` shows that share of every mini-batch's randomised frames through a random 3x3
+colour-mixing convolution of its own (:func:`random_conv`).
+
 An interrupted run resumes: the pairs are drawn again from the same seeds (the same frames), and
 training continues after the last epoch saved in ``OUT/distill/epoch.pt`` (a larger ``epochs`` trains
 on from there; other settings are refused for that ``OUT``).
@@ -215,8 +222,9 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
     drones = env_cfg.sim.n_drones
     torch.manual_seed(dc.seed)
     teacher = net.pi_encoder
-    if teacher.input_norm == "channel" and dc.input_norm != "channel":
-        raise ConfigError("distill.input_norm: the policy's CNN standardises its input channels; give --input-norm channel")
+    if teacher.input_norm != "none" and dc.input_norm != teacher.input_norm:
+        raise ConfigError(f"distill.input_norm: the policy's CNN has input_norm {teacher.input_norm!r}; "
+                          f"give --input-norm {teacher.input_norm}")
     student = type(teacher)(env_cfg.sim.image_size, cfg.net.hidden_units, teacher.input_norm)
     if dc.student_init:  # e.g. an encoder pretrained on randomised frames (acemsl pretrain-encoder --randomise)
         from acemsl.checkpoint import load_encoder
@@ -227,6 +235,8 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
     pairs = paired_frames(model, dc, drones, log, env_cfg.sim.room, env_cfg.t_max)
     if dc.input_norm == "channel" and student.input_norm != "channel":  # the same output on a typical clean frame
         student.fold_standardisation(*channel_stats(pairs["clean"]))
+    elif dc.input_norm == "both" and student.input_norm != "both":  # the same output on every frame
+        student.widen_to_both()
     ep = pairs["episode"]
     held = np.isin(ep, np.unique(ep)[int(0.8 * len(np.unique(ep))):])
     target = _features(teacher, pairs["clean"])
@@ -292,8 +302,10 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
     log("held-out feature error (share of the clean features' variance): "
         + ", ".join(f"{k} {v:.3f}" for k, v in report.items() if isinstance(v, float)))
     for cnn in net.encoders():
-        cnn.load_state_dict(student.state_dict())
+        if student.input_norm == "both" and cnn.input_norm == "none":
+            cnn.widen_to_both()
         cnn.input_norm = student.input_norm
+        cnn.load_state_dict(student.state_dict())
     if student.input_norm != cfg.net.input_norm:  # the checkpoint's config builds the distilled network
         cfg = cfg.model_copy(update={"net": cfg.net.model_copy(update={"input_norm": student.input_norm})})
     final = out / st.name / "final.pt"

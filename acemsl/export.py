@@ -357,13 +357,16 @@ def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -
         w = c(node, 1)
         return (w if attr(node, "transB", 0) else w.T), c(node, 2)
 
-    standardised = bool(ops("ReduceMean"))  # NetworkConfig.input_norm="channel": the frames' channels standardised
-    if standardised != (net.pi_encoder.input_norm == "channel"):
-        want = "channel" if standardised else "none"
-        raise ValueError(f"{path}: its CNN {'standardises' if standardised else 'does not standardise'} the frames' "
-                         f"channels; the config has net.input_norm={net.pi_encoder.input_norm!r} (set net.input_norm={want})")
     new: dict[str, np.ndarray] = {}
     convs = ops("Conv")
+    if ops("ReduceMean"):  # NetworkConfig.input_norm: the frames' channels standardised (all 6 read: "both")
+        want = "both" if convs and c(convs[0], 1).shape[1] == 6 else "channel"
+    else:
+        want = "none"
+    if want != net.pi_encoder.input_norm:
+        raise ValueError(f"{path}: its CNN has input_norm {want!r} ({'standardises' if want != 'none' else 'does not standardise'} "
+                         f"the frames' channels); the config has net.input_norm={net.pi_encoder.input_norm!r} "
+                         f"(set net.input_norm={want})")
     if len(convs) != 3:
         raise ValueError(f"{path}: expected the 3 convolutions of the Nature CNN, found {len(convs)}")
     for k, node in zip((0, 2, 4), convs):

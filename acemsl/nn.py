@@ -30,7 +30,7 @@ from torch import nn
 
 from acemsl.config import NetworkConfig
 
-__all__ = ["NetConfig", "NatureCNN", "standardise_channels", "Normalizer", "Trunk", "ActorCritic", "squash_action", "cloning_error", "gaussian_log_prob",
+__all__ = ["NetConfig", "NatureCNN", "standardise_channels", "INPUT_NORMS", "Normalizer", "Trunk", "ActorCritic", "squash_action", "cloning_error", "gaussian_log_prob",
            "gaussian_log_prob_per_dim", "gaussian_entropy", "copy_leading_columns"]
 
 LOG_2PI = math.log(2 * math.pi)
@@ -83,20 +83,25 @@ def standardise_channels(x: torch.Tensor, floor: float = INPUT_NORM_FLOOR) -> to
     return d / torch.sqrt((d * d).mean(dim=(-2, -1), keepdim=True) + floor * floor)
 
 
+#: NetworkConfig.input_norm's values
+INPUT_NORMS = ("none", "channel", "both")
+
+
 class NatureCNN(nn.Module):
     """ML-Agents' ``nature_cnn``. With ``input_norm="channel"`` (an extension, not in the paper:
     ``NetworkConfig.input_norm``) each frame's channels are first standardised
-    (:func:`standardise_channels`), a parameter-free step that the exported graph holds too."""
+    (:func:`standardise_channels`), a parameter-free step that the exported graph holds too; with
+    ``"both"`` the first layer reads the frame as it is and standardised (6 channels)."""
 
     def __init__(self, size: int, out: int = 512, input_norm: str = "none"):
         super().__init__()
-        if input_norm not in ("none", "channel"):
-            raise ValueError(f"input_norm: expected 'none' or 'channel', got {input_norm!r}")
+        if input_norm not in INPUT_NORMS:
+            raise ValueError(f"input_norm: expected one of {INPUT_NORMS}, got {input_norm!r}")
         self.input_norm = input_norm
         if size < 36:
             raise ValueError(f"nature_cnn needs images of at least 36x36, got {size}x{size}")
         self.conv = nn.Sequential(
-            nn.Conv2d(3, 32, 8, 4), nn.LeakyReLU(),
+            nn.Conv2d(6 if input_norm == "both" else 3, 32, 8, 4), nn.LeakyReLU(),
             nn.Conv2d(32, 64, 4, 2), nn.LeakyReLU(),
             nn.Conv2d(64, 64, 3, 1), nn.LeakyReLU(),
             nn.Flatten(),
@@ -109,7 +114,23 @@ class NatureCNN(nn.Module):
         x = img.float() * (1.0 / 255.0) if img.dtype == torch.uint8 else img
         if self.input_norm == "channel":
             x = standardise_channels(x)
+        elif self.input_norm == "both":
+            x = torch.cat([x, standardise_channels(x)], dim=-3)
         return self.dense(self.conv(x))
+
+    def widen_to_both(self) -> None:
+        """Turn this CNN, trained on raw frames, into one that also reads them standardised
+        (``input_norm="both"``) and gives the same output: the standardised channels' weights start at 0."""
+        if self.input_norm != "none":
+            raise ValueError(f"widen_to_both: the CNN's input_norm is {self.input_norm!r}, expected 'none'")
+        old = self.conv[0]
+        new = nn.Conv2d(6, old.out_channels, old.kernel_size, old.stride)
+        with torch.no_grad():
+            new.weight.zero_()
+            new.weight[:, :3] = old.weight
+            new.bias.copy_(old.bias)
+        self.conv[0] = new
+        self.input_norm = "both"
 
     def fold_standardisation(self, mean, std) -> None:
         """Turn this CNN's first layer, trained on raw frames, into one for standardised frames that gives

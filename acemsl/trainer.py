@@ -80,6 +80,10 @@ def load_init_weights(cfg: TrainConfig, stage: StageConfig, src: str | Path, fie
         data = load_checkpoint(src)
     except ConfigError as err:
         raise ConfigError(f"{field}: {err}") from None
+    theirs = json.loads(data["config"]).get("net", {}).get("input_norm", "none") if isinstance(data.get("config"), str) else None
+    if theirs is not None and theirs != cfg.net.input_norm:  # the same weights' shapes, another network (NetworkConfig.input_norm)
+        raise ConfigError(f"{field}: {src} was trained with net.input_norm={theirs}; the config has "
+                          f"net.input_norm={cfg.net.input_norm} (set net.input_norm={theirs})")
     return data["net"] if "net" in data else data["ppo"]["net"]
 
 

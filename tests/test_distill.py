@@ -132,29 +132,35 @@ def test_random_conv_mixes_a_share_of_the_frames_each_through_its_own_kernel():
     assert (z[1:] - z[:1]).abs().flatten(1).amax(1).min() > 1e-3  # no two frames through one kernel
 
 
-def test_a_standardising_student_keeps_the_policy_and_its_config_says_so(tmp_path):
+@pytest.mark.parametrize("norm", ["channel", "both"])
+def test_a_standardising_student_keeps_the_policy_and_its_config_says_so(tmp_path, norm):
     from acemsl.distill import distill
     from acemsl.evaluate import load_eval_policy
     from acemsl.export import export_onnx, import_onnx_policy, load_policy_net
-
-    final = distill(SHIPPED, tmp_path, _small(input_norm="channel", random_conv=0.5), log=lambda *_: None)
-    data = load_checkpoint(final)
-    assert json.loads(data["config"])["net"]["input_norm"] == "channel"
-    assert "--input-norm channel --random-conv 0.5" in data["distill"]["command"]
-    net = load_policy_net(final)
-    assert net.pi_encoder.input_norm == "channel"
-    img = torch.randint(30, 200, (2, 3, 64, 64), dtype=torch.uint8)
-    gains = torch.tensor([0.8, 1.0, 1.15]).view(1, 3, 1, 1)  # a white balance and exposure change, no clipping
-    with torch.no_grad():
-        a = net.pi_encoder(img)
-        b = net.pi_encoder(img.float() / 255.0 * gains + 0.05)
-    assert torch.allclose(a, b, atol=2e-2 * float(a.abs().max()))
-    export_onnx(net, tmp_path / "m.onnx")
-    load_eval_policy(tmp_path / "m.onnx")  # the file passes the interface checks
     from acemsl.trainer import stage_network
 
-    again = stage_network("acemsl", "cpu", 0, ["net.input_norm=channel"], "stage2", tmp_path / "m.onnx")[3]
+    final = distill(SHIPPED, tmp_path, _small(input_norm=norm, random_conv=0.5), log=lambda *_: None)
+    data = load_checkpoint(final)
+    assert json.loads(data["config"])["net"]["input_norm"] == norm
+    assert f"--input-norm {norm} --random-conv 0.5" in data["distill"]["command"]
+    net = load_policy_net(final)
+    assert net.pi_encoder.input_norm == norm and net.pi_encoder.conv[0].in_channels == (6 if norm == "both" else 3)
+    if norm == "channel":
+        img = torch.randint(30, 200, (2, 3, 64, 64), dtype=torch.uint8)
+        gains = torch.tensor([0.8, 1.0, 1.15]).view(1, 3, 1, 1)  # a white balance and exposure change, no clipping
+        with torch.no_grad():
+            a = net.pi_encoder(img)
+            b = net.pi_encoder(img.float() / 255.0 * gains + 0.05)
+        assert torch.allclose(a, b, atol=2e-2 * float(a.abs().max()))
+    export_onnx(net, tmp_path / "m.onnx")
+    load_eval_policy(tmp_path / "m.onnx")  # the file passes the interface checks
+    again = stage_network("acemsl", "cpu", 0, [f"net.input_norm={norm}"], "stage2", tmp_path / "m.onnx")[3]
     assert torch.allclose(again.pi_encoder.conv[0].weight, net.pi_encoder.conv[0].weight, atol=1e-6)
     plain = stage_network("acemsl", "cpu", 0, None, "stage2")[3]
-    with pytest.raises(ValueError, match="standardises the frames' channels; .*set net.input_norm=channel"):
+    with pytest.raises(ValueError, match=f"input_norm '{norm}' \\(standardises .*set net.input_norm={norm}\\)"):
         import_onnx_policy(tmp_path / "m.onnx", plain)
+    with pytest.raises(ConfigError, match=f"init_from: .*final.pt was trained with net.input_norm={norm}; .*"
+                                          f"\\(set net.input_norm={norm}\\)"):
+        distill(final, tmp_path / "again", _small(), log=lambda *_: None)
+    with pytest.raises(ConfigError, match=f"distill.input_norm: the policy's CNN has input_norm '{norm}'"):
+        distill(final, tmp_path / "again", _small(), overrides=[f"net.input_norm={norm}"], log=lambda *_: None)

@@ -192,3 +192,9 @@ def test_channel_standardisation_undoes_gains_and_offsets_and_folding_keeps_a_cn
         assert torch.allclose(folded(x[:1]), raw(z), atol=1e-4)
     with pytest.raises(ValueError, match="input_norm"):
         NatureCNN(64, input_norm="grey")
+    wide = NatureCNN(64)
+    wide.load_state_dict(raw.state_dict())
+    wide.widen_to_both()  # reads the frame standardised as well, the new channels' weights at 0: the same output
+    assert wide.input_norm == "both" and wide.conv[0].in_channels == 6
+    with torch.no_grad():
+        assert torch.allclose(wide(x), raw(x), atol=1e-6)
