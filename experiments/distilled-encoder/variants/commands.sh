@@ -22,7 +22,13 @@ V6=runs/2drones-v6.onnx
 [ -f $V6 ] || git show c3906eb:acemsl/models/acemsl-2drones.onnx > $V6
 $A distill-encoder $V6 --out $R/norm --episodes 1536 --epochs 30 --learning-rate 0.0003 --input-norm channel
 $A distill-encoder $V6 --out $R/norm-rc --episodes 1536 --epochs 30 --learning-rate 0.0003 --input-norm channel --random-conv 0.5
+$A robustness $R/norm/stage2/final.pt $R/fresh/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 \
+  --sets none colour-held-out all-held-out textures-held-out colours-held-out appearance-held-out --out $V/input-norm-400 --quiet
 for v in norm:input-norm norm-rc:input-norm-random-conv; do
   $A robustness $R/${v%%:*}/stage2/final.pt --drones 2 --episodes 100 --tdl 0.3 \
     --sets none colour-held-out appearance-held-out all-held-out --out $V/${v##*:} --quiet
 done
+# the CNN's first layer reading the frame as rendered and standardised (--input-norm both), 400 episodes per set
+$A distill-encoder $V6 --out $R/both --episodes 1536 --epochs 30 --learning-rate 0.0003 --input-norm both
+$A robustness $R/both/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 \
+  --sets none colour-held-out all-held-out textures-held-out colours-held-out appearance-held-out --out $V/input-norm-both-400 --quiet
