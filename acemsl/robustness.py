@@ -29,12 +29,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from acemsl.evaluate import (CellCache, cell_dict, evaluate_cell, model_name, load_eval_policy, one_torch_thread,
                              wilson_interval, write_table)
 from acemsl.sim.appearance import HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES, TRAINING_APPEARANCE
 from acemsl.sim.camera_effects import TRAINING_CAMERA
 
-__all__ = ["SETS", "APPEARANCE_SETS", "DEFAULT_SETS", "robustness", "markdown_robustness", "write_robustness"]
+__all__ = ["SETS", "APPEARANCE_SETS", "DEFAULT_SETS", "robustness", "markdown_robustness", "write_robustness", "paired_change",
+           "rewrite_robustness"]
 
 _T = TRAINING_CAMERA
 _COLOUR = ("exposure_stops", "exposure_jitter_stops", "white_balance_stops", "gamma_stops", "brightness")
@@ -138,11 +141,35 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
                 rows.append(row)
                 if progress is not None:
                     progress(row)
-    for r in rows:  # the change from "none" where it ran after the set
+    for r in rows:  # the change from "none" where it ran after the set, and its interval over the paired episodes
+        b = [s for s in rows if s["model"] == r["model"] and s["set"] == "none"]
         if r["delta_sr"] is None:
-            b = [s["sr"] for s in rows if s["model"] == r["model"] and s["set"] == "none"]
-            r["delta_sr"] = r["sr"] - b[0] if b else None
+            r["delta_sr"] = r["sr"] - b[0]["sr"] if b else None
+        ch = paired_change(r["cell"]["outcomes"], b[0]["cell"]["outcomes"]) if b and r["set"] != "none" else None
+        r["delta_sr_ci"] = None if ch is None else [ch[1], ch[2]]
     return rows
+
+
+def paired_change(outcomes: str | None, base: str | None) -> tuple[float, float, float] | None:
+    """The change of SR (percentage points) from the episodes ``base`` to the same episodes ``outcomes``
+    (a paired cell's :attr:`~acemsl.evaluate.CellResult.outcomes`, "V"/"H" reached) with its 95 %
+    interval (normal approximation of the mean per-episode difference; the pairing removes the
+    targets' own spread); None where the two do not hold the same number of episodes."""
+    if not outcomes or not base or len(outcomes) != len(base):
+        return None
+    a = np.array([c in "VH" for c in outcomes], float)
+    b = np.array([c in "VH" for c in base], float)
+    d = a - b
+    half = 1.96 * float(d.std(ddof=1)) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+    return 100 * float(d.mean()), 100 * (float(d.mean()) - half), 100 * (float(d.mean()) + half)
+
+
+def _change(r: dict, rows: list[dict]) -> str:
+    if r["delta_sr"] is None or r["set"] == "none":
+        return "-"
+    base = next((s for s in rows if s["model"] == r["model"] and s["set"] == "none"), None)
+    ch = None if base is None else paired_change((r.get("cell") or {}).get("outcomes"), (base.get("cell") or {}).get("outcomes"))
+    return f"{r['delta_sr']:+.1f}" if ch is None else f"{ch[0]:+.1f} [{ch[1]:+.0f}, {ch[2]:+.0f}]"
 
 
 def _pct(v, ci) -> str:
@@ -157,11 +184,12 @@ def markdown_robustness(rows: list[dict]) -> str:
         r0 = rs[0]
         lines += [f"### {r0['name']}: {r0['drones']} drone(s), eps={r0['tdl']:g}, {r0['episodes']} episodes per set, seed {r0['seed']}",
                   "SR in % with 95 % Wilson interval; every set runs the same episodes (targets)"
-                  + ("" if all(r["same_targets"] for r in rs) else " - NOT the same targets in every set") + ".", "",
+                  + ("" if all(r["same_targets"] for r in rs) else " - NOT the same targets in every set")
+                  + "; the change of SR with its 95 % interval over those paired episodes.", "",
                   "| set | held out | SR | change of SR | plain-view SR (episodes) | hidden SR (episodes) | perturbation |",
                   "|---|---|---|---|---|---|---|"]
         for r in rs:
-            d = "-" if r["delta_sr"] is None or r["set"] == "none" else f"{r['delta_sr']:+.1f}"
+            d = _change(r, rs)
             lines.append(f"| {r['set']} | {'yes' if r['held_out'] else 'no'} | {_pct(r['sr'], r['sr_ci'])} | {d} | "
                          f"{_pct(r['visible_sr'], r['visible_sr_ci'])} ({r['visible_episodes']}) | "
                          f"{_pct(r['hidden_sr'], r['hidden_sr_ci'])} ({r['hidden_episodes']}) | {r['about']} |")
@@ -171,3 +199,16 @@ def markdown_robustness(rows: list[dict]) -> str:
 
 def write_robustness(rows: list[dict], out_dir, command: str | None = None) -> dict[str, Path]:
     return write_table(rows, out_dir, "robustness", markdown_robustness(rows), command)
+
+
+def rewrite_robustness(out_dir) -> Path:
+    """``OUT/robustness.md`` written again from ``OUT/robustness.json`` (its rows) in this version's
+    format, with the command the file named first; nothing is evaluated again."""
+    import json
+
+    out = Path(out_dir)
+    rows = json.loads((out / "robustness.json").read_text())
+    md = out / "robustness.md"
+    first = md.read_text().splitlines()[0] if md.is_file() else ""
+    command = first[1:-1] if first.startswith("`") and first.endswith("`") else None
+    return write_robustness(rows, out, command)["md"]

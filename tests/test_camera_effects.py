@@ -352,3 +352,22 @@ def test_robustness_command_same_episodes_every_set(tmp_path):
     assert all(r["episodes"] == 3 and 0 <= r["sr_ci"][0] <= r["sr"] <= r["sr_ci"][1] <= 100 for r in rows)
     md = (out / "robustness.md").read_text()
     assert "| all-held-out | yes |" in md and "hidden SR" in md
+    assert rows[0]["delta_sr_ci"] is None
+    for r in rows[1:]:  # the change with its interval over the paired episodes
+        lo, hi = r["delta_sr_ci"]
+        assert lo <= r["delta_sr"] <= hi and f"{r['delta_sr']:+.1f} [{lo:+.0f}, {hi:+.0f}]" in md
+    from acemsl.robustness import rewrite_robustness
+
+    (out / "robustness.md").write_text(md.replace("hidden SR", "old"))
+    rewrite_robustness(out)  # written again from the rows alone, the command kept
+    assert (out / "robustness.md").read_text() == md
+
+
+def test_a_paired_change_has_an_interval_that_narrows_with_the_pairing():
+    from acemsl.robustness import paired_change
+
+    assert paired_change("VVhh", "VVh") is None and paired_change(None, "V") is None
+    d, lo, hi = paired_change("VVVVhhhhVV" * 20, "VVVVVhhhVV" * 20)  # 20 of 200 episodes lost, none gained
+    assert d == -10.0 and -15 < lo < -10 < hi < -5
+    same = paired_change("VhVh" * 50, "VhVh" * 50)
+    assert same == (0.0, 0.0, 0.0)
