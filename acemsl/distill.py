@@ -51,7 +51,7 @@ import torch
 
 from acemsl.config import ConfigError, DistillConfig
 
-__all__ = ["DistillConfig", "paired_frames", "distill", "random_conv", "channel_stats"]
+__all__ = ["DistillConfig", "paired_frames", "distill", "random_conv", "channel_stats", "features", "feature_error"]
 
 
 def paired_frames(model, dc: DistillConfig, drones: int, log=print, room: str = "5x5x3", t_max: int = 1000) -> dict[str, np.ndarray]:
@@ -198,12 +198,13 @@ def channel_stats(images: np.ndarray, sample: int = 4096) -> tuple[np.ndarray, n
     return mean.mean(0), std.mean(0)
 
 
-def _features(cnn, images: np.ndarray, batch: int = 512) -> torch.Tensor:
+def features(cnn, images: np.ndarray, batch: int = 512) -> torch.Tensor:
+    """``cnn``'s features of ``images`` (uint8 ``[M, 3, S, S]``), in batches of ``batch``, without gradients."""
     with torch.no_grad():
         return torch.cat([cnn(torch.from_numpy(images[i:i + batch])) for i in range(0, len(images), batch)])
 
 
-def _share(pred: torch.Tensor, target: torch.Tensor) -> float:
+def feature_error(pred: torch.Tensor, target: torch.Tensor) -> float:
     """Mean squared error as a share of the target features' variance (0: exact; 1: no better than their mean)."""
     return float(((pred - target) ** 2).sum() / ((target - target.mean(0)) ** 2).sum())
 
@@ -239,7 +240,7 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
         student.widen_to_both()
     ep = pairs["episode"]
     held = np.isin(ep, np.unique(ep)[int(0.8 * len(np.unique(ep))):])
-    target = _features(teacher, pairs["clean"])
+    target = features(teacher, pairs["clean"])
     opt = torch.optim.Adam(student.parameters(), lr=dc.learning_rate)
     work = out / "distill"
     work.mkdir(parents=True, exist_ok=True)
@@ -295,9 +296,9 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
                                             "record": same})
     report = {
         "pairs": int(len(ep)), "held_out_pairs": int(len(h)),
-        "original_on_randomised": _share(_features(teacher, shown), target[h]),
-        "distilled_on_randomised": _share(_features(student, shown), target[h]),
-        "distilled_on_clean": _share(_features(student, pairs["clean"][h]), target[h]),
+        "original_on_randomised": feature_error(features(teacher, shown), target[h]),
+        "distilled_on_randomised": feature_error(features(student, shown), target[h]),
+        "distilled_on_clean": feature_error(features(student, pairs["clean"][h]), target[h]),
     }
     log("held-out feature error (share of the clean features' variance): "
         + ", ".join(f"{k} {v:.3f}" for k, v in report.items() if isinstance(v, float)))

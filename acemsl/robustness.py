@@ -36,7 +36,7 @@ from acemsl.evaluate import (CellCache, cell_dict, evaluate_cell, model_name, lo
 from acemsl.sim.appearance import HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES, TRAINING_APPEARANCE
 from acemsl.sim.camera_effects import TRAINING_CAMERA
 
-__all__ = ["SETS", "APPEARANCE_SETS", "DEFAULT_SETS", "robustness", "markdown_robustness", "write_robustness", "paired_change",
+__all__ = ["SETS", "APPEARANCE_SETS", "DEFAULT_SETS", "robustness", "markdown_robustness", "write_robustness", "paired_change", "perturbation",
            "rewrite_robustness"]
 
 _T = TRAINING_CAMERA
@@ -79,7 +79,7 @@ APPEARANCE_SETS: dict[str, tuple[dict, bool, str]] = {
 DEFAULT_SETS = tuple(SETS) + tuple(APPEARANCE_SETS)
 
 
-def _perturbation(name: str) -> tuple[dict, dict, bool, str]:
+def perturbation(name: str) -> tuple[dict, dict, bool, str]:
     """(camera config, appearance config, held out, description) of a set of either kind."""
     if name in SETS:
         camera, held_out, about = SETS[name]
@@ -116,7 +116,7 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
         for model, n in zip(models, drones):
             first, base = None, None
             for name in sets:
-                camera, appearance, held_out, about = _perturbation(name)
+                camera, appearance, held_out, about = perturbation(name)
                 key = CellCache.key(model, table="robustness", set=name, camera=camera, appearance=appearance, drones=n,
                                     room=room, tdl=tdl, episodes=episodes, seed=seed, n_envs=n_envs, t_max=t_max)
 

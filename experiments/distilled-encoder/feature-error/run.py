@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from acemsl.config import DistillConfig
-from acemsl.distill import _features, _share, paired_frames
-from acemsl.robustness import _perturbation
+from acemsl.distill import feature_error, features, paired_frames
+from acemsl.robustness import perturbation
 from acemsl.trainer import stage_network
 
 HERE = Path(__file__).resolve().parent
@@ -37,15 +37,15 @@ def main() -> None:
            for name, (path, _) in MODELS.items()}
     rows = []
     for name in SETS:
-        camera, appearance, held_out, about = _perturbation(name)
+        camera, appearance, held_out, about = perturbation(name)
         rand = tuple((k, v) for k, v in (("camera", camera), ("appearance", appearance)) if v)
         dc = DistillConfig(episodes=48, tdl=0.5, seed=7, augment=False, fresh_appearance=False, randomise=rand)
         pairs = paired_frames(MODELS["2drones-v6"][0], dc, drones=2, log=lambda *_: None)
-        target = _features(cnn["2drones-v6"], pairs["clean"])
+        target = features(cnn["2drones-v6"], pairs["clean"])
         row = {"set": name, "held_out": held_out, "about": about, "pairs": int(len(target))}
         for m, enc in cnn.items():
-            row[m] = _share(_features(enc, pairs["randomised"]), target)
-        row["2drones-v7 clean"] = _share(_features(cnn["2drones-v7"], pairs["clean"]), target)
+            row[m] = feature_error(features(enc, pairs["randomised"]), target)
+        row["2drones-v7 clean"] = feature_error(features(cnn["2drones-v7"], pairs["clean"]), target)
         rows.append(row)
         print(f"{name}: " + ", ".join(f"{k} {row[k]:.3f}" for k in (*cnn, "2drones-v7 clean")), flush=True)
     lines = [f"`.venv/bin/python {Path(sys.argv[0]).as_posix()}`", "",
