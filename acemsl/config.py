@@ -984,6 +984,9 @@ class DistillConfig:
     # the share of the randomised frames of every mini-batch seen through a random 3x3 colour-mixing
     # convolution drawn per frame (Lee et al. 2020, "Network Randomization"); 0: none
     random_conv: float = 0.0
+    # the share of the randomised frames of every mini-batch blended with a random procedural pattern of
+    # their own (coloured multi-scale noise, weight up to 0.5; "random overlay", Hansen and Wang 2021); 0: none
+    overlay: float = 0.0
     layout_seed: int = 0
     n_envs: int = 16
     seed: int = 0
@@ -997,8 +1000,9 @@ class DistillConfig:
                 raise ConfigError(f"distill.{name}: {v} is outside [{lo}, {hi}]")
         if self.input_norm not in ("none", "channel", "both"):
             raise ConfigError(f"distill.input_norm: expected 'none', 'channel' or 'both', got {self.input_norm!r}")
-        if not 0.0 <= self.random_conv <= 1.0:
-            raise ConfigError(f"distill.random_conv: {self.random_conv} is outside [0, 1]")
+        for name in ("random_conv", "overlay"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"distill.{name}: {getattr(self, name)} is outside [0, 1]")
         if not self.randomise:
             raise ConfigError("distill.randomise: expected the randomisation to distil against (--camera or --appearance not off)")
 

@@ -32,7 +32,8 @@ standardises each frame's colour channels (``NetworkConfig.input_norm``; the cop
 folded so that it starts near the original's output), "both" a first layer that reads the frame as
 rendered and standardised (the new channels' weights start at 0: exactly the original's output);
 ``random_conv`` shows that share of every mini-batch's randomised frames through a random 3x3
-colour-mixing convolution of its own (:func:`random_conv`).
+colour-mixing convolution of its own (:func:`random_conv`); ``overlay`` blends that share with a random
+procedural pattern (:func:`random_overlay`).
 
 An interrupted run resumes: the pairs are drawn again from the same seeds (the same frames), and
 training continues after the last epoch saved in ``OUT/distill/epoch.pt`` (a larger ``epochs`` trains
@@ -51,7 +52,7 @@ import torch
 
 from acemsl.config import ConfigError, DistillConfig
 
-__all__ = ["DistillConfig", "paired_frames", "distill", "random_conv", "channel_stats", "features", "feature_error"]
+__all__ = ["DistillConfig", "paired_frames", "distill", "random_conv", "random_overlay", "overlay_patterns", "channel_stats", "features", "feature_error"]
 
 
 def paired_frames(model, dc: DistillConfig, drones: int, log=print, room: str = "5x5x3", t_max: int = 1000) -> dict[str, np.ndarray]:
@@ -161,7 +162,7 @@ def distill_command(model, dc: DistillConfig, method: str, preset: str, stage: s
     d = DistillConfig()
     rand = dict(dc.randomise)
     args = [f"--{k.replace('_', '-')} {getattr(dc, k)}" for k in ("episodes", "stride", "tdl", "epochs", "batch", "learning_rate",
-                                                                  "input_norm", "random_conv", "layout_seed", "n_envs", "seed")
+                                                                  "input_norm", "random_conv", "overlay", "layout_seed", "n_envs", "seed")
             if getattr(dc, k) != getattr(d, k) or k in ("episodes", "epochs", "learning_rate", "seed")]
     args += [f"--{k} {rand.get(k, 'off')}" for k in ("camera", "appearance") if rand.get(k, "off") != dict(d.randomise)[k]]
     args += ["--no-augment"] * (not dc.augment) + ["--appearance-per-episode"] * (not dc.fresh_appearance)
@@ -184,6 +185,34 @@ def random_conv(x: torch.Tensor, share: float, gen: torch.Generator) -> torch.Te
     y = torch.nn.functional.conv2d(x[pick].reshape(1, 3 * k, *x.shape[2:]), w, padding=1, groups=k)
     out = x.clone()
     out[pick] = y.reshape(k, 3, *x.shape[2:])
+    return out
+
+
+def overlay_patterns(n: int, size: int, gen: torch.Generator) -> torch.Tensor:
+    """``n`` random patterns ``[n, 3, size, size]`` in [0, 1]: coloured noise summed over scales of 4 to 32
+    cells across the frame (bilinear, each scale and channel with a random weight), stretched to [0, 1]."""
+    pattern = torch.zeros(n, 3, size, size)
+    for cells in (4, 8, 16, 32):
+        noise = torch.rand(n, 3, cells, cells, generator=gen) * torch.rand(n, 3, 1, 1, generator=gen)
+        pattern += torch.nn.functional.interpolate(noise, size=(size, size), mode="bilinear", align_corners=False)
+    lo = pattern.amin(dim=(1, 2, 3), keepdim=True)
+    return (pattern - lo) / (pattern.amax(dim=(1, 2, 3), keepdim=True) - lo + 1e-6)
+
+
+def random_overlay(x: torch.Tensor, share: float, gen: torch.Generator, bank: torch.Tensor | None = None,
+                   weight: float = 0.5) -> torch.Tensor:
+    """``x`` (float ``[B, 3, S, S]``, [0, 1]) with a share ``share`` of its frames blended, each with a weight
+    drawn in [0, ``weight``], with a random pattern (:func:`overlay_patterns`; drawn from ``bank`` when
+    given): textures and clutter the room never shows, over the whole frame ("random overlay")."""
+    b, _, size, _ = x.shape
+    pick = torch.rand(b, generator=gen) < share
+    k = int(pick.sum())
+    if not k:
+        return x
+    pattern = overlay_patterns(k, size, gen) if bank is None else bank[torch.randint(len(bank), (k,), generator=gen)]
+    a = torch.rand(k, 1, 1, 1, generator=gen) * weight
+    out = x.clone()
+    out[pick] = (1 - a) * x[pick] + a * pattern
     return out
 
 
@@ -276,15 +305,19 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
         order = erng.permutation(train)
         batch_fx = camera_augment(dc, size, dc.batch, [dc.seed, 3, epoch])
         gen = torch.Generator().manual_seed(int(erng.integers(2**62)))
+        bank = overlay_patterns(4096, size, gen) if dc.overlay else None  # fresh patterns every epoch
         student.train()
         total, t0 = 0.0, time.time()
         for i in range(0, len(order) - dc.batch + 1, dc.batch):
             b = order[i:i + dc.batch]
             seen = pairs["randomised"][b] if batch_fx is None else batch_fx(pairs["randomised"][b], pairs["motion"][b])
             x = torch.from_numpy(np.concatenate([seen, pairs["clean"][b]]))
-            if dc.random_conv:
+            if dc.random_conv or dc.overlay:
                 x = x.float() * (1.0 / 255.0)
-                x[:len(b)] = random_conv(x[:len(b)], dc.random_conv, gen)
+                if dc.overlay:
+                    x[:len(b)] = random_overlay(x[:len(b)], dc.overlay, gen, bank)
+                if dc.random_conv:
+                    x[:len(b)] = random_conv(x[:len(b)], dc.random_conv, gen)
             loss = ((student(x) - torch.cat([target[b], target[b]])) ** 2).mean()
             opt.zero_grad()
             loss.backward()

@@ -94,7 +94,7 @@ def test_the_policy_keeps_everything_but_its_cnn_and_a_rerun_resumes(tmp_path):
 
 
 @pytest.mark.parametrize("field,value", [("episodes", 1), ("stride", 0), ("tdl", 1.5), ("randomise", ()), ("input_norm", "grey"),
-                                         ("random_conv", 1.5)])
+                                         ("random_conv", 1.5), ("overlay", -0.1)])
 def test_bad_settings_name_their_field(field, value):
     with pytest.raises(ConfigError, match=f"distill.{field}"):
         DistillConfig(**{field: value})
@@ -112,7 +112,7 @@ def test_the_recorded_command_repeats_the_settings():
     from acemsl.distill import distill_command
 
     dc = DistillConfig(episodes=10, stride=3, epochs=3, augment=False, fresh_appearance=False, student_init="e.pt",
-                       input_norm="channel", random_conv=0.25, randomise=(("camera", "training"),))
+                       input_norm="channel", random_conv=0.25, overlay=0.5, randomise=(("camera", "training"),))
     cmd = distill_command("m.onnx", dc, "ppo-aec", "cpu", "stage1", ["env.t_max=50"])
     args = build_parser().parse_args(cmd.replace("OUT", "o").split()[1:])
     assert distill_config(args) == dc
@@ -132,6 +132,22 @@ def test_random_conv_mixes_a_share_of_the_frames_each_through_its_own_kernel():
     assert (z[1:] - z[:1]).abs().flatten(1).amax(1).min() > 1e-3  # no two frames through one kernel
 
 
+def test_random_overlay_blends_a_share_of_the_frames_with_patterns_of_their_own():
+    from acemsl.distill import overlay_patterns, random_overlay
+
+    gen = torch.Generator().manual_seed(0)
+    bank = overlay_patterns(32, 16, gen)
+    assert bank.shape == (32, 3, 16, 16) and float(bank.min()) >= 0 and float(bank.max()) <= 1
+    assert float(bank.std(dim=(2, 3)).mean()) > 0.05  # patterns, not flat colours
+    x = torch.full((200, 3, 16, 16), 0.5)
+    assert torch.equal(random_overlay(x, 0.0, gen, bank), x)
+    y = random_overlay(x, 0.5, gen, bank)
+    changed = (y - x).abs().flatten(1).amax(1) > 1e-4
+    assert 60 < int(changed.sum()) < 140 and float(y.min()) >= 0 and float(y.max()) <= 1
+    assert float((y - x).abs().flatten(1).amax(1).max()) <= 0.25 + 1e-6  # a weight of at most 0.5 on a 0.5 grey
+    assert y.shape == x.shape and random_overlay(x, 1.0, gen).shape == x.shape  # patterns made on the spot without a bank
+
+
 @pytest.mark.parametrize("norm", ["channel", "both"])
 def test_a_standardising_student_keeps_the_policy_and_its_config_says_so(tmp_path, norm):
     from acemsl.distill import distill
@@ -139,10 +155,10 @@ def test_a_standardising_student_keeps_the_policy_and_its_config_says_so(tmp_pat
     from acemsl.export import export_onnx, import_onnx_policy, load_policy_net
     from acemsl.trainer import stage_network
 
-    final = distill(SHIPPED, tmp_path, _small(input_norm=norm, random_conv=0.5), log=lambda *_: None)
+    final = distill(SHIPPED, tmp_path, _small(input_norm=norm, random_conv=0.5, overlay=0.5), log=lambda *_: None)
     data = load_checkpoint(final)
     assert json.loads(data["config"])["net"]["input_norm"] == norm
-    assert f"--input-norm {norm} --random-conv 0.5" in data["distill"]["command"]
+    assert f"--input-norm {norm} --random-conv 0.5 --overlay 0.5" in data["distill"]["command"]
     net = load_policy_net(final)
     assert net.pi_encoder.input_norm == norm and net.pi_encoder.conv[0].in_channels == (6 if norm == "both" else 3)
     if norm == "channel":
