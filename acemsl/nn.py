@@ -30,8 +30,8 @@ from torch import nn
 
 from acemsl.config import NetworkConfig
 
-__all__ = ["NetConfig", "NatureCNN", "standardise_channels", "INPUT_NORMS", "Normalizer", "Trunk", "ActorCritic", "squash_action", "cloning_error", "gaussian_log_prob",
-           "gaussian_log_prob_per_dim", "gaussian_entropy", "copy_leading_columns"]
+__all__ = ["NetConfig", "NatureCNN", "standardise_channels", "INPUT_NORMS", "Normalizer", "Trunk", "ActorCritic", "squash_action",
+           "cloning_error", "gaussian_log_prob", "gaussian_log_prob_per_dim", "gaussian_entropy", "copy_leading_columns"]
 
 LOG_2PI = math.log(2 * math.pi)
 
