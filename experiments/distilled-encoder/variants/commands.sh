@@ -32,3 +32,7 @@ done
 $A distill-encoder $V6 --out $R/both --episodes 1536 --epochs 30 --learning-rate 0.0003 --input-norm both
 $A robustness $R/both/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 \
   --sets none colour-held-out all-held-out textures-held-out colours-held-out appearance-held-out --out $V/input-norm-both-400 --quiet
+# random procedural overlays on half the randomised frames (--overlay 0.5), 400 episodes per set
+$A distill-encoder $V6 --out $R/overlay --episodes 1536 --epochs 30 --learning-rate 0.0003 --overlay 0.5
+$A robustness $R/overlay/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 \
+  --sets none colour-held-out all-held-out textures-held-out colours-held-out appearance-held-out --out $V/overlay-400 --quiet
