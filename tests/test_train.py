@@ -524,11 +524,13 @@ def test_the_built_networks_architecture_is_the_configs():
     from acemsl.nn import NetConfig
 
     shared = [f for f in fields(NetConfig) if f.name in NetworkConfig.model_fields]
-    assert {f.name for f in shared} == {"hidden_units", "num_layers", "memory_size", "use_lstm", "shared_encoder", "normalize"}
+    assert {f.name for f in shared} == {"hidden_units", "num_layers", "memory_size", "use_lstm", "shared_encoder", "normalize",
+                                        "input_norm"}
     assert all(f.default == NetworkConfig.model_fields[f.name].default for f in shared)
-    net = NetworkConfig(hidden_units=64, num_layers=1, memory_size=32, shared_encoder=True, normalize=False)
+    net = NetworkConfig(hidden_units=64, num_layers=1, memory_size=32, shared_encoder=True, normalize=False, input_norm="both")
     got = NetConfig.of(net, image_size=36, vector_size=14)
-    assert (got.hidden_units, got.num_layers, got.memory_size, got.shared_encoder, got.normalize) == (64, 1, 32, True, False)
+    assert (got.hidden_units, got.num_layers, got.memory_size, got.shared_encoder, got.normalize, got.input_norm) == \
+        (64, 1, 32, True, False, "both")
     assert (got.image_size, got.vector_size, got.lstm_hidden) == (36, 14, 16)
 
 
