@@ -1,4 +1,4 @@
-"""Progress of the robust clone's second PPO phase (ppo-more.yaml) from its metrics, while it runs.
+"""Progress of the robust clone's second PPO phase (ppo-more.yaml) from its metrics (while it runs, or once it is done).
 
 Usage: .venv/bin/python experiments/robust-clone/more/progress.py [runs/robust-clone/ppo-more/stage2/metrics.csv]
 Prints agent steps, and the mean training SR and hidden SR of the first and the last 20 updates.
