@@ -430,6 +430,14 @@ STANDALONE = (
        f"experiments/robust-clone/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
                          ("Rooms never seen", "generalisation/generalisation.md"))),
+    *((f"{what}: the same after 2 M more PPO steps with the teacher's loss (experiments/robust-clone/more, an extension)",
+       f"experiments/robust-clone/more/{part}")
+      for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
+                         ("Rooms never seen", "generalisation/generalisation.md"))),
+    # 2drones-v6's CNN distilled reading the frame as rendered and standardised (experiments/distilled-both, not shipped)
+    *((f"{what}: 2drones-v6 with its CNN distilled on frames as rendered and standardised (an extension, not shipped) "
+       "beside 2drones-v7", f"experiments/distilled-both/{part}")
+      for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"))),
 )
 
 
