@@ -167,9 +167,12 @@ def paired_change(outcomes: str | None, base: str | None) -> tuple[float, float,
 def _change(r: dict, rows: list[dict]) -> str:
     if r["delta_sr"] is None or r["set"] == "none":
         return "-"
-    base = next((s for s in rows if s["model"] == r["model"] and s["set"] == "none"), None)
-    ch = None if base is None else paired_change((r.get("cell") or {}).get("outcomes"), (base.get("cell") or {}).get("outcomes"))
-    return f"{r['delta_sr']:+.1f}" if ch is None else f"{ch[0]:+.1f} [{ch[1]:+.0f}, {ch[2]:+.0f}]"
+    ci = r.get("delta_sr_ci")
+    if ci is None and "delta_sr_ci" not in r:  # rows written before the interval was kept: from their cells
+        base = next((s for s in rows if s["model"] == r["model"] and s["set"] == "none"), None)
+        ch = None if base is None else paired_change((r.get("cell") or {}).get("outcomes"), (base.get("cell") or {}).get("outcomes"))
+        ci = None if ch is None else ch[1:]
+    return f"{r['delta_sr']:+.1f}" if ci is None else f"{r['delta_sr']:+.1f} [{ci[0]:+.0f}, {ci[1]:+.0f}]"
 
 
 def _pct(v, ci) -> str:
