@@ -61,12 +61,12 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
 
 
-def _named_ranges(v, training: dict):
-    """A randomisation's settings: a mapping as given, or ``"training"`` for its training ranges."""
+def _named_ranges(v, named: dict[str, dict]):
+    """A randomisation's settings: a mapping as given, or the name of one of ``named`` (e.g. ``"training"``)."""
     if isinstance(v, str):
-        if v != "training":
-            raise ValueError("expected a mapping of settings or 'training'")
-        return dict(training)
+        if v not in named:
+            raise ValueError("expected a mapping of settings or " + " or ".join(repr(k) for k in named))
+        return dict(named[v])
     return v
 
 
@@ -214,7 +214,7 @@ class CameraRandomiseConfig(_Strict):
     @classmethod
     def _named(cls, v):
         """``"training"`` names the training ranges (:data:`TRAINING_CAMERA`)."""
-        return _named_ranges(v, TRAINING_CAMERA)
+        return _named_ranges(v, {"training": TRAINING_CAMERA})
 
     exposure_stops: tuple[float, float] = (0.0, 0.0)  # global gain (exposure, ISO), per episode
     exposure_jitter_stops: float = Field(0.0, **_range(0.0, 1.0))  # per-frame std of the gain (auto-exposure flicker)
@@ -257,11 +257,15 @@ class CameraRandomiseConfig(_Strict):
         return v is not None and max(v) > 0
 
 
-TextureFamily = Literal["wood", "fabric", "paint", "tiles", "brick", "marble", "stripes", "terrazzo"]
+TextureFamily = Literal["wood", "fabric", "paint", "tiles", "brick", "marble", "stripes", "terrazzo",
+                        "checker", "dots", "crackle", "blotches", "patchwork", "noise", "parquet", "gradient"]
 SurfaceKind = Literal["wall", "floor", "ceiling", "furniture"]
 
 
 TRAINING_TEXTURE_FAMILIES = ("wood", "fabric", "paint", "tiles")
+#: The families ``"training-wide"`` draws besides :data:`TRAINING_TEXTURE_FAMILIES`: strong contrast and
+#: colour, which the first four (light patterns close to white) lack; none is a held-out family.
+WIDE_TEXTURE_FAMILIES = ("checker", "dots", "crackle", "blotches", "patchwork", "noise", "parquet", "gradient")
 
 #: The appearance ranges meant for training (``SimConfig.randomise.appearance``); the robustness
 #: table's held-out sets (:data:`HELD_OUT_APPEARANCE`, :mod:`acemsl.robustness`) draw beyond them; ``SimConfig.randomise.appearance="training"`` names them.
@@ -279,6 +283,13 @@ TRAINING_APPEARANCE: dict = {
     "light_warmth_stops": (0.0, 0.4),
     "light_intensity_stops": (0.0, 0.3),
 }
+
+#: :data:`TRAINING_APPEARANCE` with the texture families of :data:`WIDE_TEXTURE_FAMILIES` too
+#: (``SimConfig.randomise.appearance="training-wide"``): the same bands and share of textured
+#: surfaces, twelve families to draw from instead of four. Its own name, so that ``"training"``
+#: and every table made with it keep their meaning.
+TRAINING_APPEARANCE_WIDE: dict = {**TRAINING_APPEARANCE,
+                                  "texture_families": TRAINING_TEXTURE_FAMILIES + WIDE_TEXTURE_FAMILIES}
 
 
 class AppearanceRandomiseConfig(_Strict):
@@ -298,8 +309,9 @@ class AppearanceRandomiseConfig(_Strict):
     @model_validator(mode="before")
     @classmethod
     def _named(cls, v):
-        """``"training"`` names the training ranges (:data:`TRAINING_APPEARANCE`)."""
-        return _named_ranges(v, TRAINING_APPEARANCE)
+        """``"training"`` names the training ranges (:data:`TRAINING_APPEARANCE`), ``"training-wide"``
+        the same with more texture families (:data:`TRAINING_APPEARANCE_WIDE`)."""
+        return _named_ranges(v, {"training": TRAINING_APPEARANCE, "training-wide": TRAINING_APPEARANCE_WIDE})
 
     surfaces: tuple[SurfaceKind, ...] = ("wall", "floor", "ceiling", "furniture")  # the kinds randomised
     # colour of each surface: hue shift (degrees), saturation and value factors of its own colour...

@@ -11,9 +11,11 @@ from acemsl.sim.appearance import (
     HELD_OUT_APPEARANCE,
     HELD_OUT_TEXTURE_FAMILIES,
     N_TEXTURES,
+    SCALE_DRAWS,
     TRAINING_APPEARANCE,
     TRAINING_TEXTURE_FAMILIES,
     VARIANTS,
+    WIDE_TEXTURE_FAMILIES,
     _LUMA,
     rgb_to_hsv,
     hsv_to_rgb,
@@ -214,7 +216,8 @@ def test_hsv_round_trip():
 
 def test_held_out_families_are_never_drawn_by_the_training_ranges():
     bank = {t.name: t.family for t in texture_bank()}
-    for ranges, families in ((TRAINING_APPEARANCE, TRAINING_TEXTURE_FAMILIES), (HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES)):
+    for ranges, families in ((TRAINING_APPEARANCE, TRAINING_TEXTURE_FAMILIES), (HELD_OUT_APPEARANCE, HELD_OUT_TEXTURE_FAMILIES),
+                             ("training-wide", TRAINING_TEXTURE_FAMILIES + WIDE_TEXTURE_FAMILIES)):
         w = _world(ranges, E=4, seed=0)
         seen = set()
         for _ in range(8):
@@ -224,8 +227,32 @@ def test_held_out_families_are_never_drawn_by_the_training_ranges():
             names = {w.model.material(int(i)).name for i in mats if i >= 0}
             assert {bank[n] for n in names} <= set(families)
         assert seen == set(families)  # every family of the set comes up
-    assert not set(TRAINING_TEXTURE_FAMILIES) & set(HELD_OUT_TEXTURE_FAMILIES)
+    assert not (set(TRAINING_TEXTURE_FAMILIES) | set(WIDE_TEXTURE_FAMILIES)) & set(HELD_OUT_TEXTURE_FAMILIES)
     assert AppearanceRandomiseConfig().texture_families == TRAINING_TEXTURE_FAMILIES
+    wide = AppearanceRandomiseConfig.model_validate("training-wide")
+    assert wide.model_dump() == AppearanceRandomiseConfig(**{**TRAINING_APPEARANCE, "texture_families":
+                                                             TRAINING_TEXTURE_FAMILIES + WIDE_TEXTURE_FAMILIES}).model_dump()
+
+
+def test_the_wide_bank_leaves_earlier_episodes_as_they_were():
+    """Textures past SCALE_DRAWS reuse the scale draw of texture i % SCALE_DRAWS, so the stream of draws
+    (and with it every episode of a set that draws from the first families) does not depend on the bank's size;
+    a state saved with the first SCALE_DRAWS textures restores the same draws."""
+    w = _world({**TRAINING_APPEARANCE, "texture_scale_stops": (0.2, 1.0)}, E=4, seed=5)
+    period = np.array([t.period for t in texture_bank()])
+    for _ in range(3):
+        w.reset()
+        scale = 1.0 / (w.appearance.params["texrepeat"] * period)
+        np.testing.assert_allclose(scale, np.tile(scale[:, :SCALE_DRAWS], (1, 2))[:, :N_TEXTURES])
+        assert len(np.unique(scale[0, :SCALE_DRAWS].round(9))) == SCALE_DRAWS  # the first textures' draws differ
+    state = w.appearance.get_state()
+    legacy = {**state, "texrepeat": state["texrepeat"][:, :SCALE_DRAWS]}
+    w.reset()
+    w.appearance.set_state(legacy, w.models)
+    for k, v in state.items():
+        np.testing.assert_allclose(w.appearance.params[k], v)
+    with pytest.raises(ValueError, match="texrepeat has 3 textures"):
+        w.appearance.set_state({"texrepeat": state["texrepeat"][:, :3]}, w.models)
 
 
 def test_held_out_ranges_lie_beyond_the_training_ranges():
@@ -259,14 +286,16 @@ def test_texture_shares_and_scales():
 
 def test_texture_bank_is_fixed_small_and_seamless():
     bank = texture_bank()
-    assert len(bank) == N_TEXTURES == VARIANTS * (len(TRAINING_TEXTURE_FAMILIES) + len(HELD_OUT_TEXTURE_FAMILIES))
+    assert len(bank) == N_TEXTURES == VARIANTS * (len(TRAINING_TEXTURE_FAMILIES) + len(WIDE_TEXTURE_FAMILIES)
+                                                  + len(HELD_OUT_TEXTURE_FAMILIES))
+    assert [t.family for t in bank[:SCALE_DRAWS:VARIANTS]] == [*TRAINING_TEXTURE_FAMILIES, *HELD_OUT_TEXTURE_FAMILIES]
     assert len({t.name for t in bank}) == len(bank)
     texture_bank.cache_clear()
     again = texture_bank()
     for a, b in zip(bank, again):
         assert a.image.shape == (128, 128, 3) and a.image.dtype == np.uint8
         np.testing.assert_array_equal(a.image, b.image)
-    assert sum(t.image.nbytes for t in bank) < 2**21
+    assert sum(t.image.nbytes for t in bank) < 2**22
     for t in bank:  # periodic: the seam between the last and the first row (column) is like a pair of neighbours
         img = t.image.astype(float)
         for axis in (0, 1):

@@ -72,6 +72,10 @@ def test_randomise_training_names_the_training_ranges():
     assert s.randomise.camera.exposure_stops == tuple(TRAINING_CAMERA["exposure_stops"])
     with pytest.raises(ConfigError, match="randomise.camera: expected a mapping of settings or 'training'"):
         validate(SimConfig, {"randomise": {"camera": "train"}})
+    with pytest.raises(ConfigError, match="randomise.appearance: expected a mapping of settings or 'training' or 'training-wide'"):
+        validate(SimConfig, {"randomise": {"appearance": "wide"}})
+    wide = validate(SimConfig, {"randomise": {"appearance": "training-wide"}}).randomise.appearance
+    assert len(wide.texture_families) == 12 and wide.texture == TRAINING_APPEARANCE["texture"]
 
 
 # ---------------------------------------------------------------- the extensions' sub-configs

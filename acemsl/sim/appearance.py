@@ -19,7 +19,8 @@ numpy from a fixed seed (the same bank in every process), ``TEXTURE_SIZE`` px sq
 coordinates in metres (``acemsl.sim.model.planar_texcoords``), so a texture repeats every
 ``period * scale`` metres whatever the face. A texture is a pattern of light and dark close to
 white, multiplied by the surface's colour (MuJoCo multiplies a material's texture by the geom's
-``rgba``). Families :data:`TRAINING_TEXTURE_FAMILIES` are meant for training;
+``rgba``). Families :data:`TRAINING_TEXTURE_FAMILIES` are meant for training (``"training"``),
+with :data:`WIDE_TEXTURE_FAMILIES` too for ``"training-wide"`` (strong contrast and colour);
 :data:`HELD_OUT_TEXTURE_FAMILIES` are for the robustness table only.
 
 The target: its six tag faces share one cube texture (black cells on white), so a tint colours
@@ -37,20 +38,26 @@ from typing import get_args
 import mujoco
 import numpy as np
 
-from acemsl.config import TRAINING_APPEARANCE, TRAINING_TEXTURE_FAMILIES, AppearanceRandomiseConfig, TextureFamily
+from acemsl.config import (TRAINING_APPEARANCE, TRAINING_APPEARANCE_WIDE, TRAINING_TEXTURE_FAMILIES, WIDE_TEXTURE_FAMILIES,
+                           AppearanceRandomiseConfig, TextureFamily)
 from acemsl.sim.model import CATEGORY, SceneIndex
 
 __all__ = ["Appearance", "Texture", "texture_bank", "texture_images", "make_appearance", "TEXTURE_SIZE", "VARIANTS",
-           "TRAINING_TEXTURE_FAMILIES", "HELD_OUT_TEXTURE_FAMILIES", "TRAINING_APPEARANCE", "HELD_OUT_APPEARANCE",
-           "rgb_to_hsv", "hsv_to_rgb"]
+           "TRAINING_TEXTURE_FAMILIES", "WIDE_TEXTURE_FAMILIES", "HELD_OUT_TEXTURE_FAMILIES", "TRAINING_APPEARANCE",
+           "TRAINING_APPEARANCE_WIDE", "HELD_OUT_APPEARANCE",
+           "rgb_to_hsv", "hsv_to_rgb", "SCALE_DRAWS", "N_TEXTURES"]
 
 TEXTURE_SIZE = 128  # px, square
 VARIANTS = 3  # textures per family
 TEXTURE_SEED = 0x61707065  # the bank's fixed seed
 HELD_OUT_TEXTURE_FAMILIES = ("brick", "marble", "stripes", "terrazzo")
 ALL_FAMILIES: tuple[str, ...] = get_args(TextureFamily)
-assert set(ALL_FAMILIES) == set(TRAINING_TEXTURE_FAMILIES) | set(HELD_OUT_TEXTURE_FAMILIES)
+assert set(ALL_FAMILIES) == set(TRAINING_TEXTURE_FAMILIES) | set(WIDE_TEXTURE_FAMILIES) | set(HELD_OUT_TEXTURE_FAMILIES)
 N_TEXTURES = VARIANTS * len(ALL_FAMILIES)
+#: Texture-scale draws per episode and environment: one per texture of the first eight families;
+#: texture ``i`` of the bank uses draw ``i % SCALE_DRAWS``, so that the families added after them
+#: leave every episode's draws (and the tables made before) as they were.
+SCALE_DRAWS = VARIANTS * 8
 
 
 #: Beyond :data:`TRAINING_APPEARANCE`: every band starts where the training band ends, the
@@ -235,10 +242,122 @@ def _terrazzo(rng, S, variant):
     return np.where((top >= 0)[..., None], chips[np.maximum(top, 0)], base), None
 
 
+# The wide training families (``WIDE_TEXTURE_FAMILIES``): strong contrast and colour.
+
+
+def _hsv_colours(rng, n, sat=(0.2, 0.9), val=(0.3, 0.95)) -> np.ndarray:
+    """``n`` random colours ``[n, 3]``: hue uniform, saturation and value uniform in the ranges."""
+    return hsv_to_rgb(np.stack([rng.random(n), rng.uniform(*sat, n), rng.uniform(*val, n)], -1))
+
+
+def _checker(rng, S, variant):
+    u, v = _grid(S)
+    n = (4, 8, 2)[variant]
+    odd = ((np.floor(u * n) + np.floor(v * n)) % 2).astype(bool)
+    if variant == 1:  # two random colours
+        a, b = _hsv_colours(rng, 2)
+        return np.where(odd[..., None], a, b), None
+    lum = np.where(odd, (0.3, 0.0, 0.55)[variant], 0.95) + 0.03 * _noise(rng, S, S / 4)
+    return lum, (1.0, 1.0, 1.0)
+
+
+def _dots(rng, S, variant):
+    u, v = _grid(S)
+    n, r = (6, 10, 4)[variant], (0.3, 0.25, 0.38)[variant]  # dots per period, radius in cells
+    x = (u * n + 0.5 * (np.floor(v * n) % 2) * (variant == 1)) % 1.0 - 0.5  # variant 1: rows offset
+    y = (v * n) % 1.0 - 0.5
+    dot = x * x + y * y < r * r
+    if variant == 1:  # dots of one random colour on a dark ground
+        return np.where(dot[..., None], _hsv_colours(rng, 1, (0.5, 0.9), (0.7, 0.95))[0], 0.2), None
+    bg, fg = ((0.95, 0.25), None, (0.4, 0.95))[variant]
+    return np.where(dot, fg, bg), (1.0, 1.0, 1.0)
+
+
+def _voronoi(rng, S, n):
+    """Periodic Voronoi cells of ``n`` random sites: each texel's cell and its distance to the cell's edge."""
+    u, v = _grid(S)
+    cx, cy = rng.random(n), rng.random(n)
+    dx = np.abs(u[None] - cx[:, None, None])
+    dy = np.abs(v[None] - cy[:, None, None])
+    d = np.sqrt(np.minimum(dx, 1 - dx) ** 2 + np.minimum(dy, 1 - dy) ** 2)  # [n, S, S]
+    two = np.partition(d, 1, axis=0)[:2]
+    return np.argmin(d, 0), two[1] - two[0]
+
+
+def _crackle(rng, S, variant):
+    n = (24, 40, 60)[variant]
+    cell, edge = _voronoi(rng, S, n)
+    if variant == 0:  # flagstones: a tone per stone, light joints
+        tone = 0.55 + 0.4 * rng.random(n)
+        lum = np.where(edge < 0.012, 0.85, tone[cell] + 0.03 * _noise(rng, S, S / 5))
+        return lum, (1.0, 0.97, 0.92)
+    if variant == 1:  # coloured cells, dark edges (stained glass, leather)
+        cols = _hsv_colours(rng, n, (0.3, 0.9), (0.45, 0.95))
+        return np.where((edge < 0.01)[..., None], 0.15, cols[cell]), None
+    lum = np.where(edge < 0.006, 0.3, 0.92 + 0.03 * _noise(rng, S, 8.0))  # cracks in plaster
+    return lum, (1.0, 1.0, 1.0)
+
+
+def _blotches(rng, S, variant):
+    x = _noise(rng, S, (4.0, 6.0, 3.0)[variant]) + 0.3 * _noise(rng, S, 16.0)
+    level = np.digitize(x, np.quantile(x, (0.25, 0.5, 0.75)))  # four patches of equal area
+    if variant == 0:  # earth and leaf colours
+        cols = hsv_to_rgb(np.stack([rng.uniform(0.05, 0.35, 4), rng.uniform(0.3, 0.8, 4), rng.uniform(0.25, 0.85, 4)], -1))
+    elif variant == 1:
+        cols = _hsv_colours(rng, 4)
+    else:  # greys from dark to light
+        cols = np.repeat(np.array([0.15, 0.4, 0.65, 0.95])[:, None], 3, 1)
+    return cols[level], None
+
+
+def _patchwork(rng, S, variant):
+    u, v = _grid(S)
+    if variant == 2:  # oblongs of random widths in each row (the last wraps round into the first)
+        rows = 5
+        row = np.floor((v + 0.5 / rows) % 1.0 * rows).astype(np.int64)
+        cuts = np.sort(rng.random((rows, 4)), 1)
+        col = (u[..., None] > cuts[row]).sum(-1) % 4
+        return _hsv_colours(rng, rows * 4)[row * 4 + col], None
+    n = (4, 6)[variant]
+    cols = _hsv_colours(rng, n * n, (0.1, 0.8), (0.35, 0.95))
+    i, j = (np.floor((x + 0.5 / n) % 1.0 * n).astype(np.int64) for x in (u, v))  # the seams run through patches
+    return cols[j * n + i], None
+
+
+def _colour_noise(rng, S, variant):
+    c = (4.0, 12.0, 32.0)[variant]  # cycles per image
+    x = np.stack([_noise(rng, S, c) for _ in range(3)], -1)
+    return 0.6 + 0.2 * x, None
+
+
+def _parquet(rng, S, variant):
+    u, v = _grid(S)
+    n, k = (4, 3, 2)[variant], (4, 5, 6)[variant]  # blocks per period, planks per block
+    bi, bj = np.floor(u * n), np.floor(v * n)
+    across = ((bi + bj) % 2).astype(bool)  # basketweave: planks alternate direction block by block
+    w = np.where(across, u, v) * n * k
+    plank = np.floor(w).astype(np.int64) + 1000 * (bi + n * bj).astype(np.int64)
+    seam = (w % 1.0 < 0.08) | ((u * n) % 1.0 < 0.02) | ((v * n) % 1.0 < 0.02)
+    grain = np.where(across, _noise(rng, S, 2.0, S / 4), _noise(rng, S, S / 4, 2.0))
+    tone = 0.65 + 0.3 * ((plank * 2654435761) % 1000) / 1000.0
+    lum = np.where(seam, 0.35, tone + 0.05 * grain)
+    return lum, ((0.95, 0.7, 0.45), (0.8, 0.55, 0.35), (1.0, 0.9, 0.75))[variant]
+
+
+def _gradient(rng, S, variant):
+    """Smooth clouds of three random colours, one to two cycles across the period."""
+    cols = _hsv_colours(rng, 3, (0.3, 0.9), (0.3, 0.95))
+    c = (1.0, 1.5, 2.0)[variant]
+    w = np.exp(1.2 * np.stack([_noise(rng, S, c) for _ in range(3)], -1))
+    return (w / w.sum(-1, keepdims=True)) @ cols, None
+
+
 # family -> (generator, period in metres at scale 1)
 _FAMILIES = {
     "wood": (_wood, 1.2), "fabric": (_fabric, 0.3), "paint": (_paint, 2.0), "tiles": (_tiles, 1.2),
     "brick": (_brick, 0.6), "marble": (_marble, 1.5), "stripes": (_stripes, 1.0), "terrazzo": (_terrazzo, 0.4),
+    "checker": (_checker, 0.8), "dots": (_dots, 0.6), "crackle": (_crackle, 1.5), "blotches": (_blotches, 2.0),
+    "patchwork": (_patchwork, 1.2), "noise": (_colour_noise, 1.0), "parquet": (_parquet, 1.0), "gradient": (_gradient, 3.0),
 }
 assert tuple(_FAMILIES) == ALL_FAMILIES
 
@@ -326,7 +445,8 @@ class Appearance:
                              rng.uniform(*c.random_value, (k, S))], -1)
         textured = rng.random((k, S)) < c.texture
         pick = rng.integers(0, len(self.allowed), (k, S))
-        scale = 2.0 ** _band(rng, c.texture_scale_stops, (k, N_TEXTURES))
+        scale = 2.0 ** _band(rng, c.texture_scale_stops, (k, SCALE_DRAWS))
+        scale = np.tile(scale, (1, -(-N_TEXTURES // SCALE_DRAWS)))[:, :N_TEXTURES]
         # target
         target_hsv = np.stack([rng.random(k), rng.uniform(*c.target_saturation, k), rng.uniform(*c.target_value, k)], -1)
         # lights
@@ -389,7 +509,15 @@ class Appearance:
         return {k: v.copy() for k, v in self.params.items()}
 
     def set_state(self, state: dict, models: list[mujoco.MjModel]) -> None:
+        """Restore :meth:`get_state`'s draws; a state saved with a smaller bank (its first textures)
+        gives the others their scale draw as :meth:`draw` would (``SCALE_DRAWS``)."""
         for k, v in state.items():
+            v = np.asarray(v)
+            if k == "texrepeat" and v.shape[-1] < N_TEXTURES:
+                if v.shape[-1] < SCALE_DRAWS:
+                    raise ValueError(f"appearance state: texrepeat has {v.shape[-1]} textures, expected {N_TEXTURES}")
+                scale = 1.0 / (self.period[:SCALE_DRAWS] * v[..., :SCALE_DRAWS])
+                v = 1.0 / (self.period * np.tile(scale, (1, -(-N_TEXTURES // SCALE_DRAWS)))[:, :N_TEXTURES])
             self.params[k][...] = v
         self.apply(models)
 

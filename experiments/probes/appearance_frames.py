@@ -4,10 +4,12 @@ Writes into ``--out``:
 
 * ``appearance_training.png``: the start views of both drones (rows) in ``--envs`` environments
   (columns) drawn with the training ranges ``acemsl.sim.appearance.TRAINING_APPEARANCE``;
+* ``appearance_training_wide.png``: the same with ``TRAINING_APPEARANCE_WIDE`` (``"training-wide"``:
+  the training ranges with the wide texture families too);
 * ``appearance_held_out.png``: the same with ``HELD_OUT_APPEARANCE`` (textures, colours and lights
   training never draws);
-* ``appearance_textures.png``: the texture bank, the training families in the top row, the
-  held-out ones below, 64 px per texture.
+* ``appearance_textures.png``: the texture bank, 64 px per texture, 12 per row: the training
+  families (first row), the wide families (second and third), the held-out ones (last).
 
 The light intensity I_v is fixed at 1 so that the pictures show the appearance alone.
 
@@ -30,7 +32,9 @@ from acemsl.sim.appearance import (  # noqa: E402
     HELD_OUT_APPEARANCE,
     HELD_OUT_TEXTURE_FAMILIES,
     TRAINING_APPEARANCE,
+    TRAINING_APPEARANCE_WIDE,
     TRAINING_TEXTURE_FAMILIES,
+    WIDE_TEXTURE_FAMILIES,
     texture_bank,
 )
 from acemsl.sim.world import World  # noqa: E402
@@ -48,11 +52,10 @@ def start_views(appearance: dict, envs: int, size: int, seed: int) -> np.ndarray
 
 
 def bank_picture(px: int = 64) -> np.ndarray:
-    rows = []
-    for families in (TRAINING_TEXTURE_FAMILIES, HELD_OUT_TEXTURE_FAMILIES):
-        tiles = [cv2.resize(t.image, (px, px), interpolation=cv2.INTER_AREA) for t in texture_bank() if t.family in families]
-        rows.append(np.concatenate(tiles, 1))
-    return np.concatenate(rows, 0)
+    tiles = [cv2.resize(t.image, (px, px), interpolation=cv2.INTER_AREA)
+             for families in (TRAINING_TEXTURE_FAMILIES, WIDE_TEXTURE_FAMILIES, HELD_OUT_TEXTURE_FAMILIES)
+             for t in texture_bank() if t.family in families]
+    return np.concatenate([np.concatenate(tiles[i:i + 12], 1) for i in range(0, len(tiles), 12)], 0)
 
 
 def main() -> None:
@@ -65,6 +68,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     pictures = {"appearance_training.png": start_views(TRAINING_APPEARANCE, args.envs, args.size, args.seed),
+                "appearance_training_wide.png": start_views(TRAINING_APPEARANCE_WIDE, args.envs, args.size, args.seed),
                 "appearance_held_out.png": start_views(HELD_OUT_APPEARANCE, args.envs, args.size, args.seed),
                 "appearance_textures.png": bank_picture()}
     for name, img in pictures.items():
