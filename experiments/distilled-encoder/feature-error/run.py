@@ -10,6 +10,7 @@ features; 1: no better than their mean). Writes feature-error.md and .json besid
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -29,12 +30,17 @@ MODELS = {"2drones-v6": ("runs/2drones-v6.onnx", "c3906eb"), "2drones-v7": ("run
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("extra", nargs="*", metavar="NAME=MODEL")
+    ap.add_argument("--out", default="feature-error")
+    args = ap.parse_args()
+    extra = dict(a.split("=", 1) for a in args.extra)
     for path, commit in MODELS.values():
         if not Path(path).is_file():
             Path(path).write_bytes(subprocess.run(["git", "show", f"{commit}:acemsl/models/acemsl-2drones.onnx"],
                                                   capture_output=True, check=True).stdout)
     cnn = {name: stage_network("acemsl", "cpu", 0, None, "stage2", path)[3].pi_encoder.eval()
-           for name, (path, _) in MODELS.items()}
+           for name, path in {**{k: p for k, (p, _) in MODELS.items()}, **extra}.items()}
     rows = []
     for name in SETS:
         camera, appearance, held_out, about = perturbation(name)
@@ -48,15 +54,17 @@ def main() -> None:
         row["2drones-v7 clean"] = feature_error(features(cnn["2drones-v7"], pairs["clean"]), target)
         rows.append(row)
         print(f"{name}: " + ", ".join(f"{k} {row[k]:.3f}" for k in (*cnn, "2drones-v7 clean")), flush=True)
-    lines = [f"`.venv/bin/python {Path(sys.argv[0]).as_posix()}`", "",
+    cmd = " ".join([Path(sys.argv[0]).as_posix(), *args.extra] + (["--out", args.out] if args.out != "feature-error" else []))
+    lines = [f"`.venv/bin/python {cmd}`", "",
              "Feature error (share of the clean features' variance) of each CNN on the frames under the set, against "
              "2drones-v6's CNN on the same views rendered clean; 48 episodes flown by 2drones-v6 (eps 0.5, seed 7).", "",
-             "| set | held out | pairs | 2drones-v6 CNN | 2drones-v7 CNN (distilled) | v7 CNN on the clean frames |",
-             "|---|---|---|---|---|---|"]
-    lines += [f"| {r['set']} | {'yes' if r['held_out'] else 'no'} | {r['pairs']} | {r['2drones-v6']:.3f} | {r['2drones-v7']:.3f} | "
-              f"{r['2drones-v7 clean']:.3f} |" for r in rows]
-    (HERE / "feature-error.md").write_text("\n".join(lines) + "\n")
-    (HERE / "feature-error.json").write_text(json.dumps(rows, indent=1) + "\n")
+             "| set | held out | pairs | 2drones-v6 CNN | 2drones-v7 CNN (distilled) | "
+             + "".join(f"{k} CNN | " for k in extra) + "v7 CNN on the clean frames |",
+             "|---|---|---|---|---|" + "---|" * len(extra) + "---|"]
+    lines += [f"| {r['set']} | {'yes' if r['held_out'] else 'no'} | {r['pairs']} | "
+              + "".join(f"{r[k]:.3f} | " for k in cnn) + f"{r['2drones-v7 clean']:.3f} |" for r in rows]
+    (HERE / f"{args.out}.md").write_text("\n".join(lines) + "\n")
+    (HERE / f"{args.out}.json").write_text(json.dumps(rows, indent=1) + "\n")
 
 
 if __name__ == "__main__":
