@@ -438,6 +438,11 @@ STANDALONE = (
     *((f"{what}: 2drones-v6 with its CNN distilled on frames as rendered and standardised (an extension, not shipped) "
        "beside 2drones-v7", f"experiments/distilled-both/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"))),
+    # the same with the wide texture families (experiments/distilled-wide, not shipped)
+    *((f"{what}: 2drones-v6 with its CNN distilled on the wide texture families, as rendered and standardised "
+       "(extensions, not shipped) beside 2drones-v7", f"experiments/distilled-wide/{part}")
+      for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
+                         ("Rooms never seen", "generalisation/generalisation.md"))),
 )
 
 

@@ -17,9 +17,10 @@ The texture bank (:func:`texture_bank`): ``VARIANTS`` procedural textures per fa
 numpy from a fixed seed (the same bank in every process), ``TEXTURE_SIZE`` px square, periodic
 (seamless when repeated), each with its physical period in metres. The meshes carry texture
 coordinates in metres (``acemsl.sim.model.planar_texcoords``), so a texture repeats every
-``period * scale`` metres whatever the face. A texture is a pattern of light and dark close to
-white, multiplied by the surface's colour (MuJoCo multiplies a material's texture by the geom's
-``rgba``). Families :data:`TRAINING_TEXTURE_FAMILIES` are meant for training (``"training"``),
+``period * scale`` metres whatever the face. A texture is multiplied by the surface's colour
+(MuJoCo multiplies a material's texture by the geom's ``rgba``): the four training families are
+patterns of light and dark close to white; the wide and the held-out families carry colours and
+strong contrast of their own. Families :data:`TRAINING_TEXTURE_FAMILIES` are meant for training (``"training"``),
 with :data:`WIDE_TEXTURE_FAMILIES` too for ``"training-wide"`` (strong contrast and colour);
 :data:`HELD_OUT_TEXTURE_FAMILIES` are for the robustness table only.
 
