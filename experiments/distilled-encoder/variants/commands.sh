@@ -41,10 +41,11 @@ $A robustness $R/overlay/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 \
 $A distill-encoder $V6 --out $R/wide --episodes 1536 --epochs 30 --learning-rate 0.0003 --appearance training-wide
 $A robustness $R/wide/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 \
   --sets none colour-held-out all-held-out textures-held-out colours-held-out appearance-held-out --out $V/wide-textures-400 --quiet
-# the wide families with the first layer reading the frame as rendered and standardised, and the wide families
-# for 60 epochs instead of 30, 400 episodes per set
+# the wide families with the first layer reading the frame as rendered and standardised, for 30 and for 60 epochs
+# (the 60-epoch run trained on from a copy of the 30-epoch one: the learning rate is constant and each epoch's
+# batches are seeded by the epoch, so it is the same run as one started afresh), 400 episodes per set
 S="none colour-held-out all-held-out textures-held-out colours-held-out appearance-held-out"
 $A distill-encoder $V6 --out $R/wide-both --episodes 1536 --epochs 30 --learning-rate 0.0003 --appearance training-wide --input-norm both
 $A robustness $R/wide-both/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 --sets $S --out $V/wide-textures-both-400 --quiet
-$A distill-encoder $V6 --out $R/wide-60 --episodes 1536 --epochs 60 --learning-rate 0.0003 --appearance training-wide
-$A robustness $R/wide-60/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 --sets $S --out $V/wide-textures-60-epochs-400 --quiet
+$A distill-encoder $V6 --out $R/wide-both-60 --episodes 1536 --epochs 60 --learning-rate 0.0003 --appearance training-wide --input-norm both
+$A robustness $R/wide-both-60/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 --sets $S --out $V/wide-textures-both-60-epochs-400 --quiet
