@@ -18,3 +18,20 @@ tables() {
   [ -f $out/appearance/robustness.json ] || $A robustness $model "$@" --drones $drones --episodes $episodes --tdl 0.3 \
     --sets "${LOOK_SETS[@]}" --out $out/appearance
 }
+#   distilled_tables E R M OPTION...                2drones-v6's CNN distilled into R (acemsl distill-encoder
+#     --episodes 1536 --epochs 30 --learning-rate 0.0003 OPTION...), exported to M, then its tables in E
+#     beside 2drones-v7 (200 episodes per set); the distillation's report copied to E/distill.json
+distilled_tables() {
+  local E=$1 R=$2 M=$3
+  shift 3
+  local V6=runs/2drones-v6.onnx V7=runs/2drones-v7.onnx
+  mkdir -p runs
+  [ -f $V6 ] || git show c3906eb:acemsl/models/acemsl-2drones.onnx > $V6
+  [ -f $V7 ] || git show ab804f7:acemsl/models/acemsl-2drones.onnx > $V7
+  if ! have_tables $E && [ ! -f $M ]; then
+    [ -f $R/stage2/final.pt ] || $A distill-encoder $V6 --out $R --episodes 1536 --epochs 30 --learning-rate 0.0003 "$@"
+    $A export $R/stage2/final.pt --out $M
+    cp $R/distill.json $E/distill.json
+  fi
+  tables $M $E 2 200 $V7
+}
