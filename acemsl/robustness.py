@@ -141,12 +141,20 @@ def robustness(models, drones, sets=DEFAULT_SETS, episodes: int = 100, tdl: floa
                 rows.append(row)
                 if progress is not None:
                     progress(row)
-    for r in rows:  # the change from "none" where it ran after the set, and its interval over the paired episodes
-        b = [s for s in rows if s["model"] == r["model"] and s["set"] == "none"]
-        if r["delta_sr"] is None:
-            r["delta_sr"] = r["sr"] - b[0]["sr"] if b else None
-        ch = paired_change(r["cell"]["outcomes"], b[0]["cell"]["outcomes"]) if b and r["set"] != "none" else None
-        r["delta_sr_ci"] = None if ch is None else [ch[1], ch[2]]
+    return _with_changes(rows)
+
+
+def _with_changes(rows: list[dict]) -> list[dict]:
+    """``rows`` with each set's change from "none" (``delta_sr``, where it ran after the set) and its
+    interval over the paired episodes (``delta_sr_ci``) filled in where missing (rows of older files)."""
+    for r in rows:
+        b = next((s for s in rows if s["model"] == r["model"] and s["set"] == "none"), None)
+        if r["delta_sr"] is None and b is not None:
+            r["delta_sr"] = r["sr"] - b["sr"]
+        if "delta_sr_ci" not in r:
+            ch = (paired_change((r.get("cell") or {}).get("outcomes"), (b.get("cell") or {}).get("outcomes"))
+                  if b is not None and r["set"] != "none" else None)
+            r["delta_sr_ci"] = None if ch is None else [ch[1], ch[2]]
     return rows
 
 
@@ -164,14 +172,10 @@ def paired_change(outcomes: str | None, base: str | None) -> tuple[float, float,
     return 100 * float(d.mean()), 100 * (float(d.mean()) - half), 100 * (float(d.mean()) + half)
 
 
-def _change(r: dict, rows: list[dict]) -> str:
+def _change(r: dict) -> str:
     if r["delta_sr"] is None or r["set"] == "none":
         return "-"
     ci = r.get("delta_sr_ci")
-    if ci is None and "delta_sr_ci" not in r:  # rows written before the interval was kept: from their cells
-        base = next((s for s in rows if s["model"] == r["model"] and s["set"] == "none"), None)
-        ch = None if base is None else paired_change((r.get("cell") or {}).get("outcomes"), (base.get("cell") or {}).get("outcomes"))
-        ci = None if ch is None else ch[1:]
     return f"{r['delta_sr']:+.1f}" if ci is None else f"{r['delta_sr']:+.1f} [{ci[0]:+.0f}, {ci[1]:+.0f}]"
 
 
@@ -192,7 +196,7 @@ def markdown_robustness(rows: list[dict]) -> str:
                   "| set | held out | SR | change of SR | plain-view SR (episodes) | hidden SR (episodes) | perturbation |",
                   "|---|---|---|---|---|---|---|"]
         for r in rs:
-            d = _change(r, rs)
+            d = _change(r)
             lines.append(f"| {r['set']} | {'yes' if r['held_out'] else 'no'} | {_pct(r['sr'], r['sr_ci'])} | {d} | "
                          f"{_pct(r['visible_sr'], r['visible_sr_ci'])} ({r['visible_episodes']}) | "
                          f"{_pct(r['hidden_sr'], r['hidden_sr_ci'])} ({r['hidden_episodes']}) | {r['about']} |")
@@ -205,12 +209,13 @@ def write_robustness(rows: list[dict], out_dir, command: str | None = None) -> d
 
 
 def rewrite_robustness(out_dir) -> Path:
-    """``OUT/robustness.md`` written again from ``OUT/robustness.json`` (its rows) in this version's
-    format, with the command the file named first; nothing is evaluated again."""
+    """``OUT/robustness.md`` and ``.json`` written again from ``OUT/robustness.json`` (its rows, with what
+    this version adds to them) in this version's format, with the command the file named first; nothing
+    is evaluated again."""
     import json
 
     out = Path(out_dir)
-    rows = json.loads((out / "robustness.json").read_text())
+    rows = _with_changes(json.loads((out / "robustness.json").read_text()))
     md = out / "robustness.md"
     first = md.read_text().splitlines()[0] if md.is_file() else ""
     command = first[1:-1] if first.startswith("`") and first.endswith("`") else None

@@ -361,6 +361,11 @@ def test_robustness_command_same_episodes_every_set(tmp_path):
     (out / "robustness.md").write_text(md.replace("hidden SR", "old"))
     rewrite_robustness(out)  # written again from the rows alone, the command kept
     assert (out / "robustness.md").read_text() == md
+    old = [{k: v for k, v in r.items() if k != "delta_sr_ci"} for r in json.loads((out / "robustness.json").read_text())]
+    (out / "robustness.json").write_text(json.dumps(old))  # rows of a file written before the interval was kept
+    rewrite_robustness(out)
+    assert (out / "robustness.md").read_text() == md
+    assert [r["delta_sr_ci"] for r in json.loads((out / "robustness.json").read_text())] == [r["delta_sr_ci"] for r in rows]
 
 
 def test_a_paired_change_has_an_interval_that_narrows_with_the_pairing():

@@ -388,6 +388,11 @@ def texture_images(cfg: AppearanceRandomiseConfig) -> dict[str, np.ndarray] | No
 # per-episode draws
 
 
+def _bank_scales(drawn: np.ndarray) -> np.ndarray:
+    """``[k, SCALE_DRAWS]`` scale draws -> ``[k, N_TEXTURES]``: texture ``i`` takes draw ``i % SCALE_DRAWS``."""
+    return np.tile(drawn, (1, -(-N_TEXTURES // SCALE_DRAWS)))[:, :N_TEXTURES]
+
+
 def _band(rng: np.random.Generator, lohi, shape) -> np.ndarray:
     """``s * m``, ``m ~ U(lo, hi)``, ``s = +-1`` with equal probability."""
     m = rng.uniform(lohi[0], lohi[1], shape)
@@ -446,8 +451,7 @@ class Appearance:
                              rng.uniform(*c.random_value, (k, S))], -1)
         textured = rng.random((k, S)) < c.texture
         pick = rng.integers(0, len(self.allowed), (k, S))
-        scale = 2.0 ** _band(rng, c.texture_scale_stops, (k, SCALE_DRAWS))
-        scale = np.tile(scale, (1, -(-N_TEXTURES // SCALE_DRAWS)))[:, :N_TEXTURES]
+        scale = _bank_scales(2.0 ** _band(rng, c.texture_scale_stops, (k, SCALE_DRAWS)))
         # target
         target_hsv = np.stack([rng.random(k), rng.uniform(*c.target_saturation, k), rng.uniform(*c.target_value, k)], -1)
         # lights
@@ -517,8 +521,7 @@ class Appearance:
             if k == "texrepeat" and v.shape[-1] < N_TEXTURES:
                 if v.shape[-1] < SCALE_DRAWS:
                     raise ValueError(f"appearance state: texrepeat has {v.shape[-1]} textures, expected {N_TEXTURES}")
-                scale = 1.0 / (self.period[:SCALE_DRAWS] * v[..., :SCALE_DRAWS])
-                v = 1.0 / (self.period * np.tile(scale, (1, -(-N_TEXTURES // SCALE_DRAWS)))[:, :N_TEXTURES])
+                v = 1.0 / (self.period * _bank_scales(1.0 / (self.period[:SCALE_DRAWS] * v[..., :SCALE_DRAWS])))
             self.params[k][...] = v
         self.apply(models)
 
