@@ -103,13 +103,15 @@ def episode_options(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--seed", type=int, default=0)
 
 
-def with_and_without(a: argparse.Namespace, shield, what: str) -> None:
-    """Fly ``a.model`` as trained and wrapped in ``shield(policy)`` on the same episodes; print both."""
+def with_and_without(a: argparse.Namespace, shield, what: str, shielded_only: bool = False) -> None:
+    """Fly ``a.model`` as trained and wrapped in ``shield(policy)`` on the same episodes; print both
+    (``shielded_only``: the shielded rows only)."""
     print(f"{a.model}; layouts {a.layout_seed}, {a.episodes} episodes each, eps {a.tdl:g}, {a.drones} drones; {what}\n")
     print_header("policy")
     with one_torch_thread():
-        for name, make in (("as trained", lambda: load_eval_policy(a.model, seed=a.seed)),
-                           (f"with the {what.split(':')[0]}", lambda: shield(load_eval_policy(a.model, seed=a.seed)))):
+        runs = (("as trained", lambda: load_eval_policy(a.model, seed=a.seed)),
+                (f"with the {what.split(':')[0]}", lambda: shield(load_eval_policy(a.model, seed=a.seed))))
+        for name, make in runs[1:] if shielded_only else runs:
             print_rows(name, crash_counts(make, a.drones, a.tdl, a.episodes, a.layout_seed, a.room, a.seed))
 
 

@@ -25,3 +25,12 @@ P=experiments/probes/crashes.py; O=experiments/rooms/crashes
 # the teacher with a wider berth around the furniture
 .venv/bin/python $P --teacher --teacher-margin 0.02 0.06 0.1 0.15 --tdl 0.7 > $O/teacher-margin.md
 .venv/bin/python experiments/probes/reach_margin.py > $O/reach-margin.md
+# a shield from a map of what the team's cameras saw (an evaluation-time probe): from the rendered depth (a depth
+# camera the Tello lacks), from that depth's 4 x 4 grid of nearest surfaces, and from the rooms' encoder's
+# prediction of that grid (the camera alone); the spots clone, then the shipped model (shielded rows only: the
+# unshielded rows are map-shield.md's, on the same episodes)
+.venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 > $O/seen-map-shield.md
+.venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 --grid --shielded-only > $O/seen-map-shield-grid.md
+.venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 \
+  --head runs/rooms/encoder64-rooms.work/training.pt --shielded-only > $O/seen-map-shield-head.md
+.venv/bin/python experiments/probes/seen_map_shield.py acemsl/models/acemsl-2drones.onnx --tdl 0.7 --shielded-only > $O/seen-map-shield-shipped.md
