@@ -3,17 +3,17 @@ keep the students off it in rooms never seen? (an evaluation-time probe, between
 and none)
 
 Usage: .venv/bin/python experiments/probes/seen_map_shield.py MODEL [--ahead 0.3] [--range 3.0]
-       [--stride 4] [--head WORK/training.pt | --grid] [--drones 2] [--tdl 0.7] [--episodes 10] [--layout-seed K ...]
+       [--stride 4] [--head WORK/training.pt | --grid G] [--hits 1] [--drones 2] [--tdl 0.7] [--episodes 10] [--layout-seed K ...]
 
 Each decision, every active drone's camera adds to its environment's map (5 cm voxels, shared by the
 team, emptied when the episode starts) the surfaces it shows within ``range`` m: by default from the
 renderer's depth image (one ray every ``stride`` pixels: a depth camera the Tello does not have; this
-bounds what a map from the camera can give), or with ``--head`` from the 4 x 4 depth grid that the
-encoder checkpoint of ``acemsl pretrain-encoder --depth-grid 4 --work-dir WORK`` predicts from the
-frame (one ray through each cell's centre at the cell's predicted nearest depth: the camera alone);
-``--grid``: the same rays at the rendered depth's nearest surface per cell (the head's labels: what
-the head would give if it were exact).
-Surfaces within 0.2 m of a drone of the team are left out (its poses are known). The room's
+bounds what a map from the camera can give), or with ``--head`` from the G x G depth grid that the
+encoder checkpoint of ``acemsl pretrain-encoder --depth-grid G --work-dir WORK`` predicts from the
+frame (one ray through each cell's centre at the cell's predicted nearest depth: the camera alone),
+or with ``--grid G`` from the same rays at the rendered depth's nearest surface per cell (the head's
+labels: what the head would give if it were exact). With ``--hits K`` a voxel counts as a surface once
+rays of K decisions have ended in it. Surfaces within 0.2 m of a drone of the team are left out (its poses are known). The room's
 box (walls, floor, ceiling) is known, as a flight volume is. Where the policy's velocity held
 for ``ahead`` s would put the drone within its collision radius + 2 cm (+ half a voxel's diagonal, as
 the oracle map's) of a seen surface or of the box, the shield drops the vertical part of the velocity,
@@ -42,7 +42,7 @@ from acemsl.nn import NatureCNN  # noqa: E402
 from crashes import Shield, episode_options, with_and_without  # noqa: E402
 
 VOXEL = 0.05
-GRID = 4  # the depth head's grid
+HEAD_LABELS = 4  # the encoder head's outputs before its depth grid: the target in view, its direction (left, up), its distance
 TEAMMATE = 0.2  # m: surfaces this near a drone of the team are its body, not the room
 
 
@@ -60,9 +60,9 @@ def camera_rays(size: int, fovy_deg: float, stride: int) -> tuple[np.ndarray, np
 class SeenMapShielded(Shield):
     """``policy`` whose velocity is cut where it would take the drone into what its team has seen."""
 
-    def __init__(self, policy, ahead: float, view_range: float, stride: int, head=None, grid: bool = False):
+    def __init__(self, policy, ahead: float, view_range: float, stride: int, head=None, grid: int = 0, hits: int = 1):
         super().__init__(policy)
-        self.ahead, self.range, self.stride, self.head, self.grid = ahead, view_range, stride, head, grid
+        self.ahead, self.range, self.stride, self.head, self.grid, self.hits = ahead, view_range, stride, head, grid, hits
         self.env = self.seen = None
 
     def start(self, env, env_ids):
@@ -72,7 +72,7 @@ class SeenMapShielded(Shield):
             self.size = np.asarray(w.layout.size, dtype=np.float64)
             self.lo = np.array([-self.size[0] / 2, -self.size[1] / 2, 0.0])
             self.shape = np.ceil(self.size / VOXEL).astype(np.int64)
-            self.seen = np.zeros((env.E, *self.shape), dtype=bool)
+            self.seen = np.zeros((env.E, *self.shape), dtype=np.uint8)  # rays that ended in the voxel (at most 255)
             self.cams = np.asarray(w.index.drone_cam, dtype=np.int64)
             self.reach = w.cfg.collision_radius + 0.02
             r = int(math.ceil((self.reach + VOXEL * math.sqrt(3) / 2) / VOXEL))
@@ -82,8 +82,8 @@ class SeenMapShielded(Shield):
             if self.head is None and not self.grid:
                 self.pix_v, self.pix_u, self.rays = camera_rays(w.cfg.image_size, fovy, self.stride)
             else:
-                _, _, self.rays = camera_rays(GRID, fovy, 1)
-        self.seen[np.asarray(env_ids)] = False
+                _, _, self.rays = camera_rays(self.grid or self.head[2], fovy, 1)
+        self.seen[np.asarray(env_ids)] = 0
         obs = env.observation()
         self._add(obs["image"])
         return obs
@@ -94,14 +94,14 @@ class SeenMapShielded(Shield):
         act = np.asarray(w.active)  # [E, N]
         E, N = act.shape
         if self.grid:
-            depth = coarse_depth(w.render(depth=True)["depth"], GRID) * DEPTH_MAX  # [E, N, 16], the head's labels
+            depth = coarse_depth(w.render(depth=True)["depth"], self.grid) * DEPTH_MAX  # [E, N, G * G], the head's labels
         elif self.head is None:
             depth = w.render(depth=True)["depth"][:, :, self.pix_v, self.pix_u]  # [E, N, R] metres along the axis
         else:
             with torch.no_grad():
                 image = np.asarray(image)
                 img = torch.as_tensor(image.reshape(E * N, *image.shape[-3:]))
-                depth = self.head[1](self.head[0](img))[:, -GRID * GRID:].numpy().reshape(E, N, -1) * DEPTH_MAX
+                depth = self.head[1](self.head[0](img))[:, HEAD_LABELS:].numpy().reshape(E, N, -1) * DEPTH_MAX
         pos = np.stack([[w.datas[e].cam_xpos[c] for c in self.cams] for e in range(E)])  # [E, N, 3]
         rot = np.stack([[w.datas[e].cam_xmat[c].reshape(3, 3) for c in self.cams] for e in range(E)])  # [E, N, 3, 3]
         pts = pos[:, :, None] + np.einsum("enij,rj->enri", rot, self.rays) * depth[..., None]  # [E, N, R, 3]
@@ -112,7 +112,8 @@ class SeenMapShielded(Shield):
         e_idx = np.broadcast_to(np.arange(E)[:, None, None], keep.shape)[keep]
         ijk = np.floor((pts[keep] - self.lo) / VOXEL).astype(np.int64)
         inside = ((ijk >= 0) & (ijk < self.shape)).all(1)
-        self.seen[e_idx[inside], ijk[inside, 0], ijk[inside, 1], ijk[inside, 2]] = True
+        flat = np.ravel_multi_index((e_idx[inside], *ijk[inside].T), self.seen.shape)
+        self.seen.ravel()[flat] = np.minimum(self.seen.ravel()[flat] + 1, 255)  # one count per voxel per decision
 
     def _blocked(self, p: np.ndarray) -> np.ndarray:
         """``p`` [E, N, 3] -> [E, N]: within reach of a seen surface or of the room's box."""
@@ -121,7 +122,7 @@ class SeenMapShielded(Shield):
         ijk = np.floor((p - self.lo) / VOXEL).astype(np.int64)[:, :, None] + self.offsets  # [E, N, O, 3]
         ijk = np.clip(ijk, 0, self.shape - 1)
         e = np.broadcast_to(np.arange(E)[:, None, None], ijk.shape[:3])
-        return out_of_box | self.seen[e, ijk[..., 0], ijk[..., 1], ijk[..., 2]].any(-1)
+        return out_of_box | (self.seen[e, ijk[..., 0], ijk[..., 1], ijk[..., 2]] >= self.hits).any(-1)
 
     def __call__(self, image, vector, memory):
         self._add(image)
@@ -147,15 +148,17 @@ class SeenMapShielded(Shield):
 
 
 def load_head(path: str, image_size: int):
-    """The CNN and linear head of an encoder checkpoint with a 4 x 4 depth grid."""
+    """The CNN, the linear head and the depth grid G of an encoder checkpoint with a G x G depth grid."""
     state = torch.load(path, weights_only=True)
-    if "enc" not in state or "head" not in state or state["head"]["weight"].shape[0] < GRID * GRID:
-        sys.exit(f"{path}: expected an encoder checkpoint with a depth head (pretrain-encoder --depth-grid 4 --work-dir)")
+    depth = state["head"]["weight"].shape[0] - HEAD_LABELS if "enc" in state and "head" in state else 0
+    g = math.isqrt(max(depth, 0))
+    if depth < 1 or g * g != depth:
+        sys.exit(f"{path}: expected an encoder checkpoint with a depth head (pretrain-encoder --depth-grid G --work-dir)")
     enc = NatureCNN(image_size)
     enc.load_state_dict(state["enc"])
     head = torch.nn.Linear(512, state["head"]["weight"].shape[0])
     head.load_state_dict(state["head"])
-    return enc.eval(), head.eval()
+    return enc.eval(), head.eval(), g
 
 
 def main() -> None:
@@ -165,7 +168,8 @@ def main() -> None:
     ap.add_argument("--range", type=float, default=3.0)
     ap.add_argument("--stride", type=int, default=4)
     ap.add_argument("--head")
-    ap.add_argument("--grid", action="store_true")
+    ap.add_argument("--grid", type=int, default=0)
+    ap.add_argument("--hits", type=int, default=1, help="decisions whose rays must end in a voxel before it counts")
     ap.add_argument("--shielded-only", action="store_true", help="skip the unshielded run (its rows are crashes.py's)")
     episode_options(ap)
     a = ap.parse_args()
@@ -173,15 +177,21 @@ def main() -> None:
         ap.error(f"--ahead {a.ahead}: expected seconds in [0.01, 2]")
     if not 0.2 <= a.range <= DEPTH_MAX:
         ap.error(f"--range {a.range}: expected metres in [0.2, {DEPTH_MAX:g}]")
+    if not 1 <= a.hits <= 255:
+        ap.error(f"--hits {a.hits}: expected a count in [1, 255]")
     if a.stride < 1:
         ap.error(f"--stride {a.stride}: expected a positive number of pixels")
     if a.head and a.grid:
         ap.error("--head and --grid: give one (the grid's depth predicted, or rendered)")
-    head = load_head(a.head, load_eval_policy(a.model, seed=a.seed).image_size) if a.head else None
-    src = ("the encoder's 4 x 4 depth grid" if head else "the rendered depth's 4 x 4 grid" if a.grid
-           else f"rendered depth, every {a.stride} px")
-    with_and_without(a, lambda p: SeenMapShielded(p, a.ahead, a.range, a.stride, head, a.grid),
-                     f"seen-map shield: {a.ahead:g} s ahead, surfaces within {a.range:g} m from {src}",
+    size = load_eval_policy(a.model, seed=a.seed).image_size
+    if a.grid and (a.grid < 1 or size % a.grid):
+        ap.error(f"--grid {a.grid}: expected a divisor of the model's image size {size}")
+    head = load_head(a.head, size) if a.head else None
+    src = (f"the encoder's {head[2]} x {head[2]} depth grid" if head else
+           f"the rendered depth's {a.grid} x {a.grid} grid" if a.grid else f"rendered depth, every {a.stride} px")
+    with_and_without(a, lambda p: SeenMapShielded(p, a.ahead, a.range, a.stride, head, a.grid, a.hits),
+                     f"seen-map shield: {a.ahead:g} s ahead, surfaces within {a.range:g} m from {src}"
+                     + (f", seen in {a.hits} decisions" if a.hits > 1 else ""),
                      shielded_only=a.shielded_only)
 
 

@@ -30,7 +30,16 @@ P=experiments/probes/crashes.py; O=experiments/rooms/crashes
 # prediction of that grid (the camera alone); the spots clone, then the shipped model (shielded rows only: the
 # unshielded rows are map-shield.md's, on the same episodes)
 .venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 > $O/seen-map-shield.md
-.venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 --grid --shielded-only > $O/seen-map-shield-grid.md
+.venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 --grid 4 --shielded-only > $O/seen-map-shield-grid.md
 .venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 \
   --head runs/rooms/encoder64-rooms.work/training.pt --shielded-only > $O/seen-map-shield-head.md
 .venv/bin/python experiments/probes/seen_map_shield.py acemsl/models/acemsl-2drones.onnx --tdl 0.7 --shielded-only > $O/seen-map-shield-shipped.md
+# the same with a 16 x 16 grid: the rendered depth's, and an encoder of the randomised rooms taught it (R^2 0.75 on
+# held-out frames), its surfaces counted at once and after 3 decisions' rays
+.venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 --grid 16 --shielded-only > $O/seen-map-shield-grid16.md
+.venv/bin/acemsl pretrain-encoder --out runs/rooms/encoder64-rooms-depth16.pt --randomise training --layout-seed $(seq 1 32) \
+  --depth-grid 16 --epochs 20 --work-dir runs/rooms/encoder64-rooms-depth16.work
+for h in 1 3; do
+  .venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 \
+    --head runs/rooms/encoder64-rooms-depth16.work/training.pt --hits $h --shielded-only > $O/seen-map-shield-head16$([ $h = 1 ] || echo -hits$h).md
+done
