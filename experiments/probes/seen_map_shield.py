@@ -108,7 +108,8 @@ class SeenMapShielded(Shield):
         dist = depth * np.linalg.norm(self.rays, axis=1)
         drones = np.asarray(w.drone_pos).reshape(E, 1, 1, N, 3)  # the team's own poses are known: not surfaces
         off_team = (np.linalg.norm(pts[:, :, :, None] - drones, axis=-1) > TEAMMATE).all(-1)
-        keep = act[:, :, None] & (depth > 0) & (dist <= self.range) & off_team
+        # a grid's depth is clipped at DEPTH_MAX: a cell at the clip saw nothing nearer, not a surface there
+        keep = act[:, :, None] & (depth > 0) & (depth < DEPTH_MAX - 1e-3) & (dist <= self.range) & off_team
         e_idx = np.broadcast_to(np.arange(E)[:, None, None], keep.shape)[keep]
         ijk = np.floor((pts[keep] - self.lo) / VOXEL).astype(np.int64)
         inside = ((ijk >= 0) & (ijk < self.shape)).all(1)
