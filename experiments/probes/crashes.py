@@ -93,6 +93,25 @@ class Shield:
         return self.cut(np.array(act, dtype=np.float32, copy=True), image), memory
 
 
+def cut_where_blocked(act: np.ndarray, world, ahead: float, blocked) -> np.ndarray:
+    """``act`` [B, 4] (normalised, body frame; B = environments x drones) with the velocity cut where,
+    held for ``ahead`` s, it would put the drone at a point ``blocked(points [B, 3]) -> [B]`` refuses:
+    the vertical part dropped, else the horizontal part, else all of it (the yaw rate is kept)."""
+    pos = np.asarray(world.drone_pos).reshape(-1, 3)
+    yaw = np.asarray(world.drone_yaw).reshape(-1)
+    vmax = world.dynamics.params.v_max
+    c, s = np.cos(yaw), np.sin(yaw)
+    want = act.copy()
+    for keep in (np.array([1.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0]), np.zeros(3)):
+        a = act[:, :3]
+        v = np.stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1], a[:, 2]], -1) * vmax
+        hit = blocked(pos + v * ahead) & (np.linalg.norm(v, axis=1) > 0)
+        if not hit.any():
+            break
+        act[hit, :3] = want[hit, :3] * keep
+    return act
+
+
 def episode_options(ap: argparse.ArgumentParser) -> None:
     """The options of which episodes to fly, shared by the crash probes."""
     ap.add_argument("--drones", type=int, default=2)

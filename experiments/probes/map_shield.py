@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 
 from acemsl.teacher import SearchTeacher  # noqa: E402
-from crashes import Shield, shield_main  # noqa: E402
+from crashes import Shield, cut_where_blocked, shield_main  # noqa: E402
 
 
 class MapShielded(Shield):
@@ -40,20 +40,9 @@ class MapShielded(Shield):
 
     def cut(self, act: np.ndarray, image=None) -> np.ndarray:
         """``act`` [B, 4] (normalised, body frame) with the shield's cuts."""
-        w, m = self.env.world, self.map
-        pos = np.asarray(w.drone_pos).reshape(-1, 3)
-        yaw = np.asarray(w.drone_yaw).reshape(-1)
-        vmax = w.dynamics.params.v_max
-        c, s = np.cos(yaw), np.sin(yaw)
-        want = act.copy()
-        for keep in (np.array([1.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0]), np.zeros(3)):
-            a = act[:, :3]
-            v = np.stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1], a[:, 2]], -1) * vmax
-            blocked = ~m.free[tuple(np.moveaxis(m._index(pos + v * self.ahead), -1, 0))] & (np.linalg.norm(v, axis=1) > 0)
-            if not blocked.any():
-                break
-            act[blocked, :3] = want[blocked, :3] * keep
-        return act
+        m = self.map
+        return cut_where_blocked(act, self.env.world, self.ahead,
+                                 lambda p: ~m.free[tuple(np.moveaxis(m._index(p), -1, 0))])
 
 
 def main() -> None:

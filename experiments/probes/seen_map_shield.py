@@ -39,7 +39,7 @@ import torch  # noqa: E402
 from acemsl.encoder import DEPTH_MAX, coarse_depth  # noqa: E402
 from acemsl.evaluate import load_eval_policy  # noqa: E402
 from acemsl.nn import NatureCNN  # noqa: E402
-from crashes import Shield, episode_options, with_and_without  # noqa: E402
+from crashes import Shield, cut_where_blocked, episode_options, with_and_without  # noqa: E402
 
 VOXEL = 0.05
 HEAD_LABELS = 4  # the encoder head's outputs before its depth grid: the target in view, its direction (left, up), its distance
@@ -131,21 +131,8 @@ class SeenMapShielded(Shield):
 
     def cut(self, act: np.ndarray, image=None) -> np.ndarray:
         """``act`` [B, 4] (normalised, body frame) with the shield's cuts."""
-        w = self.env.world
-        E, N = np.asarray(w.active).shape
-        pos = np.asarray(w.drone_pos).reshape(E, N, 3)
-        yaw = np.asarray(w.drone_yaw).reshape(E, N)
-        c, s = np.cos(yaw).ravel(), np.sin(yaw).ravel()
-        vmax = w.dynamics.params.v_max
-        want = act.copy()
-        for keep in (np.array([1.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0]), np.zeros(3)):
-            a = act[:, :3]
-            v = np.stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1], a[:, 2]], -1) * vmax
-            blocked = self._blocked(pos + (v * self.ahead).reshape(E, N, 3)).ravel() & (np.linalg.norm(v, axis=1) > 0)
-            if not blocked.any():
-                break
-            act[blocked, :3] = want[blocked, :3] * keep
-        return act
+        E, N = np.asarray(self.env.world.active).shape
+        return cut_where_blocked(act, self.env.world, self.ahead, lambda p: self._blocked(p.reshape(E, N, 3)).ravel())
 
 
 def load_head(path: str, image_size: int):
