@@ -252,9 +252,9 @@ def distill(model: str | Path, out: str | Path, dc: DistillConfig | None = None,
     drones = env_cfg.sim.n_drones
     torch.manual_seed(dc.seed)
     teacher = net.pi_encoder
-    if teacher.input_norm != "none" and dc.input_norm != teacher.input_norm:
+    if teacher.input_norm != "none" and dc.input_norm not in ("none", teacher.input_norm):  # "none": keep the policy's
         raise ConfigError(f"distill.input_norm: the policy's CNN has input_norm {teacher.input_norm!r}; "
-                          f"give --input-norm {teacher.input_norm}")
+                          f"give --input-norm {teacher.input_norm} or leave it out")
     student = type(teacher)(env_cfg.sim.image_size, cfg.net.hidden_units, teacher.input_norm)
     if dc.student_init:  # e.g. an encoder pretrained on randomised frames (acemsl pretrain-encoder --randomise)
         from acemsl.checkpoint import load_encoder

@@ -72,8 +72,10 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
     ``stages`` keeps only the named stages of the method (in its order; overrides then index the
     kept stages: ``stages.0`` is the first stage run); ``init_from`` (a checkpoint
     file) initialises the first kept stage, e.g. ``stages=["stage2"], init_from="runs/x/stage1/final.pt"``
-    runs a method's stage 2 from another run's stage-1 weights; ``init_must_exist=False`` accepts
-    an ``init_from`` that another run has yet to write (to check a configuration before it can train)."""
+    runs a method's stage 2 from another run's stage-1 weights; an exported policy (*.onnx) also gives
+    ``net.input_norm`` (how its CNN standardises the frames, read from the graph) unless an override
+    names it; ``init_must_exist=False`` accepts an ``init_from`` that another run has yet to write (to
+    check a configuration before it can train)."""
     if method not in METHODS:
         raise ConfigError(f"method: unknown {method!r} (allowed: {', '.join(METHODS)})")
     if preset not in PRESETS:
@@ -115,6 +117,13 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
         if init_must_exist and not Path(init_from).is_file():
             raise ConfigError(f"init_from: {init_from} does not exist")
         data["stages"][0]["init_from"] = str(init_from)
+        given = {item.split("=", 1)[0].strip() for item in overrides or []}
+        if str(init_from).endswith(".onnx") and Path(init_from).is_file() and "net.input_norm" not in given:
+            from acemsl.export import onnx_input_norm
+
+            norm = onnx_input_norm(init_from)  # the network that reads the file standardises its frames as it does
+            if norm is not None:
+                data.setdefault("net", {})["input_norm"] = norm
     elif stages and data["stages"] and data["stages"][0]["name"] in dropped:
         first = data["stages"][0]["name"]
         raise ConfigError(f"init_from: stage {first!r} starts from {dropped[first]!r}, which --stages "

@@ -148,14 +148,25 @@ def test_random_overlay_blends_a_share_of_the_frames_with_patterns_of_their_own(
     assert y.shape == x.shape and random_overlay(x, 1.0, gen).shape == x.shape  # patterns made on the spot without a bank
 
 
+@pytest.fixture(scope="module")
+def plain_policy(tmp_path_factory) -> Path:
+    """A 2-drone policy whose CNN reads the frames as rendered (net.input_norm none): freshly initialised, exported."""
+    from acemsl.export import export_onnx
+    from acemsl.trainer import stage_network
+
+    path = tmp_path_factory.mktemp("plain") / "plain.onnx"
+    export_onnx(stage_network("acemsl", "cpu", 0, None, "stage2")[3], path)  # its zero biases shared through Identity nodes
+    return path
+
+
 @pytest.mark.parametrize("norm", ["channel", "both"])
-def test_a_standardising_student_keeps_the_policy_and_its_config_says_so(tmp_path, norm):
+def test_a_standardising_student_keeps_the_policy_and_its_config_says_so(tmp_path, norm, plain_policy):
     from acemsl.distill import distill
     from acemsl.evaluate import load_eval_policy
     from acemsl.export import export_onnx, import_onnx_policy, load_policy_net
     from acemsl.trainer import stage_network
 
-    final = distill(SHIPPED, tmp_path, _small(input_norm=norm, random_conv=0.5, overlay=0.5), log=lambda *_: None)
+    final = distill(plain_policy, tmp_path, _small(input_norm=norm, random_conv=0.5, overlay=0.5), log=lambda *_: None)
     data = load_checkpoint(final)
     assert json.loads(data["config"])["net"]["input_norm"] == norm
     assert f"--input-norm {norm} --random-conv 0.5 --overlay 0.5" in data["distill"]["command"]
@@ -172,11 +183,18 @@ def test_a_standardising_student_keeps_the_policy_and_its_config_says_so(tmp_pat
     load_eval_policy(tmp_path / "m.onnx")  # the file passes the interface checks
     again = stage_network("acemsl", "cpu", 0, [f"net.input_norm={norm}"], "stage2", tmp_path / "m.onnx")[3]
     assert torch.allclose(again.pi_encoder.conv[0].weight, net.pi_encoder.conv[0].weight, atol=1e-6)
+    cfg, _, _, read, _ = stage_network("acemsl", "cpu", 0, None, "stage2", tmp_path / "m.onnx")  # the file says how
+    assert cfg.net.input_norm == norm and torch.allclose(read.pi_encoder.conv[0].weight, net.pi_encoder.conv[0].weight, atol=1e-6)
+    with pytest.raises(ConfigError, match=f"init_from: .*m.onnx: its CNN has input_norm '{norm}'.*config has net.input_norm='none'"):
+        stage_network("acemsl", "cpu", 0, ["net.input_norm=none"], "stage2", tmp_path / "m.onnx")  # an override wins
     plain = stage_network("acemsl", "cpu", 0, None, "stage2")[3]
     with pytest.raises(ValueError, match=f"input_norm '{norm}' \\(standardises .*set net.input_norm={norm}\\)"):
         import_onnx_policy(tmp_path / "m.onnx", plain)
     with pytest.raises(ConfigError, match=f"init_from: .*final.pt was trained with net.input_norm={norm}; .*"
                                           f"\\(set net.input_norm={norm}\\)"):
         distill(final, tmp_path / "again", _small(), log=lambda *_: None)
-    with pytest.raises(ConfigError, match=f"distill.input_norm: the policy's CNN has input_norm '{norm}'"):
-        distill(final, tmp_path / "again", _small(), overrides=[f"net.input_norm={norm}"], log=lambda *_: None)
+    other = "both" if norm == "channel" else "channel"
+    with pytest.raises(ConfigError, match=f"distill.input_norm: the policy's CNN has input_norm '{norm}'; give --input-norm {norm}"):
+        distill(final, tmp_path / "again", _small(input_norm=other), overrides=[f"net.input_norm={norm}"], log=lambda *_: None)
+    kept = distill(final, tmp_path / "again", _small(), overrides=[f"net.input_norm={norm}"], log=lambda *_: None)
+    assert load_policy_net(kept).pi_encoder.input_norm == norm  # left out: the student keeps the policy's
