@@ -31,6 +31,7 @@ Options (extensions of the recipe): ``input_norm`` "channel" gives the distilled
 standardises each frame's colour channels (``NetworkConfig.input_norm``; the copied CNN's first layer
 folded so that it starts near the original's output), "both" a first layer that reads the frame as
 rendered and standardised (the new channels' weights start at 0: exactly the original's output);
+"none" keeps the policy's own (a policy that standardises already takes only its own mode);
 ``random_conv`` shows that share of every mini-batch's randomised frames through a random 3x3
 colour-mixing convolution of its own (:func:`random_conv`); ``overlay`` blends that share with a random
 procedural pattern (:func:`random_overlay`).
