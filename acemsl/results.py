@@ -399,8 +399,15 @@ STANDALONE = (
     ("Rooms never seen: the shipped models (2drones-v6, 1drone-v4) and the scripted teacher", "experiments/generalisation/shipped/generalisation.md"),
     ("Camera robustness: 2drones-v6", "experiments/camera-robustness/2drones-48s0/robustness.md"),
     ("Appearance robustness: 2drones-v6", "experiments/appearance-robustness/2drones-48s0/robustness.md"),
-    # the shipped 2-drone model, 2drones-v7: v6 with its CNN distilled (experiments/distilled-encoder, an extension)
-    *((f"{what}: the shipped 2-drone model (2drones-v7: v6 with its CNN distilled, an extension) beside 2drones-v6",
+    # the shipped 2-drone model, 2drones-v8: v6 with its CNN distilled on the wide texture families, reading the
+    # frame as rendered and standardised (experiments/distilled-wide, extensions), beside 2drones-v7
+    *((f"{what}: the shipped 2-drone model (2drones-v8: v6 with its CNN distilled on the wide texture families, "
+       "as rendered and standardised; extensions) beside 2drones-v7", f"experiments/distilled-wide/{part}")
+      for what, part in (("Robustness, every held-out set on 800 episodes", "held-out-800/robustness.md"),
+                         ("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
+                         ("Rooms never seen", "generalisation/generalisation.md"))),
+    # 2drones-v7: v6 with its CNN distilled (experiments/distilled-encoder, an extension)
+    *((f"{what}: 2drones-v7 (v6 with its CNN distilled, an extension) beside 2drones-v6",
        f"experiments/distilled-encoder/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
                          ("Rooms never seen", "generalisation/generalisation.md"))),
@@ -438,11 +445,6 @@ STANDALONE = (
     *((f"{what}: 2drones-v6 with its CNN distilled on frames as rendered and standardised (an extension, not shipped) "
        "beside 2drones-v7", f"experiments/distilled-both/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"))),
-    # the same with the wide texture families (experiments/distilled-wide, not shipped)
-    *((f"{what}: 2drones-v6 with its CNN distilled on the wide texture families, as rendered and standardised "
-       "(extensions, not shipped) beside 2drones-v7", f"experiments/distilled-wide/{part}")
-      for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
-                         ("Rooms never seen", "generalisation/generalisation.md"))),
 )
 
 

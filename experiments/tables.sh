@@ -27,6 +27,8 @@ distilled_tables() {
   local V6=runs/2drones-v6.onnx V7=runs/2drones-v7.onnx
   mkdir -p runs
   [ -f $V6 ] || git show c3906eb:acemsl/models/acemsl-2drones.onnx > $V6
+  # its card beside it, so that the distillation's lineage (and a card shipped from it) names v6's phases
+  [ -f ${V6%.onnx}.json ] || git show c3906eb:acemsl/models/acemsl-2drones.json > ${V6%.onnx}.json
   [ -f $V7 ] || git show ab804f7:acemsl/models/acemsl-2drones.onnx > $V7
   if ! have_tables $E && [ ! -f $M ]; then
     [ -f $R/stage2/final.pt ] || $A distill-encoder $V6 --out $R --episodes 1536 --epochs 30 --learning-rate 0.0003 "$@"

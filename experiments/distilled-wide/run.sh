@@ -11,3 +11,7 @@ export MUJOCO_GL=egl
 A=.venv/bin/acemsl
 source experiments/tables.sh
 distilled_tables experiments/distilled-wide runs/distilled-wide runs/distilled-wide/acemsl-2drones-wide.onnx --appearance training-wide --input-norm both
+# every held-out set beside 2drones-v7 on 800 episodes per set (the same episodes for both and for every set)
+S="none colour-held-out noise-blur-held-out codec-held-out all-held-out textures-held-out colours-held-out light-held-out appearance-held-out"
+[ -f experiments/distilled-wide/held-out-800/robustness.md ] || $A robustness runs/distilled-wide/acemsl-2drones-wide.onnx \
+  runs/2drones-v7.onnx --drones 2 --episodes 800 --tdl 0.3 --sets $S --out experiments/distilled-wide/held-out-800 --quiet

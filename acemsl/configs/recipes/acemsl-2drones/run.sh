@@ -15,7 +15,10 @@ $A imitate $O/3 --init-from $O/2.onnx --method acemsl --preset cpu --seed 0 \
 $A train --config $R/4-stage2-teacher.yaml --run-dir $O/4
 $A export $O/4 --out $O/4.onnx
 $A train --config $R/5-stage2-fast-teacher.yaml --run-dir $O/5
-# 6. the CNN distilled for the camera's and the room's randomisation (training ranges), the rest kept
+# 6. the CNN distilled for the camera's and the room's randomisation (training ranges; the room's textures
+#    drawn from the twelve training-wide families), its first layer reading each frame as rendered and with
+#    its colour channels standardised; the rest kept
 export MUJOCO_GL=${MUJOCO_GL:-egl}
-$A distill-encoder $O/5/stage2/final.pt --out $O/6 --episodes 1536 --epochs 30 --learning-rate 0.0003
+$A distill-encoder $O/5/stage2/final.pt --out $O/6 --episodes 1536 --epochs 30 --learning-rate 0.0003 \
+  --appearance training-wide --input-norm both
 .venv/bin/python scripts/ship_model.py $O/6 --drones 2 --name acemsl-2drones --recipe $R --tdl 0.3 0.5 0.7 0.9
