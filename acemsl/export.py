@@ -357,7 +357,6 @@ def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -
     not come from the file.
     """
     import onnx
-    from onnx import numpy_helper
 
     path = Path(path)
     if not hasattr(net, "pi_encoder") or not net.cfg.use_lstm:

@@ -155,7 +155,10 @@ def plain_policy(tmp_path_factory) -> Path:
     from acemsl.trainer import stage_network
 
     path = tmp_path_factory.mktemp("plain") / "plain.onnx"
-    export_onnx(stage_network("acemsl", "cpu", 0, None, "stage2")[3], path)  # its zero biases shared through Identity nodes
+    export_onnx(stage_network("acemsl", "cpu", 0, None, "stage2")[3], path)
+    import onnx
+
+    assert any(n.op_type == "Identity" for n in onnx.load(str(path)).graph.node)  # its zero biases shared: the import follows them
     return path
 
 
