@@ -3,8 +3,8 @@
 # and the room's appearance randomised at their training ranges. The scripted teacher's recipe across
 # rooms: an encoder pretrained on frames of the randomised rooms, taught their depth too; a fresh clone
 # on it (cloning + DAgger), its tables, then PPO from it with the teacher's loss and its tables; a 1-drone
-# clone from the shipped 1-drone model; a clone from the shipped 2-drone model (its frozen base-room
-# encoder; its tables are recorded). Every table is on the episodes of the shipped models' tables
+# clone from 1drone-v4; a clone from 2drones-v6 (the models shipped then; its frozen base-room
+# encoder; its tables are recorded). Every table is on the episodes of those models' tables
 # (experiments/generalisation and *-robustness). `run.sh teacher-ppo` stops after PPO's tables. The
 # paper's recipe across rooms (configs/experiments/rooms.yaml) is experiments/queue.sh's.
 # Resumable: run it again after a stop; every step skips what is done.
@@ -13,7 +13,10 @@ cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl
 A=.venv/bin/acemsl; E=experiments/rooms; R=runs/rooms; B=$R/teacher/bc/stage2/final.pt; M=$R/teacher/ppo/stage2/final.pt
 B1=$R/teacher/bc1/stage1/final.pt; BE=$R/teacher/bc-enc/stage2/final.pt; ENC=$R/encoder64-rooms.pt
-SHIPPED=acemsl/models/acemsl-2drones.onnx; SHIPPED1=acemsl/models/acemsl-stage1-1drone.onnx
+SHIPPED=runs/2drones-v6.onnx; SHIPPED1=runs/1drone-v4.onnx  # the models shipped when these clones were made
+mkdir -p runs
+[ -f $SHIPPED ] || git show c3906eb:acemsl/models/acemsl-2drones.onnx > $SHIPPED
+[ -f $SHIPPED1 ] || git show 8839281:acemsl/models/acemsl-stage1-1drone.onnx > $SHIPPED1
 ROOMS=(--set "env.sim.layout_pool=[1, 32]" --set env.sim.randomise.camera=training --set env.sim.randomise.appearance=training)
 source experiments/tables.sh
 mkdir -p $R
@@ -34,7 +37,7 @@ tables $M $E/clone-rooms-encoder-ppo 2 48
   "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 [ -f $E/clone-1drone/generalisation/generalisation.json ] || $A generalisation $B1 --drones 1 --room 5x5x3 8x8x3 \
   --tdl 0.3 0.7 --episodes 10 --base-episodes 100 --out $E/clone-1drone/generalisation
-# the clone from the shipped 2-drone model (trained only where its tables are missing)
+# the clone from 2drones-v6 (trained only where its tables are missing)
 [ -f $B ] || have_tables $E/clone || $A imitate $R/teacher/bc --init-from $SHIPPED --method acemsl \
   --preset cpu --seed 0 "${ROOMS[@]}" --rounds 12 --epochs 6 --learning-rate 0.001 --beta-decay 0.7
 tables $B $E/clone 2 48
