@@ -3,7 +3,7 @@ keep the students off it in rooms never seen? (an evaluation-time probe, between
 and none)
 
 Usage: .venv/bin/python experiments/probes/seen_map_shield.py MODEL [--ahead 0.3] [--range 3.0]
-       [--stride 4] [--head WORK/training.pt | --grid G] [--hits 1] [--drones 2] [--tdl 0.7] [--episodes 10] [--layout-seed K ...]
+       [--stride 4] [--head WORK/training.pt | --grid G] [--hits 1] [--shielded-only] [--drones 2] [--tdl 0.7] [--episodes 10] [--layout-seed K ...]
 
 Each decision, every active drone's camera adds to its environment's map (5 cm voxels, shared by the
 team, emptied when the episode starts) the surfaces it shows within ``range`` m: by default from the
@@ -46,7 +46,7 @@ HEAD_LABELS = 4  # the encoder head's outputs before its depth grid: the target 
 TEAMMATE = 0.2  # m: surfaces this near a drone of the team are its body, not the room
 
 
-def camera_rays(size: int, fovy_deg: float, stride: int) -> tuple[np.ndarray, np.ndarray]:
+def camera_rays(size: int, fovy_deg: float, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pixel rows and columns sampled every ``stride`` pixels of a ``size`` x ``size`` frame, and their
     rays in the camera's frame (MuJoCo's: x right, y up, looking along -z), scaled so that the ray's
     z is -1 (the depth image holds distances along the camera's axis)."""
@@ -83,10 +83,8 @@ class SeenMapShielded(Shield):
                 self.pix_v, self.pix_u, self.rays = camera_rays(w.cfg.image_size, fovy, self.stride)
             else:
                 _, _, self.rays = camera_rays(self.grid or self.head[2], fovy, 1)
-        self.seen[np.asarray(env_ids)] = 0
-        obs = env.observation()
-        self._add(obs["image"])
-        return obs
+        self.seen[np.asarray(env_ids)] = 0  # the decision that follows adds what the cameras show (__call__)
+        return env.observation()
 
     def _add(self, image) -> None:
         """Add what every active drone's camera shows now to its environment's map."""
@@ -114,7 +112,7 @@ class SeenMapShielded(Shield):
         ijk = np.floor((pts[keep] - self.lo) / VOXEL).astype(np.int64)
         inside = ((ijk >= 0) & (ijk < self.shape)).all(1)
         flat = np.ravel_multi_index((e_idx[inside], *ijk[inside].T), self.seen.shape)
-        self.seen.ravel()[flat] = np.minimum(self.seen.ravel()[flat] + 1, 255)  # one count per voxel per decision
+        self.seen.ravel()[flat] = np.minimum(self.seen.ravel()[flat], 254) + 1  # one count per voxel per decision, at most 255
 
     def _blocked(self, p: np.ndarray) -> np.ndarray:
         """``p`` [E, N, 3] -> [E, N]: within reach of a seen surface or of the room's box."""

@@ -5,9 +5,12 @@ set -euo pipefail
 cd "$(dirname "$0")/../../.."
 export MUJOCO_GL=egl
 P=experiments/probes/crashes.py; O=experiments/rooms/crashes
-.venv/bin/python $P acemsl/models/acemsl-2drones.onnx runs/rooms/teacher/bc-enc/stage2/final.pt \
+# the shipped 2-drone model when these tables were made: 2drones-v6
+V6=runs/2drones-v6.onnx
+mkdir -p runs; [ -f $V6 ] || git show c3906eb:acemsl/models/acemsl-2drones.onnx > $V6
+.venv/bin/python $P $V6 runs/rooms/teacher/bc-enc/stage2/final.pt \
   runs/rooms/teacher/ppo/stage2/final.pt runs/sweep-teacher/bc/stage2/final.pt --teacher --tdl 0.7 > $O/held-out.md
-.venv/bin/python $P acemsl/models/acemsl-2drones.onnx runs/rooms/teacher/bc-enc/stage2/final.pt --teacher --tdl 0.7 \
+.venv/bin/python $P $V6 runs/rooms/teacher/bc-enc/stage2/final.pt --teacher --tdl 0.7 \
   --layout-seed 0 --episodes 100 > $O/base.md
 # a depth shield from the rooms' encoder (its depth head; an evaluation-time probe) on the spots clone
 .venv/bin/python experiments/probes/depth_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt \
@@ -15,25 +18,25 @@ P=experiments/probes/crashes.py; O=experiments/rooms/crashes
 # an oracle shield from the teacher's map (privileged; an evaluation-time probe) on the spots and sweep clones
 .venv/bin/python experiments/probes/map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 > $O/map-shield.md
 .venv/bin/python experiments/probes/map_shield.py runs/sweep-teacher/bc/stage2/final.pt --tdl 0.7 > $O/map-shield-sweep.md
-.venv/bin/python experiments/probes/map_shield.py acemsl/models/acemsl-2drones.onnx --tdl 0.7 > $O/map-shield-shipped.md
+.venv/bin/python experiments/probes/map_shield.py $V6 --tdl 0.7 > $O/map-shield-shipped.md
 # the spots clone in rooms it trained on (layouts 1-10 of its 1-32), beside the teacher
 .venv/bin/python $P runs/rooms/teacher/bc-enc/stage2/final.pt --teacher --tdl 0.7 --layout-seed 1 2 3 4 5 6 7 8 9 10 > $O/train-layouts.md
 # a shield from the Tello's own downward ranger (acemsl.sim.rangefinder): no descent under 0.3 m, 0.5 m
 .venv/bin/python experiments/probes/tof_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 --clearance 0.3 > $O/tof-shield.md
 .venv/bin/python experiments/probes/tof_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 --clearance 0.5 > $O/tof-shield-0.5.md
-.venv/bin/python experiments/probes/tof_shield.py acemsl/models/acemsl-2drones.onnx --tdl 0.7 --clearance 0.3 > $O/tof-shield-shipped.md
+.venv/bin/python experiments/probes/tof_shield.py $V6 --tdl 0.7 --clearance 0.3 > $O/tof-shield-shipped.md
 # the teacher with a wider berth around the furniture
 .venv/bin/python $P --teacher --teacher-margin 0.02 0.06 0.1 0.15 --tdl 0.7 > $O/teacher-margin.md
 .venv/bin/python experiments/probes/reach_margin.py > $O/reach-margin.md
 # a shield from a map of what the team's cameras saw (an evaluation-time probe): from the rendered depth (a depth
 # camera the Tello lacks), from that depth's 4 x 4 grid of nearest surfaces, and from the rooms' encoder's
-# prediction of that grid (the camera alone); the spots clone, then the shipped model (shielded rows only: the
-# unshielded rows are map-shield.md's, on the same episodes)
+# prediction of that grid (the camera alone); the spots clone, then 2drones-v6 (shielded rows only: the
+# unshielded rows are those of seen-map-shield.md and map-shield-shipped.md, on the same episodes)
 .venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 > $O/seen-map-shield.md
 .venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 --grid 4 --shielded-only > $O/seen-map-shield-grid.md
 .venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 \
   --head runs/rooms/encoder64-rooms.work/training.pt --shielded-only > $O/seen-map-shield-head.md
-.venv/bin/python experiments/probes/seen_map_shield.py acemsl/models/acemsl-2drones.onnx --tdl 0.7 --shielded-only > $O/seen-map-shield-shipped.md
+.venv/bin/python experiments/probes/seen_map_shield.py $V6 --tdl 0.7 --shielded-only > $O/seen-map-shield-v6.md
 # the same with a 16 x 16 grid: the rendered depth's, and an encoder of the randomised rooms taught it (R^2 0.75 on
 # held-out frames), its surfaces counted at once and after 3 decisions' rays
 .venv/bin/python experiments/probes/seen_map_shield.py runs/rooms/teacher/bc-enc/stage2/final.pt --tdl 0.7 --grid 16 --shielded-only > $O/seen-map-shield-grid16.md
