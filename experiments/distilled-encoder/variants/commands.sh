@@ -49,3 +49,7 @@ $A distill-encoder $V6 --out $R/wide-both --episodes 1536 --epochs 30 --learning
 $A robustness $R/wide-both/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 --sets $S --out $V/wide-textures-both-400 --quiet
 $A distill-encoder $V6 --out $R/wide-both-60 --episodes 1536 --epochs 60 --learning-rate 0.0003 --appearance training-wide --input-norm both
 $A robustness $R/wide-both-60/stage2/final.pt --drones 2 --episodes 400 --tdl 0.3 --sets $S --out $V/wide-textures-both-60-epochs-400 --quiet
+# 2drones-v7 itself (the v7 recipe's shipped draw) on the same 400 episodes per set
+V7=runs/2drones-v7.onnx
+[ -f $V7 ] || git show ab804f7:acemsl/models/acemsl-2drones.onnx > $V7
+$A robustness $V7 --drones 2 --episodes 400 --tdl 0.3 --sets $S --out $V/shipped-v7-400 --quiet
