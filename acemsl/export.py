@@ -28,6 +28,7 @@ from torch import nn
 
 from acemsl.config import ConfigError
 from acemsl.nn import ActorCritic, copy_leading_columns
+from acemsl.onnx_graph import graph_constants, input_norm_of
 
 __all__ = ["PolicyExport", "export_onnx", "OnnxPolicy", "load_policy_net", "import_onnx_policy"]
 
@@ -307,43 +308,6 @@ def _lstm_gates(w: np.ndarray, h: int) -> np.ndarray:
     return np.concatenate([w[k * h:(k + 1) * h] for k in _ONNX_TO_TORCH_GATES], 0)
 
 
-def _constants(graph) -> dict[str, np.ndarray]:
-    """A graph's constant tensors (initializers, Constant nodes, and Identity nodes of either: the exporter
-    shares equal initializers, such as two zero biases, through them) by name."""
-    from onnx import numpy_helper
-
-    const = {t.name: numpy_helper.to_array(t) for t in graph.initializer}
-    for node in graph.node:  # in topological order
-        if node.op_type == "Constant" and node.attribute and node.attribute[0].name == "value":
-            const[node.output[0]] = numpy_helper.to_array(node.attribute[0].t)
-        elif node.op_type == "Identity" and node.input and node.input[0] in const:
-            const[node.output[0]] = const[node.input[0]]
-    return const
-
-
-def _input_norm_of(graph, const: dict) -> str:
-    """``NetworkConfig.input_norm`` of an exported CNN: "none" without a standardisation (ReduceMean),
-    "both" where the first convolution reads 6 channels (the frame as rendered and standardised), else
-    "channel"."""
-    if not any(n.op_type == "ReduceMean" for n in graph.node):
-        return "none"
-    convs = [n for n in graph.node if n.op_type == "Conv"]
-    w = const.get(convs[0].input[1]) if convs and len(convs[0].input) > 1 else None
-    return "both" if w is not None and w.ndim == 4 and w.shape[1] == 6 else "channel"
-
-
-def onnx_input_norm(path: str | Path) -> str | None:
-    """The ``net.input_norm`` of the CNN in the ONNX file ``path`` (None where the file cannot be read
-    as ONNX: :func:`import_onnx_policy` then says what is wrong with it)."""
-    import onnx
-
-    try:
-        graph = onnx.load(str(path)).graph
-    except Exception:  # noqa: BLE001 - any unreadable file: the import reports it
-        return None
-    return _input_norm_of(graph, _constants(graph))
-
-
 def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -> list[str]:
     """Load the policy of an ML-Agents-style ONNX file written by :func:`export_onnx` into ``net``.
 
@@ -363,7 +327,7 @@ def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -
         raise ValueError(f"{path}: only the recurrent PPO policies can start from an ONNX file")
     policy = OnnxPolicy(path, image_size=net.cfg.image_size, vector_size=net.cfg.vector_size)  # validates the interface
     graph = policy.graph
-    const = _constants(graph)
+    const = graph_constants(graph)
     consumers: dict[str, list] = {}
     for node in graph.node:
         for name in node.input:
@@ -392,7 +356,7 @@ def import_onnx_policy(path: str | Path, net: ActorCritic, check: bool = True) -
 
     new: dict[str, np.ndarray] = {}
     convs = ops("Conv")
-    want = _input_norm_of(graph, const)
+    want = input_norm_of(graph, const)
     if want != net.pi_encoder.input_norm:
         raise ValueError(f"{path}: its CNN has input_norm {want!r} ({'standardises' if want != 'none' else 'does not standardise'} "
                          f"the frames' channels); the config has net.input_norm={net.pi_encoder.input_norm!r} "

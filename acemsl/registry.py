@@ -119,7 +119,7 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
         data["stages"][0]["init_from"] = str(init_from)
         given = {item.split("=", 1)[0].strip() for item in overrides or []}
         if str(init_from).endswith(".onnx") and Path(init_from).is_file() and "net.input_norm" not in given:
-            from acemsl.export import onnx_input_norm
+            from acemsl.onnx_graph import onnx_input_norm
 
             norm = onnx_input_norm(init_from)  # the network that reads the file standardises its frames as it does
             if norm is not None:
