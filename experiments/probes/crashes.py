@@ -93,6 +93,32 @@ class Shield:
         return self.cut(np.array(act, dtype=np.float32, copy=True), image), memory
 
 
+HEAD_LABELS = 4  # an encoder head's outputs before its depth grid: the target in view, its direction (left, up), its distance
+
+
+def load_depth_head(path: str, image_size: int):
+    """``(CNN, linear head, G)`` of the checkpoint of ``acemsl pretrain-encoder --depth-grid G --work-dir WORK``
+    (``WORK/training.pt``), whose head's last G x G outputs are the frame's depth grid in units of
+    ``acemsl.encoder.DEPTH_MAX``; exits with one line naming the file when it is not one."""
+    import math
+    import sys
+
+    import torch
+
+    from acemsl.nn import NatureCNN
+
+    state = torch.load(path, weights_only=True)
+    depth = state["head"]["weight"].shape[0] - HEAD_LABELS if isinstance(state, dict) and "enc" in state and "head" in state else 0
+    g = math.isqrt(max(depth, 0))
+    if depth < 1 or g * g != depth:
+        sys.exit(f"{path}: expected an encoder checkpoint with a depth head (pretrain-encoder --depth-grid G --work-dir)")
+    enc = NatureCNN(image_size)
+    enc.load_state_dict(state["enc"])
+    head = torch.nn.Linear(512, state["head"]["weight"].shape[0])
+    head.load_state_dict(state["head"])
+    return enc.eval(), head.eval(), g
+
+
 def cut_where_blocked(act: np.ndarray, world, ahead: float, blocked) -> np.ndarray:
     """``act`` [B, 4] (normalised, body frame; B = environments x drones) with the velocity cut where,
     held for ``ahead`` s, it would put the drone at a point ``blocked(points [B, 3]) -> [B]`` refuses:

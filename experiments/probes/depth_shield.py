@@ -26,8 +26,7 @@ import torch  # noqa: E402
 
 from acemsl.encoder import DEPTH_MAX  # noqa: E402
 from acemsl.evaluate import load_eval_policy  # noqa: E402
-from acemsl.nn import NatureCNN  # noqa: E402
-from crashes import Shield, episode_options, with_and_without  # noqa: E402
+from crashes import Shield, episode_options, load_depth_head, with_and_without  # noqa: E402
 
 CENTRE = [5, 6, 9, 10]  # the central 2 x 2 cells of the 4 x 4 grid, row-major
 
@@ -35,7 +34,7 @@ CENTRE = [5, 6, 9, 10]  # the central 2 x 2 cells of the 4 x 4 grid, row-major
 class Shielded(Shield):
     """``policy`` with its forward velocity scaled down where the predicted depth ahead is short."""
 
-    def __init__(self, policy, enc: NatureCNN, head: torch.nn.Linear, stop: float, slow: float):
+    def __init__(self, policy, enc: torch.nn.Module, head: torch.nn.Linear, stop: float, slow: float):
         super().__init__(policy)
         self.enc, self.head, self.stop, self.slow = enc, head, stop, slow
 
@@ -58,14 +57,9 @@ def main() -> None:
     a = ap.parse_args()
     if not 0 <= a.stop < a.slow:
         ap.error(f"--stop {a.stop} must be >= 0 and below --slow {a.slow}")
-    state = torch.load(a.head, weights_only=True)
-    if "enc" not in state or "head" not in state or state["head"]["weight"].shape[0] < 16:
-        sys.exit(f"{a.head}: expected an encoder checkpoint with a depth head (pretrain-encoder --depth-grid 4 --work-dir)")
-    enc = NatureCNN(load_eval_policy(a.model, seed=a.seed).image_size)
-    enc.load_state_dict(state["enc"])
-    head = torch.nn.Linear(512, state["head"]["weight"].shape[0])
-    head.load_state_dict(state["head"])
-    enc.eval(), head.eval()
+    enc, head, grid = load_depth_head(a.head, load_eval_policy(a.model, seed=a.seed).image_size)
+    if grid != 4:
+        sys.exit(f"{a.head}: its depth head has a {grid} x {grid} grid; this shield reads a 4 x 4 one (--depth-grid 4)")
     with_and_without(a, lambda p: Shielded(p, enc, head, a.stop, a.slow),
                      f"depth shield: stop {a.stop:g} m, slow {a.slow:g} m")
 

@@ -38,11 +38,10 @@ import torch  # noqa: E402
 
 from acemsl.encoder import DEPTH_MAX, coarse_depth  # noqa: E402
 from acemsl.evaluate import load_eval_policy  # noqa: E402
-from acemsl.nn import NatureCNN  # noqa: E402
-from crashes import Shield, cut_where_blocked, episode_options, with_and_without  # noqa: E402
+from acemsl.sim.camera_effects import focal_px  # noqa: E402
+from crashes import HEAD_LABELS, Shield, cut_where_blocked, episode_options, load_depth_head, with_and_without  # noqa: E402
 
 VOXEL = 0.05
-HEAD_LABELS = 4  # the encoder head's outputs before its depth grid: the target in view, its direction (left, up), its distance
 TEAMMATE = 0.2  # m: surfaces this near a drone of the team are its body, not the room
 
 
@@ -50,7 +49,7 @@ def camera_rays(size: int, fovy_deg: float, stride: int) -> tuple[np.ndarray, np
     """Pixel rows and columns sampled every ``stride`` pixels of a ``size`` x ``size`` frame, and their
     rays in the camera's frame (MuJoCo's: x right, y up, looking along -z), scaled so that the ray's
     z is -1 (the depth image holds distances along the camera's axis)."""
-    f = size / 2 / math.tan(math.radians(fovy_deg) / 2)
+    f = focal_px(size, fovy_deg)
     px = np.arange(stride // 2, size, stride)
     v, u = np.meshgrid(px, px, indexing="ij")
     rays = np.stack([(u + 0.5 - size / 2) / f, -(v + 0.5 - size / 2) / f, -np.ones(u.shape)], -1)
@@ -133,20 +132,6 @@ class SeenMapShielded(Shield):
         return cut_where_blocked(act, self.env.world, self.ahead, lambda p: self._blocked(p.reshape(E, N, 3)).ravel())
 
 
-def load_head(path: str, image_size: int):
-    """The CNN, the linear head and the depth grid G of an encoder checkpoint with a G x G depth grid."""
-    state = torch.load(path, weights_only=True)
-    depth = state["head"]["weight"].shape[0] - HEAD_LABELS if "enc" in state and "head" in state else 0
-    g = math.isqrt(max(depth, 0))
-    if depth < 1 or g * g != depth:
-        sys.exit(f"{path}: expected an encoder checkpoint with a depth head (pretrain-encoder --depth-grid G --work-dir)")
-    enc = NatureCNN(image_size)
-    enc.load_state_dict(state["enc"])
-    head = torch.nn.Linear(512, state["head"]["weight"].shape[0])
-    head.load_state_dict(state["head"])
-    return enc.eval(), head.eval(), g
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("model")
@@ -172,7 +157,7 @@ def main() -> None:
     size = load_eval_policy(a.model, seed=a.seed).image_size
     if a.grid and (a.grid < 1 or size % a.grid):
         ap.error(f"--grid {a.grid}: expected a divisor of the model's image size {size}")
-    head = load_head(a.head, size) if a.head else None
+    head = load_depth_head(a.head, size) if a.head else None
     src = (f"the encoder's {head[2]} x {head[2]} depth grid" if head else
            f"the rendered depth's {a.grid} x {a.grid} grid" if a.grid else f"rendered depth, every {a.stride} px")
     with_and_without(a, lambda p: SeenMapShielded(p, a.ahead, a.range, a.stride, head, a.grid, a.hits),
