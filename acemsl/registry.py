@@ -117,18 +117,28 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
         if init_must_exist and not Path(init_from).is_file():
             raise ConfigError(f"init_from: {init_from} does not exist")
         data["stages"][0]["init_from"] = str(init_from)
-        given = {item.split("=", 1)[0].strip() for item in overrides or []}
-        if str(init_from).endswith(".onnx") and Path(init_from).is_file() and "net.input_norm" not in given:
-            from acemsl.onnx_graph import onnx_input_norm
-
-            norm = onnx_input_norm(init_from)  # the network that reads the file standardises its frames as it does
-            if norm is not None:
-                data.setdefault("net", {})["input_norm"] = norm
     elif stages and data["stages"] and data["stages"][0]["name"] in dropped:
         first = data["stages"][0]["name"]
         raise ConfigError(f"init_from: stage {first!r} starts from {dropped[first]!r}, which --stages "
                           "dropped; give a checkpoint file with --init-from")
+    _input_norm_from_onnx(data, overrides)
     return validate(TrainConfig, data)
+
+
+def _input_norm_from_onnx(data: dict, overrides) -> None:
+    """An exported policy that starts the first stage (``--init-from``, ``--set stages.0.init_from=``, a
+    config file) gives ``net.input_norm``: its CNN standardises the frames as the file's graph does,
+    unless an override names ``net.input_norm``."""
+    stages = data.get("stages") or []
+    src = stages[0].get("init_from") if stages and isinstance(stages[0], dict) else None
+    given = {item.split("=", 1)[0].strip() for item in overrides or []}
+    if not (isinstance(src, str) and src.endswith(".onnx") and Path(src).is_file()) or "net.input_norm" in given:
+        return
+    from acemsl.onnx_graph import onnx_input_norm
+
+    norm = onnx_input_norm(src)
+    if norm is not None:
+        data.setdefault("net", {})["input_norm"] = norm
 
 
 def _flatten(d, prefix=""):

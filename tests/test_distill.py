@@ -188,6 +188,10 @@ def test_a_standardising_student_keeps_the_policy_and_its_config_says_so(tmp_pat
     assert torch.allclose(again.pi_encoder.conv[0].weight, net.pi_encoder.conv[0].weight, atol=1e-6)
     cfg, _, _, read, _ = stage_network("acemsl", "cpu", 0, None, "stage2", tmp_path / "m.onnx")  # the file says how
     assert cfg.net.input_norm == norm and torch.allclose(read.pi_encoder.conv[0].weight, net.pi_encoder.conv[0].weight, atol=1e-6)
+    from acemsl.registry import resolve_config
+
+    named = resolve_config("acemsl", "cpu", 0, overrides=[f"stages.0.init_from={tmp_path / 'm.onnx'}"], stages=["stage2"])
+    assert named.net.input_norm == norm  # the file named by an override of the stage, as by --init-from
     with pytest.raises(ConfigError, match=f"init_from: .*m.onnx: its CNN has input_norm '{norm}'.*config has net.input_norm='none'"):
         stage_network("acemsl", "cpu", 0, ["net.input_norm=none"], "stage2", tmp_path / "m.onnx")  # an override wins
     plain = stage_network("acemsl", "cpu", 0, None, "stage2")[3]
