@@ -117,7 +117,7 @@ def resolve_config(method: str, preset: str = "cpu", seed: int = 0, overrides: l
         if init_must_exist and not Path(init_from).is_file():
             raise ConfigError(f"init_from: {init_from} does not exist")
         data["stages"][0]["init_from"] = str(init_from)
-    elif stages and data["stages"] and data["stages"][0]["name"] in dropped:
+    elif stages and data["stages"] and data["stages"][0]["name"] in dropped and data["stages"][0].get("init_from") is None:
         first = data["stages"][0]["name"]
         raise ConfigError(f"init_from: stage {first!r} starts from {dropped[first]!r}, which --stages "
                           "dropped; give a checkpoint file with --init-from")
