@@ -411,7 +411,13 @@ STANDALONE = (
        f"experiments/distilled-encoder/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
                          ("Rooms never seen", "generalisation/generalisation.md"))),
-    *((f"{what}: the shipped 1-drone model (1drone-v5: v4 with its CNN distilled, an extension) beside 1drone-v4",
+    # the shipped 1-drone model, 1drone-v6: v4 with its CNN distilled as 2drones-v8's (experiments/distilled-wide/1drone)
+    *((f"{what}: the shipped 1-drone model (1drone-v6: v4 with its CNN distilled on the wide texture families, "
+       "as rendered and standardised; extensions) beside 1drone-v5", f"experiments/distilled-wide/1drone/{part}")
+      for what, part in (("Robustness, every held-out set on 800 episodes", "held-out-800/robustness.md"),
+                         ("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
+                         ("Rooms never seen", "generalisation/generalisation.md"))),
+    *((f"{what}: 1drone-v5 (v4 with its CNN distilled, an extension) beside 1drone-v4",
        f"experiments/distilled-encoder/1drone/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
                          ("Rooms never seen", "generalisation/generalisation.md"))),

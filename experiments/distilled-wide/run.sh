@@ -15,3 +15,20 @@ distilled_tables experiments/distilled-wide runs/distilled-wide runs/distilled-w
 S="none colour-held-out noise-blur-held-out codec-held-out all-held-out textures-held-out colours-held-out light-held-out appearance-held-out"
 [ -f experiments/distilled-wide/held-out-800/robustness.md ] || $A robustness runs/distilled-wide/acemsl-2drones-wide.onnx \
   runs/2drones-v7.onnx --drones 2 --episodes 800 --tdl 0.3 --sets $S --out experiments/distilled-wide/held-out-800 --quiet
+# the same for the 1-drone model: 1drone-v4's CNN distilled as for 1drone-v5 (recipe step 4 of
+# acemsl-stage1-1drone) with --appearance training-wide --input-norm both, into 1drone/; every held-out set
+# beside 1drone-v5 on 800 episodes per set; then its other tables beside 1drone-v5 (the training ranges on 200
+# episodes per set, rooms never seen)
+V4=runs/1drone-v4.onnx; V5=runs/1drone-v5.onnx; R1=runs/distilled-wide-1drone; M1=$R1/acemsl-stage1-1drone-wide.onnx
+[ -f $V4 ] || git show 8839281:acemsl/models/acemsl-stage1-1drone.onnx > $V4
+[ -f ${V4%.onnx}.json ] || git show 8839281:acemsl/models/acemsl-stage1-1drone.json > ${V4%.onnx}.json
+[ -f $V5 ] || git show f519231:acemsl/models/acemsl-stage1-1drone.onnx > $V5
+if [ ! -f $M1 ]; then
+  [ -f $R1/stage1/final.pt ] || $A distill-encoder $V4 --out $R1 --method ppo-aec --stage stage1 --episodes 1536 \
+    --epochs 30 --learning-rate 0.0003 --appearance training-wide --input-norm both
+  $A export $R1/stage1/final.pt --out $M1
+  mkdir -p experiments/distilled-wide/1drone && cp $R1/distill.json experiments/distilled-wide/1drone/distill.json
+fi
+[ -f experiments/distilled-wide/1drone/held-out-800/robustness.md ] || $A robustness $M1 $V5 --drones 1 --episodes 800 \
+  --tdl 0.3 --sets $S --out experiments/distilled-wide/1drone/held-out-800 --quiet
+tables $M1 experiments/distilled-wide/1drone 1 200 $V5
