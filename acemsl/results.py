@@ -399,9 +399,17 @@ STANDALONE = (
     ("Rooms never seen: the shipped models (2drones-v6, 1drone-v4) and the scripted teacher", "experiments/generalisation/shipped/generalisation.md"),
     ("Camera robustness: 2drones-v6", "experiments/camera-robustness/2drones-48s0/robustness.md"),
     ("Appearance robustness: 2drones-v6", "experiments/appearance-robustness/2drones-48s0/robustness.md"),
-    # the shipped 2-drone model, 2drones-v8: v6 with its CNN distilled on the wide texture families, reading the
-    # frame as rendered and standardised (experiments/distilled-wide, extensions), beside 2drones-v7
-    *((f"{what}: the shipped 2-drone model (2drones-v8: v6 with its CNN distilled on the wide texture families, "
+    # the shipped 2-drone model, 2drones-v9: v8 trained on with the camera and appearance randomised
+    # (experiments/distilled-finetune, extensions), beside 2drones-v8
+    *((f"{what}: the shipped 2-drone model (2drones-v9: v8 trained 1 M more PPO steps with the camera and the room's "
+       "look randomised; extensions) beside 2drones-v8", f"experiments/distilled-finetune/{part}")
+      for what, part in (("Robustness, every held-out set on 800 episodes", "held-out-800/robustness.md"),
+                         ("Robustness, the training ranges", "training-ranges/robustness.md"),
+                         ("Paired episodes at every TDL", "paired-v8/compare.md"),
+                         ("Rooms never seen", "generalisation/generalisation.md"))),
+    # 2drones-v8: v6 with its CNN distilled on the wide texture families, reading the frame as rendered and
+    # standardised (experiments/distilled-wide, extensions), beside 2drones-v7
+    *((f"{what}: 2drones-v8 (v6 with its CNN distilled on the wide texture families, "
        "as rendered and standardised; extensions) beside 2drones-v7", f"experiments/distilled-wide/{part}")
       for what, part in (("Robustness, every held-out set on 800 episodes", "held-out-800/robustness.md"),
                          ("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),

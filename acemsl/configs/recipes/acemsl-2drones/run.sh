@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Rebuilds acemsl-2drones from the repository alone (the encoder, then steps 1-6, then the card);
+# Rebuilds acemsl-2drones from the repository alone (the encoder, then steps 1-7, then the card);
 # every step writes under runs/recipes/acemsl-2drones/. A re-run gives a model of the same kind, not
 # the shipped file bit for bit (see its card).
 set -euo pipefail
@@ -21,4 +21,6 @@ $A train --config $R/5-stage2-fast-teacher.yaml --run-dir $O/5
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 $A distill-encoder $O/5/stage2/final.pt --out $O/6 --episodes 1536 --epochs 30 --learning-rate 0.0003 \
   --appearance training-wide --input-norm both
-.venv/bin/python scripts/ship_model.py $O/6 --drones 2 --name acemsl-2drones --recipe $R --tdl 0.3 0.5 0.7 0.9
+$A export $O/6/stage2/final.pt --out $O/6.onnx
+$A train --config $R/7-stage2-randomised.yaml --run-dir $O/7
+.venv/bin/python scripts/ship_model.py $O/7 --drones 2 --name acemsl-2drones --recipe $R --tdl 0.3 0.5 0.7 0.9
