@@ -402,11 +402,11 @@ STANDALONE = (
     # the shipped 2-drone model, 2drones-v9: v8 trained on with the camera and appearance randomised
     # (experiments/distilled-finetune, extensions), beside 2drones-v8
     *((f"{what}: the shipped 2-drone model (2drones-v9: v8 trained 1 M more PPO steps with the camera and the room's "
-       "look randomised; extensions) beside 2drones-v8", f"experiments/distilled-finetune/{part}")
-      for what, part in (("Robustness, every held-out set on 800 episodes", "held-out-800/robustness.md"),
-                         ("Robustness, the training ranges", "training-ranges/robustness.md"),
-                         ("Paired episodes at every TDL", "paired-v8/compare.md"),
-                         ("Rooms never seen", "generalisation/generalisation.md"))),
+       f"look randomised; extensions){beside}", f"experiments/distilled-finetune/{part}")
+      for what, beside, part in (("Robustness, every held-out set on 800 episodes", " beside 2drones-v8", "held-out-800/robustness.md"),
+                                 ("Robustness, the training ranges", "", "training-ranges/robustness.md"),
+                                 ("Paired episodes at every TDL", " beside 2drones-v8", "paired-v8/compare.md"),
+                                 ("Rooms never seen", "", "generalisation/generalisation.md"))),
     # 2drones-v8: v6 with its CNN distilled on the wide texture families, reading the frame as rendered and
     # standardised (experiments/distilled-wide, extensions), beside 2drones-v7
     *((f"{what}: 2drones-v8 (v6 with its CNN distilled on the wide texture families, "
@@ -421,10 +421,11 @@ STANDALONE = (
                          ("Rooms never seen", "generalisation/generalisation.md"))),
     # the shipped 1-drone model, 1drone-v6: v4 with its CNN distilled as 2drones-v8's (experiments/distilled-wide/1drone)
     *((f"{what}: the shipped 1-drone model (1drone-v6: v4 with its CNN distilled on the wide texture families, "
-       "as rendered and standardised; extensions) beside 1drone-v5", f"experiments/distilled-wide/1drone/{part}")
-      for what, part in (("Robustness, every held-out set on 800 episodes", "held-out-800/robustness.md"),
-                         ("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
-                         ("Rooms never seen", "generalisation/generalisation.md"))),
+       f"as rendered and standardised; extensions){beside}", f"experiments/distilled-wide/1drone/{part}")
+      for what, beside, part in (("Robustness, every held-out set on 800 episodes", " beside 1drone-v5", "held-out-800/robustness.md"),
+                                 ("Camera robustness", " beside 1drone-v5", "camera/robustness.md"),
+                                 ("Appearance robustness", " beside 1drone-v5", "appearance/robustness.md"),
+                                 ("Rooms never seen", "", "generalisation/generalisation.md"))),
     *((f"{what}: 1drone-v5 (v4 with its CNN distilled, an extension) beside 1drone-v4",
        f"experiments/distilled-encoder/1drone/{part}")
       for what, part in (("Camera robustness", "camera/robustness.md"), ("Appearance robustness", "appearance/robustness.md"),
