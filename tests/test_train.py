@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import yaml
 
-from acemsl.config import ConfigError
+from acemsl.config import ConfigError, TrainConfig, validate
 from acemsl.train import METHODS, PRESETS, lineage, load_checkpoint, resolve_config, save_checkpoint, train
 
 
@@ -203,6 +204,24 @@ def test_resume_refuses_a_different_config(tmp_path):
     other = resolve_config("ppo-aec", "smoke", seed=9, overrides=["ppo.max_steps=128", "ppo.buffer_size=128"])
     with pytest.raises(ConfigError, match="different configuration"):
         train(other, tmp_path, resume=True, quiet=True)
+
+
+def test_resume_after_a_refused_start_takes_the_corrected_config(tmp_path):
+    # a start refused before any update (here: its init_from is missing) leaves config.yaml and nothing else;
+    # the corrected command with --resume trains there instead of refusing the "different configuration"
+    bad = resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=64", "ppo.buffer_size=64", "env.t_max=10"],
+                         init_from=str(tmp_path / "missing.pt"), init_must_exist=False)
+    with pytest.raises(ConfigError, match="does not exist"):
+        train(bad, tmp_path / "run", resume=True, quiet=True)
+    assert (tmp_path / "run" / "config.yaml").is_file()
+    good = resolve_config("ppo-aec", "smoke", overrides=["ppo.max_steps=64", "ppo.buffer_size=64", "env.t_max=10"])
+    train(good, tmp_path / "run", resume=True, quiet=True)
+    assert (tmp_path / "run" / "stage1" / "final.pt").is_file()
+    saved = validate(TrainConfig, yaml.safe_load((tmp_path / "run" / "config.yaml").read_text()))
+    assert saved.model_dump() == good.model_dump()
+    # once it has trained, a different configuration is refused again
+    with pytest.raises(ConfigError, match="different configuration"):
+        train(bad, tmp_path / "run", resume=True, quiet=True)
 
 
 @pytest.mark.slow
