@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# The second PPO phase of this experiment (ppo-more.yaml, from run.sh's model), exported, then every held-out
+# set beside 2drones-v9 (run.sh's model) on the same 800 episodes per set, and 300 paired episodes per TDL.
+# Resumable: run it again after a stop; every step skips what is done.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+export MUJOCO_GL=egl
+A=.venv/bin/acemsl; E=experiments/distilled-finetune; R=runs/distilled-finetune-more; M=$R/acemsl-2drones-finetuned-more.onnx
+V9=runs/distilled-finetune/acemsl-2drones-finetuned.onnx
+[ -f $R/stage2/final.pt ] || $A train --config $E/ppo-more.yaml --run-dir $R --resume --quiet
+[ -f $M ] || $A export $R/stage2/final.pt --out $M
+S="none colour-held-out noise-blur-held-out codec-held-out all-held-out textures-held-out colours-held-out light-held-out appearance-held-out"
+[ -f $E/more/held-out-800/robustness.md ] || $A robustness $M $V9 --drones 2 --episodes 800 --tdl 0.3 --sets $S \
+  --out $E/more/held-out-800 --quiet
+[ -f $E/more/paired-v9/compare.md ] || $A compare $M $V9 --drones 2 2 --tdl 0.3 0.5 0.7 0.9 --episodes 300 --seed 1 \
+  --out $E/more/paired-v9 --quiet
