@@ -399,9 +399,16 @@ STANDALONE = (
     ("Rooms never seen: the shipped models (2drones-v6, 1drone-v4) and the scripted teacher", "experiments/generalisation/shipped/generalisation.md"),
     ("Camera robustness: 2drones-v6", "experiments/camera-robustness/2drones-48s0/robustness.md"),
     ("Appearance robustness: 2drones-v6", "experiments/appearance-robustness/2drones-48s0/robustness.md"),
-    # the shipped 2-drone model, 2drones-v9: v8 trained on with the camera and appearance randomised
-    # (experiments/distilled-finetune, extensions), beside 2drones-v8
-    *((f"{what}: the shipped 2-drone model (2drones-v9: v8 trained 1 M more PPO steps with the camera and the room's "
+    # the shipped 2-drone model, 2drones-v10: v9 trained on (experiments/distilled-finetune/more), beside 2drones-v9
+    *((f"{what}: the shipped 2-drone model (2drones-v10: v9 trained 1 M more PPO steps with the camera and the room's "
+       f"look randomised; extensions){beside}", f"experiments/distilled-finetune/more/{part}")
+      for what, beside, part in (("Robustness, every held-out set on 800 episodes", " beside 2drones-v9", "held-out-800/robustness.md"),
+                                 ("Robustness, the training ranges", "", "training-ranges/robustness.md"),
+                                 ("Paired episodes at every TDL", " beside 2drones-v9", "paired-v9/compare.md"),
+                                 ("Rooms never seen", "", "generalisation/generalisation.md"))),
+    # 2drones-v9: v8 trained on with the camera and appearance randomised (experiments/distilled-finetune,
+    # extensions), beside 2drones-v8
+    *((f"{what}: 2drones-v9 (v8 trained 1 M more PPO steps with the camera and the room's "
        f"look randomised; extensions){beside}", f"experiments/distilled-finetune/{part}")
       for what, beside, part in (("Robustness, every held-out set on 800 episodes", " beside 2drones-v8", "held-out-800/robustness.md"),
                                  ("Robustness, the training ranges", "", "training-ranges/robustness.md"),

@@ -14,3 +14,8 @@ S="none colour-held-out noise-blur-held-out codec-held-out all-held-out textures
   --out $E/more/held-out-800 --quiet
 [ -f $E/more/paired-v9/compare.md ] || $A compare $M $V9 --drones 2 2 --tdl 0.3 0.5 0.7 0.9 --episodes 300 --seed 1 \
   --out $E/more/paired-v9 --quiet
+# the training ranges on the 200 episodes per set of ../distilled-wide/camera and appearance (seed 0), and rooms never seen
+[ -f $E/more/training-ranges/robustness.md ] || $A robustness $M --drones 2 --episodes 200 --tdl 0.3 \
+  --sets none colour noise-blur codec all appearance --out $E/more/training-ranges --quiet
+[ -f $E/more/generalisation/generalisation.json ] || $A generalisation $M --drones 2 --room 5x5x3 8x8x3 \
+  --tdl 0.3 0.7 --episodes 10 --base-episodes 100 --out $E/more/generalisation

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Rebuilds acemsl-2drones from the repository alone (the encoder, then steps 1-7, then the card);
+# Rebuilds acemsl-2drones from the repository alone (the encoder, then steps 1-8, then the card);
 # every step writes under runs/recipes/acemsl-2drones/. A re-run gives a model of the same kind, not
 # the shipped file bit for bit (see its card).
 set -euo pipefail
@@ -23,4 +23,5 @@ $A distill-encoder $O/5/stage2/final.pt --out $O/6 --episodes 1536 --epochs 30 -
   --appearance training-wide --input-norm both
 $A export $O/6/stage2/final.pt --out $O/6.onnx
 $A train --config $R/7-stage2-randomised.yaml --run-dir $O/7
-.venv/bin/python scripts/ship_model.py $O/7 --drones 2 --name acemsl-2drones --recipe $R --tdl 0.3 0.5 0.7 0.9
+$A train --config $R/8-stage2-randomised-more.yaml --run-dir $O/8
+.venv/bin/python scripts/ship_model.py $O/8 --drones 2 --name acemsl-2drones --recipe $R --tdl 0.3 0.5 0.7 0.9
