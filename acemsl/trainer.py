@@ -415,11 +415,11 @@ class Trainer:
             self.env.close()
 
 
-def _trained_anything(run_dir: Path, cfg: TrainConfig) -> bool:
-    """Whether ``run_dir`` holds a checkpoint of any of ``cfg``'s stages (a start refused before its
-    first update, e.g. for a setting its ``init_from`` file contradicts, leaves only ``config.yaml``)."""
-    return any((run_dir / s.name / "final.pt").exists() or any((run_dir / s.name / "checkpoints").glob("*.pt"))
-               for s in cfg.stages)
+def _trained_anything(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a checkpoint of any stage, whatever the configuration names (a start
+    refused before its first update, e.g. for a setting its ``init_from`` file contradicts, leaves only
+    ``config.yaml``)."""
+    return any(run_dir.glob("*/final.pt")) or any(run_dir.glob("*/checkpoints/ckpt_*.pt"))
 
 
 def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False, ray=None,
@@ -438,7 +438,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, quiet: bo
         raise ConfigError(f"last_stage: {last_stage!r} is not a stage of this configuration ({[s.name for s in cfg.stages]})")
     run_dir.mkdir(parents=True, exist_ok=True)
     cfg_path = run_dir / "config.yaml"
-    if resume and cfg_path.exists() and _trained_anything(run_dir, cfg):  # else a refused start left only its config
+    if resume and cfg_path.exists() and _trained_anything(run_dir):  # else a refused start left only its config
         saved = validate(TrainConfig, yaml.safe_load(cfg_path.read_text()))
         if saved.model_dump() != cfg.model_dump():
             raise ConfigError(f"{cfg_path}: --resume with a different configuration; use the saved one or a new run directory")

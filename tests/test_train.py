@@ -219,9 +219,13 @@ def test_resume_after_a_refused_start_takes_the_corrected_config(tmp_path):
     assert (tmp_path / "run" / "stage1" / "final.pt").is_file()
     saved = validate(TrainConfig, yaml.safe_load((tmp_path / "run" / "config.yaml").read_text()))
     assert saved.model_dump() == good.model_dump()
-    # once it has trained, a different configuration is refused again
+    # once it has trained, a different configuration is refused again, also one whose stages are others
     with pytest.raises(ConfigError, match="different configuration"):
         train(bad, tmp_path / "run", resume=True, quiet=True)
+    two = resolve_config("acemsl", "smoke", overrides=["ppo.max_steps=64", "ppo.buffer_size=64", "env.t_max=10"],
+                         stages=["stage2"], init_from=str(tmp_path / "run" / "stage1" / "final.pt"))
+    with pytest.raises(ConfigError, match="different configuration"):
+        train(two, tmp_path / "run", resume=True, quiet=True)
 
 
 @pytest.mark.slow
