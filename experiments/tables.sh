@@ -5,6 +5,16 @@
 #   have_tables OUT                                 all three are written
 CAMERA_SETS=(none colour noise-blur codec all colour-held-out noise-blur-held-out codec-held-out all-held-out)
 LOOK_SETS=(none appearance textures-held-out colours-held-out light-held-out appearance-held-out)
+#   held_out_table OUT DRONES MODEL [BESIDE ...]    every held-out set (HELD_OUT_SETS) on 800 episodes per set
+#     at eps 0.3, the same episodes for every model and set, into OUT (skipped once OUT/robustness.md exists)
+HELD_OUT_SETS=(none colour-held-out noise-blur-held-out codec-held-out all-held-out textures-held-out colours-held-out
+               light-held-out appearance-held-out)
+held_out_table() {
+  local out=$1 drones=$2
+  shift 2
+  [ -f $out/robustness.md ] || $A robustness "$@" --drones $drones --episodes 800 --tdl 0.3 --sets "${HELD_OUT_SETS[@]}" \
+    --out $out --quiet
+}
 have_tables() {
   [ -f $1/generalisation/generalisation.json ] && [ -f $1/camera/robustness.json ] && [ -f $1/appearance/robustness.json ]
 }

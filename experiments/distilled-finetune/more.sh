@@ -6,12 +6,11 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl
 A=.venv/bin/acemsl; E=experiments/distilled-finetune; R=runs/distilled-finetune-more; M=$R/acemsl-2drones-finetuned-more.onnx
+source experiments/tables.sh
 V9=runs/distilled-finetune/acemsl-2drones-finetuned.onnx
 [ -f $R/stage2/final.pt ] || $A train --config $E/ppo-more.yaml --run-dir $R --resume --quiet
 [ -f $M ] || $A export $R/stage2/final.pt --out $M
-S="none colour-held-out noise-blur-held-out codec-held-out all-held-out textures-held-out colours-held-out light-held-out appearance-held-out"
-[ -f $E/more/held-out-800/robustness.md ] || $A robustness $M $V9 --drones 2 --episodes 800 --tdl 0.3 --sets $S \
-  --out $E/more/held-out-800 --quiet
+held_out_table $E/more/held-out-800 2 $M $V9
 [ -f $E/more/paired-v9/compare.md ] || $A compare $M $V9 --drones 2 2 --tdl 0.3 0.5 0.7 0.9 --episodes 300 --seed 1 \
   --out $E/more/paired-v9 --quiet
 # the training ranges on the 200 episodes per set of ../distilled-wide/camera and appearance (seed 0), and rooms never seen

@@ -7,6 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl
 A=.venv/bin/acemsl; E=experiments/distilled-finetune; R=runs/distilled-finetune; M=$R/acemsl-2drones-finetuned.onnx
+source experiments/tables.sh
 V8=runs/2drones-v8.onnx
 mkdir -p runs
 [ -f $V8 ] || git show 83ad59a:acemsl/models/acemsl-2drones.onnx > $V8
@@ -14,9 +15,7 @@ mkdir -p runs
 [ -f ${V8%.onnx}.json ] || git show 83ad59a:acemsl/models/acemsl-2drones.json > ${V8%.onnx}.json
 [ -f $R/stage2/final.pt ] || $A train --config $E/ppo.yaml --run-dir $R --resume --quiet
 [ -f $M ] || $A export $R/stage2/final.pt --out $M
-S="none colour-held-out noise-blur-held-out codec-held-out all-held-out textures-held-out colours-held-out light-held-out appearance-held-out"
-[ -f $E/held-out-800/robustness.md ] || $A robustness $M $V8 --drones 2 --episodes 800 --tdl 0.3 --sets $S \
-  --out $E/held-out-800 --quiet
+held_out_table $E/held-out-800 2 $M $V8
 [ -f $E/generalisation/generalisation.json ] || $A generalisation $M --drones 2 --room 5x5x3 8x8x3 \
   --tdl 0.3 0.7 --episodes 10 --base-episodes 100 --out $E/generalisation
 # beside 2drones-v8 at every TDL of the card, 300 paired episodes per TDL (seed 1, not the card's)

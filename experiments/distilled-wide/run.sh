@@ -12,9 +12,7 @@ A=.venv/bin/acemsl
 source experiments/tables.sh
 distilled_tables experiments/distilled-wide runs/distilled-wide runs/distilled-wide/acemsl-2drones-wide.onnx --appearance training-wide --input-norm both
 # every held-out set beside 2drones-v7 on 800 episodes per set (the same episodes for both and for every set)
-S="none colour-held-out noise-blur-held-out codec-held-out all-held-out textures-held-out colours-held-out light-held-out appearance-held-out"
-[ -f experiments/distilled-wide/held-out-800/robustness.md ] || $A robustness runs/distilled-wide/acemsl-2drones-wide.onnx \
-  runs/2drones-v7.onnx --drones 2 --episodes 800 --tdl 0.3 --sets $S --out experiments/distilled-wide/held-out-800 --quiet
+held_out_table experiments/distilled-wide/held-out-800 2 runs/distilled-wide/acemsl-2drones-wide.onnx runs/2drones-v7.onnx
 # the same for the 1-drone model: 1drone-v4's CNN distilled as for 1drone-v5 (recipe step 4 of
 # acemsl-stage1-1drone) with --appearance training-wide --input-norm both, into 1drone/; every held-out set
 # beside 1drone-v5 on 800 episodes per set; then its other tables beside 1drone-v5 (the training ranges on 200
@@ -29,6 +27,5 @@ if [ ! -f $M1 ]; then
   $A export $R1/stage1/final.pt --out $M1
   mkdir -p experiments/distilled-wide/1drone && cp $R1/distill.json experiments/distilled-wide/1drone/distill.json
 fi
-[ -f experiments/distilled-wide/1drone/held-out-800/robustness.md ] || $A robustness $M1 $V5 --drones 1 --episodes 800 \
-  --tdl 0.3 --sets $S --out experiments/distilled-wide/1drone/held-out-800 --quiet
+held_out_table experiments/distilled-wide/1drone/held-out-800 1 $M1 $V5
 tables $M1 experiments/distilled-wide/1drone 1 200 $V5
